@@ -1,0 +1,279 @@
+"""The one reader API for datasets written by the simulator (and by the importers).
+
+    ds = SimDataset("data/sim/train")
+    frame = ds.frame(0)                 # points, cameras, 2D detections, and (labels=True) 3D labels
+    for sample in ds.persons():         # per-person samples for the pose network
+        ...
+    torch_ds = PersonTorchDataset(ds)   # a torch Dataset of per-person items
+
+`labels=False` never reads the 3D label columns (joints, boxes, point ids), so unsupervised
+adaptation can run on a dataset without touching its 3D labels.
+"""
+from __future__ import annotations
+
+import io
+import json
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from sim.geometry import Camera
+from sim.shards import SCHEMA_VERSION, TABLES, shard_name
+
+
+class DatasetError(ValueError):
+    """A missing, corrupt or incompatible dataset file, named in the message."""
+
+
+@dataclass
+class LidarInfo:
+    name: str
+    pose: np.ndarray  # 4x4 sensor -> world
+    model: dict = field(default_factory=dict)
+
+
+@dataclass
+class Rig:
+    cameras: list[Camera]
+    lidars: list[LidarInfo]
+    image_scale: float = 1.0  # stored images are this fraction of the calibrated resolution
+
+    def to_dict(self) -> dict:
+        return {"cameras": [c.to_dict() for c in self.cameras],
+                "lidars": [{"name": l.name, "pose": np.asarray(l.pose).tolist(), "model": l.model}
+                           for l in self.lidars],
+                "image_scale": self.image_scale}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Rig":
+        return cls(cameras=[Camera.from_dict(c) for c in d["cameras"]],
+                   lidars=[LidarInfo(l["name"], np.asarray(l["pose"], dtype=np.float64), l.get("model", {}))
+                           for l in d["lidars"]],
+                   image_scale=float(d.get("image_scale", 1.0)))
+
+
+@dataclass
+class Frame:
+    index: int
+    time: float
+    points: np.ndarray            # (N, 3) float32 world
+    point_lidar: np.ndarray       # (N,) int16
+    point_intensity: np.ndarray   # (N,) float32
+    cameras: list[Camera]
+    person_ids: np.ndarray        # (P,) int64 track ids
+    det2d: np.ndarray             # (P, V, 15, 3) [u, v, score]; NaN and score 0 where missed
+    # 3D labels: None when read with labels=False
+    point_person: np.ndarray | None = None   # (N,) int32, -1 background
+    point_part: np.ndarray | None = None     # (N,) int16, -1 background
+    joints15: np.ndarray | None = None       # (P, 15, 3)
+    coco17: np.ndarray | None = None         # (P, 17, 3)
+    boxes: np.ndarray | None = None          # (P, 7) cx, cy, cz, l, w, h, yaw
+    joints2d: np.ndarray | None = None       # (P, V, 15, 2) projections of joints15 (with distortion)
+    in_image: np.ndarray | None = None       # (P, V, 15) bool
+    visible: np.ndarray | None = None        # (P, V, 15) bool: in image and not occluded
+    actions: list[str] | None = None
+    _images: object = None                   # callable returning decoded images
+
+    def images(self) -> list[np.ndarray]:
+        """Decoded RGB images (H, W, 3) uint8 per view, at the dataset's image scale."""
+        if self._images is None:
+            raise DatasetError("this dataset was written without images (output.images=false)")
+        return self._images()
+
+
+_LABEL_COLS = {"points": ["person", "part"], "persons": ["joints15", "coco17", "box_cx", "box_cy",
+               "box_cz", "box_l", "box_w", "box_h", "box_yaw", "action"],
+               "views": ["joints2d", "in_image", "visible"]}
+
+
+def _fixed_to_numpy(col: pa.ChunkedArray, shape: tuple) -> np.ndarray:
+    arr = col.combine_chunks()
+    flat = arr.flatten().to_numpy(zero_copy_only=False)
+    return flat.reshape((len(arr),) + shape)
+
+
+class SimDataset:
+    """Read a dataset directory: meta.json + complete shard directories."""
+
+    def __init__(self, root, cache_shards: int = 2):
+        self.root = Path(root)
+        meta_path = self.root / "meta.json"
+        if not meta_path.is_file():
+            raise DatasetError(f"{meta_path}: not found (not a dataset directory, or generation never started)")
+        try:
+            self.meta = json.loads(meta_path.read_text())
+        except json.JSONDecodeError as e:
+            raise DatasetError(f"{meta_path}: corrupt JSON ({e.msg} at line {e.lineno})") from None
+        version = self.meta.get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise DatasetError(f"{meta_path}: schema_version {version} is not supported (expected {SCHEMA_VERSION})")
+        self.rig = Rig.from_dict(self.meta["rig"])
+        self.num_frames = int(self.meta["num_frames"])
+        self.shard_frames = int(self.meta["shard_frames"])
+        self._cache: OrderedDict[int, dict] = OrderedDict()
+        self._cache_size = cache_shards
+
+    def __len__(self) -> int:
+        return self.num_frames
+
+    @property
+    def num_views(self) -> int:
+        return len(self.rig.cameras)
+
+    def missing_shards(self) -> list[str]:
+        n = -(-self.num_frames // self.shard_frames)
+        return [shard_name(i) for i in range(n) if not (self.root / shard_name(i)).is_dir()]
+
+    # --- shard loading ------------------------------------------------------------------------
+    def _read(self, path: Path, columns=None) -> pa.Table:
+        try:
+            table = pq.read_table(path, columns=columns)
+        except FileNotFoundError:
+            raise DatasetError(f"{path}: missing (incomplete dataset; rerun the generator to resume)") from None
+        except (pa.ArrowInvalid, OSError) as e:
+            raise DatasetError(f"{path}: corrupt Parquet file ({str(e).splitlines()[0]})") from None
+        meta = table.schema.metadata or {}
+        if meta.get(b"licam.schema_version", b"").decode() != str(SCHEMA_VERSION):
+            raise DatasetError(f"{path}: schema version mismatch")
+        return table
+
+    def _shard(self, index: int, labels: bool) -> dict:
+        key = (index, labels)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        d = self.root / shard_name(index)
+        if not d.is_dir():
+            lo = index * self.shard_frames
+            raise DatasetError(f"{d}: shard missing (frames {lo}-{lo + self.shard_frames - 1}); "
+                               "rerun the generator with the same config to resume")
+        tables = {}
+        for name in TABLES:
+            if name == "images":
+                continue  # read lazily
+            cols = None
+            if not labels and name in _LABEL_COLS:
+                cols = [f.name for f in pq.read_schema(d / f"{name}.parquet")
+                        if f.name not in _LABEL_COLS[name]] if (d / f"{name}.parquet").exists() else None
+            tables[name] = self._read(d / f"{name}.parquet", columns=cols)
+        shard = {"dir": d, "tables": tables,
+                 "offsets": {n: t.column("frame").to_numpy() for n, t in tables.items()}}
+        self._cache[key] = shard
+        while len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return shard
+
+    @staticmethod
+    def _rows(shard: dict, name: str, frame: int) -> pa.Table:
+        frames = shard["offsets"][name]
+        lo, hi = np.searchsorted(frames, frame, "left"), np.searchsorted(frames, frame, "right")
+        return shard["tables"][name].slice(lo, hi - lo)
+
+    # --- public API ----------------------------------------------------------------------------
+    def frame(self, i: int, labels: bool = True) -> Frame:
+        if not 0 <= i < self.num_frames:
+            raise IndexError(f"frame {i} out of range (dataset has {self.num_frames} frames)")
+        shard = self._shard(i // self.shard_frames, labels)
+        fr = self._rows(shard, "frames", i)
+        if fr.num_rows != 1:
+            raise DatasetError(f"{shard['dir']}: frame {i} missing from frames.parquet")
+        pts = self._rows(shard, "points", i)
+        per = self._rows(shard, "persons", i)
+        views = self._rows(shard, "views", i)
+        person_ids = per.column("person").to_numpy().astype(np.int64)
+        P, V = len(person_ids), self.num_views
+        if views.num_rows != P * V:
+            raise DatasetError(f"{shard['dir']}/views.parquet: frame {i} has {views.num_rows} rows, expected {P * V}")
+        # rows are written sorted by (person order, view)
+        det2d = _fixed_to_numpy(views.column("det2d"), (15, 3)).reshape(P, V, 15, 3)
+        xyz = np.stack([pts.column(c).to_numpy() for c in ("x", "y", "z")], axis=1).astype(np.float32)
+        f = Frame(index=i, time=float(fr.column("time")[0].as_py()), points=xyz,
+                  point_lidar=pts.column("lidar").to_numpy(), point_intensity=pts.column("intensity").to_numpy(),
+                  cameras=self.rig.cameras, person_ids=person_ids, det2d=det2d)
+        if labels:
+            f.point_person = pts.column("person").to_numpy()
+            f.point_part = pts.column("part").to_numpy()
+            f.joints15 = _fixed_to_numpy(per.column("joints15"), (15, 3))
+            f.coco17 = _fixed_to_numpy(per.column("coco17"), (17, 3))
+            f.boxes = np.stack([per.column(c).to_numpy() for c in
+                                ("box_cx", "box_cy", "box_cz", "box_l", "box_w", "box_h", "box_yaw")], axis=1)
+            f.joints2d = _fixed_to_numpy(views.column("joints2d"), (15, 2)).reshape(P, V, 15, 2)
+            f.in_image = _fixed_to_numpy(views.column("in_image"), (15,)).reshape(P, V, 15)
+            f.visible = _fixed_to_numpy(views.column("visible"), (15,)).reshape(P, V, 15)
+            f.actions = per.column("action").to_pylist()
+        if self.meta.get("images", False):
+            f._images = lambda: self.images(i)
+        return f
+
+    def images(self, i: int, depth: bool = False) -> list[np.ndarray]:
+        """Decoded RGB images (or depth in metres with depth=True) of frame i, one per view."""
+        from PIL import Image
+
+        d = self.root / shard_name(i // self.shard_frames)
+        table = self._read(d / "images.parquet")
+        frames = table.column("frame").to_numpy()
+        rows = table.slice(int(np.searchsorted(frames, i, "left")),
+                           int(np.searchsorted(frames, i, "right") - np.searchsorted(frames, i, "left")))
+        col = "depth_png" if depth else "rgb_png"
+        out = []
+        for blob in rows.column(col).to_pylist():
+            img = np.asarray(Image.open(io.BytesIO(blob)))
+            out.append(img.astype(np.float32) / 1000.0 if depth else img)
+        return out
+
+    def frames(self, labels: bool = True):
+        for i in range(self.num_frames):
+            yield self.frame(i, labels=labels)
+
+    def persons(self, labels: bool = True, enlarge: float = 0.2, boxes=None, min_points: int = 0):
+        """Per-person samples: the points in the person's (enlarged) box, the cube centre and the
+        person's 2D detections in every view. Boxes default to the stored ground-truth boxes; pass
+        `boxes={frame_index: (boxes (P,7), person_ids (P,))}` to use detections instead."""
+        from pipeline.crops import person_crops
+
+        for f in self.frames(labels=labels or boxes is None):
+            if boxes is not None:
+                fb, fids = boxes.get(f.index, (np.zeros((0, 7)), np.zeros(0, dtype=np.int64)))
+            else:
+                fb, fids = f.boxes, f.person_ids
+            crops = person_crops(f.points, fb, enlarge=enlarge, track_ids=fids)
+            for p, crop in enumerate(crops):
+                if len(crop.points) < min_points:
+                    continue
+                k = np.flatnonzero(f.person_ids == crop.track_id)
+                sample = PersonSample(frame=f.index, person=int(crop.track_id), points=crop.points,
+                                      center=crop.center, box=crop.box, cameras=f.cameras,
+                                      det2d=f.det2d[k[0]] if len(k) else
+                                      np.full((len(f.cameras), 15, 3), np.nan, np.float32))
+                if labels and f.joints15 is not None and len(k):
+                    sample.joints15 = f.joints15[k[0]]
+                yield sample
+
+
+@dataclass
+class PersonSample:
+    frame: int
+    person: int
+    points: np.ndarray        # (n, 3) points inside the enlarged box
+    center: np.ndarray        # (3,) cube centre (centre of the points' bounding box)
+    box: np.ndarray           # (7,)
+    cameras: list[Camera]
+    det2d: np.ndarray         # (V, 15, 3)
+    joints15: np.ndarray | None = None  # (15, 3) ground truth, only with labels
+
+
+class PersonTorchDataset:
+    """A torch-compatible Dataset (map-style) of per-person samples, materialised once."""
+
+    def __init__(self, ds: SimDataset, labels: bool = True, **kwargs):
+        self.samples = list(ds.persons(labels=labels, **kwargs))
+
+    def __len__(self):
+        return len(self.samples)
+
+    def __getitem__(self, i):
+        return self.samples[i]

@@ -1,0 +1,26 @@
+"""Sensor rigs: turn a RigConfig into calibrated cameras and posed LiDARs (one place for both)."""
+from __future__ import annotations
+
+import numpy as np
+
+from sim.geometry import Camera, lidar_look_at
+
+
+def build_cameras(rig) -> list[Camera]:
+    c = rig.camera
+    cams = []
+    for node in rig.nodes:
+        cams.append(Camera.look_at(node.position, node.target, width=c.width, height=c.height,
+                                   fx=c.fx, fy=c.fy, cx=c.cx, cy=c.cy, dist=np.asarray(c.dist),
+                                   name=node.name))
+    return cams
+
+
+def lidar_poses(rig) -> list[tuple[str, np.ndarray]]:
+    """(name, 4x4 sensor->world) per node; the LiDAR sits `lidar_offset` above the camera and is
+    aimed at the same target."""
+    out = []
+    for node in rig.nodes:
+        eye = np.add(node.position, node.lidar_offset)
+        out.append((node.name, lidar_look_at(eye, node.target)))
+    return out

@@ -1,0 +1,117 @@
+"""Parquet shards: the dataset schema and an atomic, resumable writer.
+
+Layout of a dataset directory (documented in docs/dataset.md):
+    meta.json                 schema version, rig calibration, config, frame count, shard size
+    shard-00000/              one directory per shard of `shard_frames` consecutive frames
+        frames.parquet        one row per frame
+        points.parquet        one row per LiDAR point
+        persons.parquet       one row per (frame, person): 3D joints, box, track id
+        views.parquet         one row per (frame, person, camera view): 2D labels, simulated detections
+        images.parquet        one row per (frame, view): PNG-encoded RGB and depth (optional)
+A shard is written into `shard-00000.tmp/` and renamed into place in one atomic step, so a shard
+directory either exists complete or not at all; an interrupted run leaves only a `.tmp` directory,
+which the next run deletes before regenerating that shard.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+SCHEMA_VERSION = 1
+
+
+def _fixed(t, n):
+    return pa.list_(t, n)
+
+
+SCHEMAS: dict[str, pa.Schema] = {
+    "frames": pa.schema([("frame", pa.int32()), ("time", pa.float64()), ("num_points", pa.int32()),
+                         ("num_people", pa.int16())]),
+    "points": pa.schema([("frame", pa.int32()), ("lidar", pa.int16()), ("x", pa.float32()),
+                         ("y", pa.float32()), ("z", pa.float32()), ("intensity", pa.float32()),
+                         ("time", pa.float32()), ("person", pa.int32()), ("part", pa.int16())]),
+    "persons": pa.schema([("frame", pa.int32()), ("person", pa.int32()),
+                          ("joints15", _fixed(pa.float32(), 45)), ("coco17", _fixed(pa.float32(), 51)),
+                          ("box_cx", pa.float32()), ("box_cy", pa.float32()), ("box_cz", pa.float32()),
+                          ("box_l", pa.float32()), ("box_w", pa.float32()), ("box_h", pa.float32()),
+                          ("box_yaw", pa.float32()), ("num_points", pa.int32()), ("action", pa.string()),
+                          ("height_m", pa.float32()), ("color", _fixed(pa.float32(), 3))]),
+    "views": pa.schema([("frame", pa.int32()), ("person", pa.int32()), ("view", pa.int16()),
+                        ("joints2d", _fixed(pa.float32(), 30)), ("in_image", _fixed(pa.bool_(), 15)),
+                        ("visible", _fixed(pa.bool_(), 15)), ("det2d", _fixed(pa.float32(), 45))]),
+    "images": pa.schema([("frame", pa.int32()), ("view", pa.int16()), ("width", pa.int32()),
+                         ("height", pa.int32()), ("rgb_png", pa.binary()), ("depth_png", pa.binary())]),
+}
+TABLES = tuple(SCHEMAS)
+
+
+def shard_name(index: int) -> str:
+    return f"shard-{index:05d}"
+
+
+def _with_metadata(schema: pa.Schema, table: str) -> pa.Schema:
+    return schema.with_metadata({b"licam.schema_version": str(SCHEMA_VERSION).encode(),
+                                 b"licam.table": table.encode()})
+
+
+def make_table(name: str, columns: dict[str, object]) -> pa.Table:
+    """Build a table of the documented schema from column arrays (fixed-size lists from 2D arrays)."""
+    schema = SCHEMAS[name]
+    arrays = []
+    for f in schema:
+        col = columns[f.name]
+        if pa.types.is_fixed_size_list(f.type):
+            flat = np.asarray(col, dtype=f.type.value_type.to_pandas_dtype()).reshape(-1)
+            arrays.append(pa.FixedSizeListArray.from_arrays(pa.array(flat, type=f.type.value_type),
+                                                            f.type.list_size))
+        else:
+            arrays.append(pa.array(col, type=f.type))
+    return pa.Table.from_arrays(arrays, schema=_with_metadata(schema, name))
+
+
+def write_json_atomic(path: Path, obj) -> None:
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1))
+    os.replace(tmp, path)
+
+
+def shard_complete(root: Path, index: int) -> bool:
+    d = Path(root) / shard_name(index)
+    return d.is_dir() and all((d / f"{t}.parquet").is_file() for t in TABLES)
+
+
+def clean_partial(root: Path) -> list[str]:
+    """Delete `.tmp` leftovers of interrupted writes; returns what was removed."""
+    removed = []
+    for p in Path(root).glob("*.tmp"):
+        shutil.rmtree(p) if p.is_dir() else p.unlink()
+        removed.append(p.name)
+    return removed
+
+
+def write_shard(root: Path, index: int, tables: dict[str, pa.Table]) -> Path:
+    """Write all tables of one shard atomically (tmp directory, then one rename)."""
+    root = Path(root)
+    final = root / shard_name(index)
+    tmp = root / (shard_name(index) + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    for name in TABLES:
+        table = tables[name]
+        if table.schema.remove_metadata() != SCHEMAS[name]:
+            raise ValueError(f"write_shard: table {name} does not match the schema")
+        # Row groups of one frame's points keep per-frame reads cheap for readers that filter.
+        pq.write_table(table, tmp / f"{name}.parquet", compression="zstd",
+                       row_group_size=200_000 if name == "points" else None)
+    if final.exists():  # a complete shard from an earlier run with the same seed: replace it
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    return final
