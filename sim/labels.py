@@ -39,16 +39,18 @@ def project_joints(joints: np.ndarray, cameras: list[Camera]):
 
 def occlusion_mask(caster, cameras: list[Camera], joints: np.ndarray, person_mesh_ids: np.ndarray,
                    tolerance: float) -> np.ndarray:
-    """(P, V, 15) True where the joint is hidden behind another mesh in that view."""
+    """(P, V, 15) True where the joint is hidden behind another mesh in that view (the own body's
+    surface is stepped over: a joint lies inside its own body)."""
+    from sim.raycast import segment_occluded
+
     P, J = joints.shape[:2]
     V = len(cameras)
+    if P == 0:
+        return np.zeros((0, V, J), dtype=bool)
     origins = np.repeat(np.stack([c.center for c in cameras]), P * J, axis=0)   # (V*P*J, 3)
     targets = np.tile(joints.reshape(-1, 3), (V, 1))
-    seg = targets - origins
-    dist = np.linalg.norm(seg, axis=1)
-    hits = caster.cast(origins.astype(np.float32), (seg / dist[:, None]).astype(np.float32))
     owner = np.tile(np.repeat(person_mesh_ids, J), V)
-    occluded = (hits.mesh_id >= 0) & (hits.mesh_id != owner) & (hits.t < dist - tolerance)
+    occluded = segment_occluded(caster, origins, targets, own_mesh_id=owner, tolerance=tolerance)
     return occluded.reshape(V, P, J).transpose(1, 0, 2)
 
 

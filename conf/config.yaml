@@ -1,0 +1,23 @@
+# The default config: `python -m sim` writes a dataset of the basketball rig; `dvc repro` runs the
+# study (params.yaml is the composition of this file: regenerate it with `python -m sim.params`).
+defaults:
+  - rig: basketball
+  - lidar: mid100
+  - avatars: default
+  - motion: library
+  - render: default
+  - labels: default
+  - output: default
+  - _self_
+
+seed: 0
+frames: 20
+fps: 10.0
+out: data/sim/${rig.name}_s${seed}
+raycaster: open3d        # ray casting backend: open3d (default, fastest measured) | embree
+
+# What the DVC `simulate` stage writes (data/sim/<split>); the test split uses unseen seeds, so
+# unseen avatars and motion.
+splits:
+  train: {seed: 0, frames: 60}
+  test: {seed: 1000, frames: 20}

@@ -1,0 +1,36 @@
+"""Hydra entry point: `python -m sim [overrides]`, e.g.
+
+    python -m sim rig=basketball frames=20 out=data/sim/court
+    python -m sim -m rig=basketball,panoptic                     # a sweep, one dataset per rig
+    python -m sim -m rig=basketball,panoptic hydra/launcher=joblib  # jobs in parallel on local cores
+    python -m sim -m seed=0,1,2 hydra/launcher=slurm               # on a Slurm cluster (submitit)
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
+
+
+def run(cfg) -> Path:
+    """Validate, then generate. Config problems exit with one line on stderr (status 2)."""
+    from sim.config import ConfigError, load_config
+    from sim.generate import generate_dataset
+
+    try:
+        sim_cfg = load_config(cfg)
+    except ConfigError as e:
+        print(f"config error: {e}", file=sys.stderr)
+        sys.exit(2)
+    out = generate_dataset(sim_cfg)
+    print(f"dataset: {out} ({sim_cfg.frames} frames, rig {sim_cfg.rig.name}, seed {sim_cfg.seed})")
+    return out
+
+
+@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
+def main(cfg: DictConfig) -> None:
+    run(cfg)

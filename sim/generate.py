@@ -1,0 +1,260 @@
+"""Generate a dataset: scene frames -> sensors -> labels -> Parquet shards.
+
+`FrameSimulator.simulate(i)` is a pure function of (config, seed, i); `generate_dataset` groups frames
+into shards, skips shards that are already complete (resume), and can spread shards over local
+worker processes.
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sim import shards
+from sim.config import SimConfig, to_plain
+from sim.dataset import LidarInfo, Rig
+from sim.labels import fit_boxes, heading_yaw, occlusion_mask, point_labels, project_joints, simulate_detections
+from sim.rigs import build_cameras, build_lidars
+from sim.rng import rng_for
+
+
+def _png(array: np.ndarray) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(array).save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()
+
+
+def config_fingerprint(cfg: SimConfig) -> str:
+    """Hash of everything that changes the data (not workers, progress bars or the output path)."""
+    plain = to_plain(cfg)
+    plain.pop("out", None)
+    plain.pop("splits", None)
+    plain["output"] = {k: v for k, v in plain["output"].items() if k not in ("workers", "progress")}
+    return hashlib.sha256(json.dumps(plain, sort_keys=True).encode()).hexdigest()[:16]
+
+
+@dataclass
+class FrameRecord:
+    index: int
+    time: float
+    points: np.ndarray
+    point_lidar: np.ndarray
+    point_intensity: np.ndarray
+    point_time: np.ndarray
+    point_person: np.ndarray
+    point_part: np.ndarray
+    person_ids: np.ndarray
+    joints15: np.ndarray
+    coco17: np.ndarray
+    boxes: np.ndarray
+    actions: list
+    heights: np.ndarray
+    colors: np.ndarray
+    joints2d: np.ndarray
+    in_image: np.ndarray
+    visible: np.ndarray
+    det2d: np.ndarray
+    rgb: list | None = None
+    depth: list | None = None
+
+
+class FrameSimulator:
+    """Everything needed to simulate frames of one config; built once per worker process."""
+
+    def __init__(self, cfg: SimConfig):
+        from sim.raycast import make_raycaster
+        from sim.scene import SceneSequence, scene_config_from_rig
+
+        self.cfg = cfg
+        self.cameras = build_cameras(cfg.rig)
+        self.lidars = build_lidars(cfg.rig, cfg.lidar)
+        self.scene = SceneSequence(scene_config_from_rig(cfg.rig, cfg.fps), cfg.avatars, cfg.motion, cfg.seed)
+        self.caster = make_raycaster(cfg.raycaster)
+        self.renderer = None
+        if cfg.output.images:
+            from sim.render import Renderer
+
+            self.renderer = Renderer(cfg.render)
+        self._face_part = None
+
+    @property
+    def rig(self) -> Rig:
+        return Rig(cameras=self.cameras,
+                   lidars=[LidarInfo(l.name, l.pose, to_plain(self.cfg.lidar)) for l in self.lidars],
+                   image_scale=float(getattr(self.cfg.render, "scale", 1.0)))
+
+    def simulate(self, i: int) -> FrameRecord:
+        cfg = self.cfg
+        sf = self.scene.frame(i)
+        P = len(sf.person_ids)
+        if self._face_part is None:
+            self._face_part = sf.vertex_part[sf.faces[:, 0]].astype(np.int16)
+        meshes = [(sf.vertices[p], sf.faces) for p in range(P)] + [(m.vertices, m.faces) for m in sf.props]
+        self.caster.build(meshes)
+
+        # LiDAR: every sensor's own noise stream, keyed by (seed, sensor, frame)
+        pts, lid, inten, ptime, person, part = [], [], [], [], [], []
+        for s, lidar in enumerate(self.lidars):
+            scan = lidar.scan(self.caster, rng_for(cfg.seed, "lidar", s, i))
+            pp, pa = point_labels(scan.mesh_id, scan.prim_id, sf.person_ids, self._face_part, P)
+            pts.append(scan.points)
+            lid.append(np.full(len(scan.points), s, dtype=np.int16))
+            inten.append(scan.intensity)
+            ptime.append(scan.ray_time)
+            person.append(pp)
+            part.append(pa)
+
+        joints2d, in_image, depth = project_joints(sf.joints15, self.cameras)
+        occluded = occlusion_mask(self.caster, self.cameras, sf.joints15, np.arange(P),
+                                  cfg.labels.occlusion_tolerance_m)
+        visible = in_image & ~occluded
+        det2d = simulate_detections(joints2d, in_image, visible, depth, self.cameras, cfg.labels,
+                                    rng_for(cfg.seed, "det2d", i))
+        boxes = fit_boxes(sf.vertices, heading_yaw(sf.joints15), cfg.labels.box_margin_m)
+        rec = FrameRecord(
+            index=i, time=float(sf.time), points=np.concatenate(pts).astype(np.float32),
+            point_lidar=np.concatenate(lid), point_intensity=np.concatenate(inten).astype(np.float32),
+            point_time=np.concatenate(ptime).astype(np.float32), point_person=np.concatenate(person),
+            point_part=np.concatenate(part), person_ids=np.asarray(sf.person_ids, dtype=np.int64),
+            joints15=sf.joints15, coco17=sf.coco17, boxes=boxes, actions=list(sf.actions),
+            heights=sf.vertices[..., 2].max(axis=1) - sf.vertices[..., 2].min(axis=1),
+            colors=np.asarray(sf.colors, dtype=np.float32), joints2d=joints2d, in_image=in_image,
+            visible=visible, det2d=det2d)
+        if self.renderer is not None:
+            rgb, dep = [], []
+            for cam in self.cameras:
+                color, d = self.renderer.render(sf, cam)
+                rgb.append(color)
+                dep.append(d)
+            rec.rgb, rec.depth = rgb, dep
+        return rec
+
+
+def shard_tables(records: list[FrameRecord], num_views: int, depth: bool = True) -> dict:
+    """Concatenate frame records into the five tables of one shard (rows sorted by frame)."""
+    cat = np.concatenate
+    frames = shards.make_table("frames", {
+        "frame": [r.index for r in records], "time": [r.time for r in records],
+        "num_points": [len(r.points) for r in records], "num_people": [len(r.person_ids) for r in records]})
+    pts = shards.make_table("points", {
+        "frame": cat([np.full(len(r.points), r.index, np.int32) for r in records]),
+        "lidar": cat([r.point_lidar for r in records]),
+        "x": cat([r.points[:, 0] for r in records]), "y": cat([r.points[:, 1] for r in records]),
+        "z": cat([r.points[:, 2] for r in records]),
+        "intensity": cat([r.point_intensity for r in records]), "time": cat([r.point_time for r in records]),
+        "person": cat([r.point_person for r in records]), "part": cat([r.point_part for r in records])})
+    persons = shards.make_table("persons", {
+        "frame": cat([np.full(len(r.person_ids), r.index, np.int32) for r in records]),
+        "person": cat([r.person_ids for r in records]).astype(np.int32),
+        "joints15": cat([r.joints15.reshape(-1, 45) for r in records]),
+        "coco17": cat([r.coco17.reshape(-1, 51) for r in records]),
+        **{f"box_{k}": cat([r.boxes[:, j] for r in records]) for j, k in enumerate(("cx", "cy", "cz", "l", "w", "h", "yaw"))},
+        "num_points": cat([[int((r.point_person == pid).sum()) for pid in r.person_ids] for r in records]).astype(np.int32),
+        "action": sum((r.actions for r in records), []),
+        "height_m": cat([r.heights for r in records]),
+        "color": cat([r.colors.reshape(-1, 3) for r in records])})
+    views = shards.make_table("views", {
+        "frame": cat([np.full(len(r.person_ids) * num_views, r.index, np.int32) for r in records]),
+        "person": cat([np.repeat(r.person_ids, num_views) for r in records]).astype(np.int32),
+        "view": cat([np.tile(np.arange(num_views), len(r.person_ids)) for r in records]).astype(np.int16),
+        "joints2d": cat([r.joints2d.reshape(-1, 30) for r in records]),
+        "in_image": cat([r.in_image.reshape(-1, 15) for r in records]),
+        "visible": cat([r.visible.reshape(-1, 15) for r in records]),
+        "det2d": cat([r.det2d.reshape(-1, 45) for r in records])})
+    img_cols = {"frame": [], "view": [], "width": [], "height": [], "rgb_png": [], "depth_png": []}
+    for r in records:
+        for v in range(num_views if r.rgb is not None else 0):
+            img_cols["frame"].append(r.index)
+            img_cols["view"].append(v)
+            img_cols["height"].append(r.rgb[v].shape[0])
+            img_cols["width"].append(r.rgb[v].shape[1])
+            img_cols["rgb_png"].append(_png(r.rgb[v]))
+            # depth as 16-bit millimetres (0 = no surface), lossless in PNG
+            d_mm = np.clip(np.nan_to_num(r.depth[v], nan=0.0) * 1000.0, 0, 65535).astype(np.uint16)
+            img_cols["depth_png"].append(_png(d_mm) if depth else b"")
+    images = shards.make_table("images", img_cols)
+    return {"frames": frames, "points": pts, "persons": persons, "views": views, "images": images}
+
+
+_WORKER_SIM: dict[str, FrameSimulator] = {}
+
+
+def _simulator(cfg: SimConfig) -> FrameSimulator:
+    key = config_fingerprint(cfg)
+    if key not in _WORKER_SIM:
+        _WORKER_SIM.clear()
+        _WORKER_SIM[key] = FrameSimulator(cfg)
+    return _WORKER_SIM[key]
+
+
+def generate_shard(cfg: SimConfig, out: Path, shard: int, progress=None) -> int:
+    sim = _simulator(cfg)
+    lo = shard * cfg.output.shard_frames
+    hi = min(cfg.frames, lo + cfg.output.shard_frames)
+    records = []
+    for i in range(lo, hi):
+        records.append(sim.simulate(i))
+        if progress is not None:
+            progress.update(1)
+    shards.write_shard(out, shard, shard_tables(records, len(sim.cameras), cfg.output.depth))
+    return hi - lo
+
+
+def _worker(cfg, out, shard):
+    return generate_shard(cfg, Path(out), shard)
+
+
+def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int | None = None) -> Path:
+    """Write (or resume) the dataset of `cfg` under `out`. Returns the dataset path."""
+    out = Path(out or cfg.out)
+    workers = workers or cfg.output.workers
+    out.mkdir(parents=True, exist_ok=True)
+    fingerprint = config_fingerprint(cfg)
+    meta_path = out / "meta.json"
+    if meta_path.exists():
+        old = json.loads(meta_path.read_text())
+        if old.get("fingerprint") != fingerprint:
+            raise ValueError(f"{out}: holds a dataset of a different config or seed; "
+                             "choose another out= or delete the directory")
+    shards.clean_partial(out)
+    n_shards = -(-cfg.frames // cfg.output.shard_frames)
+    todo = [s for s in range(n_shards) if not shards.shard_complete(out, s)]
+    if not meta_path.exists() or todo:
+        cameras, lidars = build_cameras(cfg.rig), build_lidars(cfg.rig, cfg.lidar)
+        rig = Rig(cameras=cameras, lidars=[LidarInfo(l.name, l.pose, to_plain(cfg.lidar)) for l in lidars],
+                  image_scale=float(getattr(cfg.render, "scale", 1.0)))
+        meta = {"schema_version": shards.SCHEMA_VERSION, "fingerprint": fingerprint,
+                "num_frames": cfg.frames, "shard_frames": cfg.output.shard_frames, "fps": cfg.fps,
+                "seed": cfg.seed, "images": bool(cfg.output.images), "rig": rig.to_dict(),
+                "joints15": list(__import__("sim.skeleton", fromlist=["JOINTS15"]).JOINTS15),
+                "config": to_plain(cfg), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        if meta_path.exists():  # keep the creation record of a resumed run
+            meta["created"] = json.loads(meta_path.read_text()).get("created", meta["created"])
+        shards.write_json_atomic(meta_path, meta)
+    if not todo:
+        return out
+    from tqdm import tqdm
+
+    frames_todo = sum(min(cfg.frames, (s + 1) * cfg.output.shard_frames) - s * cfg.output.shard_frames for s in todo)
+    if workers == 1 or len(todo) == 1:
+        with tqdm(total=frames_todo, desc=f"simulate {out.name}", unit="frame",
+                  disable=not cfg.output.progress) as bar:
+            for s in todo:
+                generate_shard(cfg, out, s, progress=bar)
+    else:
+        from joblib import Parallel, delayed
+
+        with tqdm(total=frames_todo, desc=f"simulate {out.name} ({workers} workers)", unit="frame",
+                  disable=not cfg.output.progress) as bar:
+            for n in Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
+                    delayed(_worker)(cfg, str(out), s) for s in todo):
+                bar.update(n)
+    return out

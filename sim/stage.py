@@ -1,0 +1,45 @@
+"""DVC stage `simulate`: write every split listed under `splits` in params.yaml.
+
+Plain `dvc repro` does not compose Hydra configs, so this stage reads the committed params.yaml
+(which `python -m sim.params` keeps equal to the composition of conf/)."""
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+from pathlib import Path
+
+import yaml
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--out-root", default="data/sim")
+    args = ap.parse_args(argv)
+    from sim.config import ConfigError, load_config
+    from sim.generate import generate_dataset
+
+    try:
+        params = yaml.safe_load(Path(args.params).read_text())
+    except (OSError, yaml.YAMLError) as e:
+        print(f"config error: {args.params}: {str(e).splitlines()[0]}", file=sys.stderr)
+        sys.exit(2)
+    splits = params.get("splits") or {}
+    if not splits:
+        print(f"config error: {args.params}: splits: no splits to simulate", file=sys.stderr)
+        sys.exit(2)
+    for name, split in splits.items():
+        cfg = copy.deepcopy(params)
+        cfg.update(seed=split["seed"], frames=split["frames"], out=str(Path(args.out_root) / name))
+        try:
+            sim_cfg = load_config(cfg)
+        except ConfigError as e:
+            print(f"config error: {e}", file=sys.stderr)
+            sys.exit(2)
+        generate_dataset(sim_cfg)
+        print(f"simulate: wrote {sim_cfg.out} ({sim_cfg.frames} frames, seed {sim_cfg.seed})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,74 @@
+"""Projection against hand-computed points, with and without distortion (numpy and torch)."""
+import numpy as np
+import pytest
+import torch
+
+from sim.geometry import Camera, look_at_rotation, lidar_look_at, project_points, undistort_normalized
+
+
+def simple_camera(dist=None):
+    # camera at the origin looking along world +y, image up = world +z
+    return Camera(K=[[1000, 0, 640], [0, 1000, 360], [0, 0, 1]],
+                  R=[[1, 0, 0], [0, 0, -1], [0, 1, 0]], t=[0, 0, 0], width=1280, height=720,
+                  dist=np.zeros(5) if dist is None else dist)
+
+
+def test_pinhole_projection_hand_computed():
+    cam = simple_camera()
+    X = np.array([[0.0, 10.0, 0.0], [1.0, 10.0, 0.0], [0.0, 5.0, 1.0]])
+    uv, depth = cam.project(X)
+    # x_cam = X, y_cam = -Z, z_cam = Y  ->  u = 1000 * x/z + 640, v = 1000 * (-Z)/Y + 360
+    np.testing.assert_allclose(uv, [[640, 360], [740, 360], [640, 160]], atol=1e-9)
+    np.testing.assert_allclose(depth, [10, 10, 5])
+
+
+def test_distortion_hand_computed():
+    k1, k2, p1, p2, k3 = 0.1, 0.01, 0.001, 0.002, 0.0
+    cam = simple_camera([k1, k2, p1, p2, k3])
+    X = np.array([[2.0, 10.0, -1.0]])  # normalised x = 0.2, y = 0.1
+    x, y = 0.2, 0.1
+    r2 = x * x + y * y
+    radial = 1 + k1 * r2 + k2 * r2 ** 2
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    uv, _ = cam.project(X)
+    np.testing.assert_allclose(uv[0], [1000 * xd + 640, 1000 * yd + 360], atol=1e-9)
+    # undistortion inverts it, and pixel rays point back at the point
+    np.testing.assert_allclose(undistort_normalized(np.array([[xd, yd]]), cam.dist), [[x, y]], atol=1e-9)
+    ray = cam.pixel_rays(uv)[0]
+    np.testing.assert_allclose(ray, X[0] / np.linalg.norm(X[0]), atol=1e-8)
+
+
+def test_behind_camera_is_nan_and_torch_matches_numpy():
+    cam = simple_camera([0.05, 0, 0, 0, 0])
+    X = np.array([[0.5, 4.0, 0.3], [0.0, -3.0, 0.0]])
+    uv, depth = cam.project(X)
+    assert np.isnan(uv[1]).all() and depth[1] < 0
+    uvt, _ = cam.project(torch.tensor(X, dtype=torch.float64, requires_grad=True))
+    np.testing.assert_allclose(uvt.detach().numpy()[0], uv[0], atol=1e-9)
+    assert torch.isnan(uvt[1]).all()
+
+
+def test_look_at_and_scaled_camera():
+    cam = Camera.look_at([0, -10, 2], [0, 0, 1], width=640, height=480, fx=500)
+    uv, d = cam.project(np.array([[0.0, 0.0, 1.0]]))
+    np.testing.assert_allclose(uv[0], [319.5, 239.5], atol=1e-9)
+    np.testing.assert_allclose(cam.center, [0, -10, 2], atol=1e-12)
+    # a point above the target is higher in the image (smaller v)
+    uv2, _ = cam.project(np.array([[0.0, 0.0, 2.0]]))
+    assert uv2[0, 1] < uv[0, 1]
+    small = cam.scaled(0.25)
+    uv_s, _ = small.project(np.array([[0.3, 0.2, 1.4]]))
+    uv_f, _ = cam.project(np.array([[0.3, 0.2, 1.4]]))
+    np.testing.assert_allclose(uv_s, (uv_f + 0.5) * 0.25 - 0.5, atol=1e-9)
+    R = look_at_rotation([0, 0, 0], [1, 0, 0])
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+
+
+def test_lidar_look_at_axes():
+    T = lidar_look_at([0, 0, 1], [10, 0, 1])
+    np.testing.assert_allclose(T[:3, 0], [1, 0, 0], atol=1e-12)  # x forward
+    np.testing.assert_allclose(T[:3, 1], [0, 1, 0], atol=1e-12)  # y left
+    np.testing.assert_allclose(T[:3, 2], [0, 0, 1], atol=1e-12)  # z up
+    with pytest.raises(ValueError):
+        look_at_rotation([1, 1, 1], [1, 1, 1])
