@@ -1,0 +1,60 @@
+import numpy as np
+import pytest
+
+from pipeline.metrics import mpjpe, pa_mpjpe, pose_report, procrustes_align, rr_mpjpe
+from pipeline.pose.samples import synthetic_skeleton
+from sim.geometry import rotation_x, rotation_z
+
+
+def _poses(n=3):
+    rng = np.random.default_rng(0)
+    return np.stack([synthetic_skeleton(rng) for _ in range(n)])
+
+
+def test_known_offset_gives_that_mpjpe():
+    gt = _poses()
+    pred = gt + np.array([0.03, -0.04, 0.0])  # 50 mm everywhere
+    assert mpjpe(pred, gt) == pytest.approx(50.0)
+    assert rr_mpjpe(pred, gt) == pytest.approx(0.0, abs=1e-9)   # a pure shift is root-relative 0
+    assert pa_mpjpe(pred, gt) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_rotated_scaled_shifted_copy_has_pa_mpjpe_zero_but_not_mpjpe():
+    gt = _poses()
+    R = rotation_z(0.7) @ rotation_x(0.3)
+    pred = 1.3 * gt @ R.T + np.array([1.0, 2.0, -0.5])
+    assert pa_mpjpe(pred, gt) == pytest.approx(0.0, abs=1e-6)
+    assert mpjpe(pred, gt) > 100
+    assert rr_mpjpe(pred, gt) > 10
+
+
+def test_one_joint_error_per_joint_report():
+    gt = _poses(2)
+    pred = gt.copy()
+    pred[:, 5, 2] += 0.15   # l_wrist 150 mm too high in both poses
+    rep = pose_report(pred, gt)
+    assert rep["per_joint"]["l_wrist"]["mpjpe"] == pytest.approx(150.0)
+    assert rep["per_joint"]["neck"]["mpjpe"] == pytest.approx(0.0)
+    assert rep["mpjpe"] == pytest.approx(150.0 / 15)
+    assert rep["count"] == 2
+    assert rep["pa_mpjpe"] > 0   # an outlier cannot be aligned away
+
+
+def test_missing_joints_are_left_out_not_zero():
+    gt = _poses(1)
+    pred = gt + np.array([0.0, 0.0, 0.1])
+    gt[0, 3] = np.nan
+    assert mpjpe(pred, gt) == pytest.approx(100.0)
+
+
+def test_procrustes_never_reflects():
+    gt = _poses(1)[0]
+    mirrored = gt * np.array([-1.0, 1.0, 1.0])
+    aligned = procrustes_align(mirrored, gt)
+    R_fit = np.linalg.lstsq(mirrored - mirrored.mean(0), aligned - aligned.mean(0), rcond=None)[0]
+    assert np.linalg.det(R_fit) > 0
+
+
+def test_shape_mismatch_raises():
+    with pytest.raises(ValueError, match="pred/gt"):
+        mpjpe(np.zeros((2, 15, 3)), np.zeros((2, 14, 3)))
