@@ -108,7 +108,12 @@ def build_dataclass(cls, data, path: str):
         raise
     except (ValueError, TypeError) as e:
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise ConfigError(f"{path}.{msg}" if ":" in msg.split()[0] else f"{path}: {msg}") from None
+        first = msg.split()[0] if msg.split() else ""
+        leaf = path.rsplit(".", 1)[-1]
+        if first.startswith(leaf + ".") or first == leaf + ":":  # message already names this section
+            parent = path.rsplit(".", 1)[0] if "." in path else ""
+            raise ConfigError(f"{parent}.{msg}" if parent else msg) from None
+        raise ConfigError(f"{path}.{msg}" if first.endswith(":") else f"{path}: {msg}") from None
     return obj
 
 

@@ -24,3 +24,10 @@ def lidar_poses(rig) -> list[tuple[str, np.ndarray]]:
         eye = np.add(node.position, node.lidar_offset)
         out.append((node.name, lidar_look_at(eye, node.target)))
     return out
+
+
+def build_lidars(rig, lidar_cfg) -> list:
+    """One LiDAR per node, all of the configured model (`lidar=` group)."""
+    from sim.lidar import Lidar
+
+    return [Lidar.from_config(name, pose, lidar_cfg) for name, pose in lidar_poses(rig)]
