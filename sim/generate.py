@@ -69,7 +69,7 @@ class FrameRecord:
 class FrameSimulator:
     """Everything needed to simulate frames of one config; built once per worker process."""
 
-    def __init__(self, cfg: SimConfig):
+    def __init__(self, cfg: SimConfig, threads: int | None = None):
         from sim.raycast import make_raycaster
         from sim.scene import SceneSequence, scene_config_from_rig
 
@@ -77,7 +77,9 @@ class FrameSimulator:
         self.cameras = build_cameras(cfg.rig)
         self.lidars = build_lidars(cfg.rig, cfg.lidar)
         self.scene = SceneSequence(scene_config_from_rig(cfg.rig, cfg.fps), cfg.avatars, cfg.motion, cfg.seed)
-        self.caster = make_raycaster(cfg.raycaster)
+        # workers x threads = cores: parallel shard workers must not oversubscribe the CPU
+        caster_args = {"nthreads": threads} if (threads and cfg.raycaster == "open3d") else {}
+        self.caster = make_raycaster(cfg.raycaster, **caster_args)
         self.renderer = None
         if cfg.output.images:
             from sim.render import Renderer
@@ -187,16 +189,16 @@ def shard_tables(records: list[FrameRecord], num_views: int, depth: bool = True)
 _WORKER_SIM: dict[str, FrameSimulator] = {}
 
 
-def _simulator(cfg: SimConfig) -> FrameSimulator:
+def _simulator(cfg: SimConfig, threads: int | None = None) -> FrameSimulator:
     key = config_fingerprint(cfg)
     if key not in _WORKER_SIM:
         _WORKER_SIM.clear()
-        _WORKER_SIM[key] = FrameSimulator(cfg)
+        _WORKER_SIM[key] = FrameSimulator(cfg, threads)
     return _WORKER_SIM[key]
 
 
-def generate_shard(cfg: SimConfig, out: Path, shard: int, progress=None) -> int:
-    sim = _simulator(cfg)
+def generate_shard(cfg: SimConfig, out: Path, shard: int, progress=None, threads: int | None = None) -> int:
+    sim = _simulator(cfg, threads)
     lo = shard * cfg.output.shard_frames
     hi = min(cfg.frames, lo + cfg.output.shard_frames)
     records = []
@@ -208,8 +210,11 @@ def generate_shard(cfg: SimConfig, out: Path, shard: int, progress=None) -> int:
     return hi - lo
 
 
-def _worker(cfg, out, shard):
-    return generate_shard(cfg, Path(out), shard)
+def _worker(cfg, out, shard, threads):
+    import torch
+
+    torch.set_num_threads(threads)
+    return generate_shard(cfg, Path(out), shard, threads=threads)
 
 
 def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int | None = None) -> Path:
@@ -255,6 +260,6 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
         with tqdm(total=frames_todo, desc=f"simulate {out.name} ({workers} workers)", unit="frame",
                   disable=not cfg.output.progress) as bar:
             for n in Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
-                    delayed(_worker)(cfg, str(out), s) for s in todo):
+                    delayed(_worker)(cfg, str(out), s, max(1, (os.cpu_count() or 1) // workers)) for s in todo):
                 bar.update(n)
     return out
