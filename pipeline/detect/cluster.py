@@ -1,0 +1,100 @@
+"""Non-learned person detector: ground removal + Euclidean clustering + box fit + size filter.
+
+Euclidean clustering = single-linkage components of the graph joining points closer than
+`cluster_radius` (scipy cKDTree pairs + connected components). Box yaw = the minimum-area BEV
+rectangle over 0..90 degrees; the box spans from the ground plane to the cluster's top."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .config import ClusterConfig
+from .ground import GroundPlane, estimate_ground, sanitize_points
+
+_YAW_STEPS = np.radians(np.arange(0.0, 90.0, 5.0))
+
+
+def euclidean_clusters(points: np.ndarray, radius: float) -> np.ndarray:
+    """Cluster label per point (0..K-1).
+
+    Dense clouds are first reduced to one representative per cell of side radius/4 (clustering
+    cost grows with the number of close pairs); each point takes its cell's label, which changes
+    the linkage distance by at most the cell diagonal (0.43 radius)."""
+    if len(points) == 0:
+        return np.zeros(0, dtype=np.int64)
+    cell = radius / 4
+    cells = np.floor(points / cell).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    reps = points[first]
+    pairs = cKDTree(reps).query_pairs(radius, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])),
+                       shape=(len(reps), len(reps)))
+    _, labels = connected_components(graph, directed=False)
+    return labels[inverse.reshape(-1)]
+
+
+def fit_box(points: np.ndarray, ground_z: float, margin: float = 0.0) -> np.ndarray:
+    """(7,) box around a cluster: min-area yaw, from the ground (or the lowest point if below) to the top."""
+    xy = points[:, :2].astype(np.float64)
+    centre = xy.mean(axis=0)
+    c, s = np.cos(_YAW_STEPS), np.sin(_YAW_STEPS)
+    d = xy - centre
+    u = d[:, :1] * c + d[:, 1:2] * s                       # (n, angles) along the heading
+    v = -d[:, :1] * s + d[:, 1:2] * c
+    extent_u, extent_v = u.max(0) - u.min(0), v.max(0) - v.min(0)
+    k = int(np.argmin(extent_u * extent_v))
+    mid_u, mid_v = (u[:, k].max() + u[:, k].min()) / 2, (v[:, k].max() + v[:, k].min()) / 2
+    yaw = _YAW_STEPS[k]
+    cx = centre[0] + mid_u * np.cos(yaw) - mid_v * np.sin(yaw)
+    cy = centre[1] + mid_u * np.sin(yaw) + mid_v * np.cos(yaw)
+    bottom = min(ground_z, float(points[:, 2].min()))
+    top = float(points[:, 2].max())
+    return np.array([cx, cy, (bottom + top) / 2, extent_u[k] + 2 * margin, extent_v[k] + 2 * margin,
+                     top - bottom + margin, yaw])
+
+
+def detect_clusters(points, intensity=None, cfg: ClusterConfig | None = None, *,
+                    ground: GroundPlane | None = None, xy_range=None, seed: int = 0):
+    """Person boxes (K, 7) float64 and scores (K,) in [0, 1] from one merged cloud.
+
+    `xy_range` = ((xmin, xmax), (ymin, ymax)) crops the cloud first (None: no crop)."""
+    cfg = (cfg or ClusterConfig()).validate()
+    points, _ = sanitize_points(points, intensity)
+    if xy_range is not None:
+        (x0, x1), (y0, y1) = xy_range
+        keep = (points[:, 0] >= x0) & (points[:, 0] < x1) & (points[:, 1] >= y0) & (points[:, 1] < y1)
+        points = points[keep]
+    empty = np.zeros((0, 7)), np.zeros(0)
+    if len(points) == 0:
+        return empty
+    ground = ground or estimate_ground(points, seed=seed)
+    height = ground.height(points)
+    above = (height > cfg.ground_threshold) & (height < cfg.max_height + 0.5)
+    candidates, cand_height = points[above], height[above]
+    if len(candidates) < cfg.min_points:
+        return empty
+    labels = euclidean_clusters(candidates, cfg.cluster_radius)
+    counts = np.bincount(labels)
+    boxes, scores = [], []
+    for label in np.flatnonzero(counts >= cfg.min_points):
+        members = labels == label
+        cluster, h = candidates[members], cand_height[members]
+        top, bottom = float(h.max()), float(h.min())
+        if not (cfg.min_height <= top <= cfg.max_height) or bottom > cfg.max_bottom:
+            continue
+        centre_xy = cluster[:, :2].mean(axis=0)
+        box = fit_box(cluster, float(ground.z_at(*centre_xy)), cfg.box_margin)
+        if not (cfg.min_footprint <= max(box[3], box[4]) <= cfg.max_footprint):
+            continue
+        boxes.append(box)
+        # more points and a typical standing height rank higher
+        scores.append((1.0 - np.exp(-len(cluster) / 50.0)) * np.exp(-((top - 1.7) / 0.5) ** 2))
+    if not boxes:
+        return empty
+    order = np.argsort(-np.array(scores), kind="stable")
+    return np.array(boxes)[order], np.array(scores)[order]

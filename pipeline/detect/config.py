@@ -1,0 +1,151 @@
+"""Settings of the detection stage: the learned PointPillars detector, its training, and the
+clustering baseline. Plain dataclasses (the lead composes them into the Hydra structured config);
+every field has a default and `validate()` raises ValueError("<key>: <reason>")."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+METHODS = ("pointpillars", "cluster")
+
+
+@dataclass
+class ClusterConfig:
+    """Non-learned baseline: ground removal + Euclidean clustering + box fit + size filter."""
+    ground_threshold: float = 0.12      # m above the estimated ground plane that count as ground
+    cluster_radius: float = 0.25        # m; points closer than this join one cluster (single linkage)
+    min_points: int = 15                # clusters with fewer points are dropped as noise
+    min_height: float = 0.9             # m, top of the cluster above ground
+    max_height: float = 2.4
+    min_footprint: float = 0.15         # m, larger BEV side of the fitted box
+    max_footprint: float = 1.5
+    max_bottom: float = 0.6             # m above ground: a person stands on the floor
+    box_margin: float = 0.05            # m added to each side of the fitted box
+
+    def validate(self) -> "ClusterConfig":
+        for name in ("ground_threshold", "cluster_radius", "min_height", "max_height",
+                     "min_footprint", "max_footprint"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"detect.cluster.{name}: must be > 0, got {getattr(self, name)}")
+        if self.min_points < 1:
+            raise ValueError(f"detect.cluster.min_points: must be >= 1, got {self.min_points}")
+        if self.min_height >= self.max_height:
+            raise ValueError("detect.cluster.min_height: must be < max_height")
+        if self.min_footprint >= self.max_footprint:
+            raise ValueError("detect.cluster.min_footprint: must be < max_footprint")
+        if self.box_margin < 0:
+            raise ValueError(f"detect.cluster.box_margin: must be >= 0, got {self.box_margin}")
+        return self
+
+
+@dataclass
+class DetectorConfig:
+    """PointPillars (centre-based head) for the person class, its training and post-processing.
+
+    The BEV range is in world x/y; z limits are heights relative to the estimated ground plane,
+    so the detector works whether the floor is at z = 0 (simulator) or elsewhere (real rigs)."""
+    method: str = "pointpillars"        # default method of `detect()` and the CLI
+    # --- input range and pillars ---
+    x_range: tuple[float, float] = (-18.0, 18.0)
+    y_range: tuple[float, float] = (-9.6, 9.6)
+    z_range: tuple[float, float] = (-0.3, 2.7)   # relative to the ground plane
+    pillar_size: float = 0.16
+    use_intensity: bool = True
+    ground_ransac_iters: int = 64
+    ground_ransac_threshold: float = 0.05
+    # --- network ---
+    pfn_channels: int = 32
+    backbone_channels: tuple[int, int] = (32, 64)
+    head_channels: int = 32
+    # --- decoding ---
+    score_threshold: float = 0.3
+    nms_iou: float = 0.1                # BEV IoU above which the lower-scored box is suppressed
+    max_detections: int = 64
+    # --- training ---
+    seed: int = 0
+    epochs: int = 20
+    batch_size: int = 4
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    heatmap_sigma: float = 1.0          # output cells
+    num_threads: int = 0                # torch threads during training; 0 leaves torch's default
+    # --- augmentation ---
+    aug_rotation: float = 3.14159265    # max |angle| (rad) of the global rotation about z
+    aug_flip: bool = True
+    aug_scale: tuple[float, float] = (0.95, 1.05)
+    aug_point_dropout: float = 0.1      # max fraction of points dropped
+    aug_copy_paste: int = 4             # people pasted per frame from a bank of training crops
+    cluster: ClusterConfig = field(default_factory=ClusterConfig)
+
+    def __post_init__(self):
+        if isinstance(self.cluster, dict):
+            self.cluster = ClusterConfig(**self.cluster)
+        for name in ("x_range", "y_range", "z_range", "backbone_channels", "aug_scale"):
+            setattr(self, name, tuple(getattr(self, name)))
+
+    @property
+    def output_stride(self) -> int:
+        return 2
+
+    @property
+    def grid_shape(self) -> tuple[int, int]:
+        """(nx, ny) pillars; both rounded up to a multiple of 4 so the backbone strides divide."""
+        import math
+        nx = math.ceil((self.x_range[1] - self.x_range[0]) / self.pillar_size / 4) * 4
+        ny = math.ceil((self.y_range[1] - self.y_range[0]) / self.pillar_size / 4) * 4
+        return nx, ny
+
+    def validate(self) -> "DetectorConfig":
+        if self.method not in METHODS:
+            raise ValueError(f"detect.method: must be one of {METHODS}, got {self.method!r}")
+        for name in ("x_range", "y_range", "z_range", "aug_scale"):
+            lo_hi = getattr(self, name)
+            if len(lo_hi) != 2 or not lo_hi[0] < lo_hi[1]:
+                raise ValueError(f"detect.{name}: must be [low, high] with low < high, got {lo_hi}")
+        if not 0.02 <= self.pillar_size <= 1.0:
+            raise ValueError(f"detect.pillar_size: must be in [0.02, 1.0] m, got {self.pillar_size}")
+        nx, ny = self.grid_shape
+        if nx * ny > 4_000_000:
+            raise ValueError(f"detect.x_range/y_range: {nx}x{ny} pillars is too large a grid")
+        for name in ("pfn_channels", "head_channels", "epochs", "batch_size", "max_detections",
+                     "ground_ransac_iters"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"detect.{name}: must be >= 1, got {getattr(self, name)}")
+        if len(self.backbone_channels) != 2 or min(self.backbone_channels) < 1:
+            raise ValueError(f"detect.backbone_channels: two positive ints, got {self.backbone_channels}")
+        if not 0.0 <= self.score_threshold < 1.0:
+            raise ValueError(f"detect.score_threshold: must be in [0, 1), got {self.score_threshold}")
+        if not 0.0 <= self.nms_iou <= 1.0:
+            raise ValueError(f"detect.nms_iou: must be in [0, 1], got {self.nms_iou}")
+        if not self.lr > 0:
+            raise ValueError(f"detect.lr: must be > 0, got {self.lr}")
+        if not 0.0 <= self.aug_point_dropout < 1.0:
+            raise ValueError(f"detect.aug_point_dropout: must be in [0, 1), got {self.aug_point_dropout}")
+        if self.aug_copy_paste < 0:
+            raise ValueError(f"detect.aug_copy_paste: must be >= 0, got {self.aug_copy_paste}")
+        if self.heatmap_sigma <= 0:
+            raise ValueError(f"detect.heatmap_sigma: must be > 0, got {self.heatmap_sigma}")
+        self.cluster.validate()
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        for key, value in out.items():
+            if isinstance(value, tuple):
+                out[key] = list(value)
+        return out
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any] | None) -> "DetectorConfig":
+        """Build from a mapping (e.g. the `detect` section of params.yaml); unknown keys are an error."""
+        values = dict(values or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"detect.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})")
+        cluster = values.pop("cluster", None) or {}
+        cluster_known = {f.name for f in fields(ClusterConfig)}
+        bad = sorted(set(cluster) - cluster_known)
+        if bad:
+            raise ValueError(f"detect.cluster.{bad[0]}: unknown key")
+        return cls(**values, cluster=ClusterConfig(**cluster)).validate()

@@ -1,0 +1,220 @@
+"""Training PointPillars: centre-heatmap focal loss + L1 box regression, Adam, per-epoch atomic
+checkpoints, resume after an interruption, seeded and deterministic.
+
+Determinism: the model is initialised from `cfg.seed`; the frame order of epoch e and the
+augmentation of frame i in epoch e come from `rng_for(seed, purpose, e, i)`, so a run resumed from
+the checkpoint of epoch e-1 continues exactly as the uninterrupted run would have."""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+from tqdm import tqdm
+
+from sim.rng import rng_for
+
+from .augment import augment_frame, collect_person_bank
+from .config import DetectorConfig
+from .ground import estimate_ground, sanitize_points
+from .pointpillars import (MODEL_SHAPE_KEYS, PointPillarsNet, build_model, grid_cell_size,
+                           heatmap_shape, point_features, prepare_cloud)
+
+CHECKPOINT_DIR = "checkpoints"
+FINAL_NAME = "pointpillars.pt"
+
+
+# ----------------------------------------------------------------------------------------- data
+def frame_arrays(frame, name: str = "frame"):
+    """(points (N,3) float32, intensity (N,) float32, boxes (P,7) float64) from a frame object
+    (attributes points / point_intensity / boxes, as sim.dataset.Frame) or a mapping."""
+    get = frame.get if isinstance(frame, dict) else (lambda k, d=None: getattr(frame, k, d))
+    points, boxes = get("points"), get("boxes")
+    if points is None or boxes is None:
+        raise ValueError(f"{name}: a training frame needs 'points' and 'boxes'")
+    intensity = get("point_intensity", get("intensity"))
+    points, intensity = sanitize_points(points, intensity, name=f"{name}.points")
+    if intensity is None:
+        intensity = np.zeros(len(points), dtype=np.float32)
+    boxes = np.asarray(boxes, dtype=np.float64)
+    if boxes.size and (boxes.ndim != 2 or boxes.shape[1] != 7):
+        raise ValueError(f"{name}.boxes: expected (P, 7), got shape {boxes.shape}")
+    return points, intensity, boxes.reshape(-1, 7)
+
+
+class FrameSource:
+    """Random access over a SimDataset-like object (len + frame(i, labels=True)), a sequence, or a
+    one-shot iterable (materialised once, since every epoch must see the same frames)."""
+
+    def __init__(self, frames):
+        if hasattr(frames, "frame") and hasattr(frames, "__len__"):
+            self._get = lambda i: frames.frame(i, labels=True)
+            self._len = len(frames)
+        elif hasattr(frames, "__getitem__") and hasattr(frames, "__len__"):
+            self._get = frames.__getitem__
+            self._len = len(frames)
+        else:
+            items = list(frames)
+            self._get = items.__getitem__
+            self._len = len(items)
+        if self._len == 0:
+            raise ValueError("frames: the training set is empty")
+
+    def __len__(self):
+        return self._len
+
+    def arrays(self, i: int):
+        return frame_arrays(self._get(i), name=f"frame {i}")
+
+
+# -------------------------------------------------------------------------------------- targets
+def build_targets(boxes_per_frame, grounds, cfg: DetectorConfig):
+    """Gaussian centre heatmaps (B, 1, H, W) and, at each person's centre cell, the regression
+    targets (B, 8, H, W) with a mask (B, H, W)."""
+    height, width = heatmap_shape(cfg)
+    cell = grid_cell_size(cfg)
+    batch = len(boxes_per_frame)
+    heat = np.zeros((batch, 1, height, width), dtype=np.float32)
+    reg = np.zeros((batch, 8, height, width), dtype=np.float32)
+    mask = np.zeros((batch, height, width), dtype=bool)
+    ys, xs = np.mgrid[0:height, 0:width]
+    sigma = cfg.heatmap_sigma
+    for b, (boxes, ground) in enumerate(zip(boxes_per_frame, grounds)):
+        for box in boxes:
+            u = (box[0] - cfg.x_range[0]) / cell
+            v = (box[1] - cfg.y_range[0]) / cell
+            ix, iy = int(math.floor(u)), int(math.floor(v))
+            if not (0 <= ix < width and 0 <= iy < height):
+                continue
+            g = np.exp(-((xs - ix) ** 2 + (ys - iy) ** 2) / (2 * sigma ** 2)).astype(np.float32)
+            heat[b, 0] = np.maximum(heat[b, 0], g)
+            reg[b, :, iy, ix] = [u - ix, v - iy, box[2] - ground.z_at(box[0], box[1]),
+                                 math.log(max(box[3], 1e-3)), math.log(max(box[4], 1e-3)),
+                                 math.log(max(box[5], 1e-3)), math.sin(2 * box[6]), math.cos(2 * box[6])]
+            mask[b, iy, ix] = True
+    return torch.from_numpy(heat), torch.from_numpy(reg), torch.from_numpy(mask)
+
+
+def detection_loss(heat_logits, reg_pred, heat_target, reg_target, mask):
+    """CenterNet focal loss (alpha 2, beta 4) normalised by the number of people + L1 regression."""
+    prob = torch.sigmoid(heat_logits).clamp(1e-4, 1 - 1e-4)
+    pos = heat_target >= 1.0 - 1e-6
+    pos_loss = -(torch.log(prob) * (1 - prob) ** 2)[pos].sum()
+    neg_loss = -(torch.log(1 - prob) * prob ** 2 * (1 - heat_target) ** 4)[~pos].sum()
+    num_pos = max(int(pos.sum()), 1)
+    heat_loss = (pos_loss + neg_loss) / num_pos
+    if mask.any():
+        pred = reg_pred.permute(0, 2, 3, 1)[mask]
+        target = reg_target.permute(0, 2, 3, 1)[mask]
+        reg_loss = F.l1_loss(pred, target, reduction="sum") / num_pos
+    else:
+        reg_loss = reg_pred.sum() * 0.0
+    return heat_loss + reg_loss, {"heatmap": float(heat_loss.detach()), "regression": float(reg_loss.detach())}
+
+
+# ---------------------------------------------------------------------------------- checkpoints
+def save_atomic(obj: dict[str, Any], path: Path) -> None:
+    """Write to a temporary file in the same folder, then os.replace: a crash never leaves a
+    half-written checkpoint under the real name."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _check_resumable(state, cfg: DetectorConfig, path: Path):
+    saved = state.get("config", {})
+    for key in MODEL_SHAPE_KEYS + ("seed", "batch_size", "lr"):
+        old, new = saved.get(key), cfg.to_dict()[key]
+        if old != new:
+            raise ValueError(f"{key}: checkpoint {path} was trained with {old!r}, config says {new!r}; "
+                             f"use another out_dir or delete the checkpoints to start over")
+
+
+# ------------------------------------------------------------------------------------- training
+def train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool = True,
+                   progress: bool = True, device: str = "cpu",
+                   after_step: Callable[[int, int], None] | None = None) -> Path:
+    """Train on `frames` (SimDataset-like, sequence or iterable of frames with points, boxes and
+    optionally point_intensity) for cfg.epochs epochs; returns the path of the final weights
+    `out_dir/pointpillars.pt`. Checkpoints: `out_dir/checkpoints/epoch_XXX.pt` and `last.pt`.
+    With `resume`, training continues after the last completed epoch found there.
+    `after_step(epoch, step)` is called after every optimiser step (used to test interruptions)."""
+    cfg = cfg.validate()
+    out_dir = Path(out_dir)
+    ckpt_dir = out_dir / CHECKPOINT_DIR
+    source = FrameSource(frames)
+    if cfg.num_threads:
+        torch.set_num_threads(cfg.num_threads)
+    model: PointPillarsNet = build_model(cfg).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps_per_epoch = math.ceil(len(source) / cfg.batch_size)
+    scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=cfg.lr,
+                                                    total_steps=cfg.epochs * steps_per_epoch,
+                                                    pct_start=0.2)
+    history: list[dict[str, float]] = []
+    start_epoch = 0
+    last = ckpt_dir / "last.pt"
+    if resume and last.exists():
+        state = torch.load(last, map_location=device, weights_only=True)
+        _check_resumable(state, cfg, last)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        history = list(state["history"])
+        start_epoch = int(state["epoch"]) + 1
+
+    # bank of person crops for copy-paste, from the first frames (fixed, so resumes see the same)
+    bank = []
+    if cfg.aug_copy_paste > 0:
+        bank_frames = [source.arrays(i) for i in range(min(len(source), 32))]
+        bank = collect_person_bank(bank_frames, [estimate_ground(p, seed=cfg.seed) for p, _, _ in bank_frames])
+
+    for epoch in range(start_epoch, cfg.epochs):
+        model.train()
+        order = rng_for(cfg.seed, "detect_shuffle", epoch).permutation(len(source))
+        totals = {"loss": 0.0, "heatmap": 0.0, "regression": 0.0}
+        bar = tqdm(range(steps_per_epoch), desc=f"detect epoch {epoch + 1}/{cfg.epochs}",
+                   disable=not progress, leave=False)
+        for step in bar:
+            clouds, boxes_list = [], []
+            for i in order[step * cfg.batch_size:(step + 1) * cfg.batch_size]:
+                points, intensity, boxes = source.arrays(int(i))
+                rng = rng_for(cfg.seed, "detect_augment", epoch, int(i))
+                ground = estimate_ground(points, seed=cfg.seed)
+                points, intensity, boxes = augment_frame(points, intensity, boxes, ground, cfg, rng, bank)
+                cloud = prepare_cloud(points, intensity, cfg)
+                if len(cloud.xyz) == 0:
+                    continue
+                clouds.append(cloud)
+                boxes_list.append(boxes)
+            if not clouds:
+                continue
+            features, pillar_of_point, pillar_cells = point_features(clouds, cfg, device)
+            heat_logits, reg_pred = model(features, pillar_of_point, pillar_cells, len(clouds))
+            heat_t, reg_t, mask = build_targets(boxes_list, [c.ground for c in clouds], cfg)
+            loss, parts = detection_loss(heat_logits, reg_pred, heat_t.to(device), reg_t.to(device),
+                                         mask.to(device))
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            scheduler.step()
+            totals["loss"] += float(loss.detach())
+            totals["heatmap"] += parts["heatmap"]
+            totals["regression"] += parts["regression"]
+            bar.set_postfix(loss=f"{float(loss.detach()):.3f}")
+            if after_step is not None:
+                after_step(epoch, step)
+        history.append({k: v / steps_per_epoch for k, v in totals.items()} | {"epoch": float(epoch)})
+        state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                 "scheduler": scheduler.state_dict(), "epoch": epoch, "config": cfg.to_dict(),
+                 "history": history}
+        save_atomic(state, ckpt_dir / f"epoch_{epoch:03d}.pt")
+        save_atomic(state, last)
+    final = out_dir / FINAL_NAME
+    save_atomic({"model": model.state_dict(), "config": cfg.to_dict(), "history": history}, final)
+    return final
