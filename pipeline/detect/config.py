@@ -50,7 +50,7 @@ class DetectorConfig:
     y_range: tuple[float, float] = (-9.6, 9.6)
     z_range: tuple[float, float] = (-0.3, 2.7)   # relative to the ground plane
     pillar_size: float = 0.16
-    use_intensity: bool = True
+    use_intensity: bool = False         # simulated and real intensities differ
     ground_ransac_iters: int = 64
     ground_ransac_threshold: float = 0.05
     # --- network ---

@@ -130,8 +130,8 @@ def tracking_metrics(gt_frames, pred_frames, threshold: float = 0.5) -> Tracking
     pair_counts: dict[tuple[int, int], int] = {}
     gt_ids_all, pred_ids_all = set(), set()
     for (g_pos, g_ids), (p_pos, p_ids) in zip(gt_frames, pred_frames):
-        g_pos = np.asarray(g_pos, dtype=np.float64).reshape(len(g_ids), -1)
-        p_pos = np.asarray(p_pos, dtype=np.float64).reshape(len(p_ids), -1)
+        g_pos = np.asarray(g_pos, dtype=np.float64).reshape(len(g_ids), -1) if len(g_ids) else np.zeros((0, 2))
+        p_pos = np.asarray(p_pos, dtype=np.float64).reshape(len(p_ids), -1) if len(p_ids) else np.zeros((0, 2))
         g_ids, p_ids = [int(i) for i in g_ids], [int(i) for i in p_ids]
         num_gt += len(g_ids)
         num_pred += len(p_ids)

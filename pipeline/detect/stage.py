@@ -1,0 +1,143 @@
+"""DVC stage entry points for detection (they read params.yaml, never compose Hydra themselves):
+
+    python -m pipeline.detect.stage train --params params.yaml     # -> data/detect/pointpillars.pt
+    python -m pipeline.detect.stage eval  --params params.yaml     # -> metrics/detect.json, detect_pr.csv
+
+Settings come from the `detect` section of params.yaml (DetectorConfig fields; absent = defaults).
+Datasets are read through sim.dataset.SimDataset; tests inject another factory."""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import yaml
+
+from .config import DetectorConfig
+from .evaluate import evaluate_detections
+from .train import FINAL_NAME, frame_arrays, train_detector
+
+
+def load_params(path) -> DetectorConfig:
+    path = Path(path)
+    try:
+        params = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise ValueError(f"{path}: cannot read parameters ({str(err).splitlines()[0]})") from None
+    section = params.get("detect") or {}
+    if not isinstance(section, dict):
+        raise ValueError(f"{path}: detect: must be a mapping of DetectorConfig fields")
+    return DetectorConfig.from_dict(section)
+
+
+def _sim_dataset(path):
+    from sim.dataset import SimDataset
+    return SimDataset(path)
+
+
+def run_train(cfg: DetectorConfig, train_dir, out_dir, *, dataset_factory: Callable = _sim_dataset,
+              progress: bool = True) -> Path:
+    dataset = dataset_factory(train_dir)
+    return train_detector(dataset, cfg, out_dir, progress=progress)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _thin(recall, precision, max_points: int = 200):
+    if len(recall) <= max_points:
+        return recall, precision
+    keep = np.unique(np.linspace(0, len(recall) - 1, max_points).round().astype(int))
+    return recall[keep], precision[keep]
+
+
+def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *,
+             dataset_factory: Callable = _sim_dataset, methods=("pointpillars", "cluster")) -> dict:
+    """Evaluate each method on every frame of the test split; writes the metrics JSON and the PR CSV."""
+    from . import make_detector
+    dataset = dataset_factory(test_dir)
+    if len(dataset) == 0:
+        raise ValueError(f"{test_dir}: the test split is empty")
+    detectors = {}
+    for method in methods:
+        if method == "pointpillars":
+            if not Path(checkpoint).is_file():
+                raise ValueError(f"{checkpoint}: no trained detector (run the detect_train stage)")
+            detectors[method] = make_detector(method, checkpoint=checkpoint, x_range=cfg.x_range,
+                                              y_range=cfg.y_range)
+        else:
+            detectors[method] = make_detector(method, cfg)
+    results, ground_truth = {m: [] for m in detectors}, []
+    seconds = {m: 0.0 for m in detectors}
+    for i in range(len(dataset)):
+        frame = dataset.frame(i, labels=True)
+        points, intensity, boxes = frame_arrays(frame, name=f"{test_dir} frame {i}")
+        ground_truth.append(boxes)
+        for method, detector in detectors.items():
+            start = time.perf_counter()
+            det = detector(points, intensity)
+            seconds[method] += time.perf_counter() - start
+            results[method].append((det.boxes, det.scores))
+    metrics, rows = {}, []
+    for method in detectors:
+        aps = evaluate_detections(results[method], ground_truth)
+        metrics[method] = {key: round(r.ap, 3) for key, r in aps.items()}
+        metrics[method]["num_gt"] = aps["AP50_3d"].num_gt
+        metrics[method]["num_detections"] = aps["AP50_3d"].num_det
+        metrics[method]["latency_ms"] = round(1000 * seconds[method] / len(dataset), 2)
+        for key, r in aps.items():
+            recall, precision = _thin(r.recall, r.precision)
+            rows += [(method, r.iou_threshold, r.mode, float(a), float(b)) for a, b in zip(recall, precision)]
+    metrics["num_frames"] = len(dataset)
+    _write_atomic(Path(metrics_path), json.dumps(metrics, indent=2) + "\n")
+    pr_path = Path(pr_path)
+    pr_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = pr_path.with_name(pr_path.name + ".tmp")
+    with tmp.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["method", "iou", "mode", "recall", "precision"])
+        writer.writerows((m, f"{iou:.2f}", mode, f"{r:.6f}", f"{p:.6f}") for m, iou, mode, r, p in rows)
+    os.replace(tmp, pr_path)
+    return metrics
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m pipeline.detect.stage", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    train = sub.add_parser("train", help="train PointPillars on the simulated train split")
+    train.add_argument("--params", default="params.yaml")
+    train.add_argument("--train", default="data/sim/train")
+    train.add_argument("--out", default="data/detect")
+    evaluate = sub.add_parser("eval", help="evaluate both methods on the simulated test split")
+    evaluate.add_argument("--params", default="params.yaml")
+    evaluate.add_argument("--test", default="data/sim/test")
+    evaluate.add_argument("--checkpoint", default=f"data/detect/{FINAL_NAME}")
+    evaluate.add_argument("--metrics", default="metrics/detect.json")
+    evaluate.add_argument("--pr", default="metrics/detect_pr.csv")
+    args = parser.parse_args(argv)
+    try:
+        cfg = load_params(args.params)
+        if args.command == "train":
+            path = run_train(cfg, args.train, args.out)
+            print(f"detect train: wrote {path}")
+        else:
+            metrics = run_eval(cfg, args.test, args.checkpoint, args.metrics, args.pr)
+            print(json.dumps(metrics, indent=2))
+    except ValueError as err:          # includes sim.dataset.DatasetError
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
