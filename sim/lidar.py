@@ -1,0 +1,564 @@
+"""LiDAR simulation: scan patterns, a noise model, and the scan itself (rays from the sensor origin).
+
+Sensor frame (Livox convention): x forward (boresight), y left, z up. A `Lidar` has a 4x4
+sensor->world pose; its pattern yields unit ray directions in the sensor frame plus each ray's
+time offset inside the frame; `Lidar.scan` casts them from the sensor's own origin through a
+`sim.raycast.Raycaster` and turns first hits into noisy returns. Equations and figures:
+docs/sensors.md.
+
+Patterns
+- Livox Mid-40 rosette (the LiCamPose paper's equation): point n of a frame has polar angle
+  theta = theta0 + 0.0017 n and off-boresight angle r = alpha cos(3.825 theta), alpha = FOV/2
+  (19.2 deg), n in [0, t * rate) for integration time t (rate 100,000 points/s). theta0 is the
+  random start angle of the frame.
+- Mid-100: three Mid-40 units yawed -30, 0, +30 deg about z (98.4 x 38.4 deg, 300,000 points/s).
+- Multi-line spinning (Velodyne-like): `channels` rings over a vertical FOV, one sweep of the
+  horizontal FOV per frame at a fixed horizontal resolution.
+- Uniform random directions over an azimuth x elevation window (uniform in solid angle).
+
+Speed: the rosette is periodic in theta (period 2 pi q for k = p/q, 80 pi for k = 3.825 = 153/40,
+i.e. 1.48 s of points), so a table of one period (+ one frame) of directions is computed once per
+pattern and a frame is a slice of it starting at a random integer offset n0 (theta0 = 0.0017 n0).
+That is the paper's equation with theta0 drawn on a 0.0017 rad lattice instead of continuously,
+which changes nothing observable (theta0 is a uniformly random start anyway) and turns per-frame
+ray generation into one 3x3 rotation per unit.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+from sim.geometry import Camera, rotation_z
+from sim.raycast import Raycaster, RayHits
+from sim.rng import rng_for
+
+MID40_FOV_DEG = 38.4
+MID40_RATE_HZ = 100_000.0
+ROSETTE_K = 3.825
+ROSETTE_STEP_RAD = 0.0017
+MID100_YAWS_DEG = (-30.0, 0.0, 30.0)
+
+LIDAR_MODELS = ("mid40", "mid100", "multiline", "random")
+
+
+# --- configuration ----------------------------------------------------------------------------
+@dataclass
+class LidarNoiseConfig:
+    """Return model: detection threshold on reflectivity * cos(incidence) / range^2, dropout,
+    Gaussian range noise, intensity. `enabled=False` keeps every hit within hard_max_range_m."""
+
+    enabled: bool = True
+    range_sigma_m: float = 0.02          # Mid-40 range precision, 1 sigma
+    angular_sigma_deg: float = 0.0       # beam pointing jitter (spec: < 0.1 deg accuracy)
+    dropout_prob: float = 0.01           # returns lost at random, independent of geometry
+    max_range_m: float = 90.0            # detection range at reference reflectivity, normal incidence
+    reference_reflectivity: float = 0.1  # the spec's "90 m at 10 % reflectivity"
+    detection_softness: float = 0.25     # width of the detection ramp, relative to the threshold
+    min_range_m: float = 1.0             # blind zone
+    hard_max_range_m: float = 260.0      # no return beyond this whatever the reflectivity
+    default_reflectivity: float = 0.5    # for meshes without a given reflectivity
+    intensity_falloff_m: float = 50.0    # intensity /= 1 + (range / falloff)^2; 0 = no falloff
+
+    def validate(self) -> "LidarNoiseConfig":
+        for key in ("range_sigma_m", "angular_sigma_deg", "min_range_m", "intensity_falloff_m"):
+            if not getattr(self, key) >= 0:
+                raise ValueError(f"noise.{key}: must be >= 0, got {getattr(self, key)}")
+        for key in ("max_range_m", "reference_reflectivity", "hard_max_range_m",
+                    "detection_softness"):
+            if not getattr(self, key) > 0:
+                raise ValueError(f"noise.{key}: must be > 0, got {getattr(self, key)}")
+        if not 0 <= self.dropout_prob < 1:
+            raise ValueError(f"noise.dropout_prob: must be in [0, 1), got {self.dropout_prob}")
+        if not 0 <= self.default_reflectivity <= 1:
+            raise ValueError(f"noise.default_reflectivity: must be in [0, 1], got "
+                             f"{self.default_reflectivity}")
+        if self.min_range_m >= self.hard_max_range_m:
+            raise ValueError("noise.min_range_m: must be below noise.hard_max_range_m")
+        return self
+
+
+@dataclass
+class LidarConfig:
+    """One LiDAR model. Fields a model does not use are ignored by it."""
+
+    model: str = "mid40"                 # mid40 | mid100 | multiline | random
+    integration_s: float = 0.1           # frame integration time (0.1 s = 10 Hz frames)
+    rate_hz: float | None = None         # points/s; None = model default (1e5 per Livox unit,
+                                         # channels * columns / integration_s for multiline)
+    fov_deg: float = MID40_FOV_DEG       # rosette: circular FOV (full angle) of one unit
+    rosette_k: float = ROSETTE_K
+    rosette_step_rad: float = ROSETTE_STEP_RAD
+    mid100_yaws_deg: tuple[float, ...] = MID100_YAWS_DEG
+    channels: int = 32                   # multiline
+    vertical_fov_deg: tuple[float, float] = (-25.0, 15.0)   # multiline / random: (lowest, highest)
+    horizontal_fov_deg: float = 360.0    # multiline / random: azimuth window centred on x
+    horizontal_resolution_deg: float = 0.2                  # multiline
+    seed_offset: int = 0                 # decorrelates sensors that share a config and index
+    noise: LidarNoiseConfig = field(default_factory=LidarNoiseConfig)
+
+    def validate(self) -> "LidarConfig":
+        if self.model not in LIDAR_MODELS:
+            raise ValueError(f"lidar.model: unknown model {self.model!r}; choose one of "
+                             f"{list(LIDAR_MODELS)}")
+        if not self.integration_s > 0:
+            raise ValueError(f"lidar.integration_s: must be > 0, got {self.integration_s}")
+        if self.rate_hz is not None and not self.rate_hz > 0:
+            raise ValueError(f"lidar.rate_hz: must be > 0 or null, got {self.rate_hz}")
+        if not 0 < self.fov_deg < 170:
+            raise ValueError(f"lidar.fov_deg: must be in (0, 170) degrees, got {self.fov_deg}")
+        if not self.rosette_step_rad > 0:
+            raise ValueError(f"lidar.rosette_step_rad: must be > 0, got {self.rosette_step_rad}")
+        if not self.rosette_k > 0:
+            raise ValueError(f"lidar.rosette_k: must be > 0, got {self.rosette_k}")
+        if len(self.mid100_yaws_deg) == 0:
+            raise ValueError("lidar.mid100_yaws_deg: needs at least one unit")
+        if int(self.channels) != self.channels or self.channels < 1:
+            raise ValueError(f"lidar.channels: must be a positive integer, got {self.channels}")
+        lo, hi = (float(v) for v in self.vertical_fov_deg)
+        if not -90 <= lo <= hi <= 90:
+            raise ValueError(f"lidar.vertical_fov_deg: need -90 <= lowest <= highest <= 90, got "
+                             f"{tuple(self.vertical_fov_deg)}")
+        if not 0 < self.horizontal_fov_deg <= 360:
+            raise ValueError(f"lidar.horizontal_fov_deg: must be in (0, 360], got "
+                             f"{self.horizontal_fov_deg}")
+        if not self.horizontal_resolution_deg > 0:
+            raise ValueError(f"lidar.horizontal_resolution_deg: must be > 0, got "
+                             f"{self.horizontal_resolution_deg}")
+        self.noise.validate()
+        return self
+
+
+# --- patterns ---------------------------------------------------------------------------------
+@dataclass
+class PatternBlock:
+    """Rays of one emitter unit: sensor-frame directions = dirs @ rotation.T."""
+
+    rotation: np.ndarray  # (3, 3) float64 unit frame -> sensor frame
+    dirs: np.ndarray      # (n, 3) float32 unit directions in the unit's frame
+    times: np.ndarray     # (n,) float32 seconds since the frame start
+    # For static patterns: dirs == pattern.unit_table(unit)[offset:offset + n], which lets a Lidar
+    # slice a cached world-frame copy of the table instead of rotating rays every frame.
+    unit: int = -1
+    offset: int = 0
+
+
+class ScanPattern:
+    """Base class: `blocks(rng)` gives the frame's rays per emitter unit."""
+
+    integration_s: float = 0.1
+
+    def blocks(self, rng: np.random.Generator) -> list[PatternBlock]:  # pragma: no cover
+        raise NotImplementedError
+
+    def unit_table(self, unit: int) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+        """(rotation, full direction table) of a static unit (blocks with unit >= 0 slice it)."""
+        raise NotImplementedError
+
+    def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """(dirs (N,3) float32 sensor frame, times (N,) float32) of one frame."""
+        blocks = self.blocks(rng)
+        dirs = np.concatenate([b.dirs @ b.rotation.T.astype(np.float32) for b in blocks])
+        times = np.concatenate([b.times for b in blocks])
+        return dirs.astype(np.float32), times.astype(np.float32)
+
+    @property
+    def num_rays(self) -> int:  # pragma: no cover
+        raise NotImplementedError
+
+
+def rosette_directions(n: np.ndarray, theta0: float = 0.0, fov_deg: float = MID40_FOV_DEG,
+                       k: float = ROSETTE_K, step: float = ROSETTE_STEP_RAD) -> np.ndarray:
+    """The paper's rosette, evaluated directly: unit directions (len(n), 3), Livox frame.
+
+    theta = theta0 + step * n is the polar angle around the boresight x, r = alpha cos(k theta)
+    the angle off the boresight (a negative r lies on the opposite side, as in polar coordinates).
+    """
+    theta = theta0 + step * np.asarray(n, dtype=np.float64)
+    r = math.radians(fov_deg / 2) * np.cos(k * theta)
+    sin_r = np.sin(r)
+    return np.stack([np.cos(r), sin_r * np.cos(theta), sin_r * np.sin(theta)], axis=1)
+
+
+class RosettePattern(ScanPattern):
+    """Livox Mid-40 (one unit) or Mid-100 (units yawed about z) rosette pattern."""
+
+    def __init__(self, fov_deg: float = MID40_FOV_DEG, rate_hz: float = MID40_RATE_HZ,
+                 integration_s: float = 0.1, k: float = ROSETTE_K,
+                 step_rad: float = ROSETTE_STEP_RAD, yaws_deg: tuple[float, ...] = (0.0,)):
+        self.fov_deg, self.rate_hz, self.integration_s = float(fov_deg), float(rate_hz), \
+            float(integration_s)
+        self.k, self.step = float(k), float(step_rad)
+        self.yaws_deg = tuple(float(y) for y in yaws_deg)
+        self.points_per_unit = int(round(self.integration_s * self.rate_hz))
+        if self.points_per_unit < 1:
+            raise ValueError("lidar.integration_s: frame holds no points at this rate")
+        # One period of the curve in points: k = p/q closes after theta = 2 pi q (at most).
+        q = Fraction(self.k).limit_denominator(10_000).denominator
+        self.period_points = int(math.ceil(2 * math.pi * q / self.step))
+        self._table: np.ndarray | None = None
+        self._times = (np.arange(self.points_per_unit) / self.rate_hz).astype(np.float32)
+        self._unit_rotations = [rotation_z(math.radians(y)) for y in self.yaws_deg]
+
+    @property
+    def num_rays(self) -> int:
+        return self.points_per_unit * len(self.yaws_deg)
+
+    def table(self) -> np.ndarray:
+        """Cached directions for n in [0, period + points_per_unit): any frame is a slice."""
+        if self._table is None:
+            n = np.arange(self.period_points + self.points_per_unit)
+            self._table = rosette_directions(n, 0.0, self.fov_deg, self.k, self.step) \
+                .astype(np.float32)
+        return self._table
+
+    def blocks(self, rng: np.random.Generator) -> list[PatternBlock]:
+        table = self.table()
+        out = []
+        for unit, rot in enumerate(self._unit_rotations):
+            n0 = int(rng.integers(0, self.period_points))  # theta0 = step * n0, per unit
+            out.append(PatternBlock(rot, table[n0:n0 + self.points_per_unit], self._times,
+                                    unit=unit, offset=n0))
+        return out
+
+    def unit_table(self, unit: int) -> tuple[np.ndarray, np.ndarray]:
+        return self._unit_rotations[unit], self.table()
+
+
+class MultilinePattern(ScanPattern):
+    """Velodyne-like spinning LiDAR: `channels` rings evenly spread over the vertical FOV; one sweep
+    of the horizontal FOV (counter-clockwise seen from above, from -hfov/2) per frame."""
+
+    def __init__(self, channels: int = 32, vertical_fov_deg: tuple[float, float] = (-25.0, 15.0),
+                 horizontal_fov_deg: float = 360.0, horizontal_resolution_deg: float = 0.2,
+                 integration_s: float = 0.1):
+        self.integration_s = float(integration_s)
+        lo, hi = (math.radians(v) for v in vertical_fov_deg)
+        elev = np.linspace(lo, hi, int(channels)) if channels > 1 else np.array([(lo + hi) / 2])
+        hfov = math.radians(horizontal_fov_deg)
+        columns = max(1, int(round(horizontal_fov_deg / horizontal_resolution_deg)))
+        full_circle = horizontal_fov_deg >= 360.0
+        # a full circle must not repeat its first column at +180 deg
+        az = (-hfov / 2 + hfov * np.arange(columns) / columns if full_circle
+              else np.linspace(-hfov / 2, hfov / 2, columns))
+        el_grid, az_grid = np.meshgrid(elev, az)  # (columns, channels): column-major firing
+        cos_el = np.cos(el_grid)
+        dirs = np.stack([cos_el * np.cos(az_grid), cos_el * np.sin(az_grid), np.sin(el_grid)], -1)
+        self._dirs = dirs.reshape(-1, 3).astype(np.float32)
+        col_time = np.arange(columns) / columns * self.integration_s
+        self._times = np.repeat(col_time, len(elev)).astype(np.float32)
+        self.channels, self.columns = len(elev), columns
+
+    @property
+    def num_rays(self) -> int:
+        return len(self._dirs)
+
+    def blocks(self, rng: np.random.Generator) -> list[PatternBlock]:
+        return [PatternBlock(np.eye(3), self._dirs, self._times, unit=0, offset=0)]
+
+    def unit_table(self, unit: int) -> tuple[np.ndarray, np.ndarray]:
+        return np.eye(3), self._dirs
+
+
+class RandomPattern(ScanPattern):
+    """Directions uniform in solid angle over an azimuth x elevation window, fresh every frame."""
+
+    def __init__(self, horizontal_fov_deg: float = 38.4,
+                 vertical_fov_deg: tuple[float, float] = (-19.2, 19.2),
+                 rate_hz: float = MID40_RATE_HZ, integration_s: float = 0.1):
+        self.integration_s = float(integration_s)
+        self.half_h = math.radians(horizontal_fov_deg) / 2
+        self.sin_lo, self.sin_hi = (math.sin(math.radians(v)) for v in vertical_fov_deg)
+        self.n = int(round(rate_hz * integration_s))
+        if self.n < 1:
+            raise ValueError("lidar.integration_s: frame holds no points at this rate")
+        self._times = (np.arange(self.n) / rate_hz).astype(np.float32)
+
+    @property
+    def num_rays(self) -> int:
+        return self.n
+
+    def blocks(self, rng: np.random.Generator) -> list[PatternBlock]:
+        u = rng.random((self.n, 2), dtype=np.float32)
+        az = (2 * u[:, 0] - 1) * self.half_h
+        sin_el = self.sin_lo + (self.sin_hi - self.sin_lo) * u[:, 1]
+        cos_el = np.sqrt(np.maximum(0.0, 1 - sin_el * sin_el))
+        dirs = np.stack([cos_el * np.cos(az), cos_el * np.sin(az), sin_el], axis=1)
+        return [PatternBlock(np.eye(3), dirs.astype(np.float32), self._times)]
+
+
+def make_pattern(cfg: LidarConfig) -> ScanPattern:
+    """The scan pattern a (validated) LidarConfig describes."""
+    cfg.validate()
+    if cfg.model in ("mid40", "mid100"):
+        yaws = (0.0,) if cfg.model == "mid40" else tuple(cfg.mid100_yaws_deg)
+        total = cfg.rate_hz if cfg.rate_hz is not None else MID40_RATE_HZ * len(yaws)
+        return RosettePattern(cfg.fov_deg, total / len(yaws), cfg.integration_s, cfg.rosette_k,
+                              cfg.rosette_step_rad, yaws)
+    if cfg.model == "multiline":
+        return MultilinePattern(cfg.channels, tuple(cfg.vertical_fov_deg), cfg.horizontal_fov_deg,
+                                cfg.horizontal_resolution_deg, cfg.integration_s)
+    return RandomPattern(cfg.horizontal_fov_deg, tuple(cfg.vertical_fov_deg),
+                         cfg.rate_hz if cfg.rate_hz is not None else MID40_RATE_HZ,
+                         cfg.integration_s)
+
+
+def fov_coverage(dirs: np.ndarray, fov_deg: float = MID40_FOV_DEG, cell_deg: float = 0.5) -> float:
+    """Fraction of cell_deg x cell_deg cells inside a circular FOV hit by at least one direction.
+
+    Cells live on the (atan(y/x), atan(z/x)) angle plane of the sensor frame; a cell counts as
+    inside when its centre is within fov/2 of the boresight.
+    """
+    dirs = np.asarray(dirs, dtype=np.float64)
+    a = np.degrees(np.arctan2(dirs[:, 1], dirs[:, 0]))
+    b = np.degrees(np.arctan2(dirs[:, 2], dirs[:, 0]))
+    half = fov_deg / 2
+    n = int(math.ceil(half / cell_deg))
+    centres = (np.arange(-n, n) + 0.5) * cell_deg
+    ca, cb = np.meshgrid(centres, centres, indexing="ij")
+    inside = np.hypot(ca, cb) <= half
+    ia = np.floor(a / cell_deg).astype(np.int64) + n
+    ib = np.floor(b / cell_deg).astype(np.int64) + n
+    ok = (ia >= 0) & (ia < 2 * n) & (ib >= 0) & (ib < 2 * n)
+    hit = np.zeros_like(inside)
+    hit[ia[ok], ib[ok]] = True
+    return float((hit & inside).sum() / inside.sum())
+
+
+# --- scanning ---------------------------------------------------------------------------------
+@dataclass
+class LidarScan:
+    """Returns of one LiDAR frame (world frame); one row per point."""
+
+    points: np.ndarray     # (N, 3) float32 world
+    mesh_id: np.ndarray    # (N,) int32 index into the caster's mesh list
+    prim_id: np.ndarray    # (N,) int32 triangle index inside that mesh
+    range: np.ndarray      # (N,) float32 measured (noisy) range, metres
+    intensity: np.ndarray  # (N,) float32 in [0, 1]
+    ray_time: np.ndarray   # (N,) float32 seconds since the frame start
+    lidar: str = ""
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+
+def lidar_rng(seed: int, lidar_index: int, frame: int, seed_offset: int = 0) -> np.random.Generator:
+    """The Generator of one (sensor, frame) scan: pattern start angles and noise."""
+    return rng_for(seed, "lidar_scan", seed_offset, lidar_index, frame)
+
+
+class Lidar:
+    """A LiDAR at `pose` (4x4 sensor->world) scanning with `pattern` and return model `noise`."""
+
+    def __init__(self, name: str, pose: np.ndarray, pattern: ScanPattern,
+                 noise: LidarNoiseConfig | None = None):
+        pose = np.asarray(pose, dtype=np.float64)
+        if pose.shape != (4, 4):
+            raise ValueError(f"lidar.pose: expected a 4x4 matrix, got shape {pose.shape}")
+        R = pose[:3, :3]
+        if not np.allclose(R @ R.T, np.eye(3), atol=1e-5) or np.linalg.det(R) < 0:
+            raise ValueError("lidar.pose: rotation part is not a proper rotation")
+        self.name, self.pose, self.pattern = name, pose, pattern
+        self.noise = (noise or LidarNoiseConfig()).validate()
+        self.origin = pose[:3, 3].astype(np.float32)
+        self._world_tables: dict[int, np.ndarray] = {}
+
+    @classmethod
+    def from_config(cls, name: str, pose: np.ndarray, cfg: LidarConfig) -> "Lidar":
+        return cls(name, pose, make_pattern(cfg), cfg.noise)
+
+    def _world_table(self, unit: int) -> np.ndarray:
+        """(M, 6) float32 [origin, world dir] copy of a static unit's table, built once."""
+        table = self._world_tables.get(unit)
+        if table is None:
+            rotation, dirs = self.pattern.unit_table(unit)
+            rot_t = (self.pose[:3, :3] @ rotation).T.astype(np.float32)
+            table = np.concatenate([np.broadcast_to(self.origin, dirs.shape), dirs @ rot_t], 1)
+            self._world_tables[unit] = table
+        return table
+
+    def world_rays(self, rng: np.random.Generator, reuse_buffer: bool = False
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """(rays (N,6) float32 [origin, unit dir] world, times (N,)) of one frame.
+
+        With `reuse_buffer` the arrays may be views of this Lidar's cached tables or buffers that
+        its next call overwrites: read them, do not modify or keep them.
+        """
+        segments, times = [], []
+        R = self.pose[:3, :3]
+        for b in self.pattern.blocks(rng):
+            n = len(b.dirs)
+            if b.unit >= 0:
+                segments.append(self._world_table(b.unit)[b.offset:b.offset + n])
+            else:
+                dirs = b.dirs @ (R @ b.rotation).T.astype(np.float32)
+                segments.append(np.concatenate([np.broadcast_to(self.origin, dirs.shape), dirs], 1))
+            times.append(b.times)
+        rays = segments[0] if len(segments) == 1 else np.concatenate(segments)
+        times = times[0] if len(times) == 1 else np.concatenate(times)
+        if self.noise.enabled and self.noise.angular_sigma_deg > 0:
+            rays = rays.copy()
+            d = rays[:, 3:]
+            d += rng.standard_normal(d.shape, dtype=np.float32) * np.float32(
+                math.radians(self.noise.angular_sigma_deg))
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+        if reuse_buffer:
+            return rays, times
+        return np.array(rays, copy=True), np.array(times, copy=True)
+
+    def scan(self, caster: Raycaster, rng: np.random.Generator,
+             reflectivity: np.ndarray | None = None) -> LidarScan:
+        """One frame: rays from the sensor origin, first hits, return model. Misses give no point.
+
+        `reflectivity`: (num_meshes,) values in [0, 1] indexed by mesh id (None: the default).
+        """
+        rays, times = self.world_rays(rng, reuse_buffer=True)
+        hits = caster.cast_rays6(rays)
+        return returns_from_hits(self, rays, times, hits, rng, reflectivity, caster.num_meshes)
+
+
+def scan_rig(lidars: list[Lidar], caster: Raycaster, rngs: list[np.random.Generator],
+             reflectivity: np.ndarray | None = None) -> list[LidarScan]:
+    """Scan several LiDARs with one batched cast (fewer, larger backend calls); same results as
+    calling `Lidar.scan` on each with the same Generators."""
+    if len(rngs) != len(lidars):
+        raise ValueError(f"rngs: {len(rngs)} generators for {len(lidars)} lidars")
+    per = [lid.world_rays(rng, reuse_buffer=True) for lid, rng in zip(lidars, rngs)]
+    rays = np.concatenate([r for r, _ in per]) if len(per) != 1 else per[0][0]
+    hits = caster.cast_rays6(rays)
+    scans, start = [], 0
+    for lid, rng, (r, times) in zip(lidars, rngs, per):
+        stop = start + len(r)
+        part = RayHits(hits.t[start:stop], hits.mesh_id[start:stop], hits.prim_id[start:stop],
+                       hits.normal[start:stop])
+        scans.append(returns_from_hits(lid, r, times, part, rng, reflectivity, caster.num_meshes))
+        start = stop
+    return scans
+
+
+def _reflectivity_table(reflectivity, num_meshes: int, default: float) -> np.ndarray:
+    if reflectivity is None:
+        return np.full(max(num_meshes, 1), default, dtype=np.float32)
+    table = np.asarray(reflectivity, dtype=np.float32).reshape(-1)
+    if len(table) < num_meshes:
+        raise ValueError(f"reflectivity: {len(table)} values for {num_meshes} meshes")
+    if np.any((table < 0) | (table > 1)):
+        raise ValueError("reflectivity: values must be in [0, 1]")
+    return table
+
+
+def returns_from_hits(lidar: Lidar, rays: np.ndarray, times: np.ndarray, hits: RayHits,
+                      rng: np.random.Generator, reflectivity=None,
+                      num_meshes: int | None = None) -> LidarScan:
+    """Apply the return model (docs/sensors.md) to first hits of unit-direction rays (N, 6)."""
+    nz = lidar.noise
+    t = hits.t
+    # np.take on rows is several times faster than fancy indexing: this is the scan's hot path
+    idx = np.flatnonzero((t >= nz.min_range_m) & (t <= nz.hard_max_range_m))  # inf fails
+    r = t[idx]
+    mesh_id = hits.mesh_id[idx]
+    rows = np.take(rays, idx, axis=0)
+    cos_inc = np.abs(np.einsum("ij,ij->i", rows[:, 3:], np.take(hits.normal, idx, axis=0)))
+    if reflectivity is None:
+        signal = cos_inc * np.float32(nz.default_reflectivity)
+    else:
+        if num_meshes is None:
+            num_meshes = int(mesh_id.max(initial=-1)) + 1
+        signal = cos_inc * _reflectivity_table(reflectivity, num_meshes,
+                                               nz.default_reflectivity)[mesh_id]
+    if nz.enabled:
+        # detection: received power ~ rho cos(inc) / range^2 against the spec's threshold
+        # (reference reflectivity at max range, normal incidence), with a linear ramp of relative
+        # width `detection_softness` around it; then independent random dropout.
+        soft = nz.detection_softness
+        threshold = nz.reference_reflectivity / nz.max_range_m ** 2
+        a = np.float32(1 / (2 * soft * threshold))        # p = (ratio - (1 - soft)) / (2 soft)
+        b = np.float32((1 - soft) / (2 * soft))
+        p_detect = signal / (r * r)
+        p_detect *= a
+        p_detect -= b
+        np.clip(p_detect, 0, 1, out=p_detect)
+        p_detect *= np.float32(1 - nz.dropout_prob)
+        keep = np.flatnonzero(rng.random(len(idx), dtype=np.float32) < p_detect)
+        idx, r, mesh_id, signal = idx[keep], r[keep], mesh_id[keep], signal[keep]
+        rows = np.take(rows, keep, axis=0)
+        if nz.range_sigma_m > 0:
+            r = r + rng.standard_normal(len(r), dtype=np.float32) * np.float32(nz.range_sigma_m)
+    points = rows[:, 3:] * r[:, None]
+    points += rows[:, :3]
+    intensity = signal
+    if nz.intensity_falloff_m > 0:
+        intensity = signal / (1 + (r * np.float32(1 / nz.intensity_falloff_m)) ** 2)
+    return LidarScan(points=points, mesh_id=mesh_id, prim_id=hits.prim_id[idx], range=r,
+                     intensity=np.clip(intensity, 0, 1), ray_time=times[idx], lidar=lidar.name)
+
+
+# --- the paper's depth-image sampling ---------------------------------------------------------
+# Camera (OpenCV) axes expressed in the Livox sensor frame: right = -y, down = -z, forward = x.
+_CAM_FROM_SENSOR = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+
+
+def virtual_depth_camera(lidar: Lidar, sensor_dirs: np.ndarray, pixel_deg: float = 0.05) -> Camera:
+    """A pinhole camera at the LiDAR pose, looking along its x axis, whose image covers all of
+    `sensor_dirs` with pixels of `pixel_deg` at the image centre."""
+    if not pixel_deg > 0:
+        raise ValueError(f"pixel_deg: must be > 0, got {pixel_deg}")
+    cam_dirs = sensor_dirs.astype(np.float64) @ _CAM_FROM_SENSOR.T
+    if np.any(cam_dirs[:, 2] < math.cos(math.radians(75))):
+        raise ValueError(f"lidar {lidar.name!r}: pattern wider than +-75 deg off the boresight "
+                         "cannot be sampled from one pinhole depth image")
+    tan_x = np.abs(cam_dirs[:, 0] / cam_dirs[:, 2]).max()
+    tan_y = np.abs(cam_dirs[:, 1] / cam_dirs[:, 2]).max()
+    f = 1.0 / math.tan(math.radians(pixel_deg))
+    width = 2 * int(math.ceil(f * tan_x)) + 3
+    height = 2 * int(math.ceil(f * tan_y)) + 3
+    R_world_to_cam = _CAM_FROM_SENSOR @ lidar.pose[:3, :3].T
+    K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
+    return Camera(K=K, R=R_world_to_cam, t=-R_world_to_cam @ lidar.pose[:3, 3], width=width,
+                  height=height, name=f"{lidar.name}_depth")
+
+
+def scan_depth_image(lidar: Lidar, caster: Raycaster, rng: np.random.Generator,
+                     reflectivity=None, pixel_deg: float = 0.05,
+                     interpolation: str = "nearest") -> LidarScan:
+    """The paper's way: a dense depth image from a virtual pinhole camera at the LiDAR pose, sampled
+    at the pattern's directions (nearest pixel, or bilinear where all 4 neighbours hit the same
+    mesh), then the same return model as `Lidar.scan`. Same rng use as `scan`, so the same seed
+    gives the same directions."""
+    if interpolation not in ("nearest", "bilinear"):
+        raise ValueError(f"interpolation: must be 'nearest' or 'bilinear', got {interpolation!r}")
+    rays, times = lidar.world_rays(rng)
+    sensor_dirs = rays[:, 3:].astype(np.float64) @ lidar.pose[:3, :3]
+    cam = virtual_depth_camera(lidar, sensor_dirs, pixel_deg)
+    # dense depth image by ray casting the pixel grid (z-depth = t * cos(angle to the axis))
+    uu, vv = np.meshgrid(np.arange(cam.width), np.arange(cam.height))
+    pix_dirs = cam.pixel_rays(np.stack([uu, vv], -1).reshape(-1, 2), undistort=False)
+    img_hits = caster.cast(np.broadcast_to(lidar.origin, pix_dirs.shape), pix_dirs)
+    axis = cam.R[2]
+    depth = (img_hits.t * (pix_dirs @ axis)).astype(np.float32)  # inf on miss
+    W = cam.width
+
+    world_dirs = rays[:, 3:].astype(np.float64)
+    uv, _ = cam.project(lidar.origin.astype(np.float64) + world_dirs, distort=False)
+    cos_axis = world_dirs @ axis
+    ui, vi = np.rint(uv[:, 0]).astype(np.int64), np.rint(uv[:, 1]).astype(np.int64)
+    nearest = vi * W + ui
+    z = depth[nearest]
+    mesh_id = img_hits.mesh_id[nearest]
+    if interpolation == "bilinear":
+        u0 = np.floor(uv[:, 0]).astype(np.int64)
+        v0 = np.floor(uv[:, 1]).astype(np.int64)
+        fu, fv = uv[:, 0] - u0, uv[:, 1] - v0
+        taps = [(v0 * W + u0, (1 - fu) * (1 - fv)), (v0 * W + u0 + 1, fu * (1 - fv)),
+                (v0 * W + W + u0, (1 - fu) * fv), (v0 * W + W + u0 + 1, fu * fv)]
+        same = np.ones(len(z), dtype=bool)
+        for flat, _ in taps:
+            same &= (img_hits.mesh_id[flat] == mesh_id) & np.isfinite(depth[flat])
+        zb = sum(np.where(same, depth[flat], 0.0) * w for flat, w in taps)
+        z = np.where(same, zb, z).astype(np.float32)
+    t = (z / cos_axis).astype(np.float32)
+    hits = RayHits(t=np.where(mesh_id >= 0, t, np.inf).astype(np.float32), mesh_id=mesh_id,
+                   prim_id=img_hits.prim_id[nearest], normal=img_hits.normal[nearest])
+    return returns_from_hits(lidar, rays, times, hits, rng, reflectivity, caster.num_meshes)
