@@ -29,6 +29,7 @@ aug_copy_paste: 4
 cluster:
   ground_threshold: 0.12
   cluster_radius: 0.25
+  body_min_height: 0.6
   min_points: 15
   min_height: 0.9
   max_height: 2.4

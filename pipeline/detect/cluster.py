@@ -1,7 +1,9 @@
 """Non-learned person detector: ground removal + Euclidean clustering + box fit + size filter.
 
 Euclidean clustering = single-linkage components of the graph joining points closer than
-`cluster_radius` (scipy cKDTree pairs + connected components). Box yaw = the minimum-area BEV
+`cluster_radius` (scipy cKDTree pairs + connected components), run on the points higher than
+`body_min_height` above the ground (upper bodies), so a person touching a bench or a bag is not
+merged with it; the box then takes every non-ground point under that footprint (legs, feet). Box yaw = the minimum-area BEV
 rectangle over 0..90 degrees; the box spans from the ground plane to the cluster's top."""
 from __future__ import annotations
 
@@ -9,6 +11,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+
+from pipeline.crops import points_in_box
 
 from .config import ClusterConfig
 from .ground import GroundPlane, estimate_ground, sanitize_points
@@ -38,7 +42,8 @@ def euclidean_clusters(points: np.ndarray, radius: float) -> np.ndarray:
     return labels[inverse.reshape(-1)]
 
 
-def fit_box(points: np.ndarray, ground_z: float, margin: float = 0.0) -> np.ndarray:
+def fit_box(points: np.ndarray, ground_z: float, margin: float = 0.0,
+            trim_percent: float = 1.0) -> np.ndarray:
     """(7,) box around a cluster: min-area yaw, from the ground (or the lowest point if below) to the top."""
     xy = points[:, :2].astype(np.float64)
     centre = xy.mean(axis=0)
@@ -46,14 +51,18 @@ def fit_box(points: np.ndarray, ground_z: float, margin: float = 0.0) -> np.ndar
     d = xy - centre
     u = d[:, :1] * c + d[:, 1:2] * s                       # (n, angles) along the heading
     v = -d[:, :1] * s + d[:, 1:2] * c
-    extent_u, extent_v = u.max(0) - u.min(0), v.max(0) - v.min(0)
+    # trimmed extents: a few stray points (noise, a neighbour's hand) must not inflate the box
+    trim = (trim_percent, 100 - trim_percent) if len(xy) >= 50 else (0, 100)
+    u_lo, u_hi = np.percentile(u, trim, axis=0)
+    v_lo, v_hi = np.percentile(v, trim, axis=0)
+    extent_u, extent_v = u_hi - u_lo, v_hi - v_lo
     k = int(np.argmin(extent_u * extent_v))
-    mid_u, mid_v = (u[:, k].max() + u[:, k].min()) / 2, (v[:, k].max() + v[:, k].min()) / 2
+    mid_u, mid_v = (u_hi[k] + u_lo[k]) / 2, (v_hi[k] + v_lo[k]) / 2
     yaw = _YAW_STEPS[k]
     cx = centre[0] + mid_u * np.cos(yaw) - mid_v * np.sin(yaw)
     cy = centre[1] + mid_u * np.sin(yaw) + mid_v * np.cos(yaw)
     bottom = min(ground_z, float(points[:, 2].min()))
-    top = float(points[:, 2].max())
+    top = float(np.percentile(points[:, 2], 100 - trim_percent)) if len(points) >= 50 else float(points[:, 2].max())
     return np.array([cx, cy, (bottom + top) / 2, extent_u[k] + 2 * margin, extent_v[k] + 2 * margin,
                      top - bottom + margin, yaw])
 
@@ -76,24 +85,32 @@ def detect_clusters(points, intensity=None, cfg: ClusterConfig | None = None, *,
     height = ground.height(points)
     above = (height > cfg.ground_threshold) & (height < cfg.max_height + 0.5)
     candidates, cand_height = points[above], height[above]
-    if len(candidates) < cfg.min_points:
+    body = cand_height >= cfg.body_min_height
+    if body.sum() < cfg.min_points:
         return empty
-    labels = euclidean_clusters(candidates, cfg.cluster_radius)
+    body_points, body_height = candidates[body], cand_height[body]
+    labels = euclidean_clusters(body_points, cfg.cluster_radius)
     counts = np.bincount(labels)
     boxes, scores = [], []
     for label in np.flatnonzero(counts >= cfg.min_points):
         members = labels == label
-        cluster, h = candidates[members], cand_height[members]
-        top, bottom = float(h.max()), float(h.min())
-        if not (cfg.min_height <= top <= cfg.max_height) or bottom > cfg.max_bottom:
+        top = float(body_height[members].max())
+        if not cfg.min_height <= top <= cfg.max_height:
             continue
-        centre_xy = cluster[:, :2].mean(axis=0)
-        box = fit_box(cluster, float(ground.z_at(*centre_xy)), cfg.box_margin)
+        # the body cluster's footprint, then every non-ground point under it (legs, feet)
+        first = fit_box(body_points[members], 0.0)
+        first[2], first[5] = 0.0, 1e9                       # infinite in z: a BEV test only
+        under = points_in_box(candidates, first, enlarge=0.1) & (cand_height <= top)
+        person, person_height = candidates[under], cand_height[under]
+        if person_height.min() > cfg.max_bottom:        # floating: not standing on the floor
+            continue
+        centre_xy = person[:, :2].mean(axis=0)
+        box = fit_box(person, float(ground.z_at(*centre_xy)), cfg.box_margin)
         if not (cfg.min_footprint <= max(box[3], box[4]) <= cfg.max_footprint):
             continue
         boxes.append(box)
         # more points and a typical standing height rank higher
-        scores.append((1.0 - np.exp(-len(cluster) / 50.0)) * np.exp(-((top - 1.7) / 0.5) ** 2))
+        scores.append((1.0 - np.exp(-len(person) / 50.0)) * np.exp(-((top - 1.7) / 0.5) ** 2))
     if not boxes:
         return empty
     order = np.argsort(-np.array(scores), kind="stable")

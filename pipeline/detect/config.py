@@ -14,6 +14,8 @@ class ClusterConfig:
     """Non-learned baseline: ground removal + Euclidean clustering + box fit + size filter."""
     ground_threshold: float = 0.12      # m above the estimated ground plane that count as ground
     cluster_radius: float = 0.25        # m; points closer than this join one cluster (single linkage)
+    body_min_height: float = 0.6        # m; clustering uses points above this (torsos), so people
+                                        # touching low clutter (benches, bags) stay separate
     min_points: int = 15                # clusters with fewer points are dropped as noise
     min_height: float = 0.9             # m, top of the cluster above ground
     max_height: float = 2.4
@@ -23,12 +25,14 @@ class ClusterConfig:
     box_margin: float = 0.05            # m added to each side of the fitted box
 
     def validate(self) -> "ClusterConfig":
-        for name in ("ground_threshold", "cluster_radius", "min_height", "max_height",
+        for name in ("ground_threshold", "cluster_radius", "body_min_height", "min_height", "max_height",
                      "min_footprint", "max_footprint"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"detect.cluster.{name}: must be > 0, got {getattr(self, name)}")
         if self.min_points < 1:
             raise ValueError(f"detect.cluster.min_points: must be >= 1, got {self.min_points}")
+        if self.body_min_height >= self.min_height:
+            raise ValueError("detect.cluster.body_min_height: must be < min_height")
         if self.min_height >= self.max_height:
             raise ValueError("detect.cluster.min_height: must be < max_height")
         if self.min_footprint >= self.max_footprint:

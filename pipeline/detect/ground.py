@@ -68,7 +68,7 @@ def estimate_ground(points: np.ndarray, *, iterations: int = 64, threshold: floa
         return GroundPlane()
     z = points[:, 2]
     z_lo = np.percentile(z, 1.0)
-    z_hi = z_lo + max(0.3, 0.3 * (np.percentile(z, 99.0) - z_lo))
+    z_hi = z_lo + 0.25          # the floor is the lowest surface; bench tops etc. stay out
     fallback = GroundPlane(0.0, 0.0, float(np.percentile(z, 2.0)))
     low = points[z <= z_hi].astype(np.float64)
     if len(low) < 3:
