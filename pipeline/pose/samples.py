@@ -1,0 +1,156 @@
+"""The per-person sample interface that training, evaluation and inference share, its encoding into
+network inputs, adapters from dataset frames, and synthetic samples for tests and benchmarks.
+
+A PersonSample is everything the pose stage sees of one person in one frame: the points in or near
+the person's box, the cube centre, the calibrated cameras, the per-view 2D detections and (when
+labelled) the 15 ground-truth joints.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.crops import person_crops
+from pipeline.pose.volume import CubeConfig, heatmap_volume, lidar_occupancy
+from sim.geometry import Camera
+from sim.rng import rng_for
+from sim.skeleton import BONES15, J15
+
+
+@dataclass
+class PersonSample:
+    points: np.ndarray                 # (n, 3) world points of this person's crop (n may be 0)
+    center: np.ndarray                 # (3,) cube centre
+    cameras: list[Camera]
+    det2d: np.ndarray                  # (V, 15, 3) [u, v, score]; NaN / score 0 when missing
+    joints15: np.ndarray | None = None  # (15, 3) ground truth, metres
+    person_id: int = -1
+    frame_index: int = -1
+    meta: dict = field(default_factory=dict)
+
+
+def encode_sample(sample: PersonSample, cube: CubeConfig, lidar: bool = True, camera: bool = True,
+                  num_joints: int = 15) -> dict[str, np.ndarray]:
+    """Network inputs for one sample: occupancy (1,G,G,G), heatmaps (K,G,G,G), center (3,), and
+    target (K,3) when joints are known (NaN rows for missing joints). Unused modalities are zeros
+    of the right shape so batches always collate."""
+    G = cube.grid
+    occ = (lidar_occupancy(sample.points, sample.center, cube)[None] if lidar
+           else np.zeros((1, G, G, G), np.float32))
+    hm = (heatmap_volume(sample.cameras, sample.det2d, sample.center, cube) if camera
+          else np.zeros((num_joints, G, G, G), np.float32))
+    out = {"occupancy": occ, "heatmaps": hm, "center": np.asarray(sample.center, np.float32)}
+    target = (np.full((num_joints, 3), np.nan) if sample.joints15 is None
+              else np.asarray(sample.joints15, dtype=np.float64))
+    out["target"] = target.astype(np.float32)
+    return out
+
+
+# --- adapters from dataset frames -------------------------------------------------------------
+def samples_from_frame(frame, boxes=None, enlarge: float = 0.2, box_jitter: float = 0.0,
+                       rng: np.random.Generator | None = None, with_labels: bool = True) -> list[PersonSample]:
+    """Per-person samples from a sim.dataset Frame (or any object with points, cameras, det2d,
+    person_ids and, for ground-truth crops, boxes / joints15). `boxes` overrides frame.boxes (e.g.
+    detector output, one per person in frame order). `box_jitter` (m) perturbs box centres, so
+    training sees crops as imperfect as a detector's."""
+    boxes = np.array(frame.boxes if boxes is None else boxes, dtype=np.float64).reshape(-1, 7)
+    if box_jitter > 0:
+        rng = rng or np.random.default_rng(0)
+        boxes[:, :3] += rng.normal(0.0, box_jitter, size=(len(boxes), 3))
+    points = np.asarray(frame.points, dtype=np.float64).reshape(-1, 3)
+    crops = person_crops(points, boxes, enlarge=enlarge)
+    det2d = np.asarray(frame.det2d, dtype=np.float64)
+    joints = getattr(frame, "joints15", None) if with_labels else None
+    out = []
+    for p, crop in enumerate(crops):
+        out.append(PersonSample(points=crop.points, center=crop.center, cameras=list(frame.cameras),
+                                det2d=det2d[p], joints15=None if joints is None else np.asarray(joints[p]),
+                                person_id=int(frame.person_ids[p]), frame_index=int(frame.index)))
+    return out
+
+
+# --- synthetic samples (tests, benchmarks) ----------------------------------------------------
+def synthetic_skeleton(rng: np.random.Generator, root_xy=(0.0, 0.0)) -> np.ndarray:
+    """A random, plausible standing/moving 15-joint pose (metres, z up), feet near z = 0."""
+    yaw = rng.uniform(-np.pi, np.pi)
+    fwd = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    left = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    up = np.array([0.0, 0.0, 1.0])
+    scale = rng.uniform(0.85, 1.1)
+    j = np.zeros((15, 3))
+    j[J15["mid_hip"]] = [root_xy[0], root_xy[1], 0.95 * scale]
+    lean = rng.normal(0, 0.08) * fwd
+    j[J15["neck"]] = j[J15["mid_hip"]] + 0.52 * scale * up + lean
+    j[J15["nose"]] = j[J15["neck"]] + 0.2 * scale * up + 0.08 * fwd
+
+    def limb(parent, child, length, mean_dir):
+        d = mean_dir + rng.normal(0, 0.45, 3)
+        d /= np.linalg.norm(d)
+        j[child] = j[parent] + length * scale * d
+
+    for side, s in (("l", 1.0), ("r", -1.0)):
+        j[J15[f"{side}_shoulder"]] = j[J15["neck"]] + 0.18 * scale * s * left - 0.03 * up
+        j[J15[f"{side}_hip"]] = j[J15["mid_hip"]] + 0.1 * scale * s * left
+        limb(J15[f"{side}_shoulder"], J15[f"{side}_elbow"], 0.28, -up + 0.3 * s * left)
+        limb(J15[f"{side}_elbow"], J15[f"{side}_wrist"], 0.25, -up + 0.5 * fwd)
+        limb(J15[f"{side}_hip"], J15[f"{side}_knee"], 0.43, -up * 3 + 0.3 * fwd)
+        limb(J15[f"{side}_knee"], J15[f"{side}_ankle"], 0.42, -up * 3 - 0.3 * fwd)
+    j[:, 2] -= min(0.0, j[:, 2].min() - 0.05)  # keep the feet above the ground
+    return j
+
+
+def synthetic_points(joints: np.ndarray, rng: np.random.Generator, n: int = 300,
+                     radius: float = 0.07) -> np.ndarray:
+    """Points on the surface of capsules around the bones, one-sided like a LiDAR sees them."""
+    bones = np.array(BONES15)
+    lens = np.linalg.norm(joints[bones[:, 1]] - joints[bones[:, 0]], axis=1)
+    b = rng.choice(len(bones), size=n, p=lens / lens.sum())
+    t = rng.uniform(0, 1, n)[:, None]
+    base = joints[bones[b, 0]] * (1 - t) + joints[bones[b, 1]] * t
+    d = rng.normal(0, 1, (n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return base + radius * d
+
+
+def synthetic_cameras(target, n_views: int = 4, radius: float = 8.0, width: int = 640,
+                      height: int = 480, fx: float = 500.0, rng=None) -> list[Camera]:
+    """`n_views` cameras on a circle around `target`, 2 m high, looking at it."""
+    rng = rng or np.random.default_rng(0)
+    cams = []
+    phase = rng.uniform(0, 2 * np.pi)
+    target = np.asarray(target, dtype=np.float64)
+    for v in range(n_views):
+        a = phase + 2 * np.pi * v / n_views + rng.normal(0, 0.1)
+        eye = target + np.array([radius * np.cos(a), radius * np.sin(a), 0.0])
+        eye[2] = 2.0
+        cams.append(Camera.look_at(eye, [target[0], target[1], 1.0], width, height, fx, name=f"cam{v}"))
+    return cams
+
+
+def detections_from_joints(joints: np.ndarray, cameras: list[Camera], rng: np.random.Generator,
+                           noise_px: float = 2.0, score: float = 0.9) -> np.ndarray:
+    """det2d (V, J, 3): projections + Gaussian pixel noise, score `score`; out-of-image or behind
+    the camera -> NaN with score 0 (as the simulator marks missed detections)."""
+    out = []
+    for cam in cameras:
+        uv, _ = cam.project(joints)
+        uv = uv + rng.normal(0, noise_px, uv.shape)
+        ok = cam.in_image(uv)
+        s = np.where(ok, score, 0.0)
+        uv = np.where(ok[:, None], uv, np.nan)
+        out.append(np.concatenate([uv, s[:, None]], axis=1))
+    return np.stack(out)
+
+
+def synthetic_sample(seed: int, index: int = 0, n_views: int = 4, n_points: int = 300,
+                     noise_px: float = 2.0, **camera_kw) -> PersonSample:
+    """One reproducible synthetic person: skeleton, points around its bones, cameras, detections."""
+    rng = rng_for(seed, "pose_synthetic", index)
+    joints = synthetic_skeleton(rng, root_xy=rng.uniform(-3, 3, 2))
+    pts = synthetic_points(joints, rng, n=n_points)
+    cams = synthetic_cameras(joints[J15["mid_hip"]], n_views=n_views, rng=rng, **camera_kw)
+    det = detections_from_joints(joints, cams, rng, noise_px=noise_px)
+    center = (pts.min(0) + pts.max(0)) / 2
+    return PersonSample(points=pts, center=center, cameras=cams, det2d=det, joints15=joints,
+                        person_id=index, frame_index=index)

@@ -1,0 +1,113 @@
+import os
+
+import numpy as np
+import pytest
+import torch
+import torch.multiprocessing as mp
+
+from pipeline.pose.nets import PoseModelConfig
+from pipeline.pose.samples import synthetic_sample
+from pipeline.pose.train import (AugmentConfig, TrainConfig, augment, fit, l1_joint_loss, load_checkpoint,
+                                 load_estimator, rotate_sample_z, train)
+from pipeline.pose.volume import CubeConfig
+
+CUBE = CubeConfig(grid=8)
+MODEL = PoseModelConfig(name="fast", width=4)
+
+
+def _samples(n=8):
+    return [synthetic_sample(seed=5, index=i, n_points=80) for i in range(n)]
+
+
+def _cfg(epochs):
+    return TrainConfig(epochs=epochs, batch_size=4, seed=1, progress=False)
+
+
+def test_rotation_about_z_keeps_projections_of_points_and_joints():
+    s = _samples(1)[0]
+    r = rotate_sample_z(s, 0.9)
+    assert not np.allclose(r.joints15, s.joints15)
+    for c0, c1 in zip(s.cameras, r.cameras):
+        assert np.allclose(c0.project(s.joints15)[0], c1.project(r.joints15)[0], atol=1e-6)
+        assert np.allclose(c0.project(s.points)[0], c1.project(r.points)[0], atol=1e-6)
+        assert np.allclose(c1.R @ c1.R.T, np.eye(3), atol=1e-9)
+    # heights are unchanged by a rotation about the vertical axis
+    assert np.allclose(r.joints15[:, 2], s.joints15[:, 2])
+
+
+def test_augment_is_seeded_and_keeps_a_view():
+    s = _samples(1)[0]
+    a = augment(s, AugmentConfig(view_drop=1.0), np.random.default_rng(3))
+    b = augment(s, AugmentConfig(view_drop=1.0), np.random.default_rng(3))
+    assert np.array_equal(a.points, b.points) and np.array_equal(a.det2d, b.det2d, equal_nan=True)
+    has_det = (np.nan_to_num(a.det2d[..., 2]) > 0).any(axis=1)
+    assert has_det.sum() == 1          # every view dropped but one
+    assert len(a.points) <= len(s.points)
+
+
+def test_l1_loss_masks_missing_joints():
+    pred = torch.zeros(1, 2, 3)
+    target = torch.tensor([[[0.1, 0.1, 0.1], [float("nan"), 5.0, 5.0]]])
+    assert l1_joint_loss(pred, target).item() == pytest.approx((0.3 + 10.0) / 5)
+
+
+def test_training_reduces_loss_and_checkpoint_loads_weights_only(tmp_path):
+    path = tmp_path / "fused.pt"
+    hist = train(_samples(12), path, MODEL, CUBE, _cfg(3), AugmentConfig(enabled=False))
+    assert len(hist) == 3 and hist[-1] < hist[0]
+    ck = torch.load(path, weights_only=True)
+    assert ck["epoch"] == 2 and ck["model_cfg"]["name"] == "fast"
+    est = load_estimator(path)
+    assert not est.training and est.cube_cfg.grid == 8
+    assert not any(p.name.endswith(".tmp") or ".tmp" in p.name for p in tmp_path.iterdir())
+
+
+def test_resume_after_interruption_matches_uninterrupted_run(tmp_path):
+    full = tmp_path / "full.pt"
+    train(_samples(), full, MODEL, CUBE, _cfg(2), AugmentConfig())
+    part = tmp_path / "part.pt"
+    train(_samples(), part, MODEL, CUBE, _cfg(1), AugmentConfig())  # "interrupted" after epoch 1
+    hist = train(_samples(), part, MODEL, CUBE, _cfg(2), AugmentConfig())  # resumes at epoch 2
+    a, b = load_checkpoint(full), load_checkpoint(part)
+    assert len(hist) == 2 and hist == a["history"]
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), k
+
+
+def test_resume_refuses_a_checkpoint_of_another_config(tmp_path):
+    path = tmp_path / "x.pt"
+    train(_samples(4), path, MODEL, CUBE, _cfg(1), AugmentConfig(enabled=False))
+    with pytest.raises(ValueError, match="another model/cube config"):
+        train(_samples(4), path, PoseModelConfig(name="fast", width=8), CUBE, _cfg(2))
+    (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="bad.pt"):
+        load_checkpoint(tmp_path / "bad.pt")
+
+
+def _ddp_worker(rank, world_size, init_file, out_dir):
+    import torch.distributed as dist
+
+    torch.set_num_threads(1)
+    dist.init_process_group("gloo", init_method=f"file://{init_file}", rank=rank, world_size=world_size)
+    try:
+        est, _ = fit(_samples(8), os.path.join(out_dir, f"ddp{rank}.pt"), MODEL, CUBE, _cfg(2),
+                     AugmentConfig(), rank=rank, world_size=world_size)
+        torch.save(est.state_dict(), os.path.join(out_dir, f"weights{rank}.pt"))
+    finally:
+        dist.destroy_process_group()
+
+
+def test_ddp_two_cpu_processes_end_with_identical_weights(tmp_path):
+    mp.spawn(_ddp_worker, args=(2, str(tmp_path / "init"), str(tmp_path)), nprocs=2, join=True)
+    w0 = torch.load(tmp_path / "weights0.pt", weights_only=True)
+    w1 = torch.load(tmp_path / "weights1.pt", weights_only=True)
+    assert w0.keys() == w1.keys()
+    for k in w0:
+        assert torch.equal(w0[k], w1[k]), k
+    ck = load_checkpoint(tmp_path / "ddp0.pt")
+    assert ck["epoch"] == 1 and not (tmp_path / "ddp1.pt").exists()   # only rank 0 writes
+    # and training moved the weights (a DDP run that silently did nothing would also agree)
+    torch.manual_seed(1)
+    from pipeline.pose.estimator import PoseEstimator
+    fresh = PoseEstimator(MODEL, CUBE).state_dict()
+    assert any(not torch.equal(fresh[k], w0[k]) for k in w0 if w0[k].is_floating_point())
