@@ -84,8 +84,9 @@ class DetectorConfig:
     def __post_init__(self):
         if isinstance(self.cluster, dict):
             self.cluster = ClusterConfig(**self.cluster)
-        for name in ("x_range", "y_range", "z_range", "backbone_channels", "aug_scale"):
-            setattr(self, name, tuple(getattr(self, name)))
+        for name in ("x_range", "y_range", "z_range", "aug_scale"):
+            setattr(self, name, tuple(float(v) for v in getattr(self, name)))
+        self.backbone_channels = tuple(int(v) for v in self.backbone_channels)
 
     @property
     def output_stride(self) -> int:
@@ -95,8 +96,9 @@ class DetectorConfig:
     def grid_shape(self) -> tuple[int, int]:
         """(nx, ny) pillars; both rounded up to a multiple of 4 so the backbone strides divide."""
         import math
-        nx = math.ceil((self.x_range[1] - self.x_range[0]) / self.pillar_size / 4) * 4
-        ny = math.ceil((self.y_range[1] - self.y_range[0]) / self.pillar_size / 4) * 4
+        # (the 1e-6 keeps a range that is a whole number of pillars from rounding up by float error)
+        nx = math.ceil((self.x_range[1] - self.x_range[0]) / self.pillar_size / 4 - 1e-6) * 4
+        ny = math.ceil((self.y_range[1] - self.y_range[0]) / self.pillar_size / 4 - 1e-6) * 4
         return nx, ny
 
     def validate(self) -> "DetectorConfig":
