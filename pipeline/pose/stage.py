@@ -1,0 +1,232 @@
+"""DVC stage entry points of the pose estimator.
+
+    python -m pipeline.pose.stage pretrain --params params.yaml
+    python -m pipeline.pose.stage evaluate --params params.yaml
+
+Both read the `pose` section of params.yaml (PoseStageConfig; every key optional, unknown keys are
+an error) and the simulated datasets through sim.dataset.SimDataset. Crops use ground-truth boxes
+with centre jitter (`box_jitter`), the documented stand-in until detector boxes are wired in.
+pretrain writes <out_dir>/<variant>.pt for every variant; evaluate writes `metrics` (JSON: MPJPE,
+PA-MPJPE, root-relative MPJPE per method: the variants and the DLT baseline) and `per_joint_csv`
+(long format: method, joint, mpjpe, pa_mpjpe, rr_mpjpe) for DVC plots.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pipeline.baselines.dlt import triangulate_joints
+from pipeline.metrics import pose_report
+from pipeline.pose.nets import MODALITIES, PoseModelConfig
+from pipeline.pose.samples import PersonSample, samples_from_frame
+from pipeline.pose.train import AugmentConfig, TrainConfig, load_estimator, train
+from pipeline.pose.volume import CubeConfig
+from sim.rng import rng_for
+from sim.skeleton import JOINTS15
+
+
+@dataclass
+class PoseStageConfig:
+    model: str = "fast"                      # key of pipeline.pose.nets.MODELS
+    width: int = 16                          # fast net channel width
+    beta: float = 100.0                      # soft-argmax beta
+    variants: list = field(default_factory=lambda: list(MODALITIES))
+    cube: CubeConfig = field(default_factory=CubeConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    train_data: str = "data/sim/train"
+    test_data: str = "data/sim/test"
+    out_dir: str = "data/pose"
+    metrics: str = "metrics/pose.json"
+    per_joint_csv: str = "metrics/pose_per_joint.csv"
+    max_train_persons: int = 400             # CPU budget: persons drawn (seeded) from train_data
+    max_test_persons: int = 400
+    box_jitter: float = 0.05                 # m, std of the GT box centre jitter for crops
+    crop_enlarge: float = 0.2                # m, box enlargement when cropping points
+    torch_threads: int = 0                   # 0 = torch default
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self):
+        PoseModelConfig(name=self.model, width=self.width, beta=self.beta)
+        bad = [v for v in self.variants if v not in MODALITIES]
+        if bad or not self.variants:
+            raise ValueError(f"variants: must be a non-empty subset of {list(MODALITIES)}, got {self.variants}")
+        for k in ("max_train_persons", "max_test_persons"):
+            if getattr(self, k) < 1:
+                raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)}")
+        if self.box_jitter < 0 or self.crop_enlarge < 0:
+            raise ValueError("box_jitter/crop_enlarge: must be >= 0")
+
+    def model_config(self, variant: str) -> PoseModelConfig:
+        return PoseModelConfig(name=self.model, modality=variant, width=self.width, beta=self.beta)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "PoseStageConfig":
+        d = dict(d or {})
+        nested = {"cube": CubeConfig, "train": TrainConfig, "augment": AugmentConfig}
+        known = {f.name for f in fields(cls)}
+        for k in d:
+            if k not in known:
+                raise ValueError(f"pose.{k}: unknown key (known: {sorted(known)})")
+        kw = {}
+        for k, v in d.items():
+            if k in nested:
+                sub_known = {f.name for f in fields(nested[k])}
+                for sk in (v or {}):
+                    if sk not in sub_known:
+                        raise ValueError(f"pose.{k}.{sk}: unknown key (known: {sorted(sub_known)})")
+                kw[k] = nested[k](**(v or {}))
+            else:
+                kw[k] = list(v) if k == "variants" else v
+        return cls(**kw)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def load_stage_config(params_path) -> PoseStageConfig:
+    """The `pose` section of a params.yaml. A missing file is an error; a missing section means
+    all defaults."""
+    import yaml
+
+    p = Path(params_path)
+    if not p.is_file():
+        raise ValueError(f"{p}: params file not found")
+    data = yaml.safe_load(p.read_text()) or {}
+    return PoseStageConfig.from_dict(data.get("pose"))
+
+
+def _open_dataset(path):
+    from sim.dataset import SimDataset
+
+    return SimDataset(path)
+
+
+def dataset_samples(ds, max_persons: int, seed: int, box_jitter: float, enlarge: float,
+                    purpose: str) -> list[PersonSample]:
+    """Per-person labelled samples from every frame of a dataset (any object with len() and
+    frame(i, labels=True)), then a seeded subset of at most `max_persons`."""
+    samples = []
+    for i in range(len(ds)):
+        frame = ds.frame(i, labels=True)
+        if frame.boxes is None or len(frame.boxes) == 0:
+            continue
+        for s in samples_from_frame(frame, enlarge=enlarge, box_jitter=box_jitter,
+                                    rng=rng_for(seed, purpose, i)):
+            if s.joints15 is not None and np.isfinite(s.joints15).any():
+                samples.append(s)
+    if not samples:
+        raise ValueError(f"{purpose}: the dataset holds no labelled persons")
+    if len(samples) > max_persons:
+        keep = np.sort(rng_for(seed, purpose + "_subset").choice(len(samples), max_persons, replace=False))
+        samples = [samples[k] for k in keep]
+    return samples
+
+
+def training_samples(cfg: PoseStageConfig, ds=None) -> list[PersonSample]:
+    ds = ds if ds is not None else _open_dataset(cfg.train_data)
+    return dataset_samples(ds, cfg.max_train_persons, cfg.train.seed, cfg.box_jitter,
+                           cfg.crop_enlarge, "pose_train_crops")
+
+
+def pretrain(cfg: PoseStageConfig, ds=None) -> dict[str, list[float]]:
+    """Train every variant; returns the loss history per variant."""
+    if cfg.torch_threads:
+        torch.set_num_threads(cfg.torch_threads)
+    samples = training_samples(cfg, ds)
+    out = {}
+    for variant in cfg.variants:
+        out[variant] = train(samples, Path(cfg.out_dir) / f"{variant}.pt", cfg.model_config(variant),
+                             cfg.cube, cfg.train, cfg.augment)
+    return out
+
+
+def predict(estimator, samples: list[PersonSample], batch_size: int = 16):
+    """(joints (N,15,3), entropy (N,15)) for samples, no augmentation."""
+    from pipeline.pose.samples import encode_sample
+
+    joints, ents = [], []
+    lidar, camera = estimator.uses_lidar, estimator.uses_camera
+    with torch.no_grad():
+        for b in range(0, len(samples), batch_size):
+            enc = [encode_sample(s, estimator.cube_cfg, lidar=lidar, camera=camera,
+                                 num_joints=estimator.model_cfg.num_joints) for s in samples[b:b + batch_size]]
+            t = {k: torch.from_numpy(np.stack([e[k] for e in enc])) for k in ("occupancy", "heatmaps", "center")}
+            j, h = estimator(t["occupancy"], t["heatmaps"], t["center"])
+            joints.append(j.numpy())
+            ents.append(h.numpy())
+    return np.concatenate(joints).astype(np.float64), np.concatenate(ents)
+
+
+def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
+    """Evaluate every trained variant and the DLT baseline on the test split; write the files."""
+    if cfg.torch_threads:
+        torch.set_num_threads(cfg.torch_threads)
+    ds = ds if ds is not None else _open_dataset(cfg.test_data)
+    samples = dataset_samples(ds, cfg.max_test_persons, cfg.train.seed + 1, cfg.box_jitter,
+                              cfg.crop_enlarge, "pose_test_crops")
+    gt = np.stack([s.joints15 for s in samples])
+    results, per_joint = {}, []
+    for variant in cfg.variants:
+        est = load_estimator(Path(cfg.out_dir) / f"{variant}.pt")
+        pred, ent = predict(est, samples)
+        rep = pose_report(pred, gt)
+        rep["mean_entropy"] = float(ent.mean())
+        results[variant] = rep
+    dlt = np.stack([triangulate_joints(s.cameras, s.det2d) for s in samples])
+    results["dlt"] = pose_report(dlt, gt)
+    results["dlt"]["triangulated_fraction"] = float(np.isfinite(dlt).all(-1).mean())
+    table = {}
+    for method, rep in results.items():
+        for joint in JOINTS15:
+            row = rep["per_joint"][joint]
+            per_joint.append({"method": method, "joint": joint, **{k: round(v, 2) for k, v in row.items()}})
+        table[method] = {k: round(v, 2) if isinstance(v, float) else v
+                         for k, v in rep.items() if k != "per_joint"}
+    table["config"] = {"model": cfg.model, "grid": cfg.cube.grid, "epochs": cfg.train.epochs,
+                       "test_persons": len(samples)}
+    for path in (cfg.metrics, cfg.per_joint_csv):
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+    _atomic_write(cfg.metrics, json.dumps(table, indent=2) + "\n")
+    lines = ["method,joint,mpjpe,pa_mpjpe,rr_mpjpe"] + [
+        f"{r['method']},{r['joint']},{r['mpjpe']},{r['pa_mpjpe']},{r['rr_mpjpe']}" for r in per_joint]
+    _atomic_write(cfg.per_joint_csv, "\n".join(lines) + "\n")
+    return table
+
+
+def _atomic_write(path, text: str):
+    tmp = f"{path}.tmp{os.getpid()}"
+    Path(tmp).write_text(text)
+    os.replace(tmp, path)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m pipeline.pose.stage", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("command", choices=["pretrain", "evaluate"])
+    ap.add_argument("--params", default="params.yaml")
+    args = ap.parse_args(argv)
+    cfg = load_stage_config(args.params)
+    if args.command == "pretrain":
+        hist = pretrain(cfg)
+        for v, h in hist.items():
+            print(f"{v}: final train L1 {1000 * h[-1]:.1f} mm")
+    else:
+        table = evaluate(cfg)
+        for m in [*cfg.variants, "dlt"]:
+            r = table[m]
+            print(f"{m}: MPJPE {r['mpjpe']:.1f} mm, PA-MPJPE {r['pa_mpjpe']:.1f} mm, "
+                  f"root-relative {r['rr_mpjpe']:.1f} mm")
+
+
+if __name__ == "__main__":
+    main()

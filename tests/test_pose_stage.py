@@ -1,0 +1,75 @@
+import csv
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from pipeline.pose.samples import detections_from_joints, synthetic_cameras, synthetic_points, synthetic_skeleton
+from pipeline.pose.stage import PoseStageConfig, evaluate, load_stage_config, pretrain
+from sim.rng import rng_for
+
+
+class FakeDataset:
+    """Same API as sim.dataset.SimDataset for what the stage uses: len() and frame(i, labels)."""
+
+    def __init__(self, n_frames, seed):
+        self.n, self.seed = n_frames, seed
+
+    def __len__(self):
+        return self.n
+
+    def frame(self, i, labels=True):
+        rng = rng_for(self.seed, "fake_frame", i)
+        joints = np.stack([synthetic_skeleton(rng, root_xy=(-1.5, 0.0)), synthetic_skeleton(rng, root_xy=(1.5, 0.5))])
+        cams = synthetic_cameras([0.0, 0.0, 1.0], n_views=3, radius=9.0, rng=rng)
+        pts = np.concatenate([synthetic_points(j, rng, 120) for j in joints]).astype(np.float32)
+        det = np.stack([detections_from_joints(j, cams, rng) for j in joints])
+        lo, hi = joints.min(1) - 0.1, joints.max(1) + 0.1
+        boxes = np.concatenate([(lo + hi) / 2, hi - lo, np.zeros((2, 1))], 1)
+        return SimpleNamespace(index=i, points=pts, cameras=cams, det2d=det, person_ids=np.array([0, 1]),
+                               joints15=joints if labels else None, boxes=boxes if labels else None)
+
+
+def _cfg(tmp_path):
+    return PoseStageConfig.from_dict({
+        "width": 4, "cube": {"grid": 8}, "train": {"epochs": 1, "batch_size": 4, "progress": False},
+        "out_dir": str(tmp_path / "pose"), "metrics": str(tmp_path / "metrics/pose.json"),
+        "per_joint_csv": str(tmp_path / "metrics/pose_per_joint.csv"),
+        "max_train_persons": 8, "max_test_persons": 6})
+
+
+def test_pretrain_then_evaluate_writes_checkpoints_and_metrics(tmp_path):
+    cfg = _cfg(tmp_path)
+    hist = pretrain(cfg, FakeDataset(5, seed=0))
+    assert set(hist) == {"fused", "lidar_only", "camera_only"}
+    for v in hist:
+        assert (tmp_path / "pose" / f"{v}.pt").is_file()
+    table = evaluate(cfg, FakeDataset(3, seed=1))
+    on_disk = json.loads((tmp_path / "metrics/pose.json").read_text())
+    assert on_disk == json.loads(json.dumps(table))
+    for m in ("fused", "lidar_only", "camera_only", "dlt"):
+        for k in ("mpjpe", "pa_mpjpe", "rr_mpjpe"):
+            assert np.isfinite(on_disk[m][k]) and on_disk[m][k] >= 0
+        assert on_disk[m]["count"] == 6
+    # noisy-but-good 2D detections from 3 views: DLT is accurate on this data
+    assert on_disk["dlt"]["mpjpe"] < 60
+    rows = list(csv.DictReader(open(tmp_path / "metrics/pose_per_joint.csv")))
+    assert len(rows) == 4 * 15 and {r["method"] for r in rows} == {"fused", "lidar_only", "camera_only", "dlt"}
+
+
+def test_params_file_reading_and_validation(tmp_path):
+    p = tmp_path / "params.yaml"
+    p.write_text("seed: 1\npose:\n  model: paper\n  cube:\n    grid: 16\n")
+    cfg = load_stage_config(p)
+    assert cfg.model == "paper" and cfg.cube.grid == 16 and cfg.train.epochs == 4
+    p.write_text("pose:\n  cube:\n    gird: 16\n")
+    with pytest.raises(ValueError, match="pose.cube.gird"):
+        load_stage_config(p)
+    p.write_text("pose:\n  variants: [fused, sonar]\n")
+    with pytest.raises(ValueError, match="variants"):
+        load_stage_config(p)
+    with pytest.raises(ValueError, match="params file not found"):
+        load_stage_config(tmp_path / "nope.yaml")
+    p.write_text("seed: 1\n")
+    assert load_stage_config(p).model == "fast"
