@@ -1,0 +1,294 @@
+"""Importer for the public LiCamPose dataset layouts (licampose_examples/FORMAT.md).
+
+    frame = load_licampose(root, frame=0)      # layout detected from the folder's contents
+    frame.cameras, frame.points, frame.person_ids, frame.person_points, frame.det2d, frame.joints15
+
+BasketBall (real capture). Cameras come from calibration.json (R world->camera, T, fx fy cx cy; the
+lens distortion k, p is kept in `meta` but NOT applied, because the provided 2D poses are already
+undistorted: projecting with k = p = 0 puts person 001's points on its 2D pose, FORMAT.md). Scene
+cloud: points_pcd_roi/{t:06d}.pcd (ASCII PCD); per-person clouds: points_ped/{t:06d}_{ped:03d}.ply;
+2D poses: pose_2d_ped/camera_{c}/{t:06d}_{ped:03d}.json.
+
+BasketBallSync (Unity synthetic). Each view's 4x4 clip matrix M (images/camera_{v}.txt, acting on
+Unity (x, y_up, z)) defines, exactly as FORMAT.md says, q = (x, z, y, 1), h = M q,
+u = W (h0/h3 + 1) / 2, v = H (1 - (h1/h3 + 1) / 2). That is the 3x4 projective map
+P = [W/2 (M0 + M3); H/2 (M3 - M1); M3] A (A the axis swap), whose third row is the metric depth, so
+it is an exact pinhole camera: RQ-decomposing P[:, :3] = K R (signs fixed so that diag K > 0,
+K[2,2] = 1) and t = K^-1 P[:, 3] gives a sim.geometry.Camera that reproduces the matrix projection
+(to float precision; tested). Per-person clouds points_ped/{ped}/{t:05d}.ply; 2D predictions
+pred_2d_folder/{ped}/{view}/{t:05d}.json; 3D labels joints/{ped}/joints_{t}.txt (Unity y-up,
+reordered to (x, z, y)) when present.
+
+Missing 2D detections are NaN with score 0, as everywhere in the project.
+"""
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sim.geometry import Camera
+
+NUM_JOINTS = 15
+IMAGE_SIZE = (2048, 1536)  # both layouts (FORMAT.md)
+
+
+@dataclass
+class LiCamPoseFrame:
+    layout: str                          # "basketball" | "basketball_sync"
+    index: int
+    cameras: list[Camera]                # full-resolution, distortion-free (see module docstring)
+    points: np.ndarray                   # (N, 3) scene cloud, or all person clouds when absent
+    person_ids: np.ndarray               # (P,)
+    person_points: list[np.ndarray]      # P x (n_p, 3)
+    det2d: np.ndarray                    # (P, V, 15, 3) [u, v, score], NaN + 0 when missing
+    joints15: np.ndarray | None = None   # (P, 15, 3) when labels exist
+    image_paths: list[Path | None] = field(default_factory=list)
+    meta: dict = field(default_factory=dict)
+
+
+# --- file readers -------------------------------------------------------------------------------
+def read_pcd(path) -> np.ndarray:
+    """ASCII PCD (v0.7) -> (N, F) float32 with the file's fields (x y z [intensity ...])."""
+    path = Path(path)
+    with open(path, "r", errors="replace") as f:
+        header = {}
+        for line in f:
+            parts = line.strip().split()
+            if not parts or parts[0].startswith("#"):
+                continue
+            header[parts[0].upper()] = parts[1:]
+            if parts[0].upper() == "DATA":
+                break
+        if header.get("DATA", [""])[0].lower() != "ascii":
+            raise ValueError(f"{path}: only ASCII PCD is supported (DATA {header.get('DATA')})")
+        fields_ = header.get("FIELDS", [])
+        if fields_[:3] != ["x", "y", "z"]:
+            raise ValueError(f"{path}: PCD fields must start with x y z, got {fields_}")
+        data = np.loadtxt(f, dtype=np.float32, ndmin=2)
+    n = int(header.get("POINTS", [len(data)])[0])
+    if data.shape[0] != n or data.shape[1] != len(fields_):
+        raise ValueError(f"{path}: expected {n} rows of {len(fields_)} fields, got {data.shape}")
+    return data
+
+
+_PLY_TYPES = {"double": "f8", "float64": "f8", "float": "f4", "float32": "f4", "int": "i4",
+              "int32": "i4", "uint": "u4", "uchar": "u1", "uint8": "u1", "char": "i1", "short": "i2",
+              "ushort": "u2", "int16": "i2", "uint16": "u2", "int8": "i1"}
+
+
+def read_ply_xyz(path) -> np.ndarray:
+    """Vertex x, y, z of a PLY file (binary little-endian or ASCII; scalar vertex properties)."""
+    path = Path(path)
+    raw = path.read_bytes()
+    end = raw.find(b"end_header")
+    if not raw.startswith(b"ply") or end < 0:
+        raise ValueError(f"{path}: not a PLY file")
+    body_start = raw.index(b"\n", end) + 1
+    header = raw[:body_start].decode("ascii", errors="replace").splitlines()
+    fmt, n, props, in_vertex = None, 0, [], False
+    for line in header:
+        p = line.split()
+        if not p:
+            continue
+        if p[0] == "format":
+            fmt = p[1]
+        elif p[0] == "element":
+            in_vertex = p[1] == "vertex"
+            if in_vertex:
+                n = int(p[2])
+        elif p[0] == "property" and in_vertex:
+            if p[1] == "list":
+                raise ValueError(f"{path}: list properties in the vertex element are not supported")
+            props.append((p[2], _PLY_TYPES[p[1]]))
+    names = [p[0] for p in props]
+    if names[:3] != ["x", "y", "z"]:
+        raise ValueError(f"{path}: vertex properties must start with x y z, got {names}")
+    if fmt == "binary_little_endian":
+        dt = np.dtype([(nm, "<" + t) for nm, t in props])
+        if len(raw) - body_start < n * dt.itemsize:
+            raise ValueError(f"{path}: truncated ({n} vertices declared)")
+        v = np.frombuffer(raw, dtype=dt, count=n, offset=body_start)
+        return np.stack([v["x"], v["y"], v["z"]], 1).astype(np.float64)
+    if fmt == "ascii":
+        rows = np.loadtxt(raw[body_start:].decode().splitlines()[:n], ndmin=2)
+        return rows[:, :3].astype(np.float64)
+    raise ValueError(f"{path}: unsupported PLY format {fmt}")
+
+
+def read_pose_json(path) -> np.ndarray:
+    """15 [u, v, score] triples -> (15, 3) float64."""
+    path = Path(path)
+    try:
+        arr = np.asarray(json.loads(path.read_text()), dtype=np.float64)
+    except (json.JSONDecodeError, ValueError) as e:
+        raise ValueError(f"{path}: not a JSON list of [u, v, score] ({e})") from None
+    if arr.shape != (NUM_JOINTS, 3):
+        raise ValueError(f"{path}: expected {NUM_JOINTS} [u, v, score] triples, got shape {arr.shape}")
+    return arr
+
+
+def _missing_det():
+    d = np.full((NUM_JOINTS, 3), np.nan)
+    d[:, 2] = 0.0
+    return d
+
+
+# --- cameras ------------------------------------------------------------------------------------
+def cameras_from_calibration(path, width: int = IMAGE_SIZE[0], height: int = IMAGE_SIZE[1],
+                             apply_distortion: bool = False) -> list[Camera]:
+    """LiCamPose calibration.json (keys "0".."n") -> Cameras ordered by key.
+
+    apply_distortion=False (default) is what the undistorted 2D poses need (FORMAT.md)."""
+    path = Path(path)
+    try:
+        calib = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{path}: calibration file not found") from None
+    cams = []
+    for key in sorted(calib, key=lambda k: int(k)):
+        c = calib[key]
+        for need in ("R", "T", "fx", "fy", "cx", "cy"):
+            if need not in c:
+                raise ValueError(f"{path}: camera {key} lacks '{need}'")
+        K = np.array([[c["fx"], 0, c["cx"]], [0, c["fy"], c["cy"]], [0, 0, 1]], dtype=np.float64)
+        k = np.asarray(c.get("k", [[0], [0], [0]]), dtype=np.float64).reshape(-1)
+        p = np.asarray(c.get("p", [[0], [0]]), dtype=np.float64).reshape(-1)
+        dist = np.array([k[0], k[1], p[0], p[1], k[2]]) if apply_distortion else np.zeros(5)
+        cams.append(Camera(K=K, R=np.asarray(c["R"]), t=np.asarray(c["T"]).reshape(3), width=width,
+                           height=height, dist=dist, name=f"camera_{key}"))
+    return cams
+
+
+UNITY_TO_ZUP = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=np.float64)
+
+
+def clip_matrix_projection(M: np.ndarray, width: int = IMAGE_SIZE[0], height: int = IMAGE_SIZE[1]) -> np.ndarray:
+    """3x4 matrix mapping z-up homogeneous points to homogeneous pixels, per FORMAT.md."""
+    M = np.asarray(M, dtype=np.float64).reshape(4, 4)
+    return np.stack([width / 2 * (M[0] + M[3]), height / 2 * (M[3] - M[1]), M[3]]) @ UNITY_TO_ZUP
+
+
+def camera_from_clip_matrix(M: np.ndarray, width: int = IMAGE_SIZE[0], height: int = IMAGE_SIZE[1],
+                            name: str = "") -> Camera:
+    """An exact pinhole Camera equivalent to a Unity clip matrix (see module docstring)."""
+    from scipy.linalg import rq
+
+    P = clip_matrix_projection(M, width, height)
+    K, R = rq(P[:, :3])
+    D = np.diag(np.sign(np.diag(K)))
+    K, R = K @ D, D @ R
+    if np.linalg.det(R) < 0:
+        raise ValueError(f"camera {name}: clip matrix gives a mirrored camera (det R < 0)")
+    t = np.linalg.solve(K, P[:, 3])
+    s = K[2, 2]
+    return Camera(K=K / s, R=R, t=t, width=width, height=height, name=name)
+
+
+# --- layouts ------------------------------------------------------------------------------------
+def detect_layout(root) -> str:
+    root = Path(root)
+    if (root / "pose_2d_ped").is_dir() or (root / "points_pcd_roi").is_dir():
+        return "basketball"
+    if (root / "pred_2d_folder").is_dir() or (root / "images" / "camera_1.txt").is_file():
+        return "basketball_sync"
+    raise ValueError(f"{root}: not a LiCamPose BasketBall or BasketBallSync folder "
+                     "(no pose_2d_ped/, points_pcd_roi/, pred_2d_folder/ or images/camera_1.txt)")
+
+
+def _find_calibration(root: Path, name: str) -> Path:
+    for cand in (root / "calibration.json", root / "datasets/calibrations" / name / "calibration.json",
+                 root.parent / "datasets/calibrations" / name / "calibration.json"):
+        if cand.is_file():
+            return cand
+    raise ValueError(f"{root}: calibration.json not found (looked in the folder and "
+                     f"../datasets/calibrations/{name}/)")
+
+
+def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
+    root = Path(root)
+    calib = Path(calibration) if calibration else _find_calibration(root, "BasketBall")
+    cams = cameras_from_calibration(calib)
+    raw = json.loads(calib.read_text())
+    ped_files = sorted((root / "points_ped").glob(f"{frame:06d}_*.ply"))
+    pose_ids = {int(m.group(1)) for p in (root / "pose_2d_ped").glob(f"camera_*/{frame:06d}_*.json")
+                if (m := re.search(r"_(\d+)\.json$", p.name))}
+    ids = sorted({int(p.stem.split("_")[1]) for p in ped_files} | pose_ids)
+    person_points, det = [], []
+    for pid in ids:
+        ply = root / "points_ped" / f"{frame:06d}_{pid:03d}.ply"
+        person_points.append(read_ply_xyz(ply) if ply.is_file() else np.zeros((0, 3)))
+        views = []
+        for v in range(len(cams)):
+            js = root / "pose_2d_ped" / f"camera_{v}" / f"{frame:06d}_{pid:03d}.json"
+            views.append(read_pose_json(js) if js.is_file() else _missing_det())
+        det.append(np.stack(views))
+    pcd = root / "points_pcd_roi" / f"{frame:06d}.pcd"
+    if pcd.is_file():
+        points = read_pcd(pcd)[:, :3].astype(np.float64)
+    else:
+        points = np.concatenate(person_points) if person_points else np.zeros((0, 3))
+    images = [root / "images" / "camera" / f"camera_{v}" / f"{frame:05d}.jpeg" for v in range(len(cams))]
+    return LiCamPoseFrame(
+        layout="basketball", index=frame, cameras=cams, points=points, person_ids=np.array(ids, dtype=np.int64),
+        person_points=person_points,
+        det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
+        image_paths=[p if p.is_file() else None for p in images],
+        meta={"calibration": str(calib), "distortion": {k: {"k": raw[k].get("k"), "p": raw[k].get("p")} for k in raw}})
+
+
+def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
+    root = Path(root)
+    mats = sorted((root / "images").glob("camera_*.txt"), key=lambda p: int(p.stem.split("_")[1]))
+    if not mats:
+        raise ValueError(f"{root}/images: no camera_<view>.txt clip matrices")
+    view_ids = [int(p.stem.split("_")[1]) for p in mats]
+    cams = []
+    for p, vid in zip(mats, view_ids):
+        try:
+            M = np.loadtxt(p)
+        except ValueError as e:
+            raise ValueError(f"{p}: not a 4x4 matrix ({e})") from None
+        if M.shape != (4, 4):
+            raise ValueError(f"{p}: expected a 4x4 matrix, got shape {M.shape}")
+        cams.append(camera_from_clip_matrix(M, name=f"view_{vid}"))
+    ped_dirs = {int(d.name) for d in (root / "points_ped").glob("*") if d.is_dir() and d.name.isdigit()}
+    ped_dirs |= {int(d.name) for d in (root / "pred_2d_folder").glob("*") if d.is_dir() and d.name.isdigit()}
+    ids = sorted(ped_dirs)
+    person_points, det, joints = [], [], []
+    for pid in ids:
+        ply = root / "points_ped" / str(pid) / f"{frame:05d}.ply"
+        person_points.append(read_ply_xyz(ply) if ply.is_file() else np.zeros((0, 3)))
+        views = []
+        for vid in view_ids:
+            js = root / "pred_2d_folder" / str(pid) / str(vid) / f"{frame:05d}.json"
+            views.append(read_pose_json(js) if js.is_file() else _missing_det())
+        det.append(np.stack(views))
+        jt = root / "joints" / str(pid) / f"joints_{frame}.txt"
+        if jt.is_file():
+            j = np.loadtxt(jt, ndmin=2)
+            if j.shape != (NUM_JOINTS, 3):
+                raise ValueError(f"{jt}: expected 15 rows of x y z, got {j.shape}")
+            joints.append(j[:, [0, 2, 1]])
+        else:
+            joints.append(np.full((NUM_JOINTS, 3), np.nan))
+    have_labels = any(np.isfinite(j).any() for j in joints)
+    images = [root / "images" / str(v) / f"camera_{frame}.jpg" for v in view_ids]
+    return LiCamPoseFrame(
+        layout="basketball_sync", index=frame, cameras=cams,
+        points=np.concatenate(person_points) if person_points else np.zeros((0, 3)),
+        person_ids=np.array(ids, dtype=np.int64), person_points=person_points,
+        det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
+        joints15=np.stack(joints) if have_labels else None,
+        image_paths=[p if p.is_file() else None for p in images], meta={"views": view_ids})
+
+
+def load_licampose(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
+    """Load one frame of a LiCamPose-layout folder (layout detected automatically)."""
+    layout = detect_layout(root)
+    if layout == "basketball":
+        return load_basketball(root, frame, calibration)
+    return load_basketball_sync(root, frame)

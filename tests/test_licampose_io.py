@@ -1,0 +1,89 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.io.licampose import (camera_from_clip_matrix, clip_matrix_projection, detect_layout,
+                                   load_licampose, read_pcd, read_ply_xyz, read_pose_json)
+from sim.geometry import Camera
+
+EXAMPLES = Path(__file__).resolve().parents[1].parent / "shared" / "licampose_examples"
+needs_examples = pytest.mark.skipif(not EXAMPLES.is_dir(), reason="../shared/licampose_examples absent")
+
+
+def _mean_kp_to_nearest_point_px(cam, points, det):
+    uv, _ = cam.project(points)
+    ok = det[:, 2] > 0
+    d = np.linalg.norm(det[ok, None, :2] - uv[None], axis=-1).min(1)
+    return d.mean()
+
+
+@needs_examples
+def test_basketball_person_points_project_onto_their_2d_pose():
+    f = load_licampose(EXAMPLES / "BasketBall_example", frame=0)
+    assert f.layout == "basketball" and list(f.person_ids) == [1, 2, 3]
+    assert f.points.shape == (38197, 3)
+    assert [len(p) for p in f.person_points] == [397, 327, 241]
+    assert f.det2d.shape == (3, 4, 15, 3)
+    assert np.isfinite(f.det2d[0]).all()               # person 001 has poses in all 4 views
+    assert (f.det2d[1:, :, :, 2] == 0).all()           # the others have none: missing, not zeros
+    for v, cam in enumerate(f.cameras):
+        assert cam.width == 2048 and cam.height == 1536 and not cam.dist.any()
+        assert _mean_kp_to_nearest_point_px(cam, f.person_points[0], f.det2d[0, v]) < 6.0
+    assert all(p is not None for p in f.image_paths)
+
+
+@needs_examples
+def test_basketball_sync_matrices_project_like_format_md():
+    root = EXAMPLES / "BasketBallSync_example"
+    f = load_licampose(root, frame=0)
+    assert f.layout == "basketball_sync" and list(f.person_ids) == [0, 1, 2, 3]
+    assert [len(p) for p in f.person_points] == [285, 246, 102, 210]
+    assert f.joints15 is None                      # no joints/ folder in the example
+    M = np.loadtxt(root / "images" / "camera_1.txt")
+    p = f.person_points[0]
+    h = np.c_[p[:, 0], p[:, 2], p[:, 1], np.ones(len(p))] @ M.T
+    uv_format = np.c_[2048 * (h[:, 0] / h[:, 3] + 1) / 2, 1536 * (1 - (h[:, 1] / h[:, 3] + 1) / 2)]
+    uv, depth = f.cameras[0].project(p)
+    assert np.abs(uv - uv_format).max() < 1e-6
+    assert np.abs(depth - h[:, 3]).max() < 1e-3
+    assert _mean_kp_to_nearest_point_px(f.cameras[0], p, f.det2d[0, 0]) < 6.0
+    assert np.isnan(f.det2d[0, 1]).all() or (f.det2d[0, 1, :, 2] == 0).all()
+
+
+def test_clip_matrix_camera_round_trip():
+    cam = Camera.look_at([3.0, -8.0, 1.1], [0.0, 0.0, 1.0], 2048, 1536, 1205.0, cx=1010.0, cy=770.0)
+    # build the Unity clip matrix that FORMAT.md's formula inverts: M = B P A^-1 (rows as derived)
+    A = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, 1, 0, 0], [0, 0, 0, 1.0]])
+    P = np.vstack([cam.projection_matrix(), [0, 0, 0, 1]])  # rows: u*w, v*w, w
+    W, H = 2048, 1536
+    row3 = P[2]
+    M = np.stack([(2 * P[0] / W) - row3, row3 - 2 * P[1] / H, np.zeros(4), row3]) @ np.linalg.inv(A)
+    assert np.allclose(clip_matrix_projection(M)[[0, 1, 2]], cam.projection_matrix(), atol=1e-9)
+    rec = camera_from_clip_matrix(M)
+    X = np.random.default_rng(0).uniform(-2, 2, (50, 3)) + [0, 0, 1]
+    assert np.allclose(rec.project(X)[0], cam.project(X)[0], atol=1e-6)
+    assert np.allclose(rec.center, cam.center, atol=1e-9)
+
+
+def test_readers_and_bad_files(tmp_path):
+    pts = np.random.default_rng(1).normal(size=(7, 3))
+    ply = tmp_path / "p.ply"
+    ply.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 7\nproperty double x\n"
+                    b"property double y\nproperty double z\nend_header\n" + pts.astype("<f8").tobytes())
+    assert np.allclose(read_ply_xyz(ply), pts)
+    pcd = tmp_path / "s.pcd"
+    pcd.write_text("# .PCD v0.7\nVERSION 0.7\nFIELDS x y z intensity\nSIZE 4 4 4 4\nTYPE F F F F\n"
+                   "COUNT 1 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n"
+                   "1 2 3 0.5\n4 5 6 0.1\n")
+    assert read_pcd(pcd).shape == (2, 4)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps([[1, 2, 3]] * 14))
+    with pytest.raises(ValueError, match="bad.json"):
+        read_pose_json(bad)
+    (tmp_path / "x.ply").write_bytes(b"nope")
+    with pytest.raises(ValueError, match="x.ply"):
+        read_ply_xyz(tmp_path / "x.ply")
+    with pytest.raises(ValueError, match="not a LiCamPose"):
+        detect_layout(tmp_path)
