@@ -1,0 +1,235 @@
+"""Inference: 3D poses with per-joint entropy for every person of one frame, and a CLI.
+
+    from pipeline.pose.infer import estimate_poses
+    poses = estimate_poses(estimator, points, cameras, det2d, boxes=boxes)
+
+Person cubes are centred (pipeline.crops) at the bounding-box centre of the person's points: taken
+from `person_points` (per-person clouds, as LiCamPose ships them) or cropped from the scene cloud by
+`boxes` (detector or ground-truth). Fallbacks, in order, for a person without points: the box
+centre; without a box either, the mid-point of the DLT-triangulated 2D detections (camera evidence
+only). A person with neither points, box nor two views of any joint cannot be placed and is skipped
+with its reason in `PersonPose.note`.
+
+CLI (user data in the LiCamPose layouts, or a simulated dataset):
+    python -m pipeline.pose.infer --checkpoint data/pose/fused.pt --licampose DIR [--frame 0]
+        [--out poses.json] [--render overlay.jpg]
+    python -m pipeline.pose.infer --checkpoint data/pose/fused.pt --sim data/sim/test --frame 0
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pipeline.baselines.dlt import triangulate_joints
+from pipeline.crops import cube_center, person_crops
+from pipeline.pose.samples import PersonSample, encode_sample
+from sim.geometry import Camera
+from sim.skeleton import BONES15, JOINTS15
+
+
+@dataclass
+class PersonPose:
+    person_id: int
+    joints: np.ndarray        # (15, 3) world metres (NaN if the person could not be placed)
+    entropy: np.ndarray       # (15,) nats; ln(G^3) is "no information"
+    center: np.ndarray        # (3,) cube centre used
+    num_points: int
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        return {"person_id": self.person_id, "joints15": np.round(self.joints, 4).tolist(),
+                "entropy": np.round(self.entropy, 4).tolist(), "center": np.round(self.center, 4).tolist(),
+                "num_points": self.num_points, "note": self.note, "joint_names": list(JOINTS15)}
+
+
+def person_samples(points, cameras: list[Camera], det2d, boxes=None, person_points=None,
+                   person_ids=None, enlarge: float = 0.2) -> tuple[list[PersonSample | None], list[str]]:
+    """One PersonSample per person (None where it cannot be placed) and a note per person."""
+    det2d = np.asarray(det2d, dtype=np.float64)
+    P = det2d.shape[0]
+    if det2d.ndim != 4 or det2d.shape[1:] != (len(cameras), 15, 3):
+        raise ValueError(f"det2d: expected (P, {len(cameras)}, 15, 3), got {det2d.shape}")
+    ids = list(range(P)) if person_ids is None else [int(i) for i in person_ids]
+    if len(ids) != P:
+        raise ValueError(f"person_ids: {len(ids)} ids for {P} persons")
+    pts_all = np.zeros((0, 3)) if points is None else np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    crops = person_crops(pts_all, np.asarray(boxes).reshape(-1, 7), enlarge=enlarge) if boxes is not None else None
+    if crops is not None and len(crops) != P:
+        raise ValueError(f"boxes: {len(crops)} boxes for {P} persons")
+    if person_points is not None and len(person_points) != P:
+        raise ValueError(f"person_points: {len(person_points)} clouds for {P} persons")
+    samples, notes = [], []
+    for p in range(P):
+        note = ""
+        if person_points is not None:
+            pts = np.asarray(person_points[p], dtype=np.float64).reshape(-1, 3)
+            pts = pts[np.isfinite(pts).all(1)]
+            center = cube_center(pts) if len(pts) else (crops[p].center if crops else None)
+        elif crops is not None:
+            pts, center = crops[p].points, crops[p].center
+        else:
+            pts, center = np.zeros((0, 3)), None
+        if len(pts) == 0:
+            note = "no LiDAR points: camera evidence only"
+        if center is None:
+            tri = triangulate_joints(cameras, det2d[p])
+            ok = np.isfinite(tri).all(1)
+            if not ok.any():
+                samples.append(None)
+                notes.append("cannot place: no points, no box and no joint seen in two views")
+                continue
+            lo, hi = tri[ok].min(0), tri[ok].max(0)
+            center = (lo + hi) / 2
+            note += "; cube centred on triangulated 2D detections" if note else "cube centred on triangulated 2D detections"
+        samples.append(PersonSample(points=pts, center=np.asarray(center, dtype=np.float64), cameras=list(cameras),
+                                    det2d=det2d[p], person_id=ids[p]))
+        notes.append(note)
+    return samples, notes
+
+
+def estimate_poses(estimator, points, cameras: list[Camera], det2d, boxes=None, person_points=None,
+                   person_ids=None, enlarge: float = 0.2, batch_size: int = 16) -> list[PersonPose]:
+    """3D poses for every person of one frame (see module docstring for the inputs' roles).
+
+    points (N, 3) scene cloud or None; det2d (P, V, 15, 3) full-resolution [u, v, score] with NaN
+    or score 0 for missing joints/views; boxes (P, 7) or None; person_points: P clouds or None."""
+    samples, notes = person_samples(points, cameras, det2d, boxes, person_points, person_ids, enlarge)
+    est = estimator.eval()
+    G = est.cube_cfg.grid
+    out: list[PersonPose] = []
+    todo = [i for i, s in enumerate(samples) if s is not None]
+    results = {}
+    with torch.no_grad():
+        for b in range(0, len(todo), batch_size):
+            idx = todo[b:b + batch_size]
+            enc = [encode_sample(samples[i], est.cube_cfg, lidar=est.uses_lidar, camera=est.uses_camera,
+                                 num_joints=est.model_cfg.num_joints) for i in idx]
+            t = {k: torch.from_numpy(np.stack([e[k] for e in enc])) for k in ("occupancy", "heatmaps", "center")}
+            j, h = est(t["occupancy"], t["heatmaps"], t["center"])
+            for k, i in enumerate(idx):
+                results[i] = (j[k].numpy().astype(np.float64), h[k].numpy().astype(np.float64))
+    ids = list(range(len(samples))) if person_ids is None else [int(i) for i in person_ids]
+    for i, s in enumerate(samples):
+        if s is None:
+            out.append(PersonPose(ids[i], np.full((15, 3), np.nan), np.full(15, 3 * np.log(G)),
+                                  np.full(3, np.nan), 0, notes[i]))
+        else:
+            j, h = results[i]
+            out.append(PersonPose(s.person_id, j, h, s.center, len(s.points), notes[i]))
+    return out
+
+
+def render_overlay(image_paths, cameras: list[Camera], poses: list[PersonPose], out_path,
+                   det2d=None, width: int = 1024):
+    """Draw each pose's skeleton projected into every image (and the 2D detections as dots) and
+    save the views tiled 2 x 2 (or in a row) as one picture."""
+    from PIL import Image, ImageDraw
+
+    colors = [(255, 60, 60), (60, 200, 60), (60, 120, 255), (255, 200, 0), (255, 0, 255), (0, 220, 220)]
+    tiles = []
+    for v, (path, cam) in enumerate(zip(image_paths, cameras)):
+        img = (Image.open(path).convert("RGB") if path is not None
+               else Image.new("RGB", (cam.width, cam.height), (40, 40, 40)))
+        sx, sy = img.width / cam.width, img.height / cam.height
+        draw = ImageDraw.Draw(img)
+        lw = max(2, img.width // 400)
+        for p, pose in enumerate(poses):
+            col = colors[p % len(colors)]
+            uv, _ = cam.project(pose.joints)
+            for a, b in BONES15:
+                if np.isfinite(uv[[a, b]]).all():
+                    draw.line([(uv[a, 0] * sx, uv[a, 1] * sy), (uv[b, 0] * sx, uv[b, 1] * sy)], fill=col, width=lw)
+            if det2d is not None:
+                for u, vv, s in np.asarray(det2d)[p, v]:
+                    if s > 0 and np.isfinite(u):
+                        r = lw + 1
+                        draw.ellipse([u * sx - r, vv * sy - r, u * sx + r, vv * sy + r], outline=(255, 255, 255))
+        tiles.append(img)
+    # crop each view to the union of the projected persons (people are small in court views)
+    boxes = []
+    for cam in cameras:
+        uvs = np.concatenate([cam.project(p.joints)[0] for p in poses]) if poses else np.zeros((0, 2))
+        uvs = uvs[np.isfinite(uvs).all(1)]
+        if len(uvs):
+            lo, hi = uvs.min(0), uvs.max(0)
+            pad = max(60.0, 0.6 * float((hi - lo).max()))
+            boxes.append((max(0, lo[0] - pad), max(0, lo[1] - pad), min(cam.width, hi[0] + pad),
+                          min(cam.height, hi[1] + pad)))
+        else:
+            boxes.append((0, 0, cam.width, cam.height))
+    tiles = [t.crop(tuple(int(c) for c in bx)) for t, bx in zip(tiles, boxes)]
+    tw = width // 2
+    tiles = [t.resize((tw, max(1, int(t.height * tw / t.width)))) for t in tiles]
+    th = max(t.height for t in tiles)
+    cols = 2
+    rows = -(-len(tiles) // cols)
+    canvas = Image.new("RGB", (cols * tw, rows * th), (0, 0, 0))
+    for i, t in enumerate(tiles):
+        canvas.paste(t, ((i % cols) * tw, (i // cols) * th))
+    Path(out_path).parent.mkdir(parents=True, exist_ok=True)
+    canvas.save(out_path)
+    return out_path
+
+
+def main(argv=None):
+    from pipeline.pose.train import load_estimator
+
+    ap = argparse.ArgumentParser(prog="python -m pipeline.pose.infer",
+                                 description="Estimate 3D poses (with per-joint entropy) for one frame.")
+    ap.add_argument("--checkpoint", required=True, help="a .pt written by the pretrain stage")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--licampose", help="folder in the LiCamPose BasketBall / BasketBallSync layout")
+    src.add_argument("--sim", help="dataset folder written by `python -m sim` (ground-truth boxes used)")
+    ap.add_argument("--frame", type=int, default=0)
+    ap.add_argument("--calibration", default=None, help="calibration.json (BasketBall; default: found)")
+    ap.add_argument("--out", default=None, help="write poses as JSON here (default: stdout)")
+    ap.add_argument("--render", default=None, help="write an overlay picture of the poses here")
+    args = ap.parse_args(argv)
+    est = load_estimator(args.checkpoint)
+    if args.licampose:
+        from pipeline.io.licampose import load_licampose
+
+        fr = load_licampose(args.licampose, args.frame, args.calibration)
+        has_det = (np.nan_to_num(fr.det2d[..., 2]) > 0).any(axis=(1, 2))
+        keep = np.flatnonzero(has_det | np.array([len(p) > 0 for p in fr.person_points], bool))
+        poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d[keep],
+                               person_points=[fr.person_points[k] for k in keep], person_ids=fr.person_ids[keep])
+        cams, images, det = fr.cameras, fr.image_paths, fr.det2d[keep]
+    else:
+        from sim.dataset import SimDataset
+
+        ds = SimDataset(args.sim)
+        fr = ds.frame(args.frame, labels=True)
+        poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d, boxes=fr.boxes, person_ids=fr.person_ids)
+        cams, det = fr.cameras, fr.det2d
+        try:
+            imgs = fr.images()
+            images = []
+            import tempfile
+
+            from PIL import Image
+            tmpdir = Path(tempfile.mkdtemp())
+            for v, im in enumerate(imgs):
+                p = tmpdir / f"view{v}.png"
+                Image.fromarray(im).save(p)
+                images.append(p)
+        except Exception:
+            images = [None] * len(cams)
+    doc = {"frame": args.frame, "checkpoint": str(args.checkpoint), "persons": [p.to_dict() for p in poses]}
+    text = json.dumps(doc, indent=1)
+    if args.out:
+        Path(args.out).write_text(text + "\n")
+    else:
+        print(text)
+    if args.render:
+        render_overlay(images, cams, poses, args.render, det2d=det)
+        print(f"overlay written to {args.render}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,94 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.pose.estimator import PoseEstimator
+from pipeline.pose.infer import estimate_poses, main, person_samples, render_overlay
+from pipeline.pose.nets import PoseModelConfig
+from pipeline.pose.samples import detections_from_joints, synthetic_cameras, synthetic_points, synthetic_skeleton
+from pipeline.pose.train import save_checkpoint
+from pipeline.pose.volume import CubeConfig
+
+
+def _frame(seed=0):
+    rng = np.random.default_rng(seed)
+    joints = np.stack([synthetic_skeleton(rng, root_xy=xy) for xy in ((-1.5, 0.0), (1.5, 0.3), (0.0, 2.0))])
+    cams = synthetic_cameras([0.0, 0.0, 1.0], n_views=3, radius=9.0, rng=rng)
+    clouds = [synthetic_points(j, rng, 150) for j in joints]
+    det = np.stack([detections_from_joints(j, cams, rng) for j in joints])
+    lo, hi = joints.min(1) - 0.1, joints.max(1) + 0.1
+    boxes = np.concatenate([(lo + hi) / 2, hi - lo, np.zeros((3, 1))], 1)
+    return joints, cams, clouds, det, boxes
+
+
+def _estimator():
+    torch.manual_seed(0)
+    return PoseEstimator(PoseModelConfig(name="fast", width=4), CubeConfig(grid=8)).eval()
+
+
+def test_every_person_gets_a_pose_and_entropy_including_bad_input():
+    joints, cams, clouds, det, boxes = _frame()
+    det[0, 1] = np.nan            # person 0: no detection in view 1
+    det[0, 1, :, 2] = 0
+    det[1, 0, 3:6] = [-500.0, 20.0, 0.9]   # person 1: out-of-image keypoints
+    det[1, 2, 7] = [np.nan, np.nan, 0.8]   # and a NaN one
+    clouds[2] = np.zeros((0, 3))           # person 2: no LiDAR points
+    poses = estimate_poses(_estimator(), None, cams, det, person_points=clouds, boxes=boxes, person_ids=[7, 8, 9])
+    assert [p.person_id for p in poses] == [7, 8, 9]
+    for p in poses:
+        assert p.joints.shape == (15, 3) and np.isfinite(p.joints).all()
+        assert p.entropy.shape == (15,) and (p.entropy >= 0).all()
+        assert np.abs(p.joints - p.center).max() <= 1.0 + 1e-6
+    assert poses[2].num_points == 0 and "camera evidence only" in poses[2].note
+    assert np.allclose(poses[2].center, boxes[2, :3])    # falls back on the box centre
+
+
+def test_without_points_or_boxes_the_cube_is_placed_by_triangulation():
+    joints, cams, clouds, det, boxes = _frame(1)
+    samples, notes = person_samples(None, cams, det)
+    for s, j, n in zip(samples, joints, notes):
+        assert "triangulated" in n
+        assert np.linalg.norm(s.center - (j.min(0) + j.max(0)) / 2) < 0.1
+    det[1] = np.nan
+    det[1, ..., 2] = 0
+    poses = estimate_poses(_estimator(), None, cams, det)
+    assert np.isnan(poses[1].joints).all() and "cannot place" in poses[1].note
+    assert np.isfinite(poses[0].joints).all()
+
+
+def test_boxes_crop_the_scene_cloud():
+    joints, cams, clouds, det, boxes = _frame(2)
+    scene = np.concatenate(clouds)
+    poses = estimate_poses(_estimator(), scene, cams, det, boxes=boxes)
+    assert [p.num_points for p in poses] == [len(c) for c in clouds]
+
+
+def test_bad_shapes_raise():
+    joints, cams, clouds, det, boxes = _frame()
+    with pytest.raises(ValueError, match="det2d"):
+        estimate_poses(_estimator(), None, cams, det[:, :2])
+    with pytest.raises(ValueError, match="boxes"):
+        estimate_poses(_estimator(), None, cams, det, boxes=boxes[:2])
+
+
+def test_cli_on_a_licampose_folder_and_overlay(tmp_path, monkeypatch):
+    from pathlib import Path
+    ex = Path(__file__).resolve().parents[1].parent / "shared" / "licampose_examples" / "BasketBall_example"
+    if not ex.is_dir():
+        pytest.skip("../shared/licampose_examples absent")
+    est = _estimator()
+    ck = tmp_path / "fused.pt"
+    save_checkpoint(ck, est, None, 0, [])
+    out = tmp_path / "poses.json"
+    main(["--checkpoint", str(ck), "--licampose", str(ex), "--out", str(out)])
+    doc = json.loads(out.read_text())
+    assert [p["person_id"] for p in doc["persons"]] == [1, 2, 3]
+    # persons 2 and 3 have clouds but no 2D poses: LiDAR evidence only, still a pose
+    assert all(np.isfinite(np.array(p["joints15"])).all() for p in doc["persons"])
+    from pipeline.io.licampose import load_licampose
+    fr = load_licampose(ex)
+    poses = estimate_poses(est, None, fr.cameras, fr.det2d[:1], person_points=fr.person_points[:1])
+    pic = render_overlay([None] * 4, fr.cameras, poses, tmp_path / "o.png", det2d=fr.det2d[:1], width=256)
+    assert pic.is_file()
