@@ -18,8 +18,6 @@ stages:
       - render
       - labels
       - output.shard_frames
-      - output.images
-      - output.depth
     outs:
       - data/sim/train
       - data/sim/test

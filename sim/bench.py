@@ -29,7 +29,7 @@ def compose_config(overrides=()):
 def basketball_frames_per_s(frames: int = 20) -> dict:
     from sim.generate import FrameSimulator
 
-    cfg = compose_config(["rig=basketball", "output.images=false"])
+    cfg = compose_config(["rig=basketball", "render=none"])
     sim = FrameSimulator(cfg)
     sim.simulate(0)  # warm-up: model caches, first BVH build
     t0 = time.perf_counter()
@@ -42,7 +42,7 @@ def basketball_frames_per_s(frames: int = 20) -> dict:
 def shard_scaling(frames_per_shard: int = 5, shards: int = 4) -> dict:
     from sim.generate import generate_dataset
 
-    cfg = compose_config(["rig=basketball", "output.images=false", "output.progress=false",
+    cfg = compose_config(["rig=basketball", "render=none", "output.progress=false",
                           f"frames={frames_per_shard * shards}", f"output.shard_frames={frames_per_shard}"])
     rates = {}
     tmp = Path(tempfile.mkdtemp(prefix="licam-bench-"))
@@ -67,7 +67,10 @@ def main(argv=None):
     from sim import sensor_bench
 
     figures = {}
-    figures.update(sensor_bench.run(render=not args.skip_render))
+    figures.update(sensor_bench.lidar_scan_efficiency())
+    figures.update(sensor_bench.raycaster_comparison())
+    if not args.skip_render:
+        figures.update(sensor_bench.render_overhead())
     figures.update(basketball_frames_per_s(args.frames))
     if not args.skip_scaling:
         figures.update(shard_scaling())

@@ -216,8 +216,6 @@ class LabelConfig:
 @dataclass
 class OutputConfig:
     shard_frames: int = 10
-    images: bool = True
-    depth: bool = True
     workers: int = 1
     progress: bool = True
 

@@ -81,7 +81,7 @@ class Frame:
     def images(self) -> list[np.ndarray]:
         """Decoded RGB images (H, W, 3) uint8 per view, at the dataset's image scale."""
         if self._images is None:
-            raise DatasetError("this dataset was written without images (output.images=false)")
+            raise DatasetError("this dataset was written without images (render.enabled=false)")
         return self._images()
 
 

@@ -81,17 +81,18 @@ class FrameSimulator:
         caster_args = {"nthreads": threads} if (threads and cfg.raycaster == "open3d") else {}
         self.caster = make_raycaster(cfg.raycaster, **caster_args)
         self.renderer = None
-        if cfg.output.images:
+        if cfg.render.enabled:
             from sim.render import Renderer
 
             self.renderer = Renderer(cfg.render)
+        self._static_uploaded = False
         self._face_part = None
 
     @property
     def rig(self) -> Rig:
         return Rig(cameras=self.cameras,
                    lidars=[LidarInfo(l.name, l.pose, to_plain(self.cfg.lidar)) for l in self.lidars],
-                   image_scale=float(getattr(self.cfg.render, "scale", 1.0)))
+                   image_scale=image_scale(self.cfg))
 
     def simulate(self, i: int) -> FrameRecord:
         cfg = self.cfg
@@ -131,16 +132,28 @@ class FrameSimulator:
             colors=np.asarray(sf.colors, dtype=np.float32), joints2d=joints2d, in_image=in_image,
             visible=visible, det2d=det2d)
         if self.renderer is not None:
-            rgb, dep = [], []
-            for cam in self.cameras:
-                color, d = self.renderer.render(sf, cam)
-                rgb.append(color)
-                dep.append(d)
-            rec.rgb, rec.depth = rgb, dep
+            from sim.render import RenderMesh
+
+            if not self._static_uploaded:  # props do not move: upload them once
+                self.renderer.set_static_meshes([RenderMesh(m.vertices, m.faces, color=tuple(m.color), name=m.name)
+                                                 for m in sf.props])
+                self._static_uploaded = True
+            people = [RenderMesh(sf.vertices[p], sf.faces, vertex_colors=self.scene.vertex_colors[p],
+                                 name=f"person{int(sf.person_ids[p])}") for p in range(P)]
+            views = self.renderer.render_views(self.cameras, people)
+            rec.rgb = [v[0] for v in views]
+            rec.depth = [v[1] for v in views]
         return rec
 
 
-def shard_tables(records: list[FrameRecord], num_views: int, depth: bool = True) -> dict:
+def image_scale(cfg: SimConfig) -> float:
+    """Stored image size / calibrated size (as sim.render.Renderer.output_camera sizes images)."""
+    if cfg.render.width is not None:
+        return cfg.render.width / cfg.rig.camera.width
+    return float(cfg.render.scale)
+
+
+def shard_tables(records: list[FrameRecord], num_views: int) -> dict:
     """Concatenate frame records into the five tables of one shard (rows sorted by frame)."""
     cat = np.concatenate
     frames = shards.make_table("frames", {
@@ -181,7 +194,7 @@ def shard_tables(records: list[FrameRecord], num_views: int, depth: bool = True)
             img_cols["rgb_png"].append(_png(r.rgb[v]))
             # depth as 16-bit millimetres (0 = no surface), lossless in PNG
             d_mm = np.clip(np.nan_to_num(r.depth[v], nan=0.0) * 1000.0, 0, 65535).astype(np.uint16)
-            img_cols["depth_png"].append(_png(d_mm) if depth else b"")
+            img_cols["depth_png"].append(_png(d_mm))
     images = shards.make_table("images", img_cols)
     return {"frames": frames, "points": pts, "persons": persons, "views": views, "images": images}
 
@@ -206,7 +219,7 @@ def generate_shard(cfg: SimConfig, out: Path, shard: int, progress=None, threads
         records.append(sim.simulate(i))
         if progress is not None:
             progress.update(1)
-    shards.write_shard(out, shard, shard_tables(records, len(sim.cameras), cfg.output.depth))
+    shards.write_shard(out, shard, shard_tables(records, len(sim.cameras)))
     return hi - lo
 
 
@@ -235,10 +248,10 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
     if not meta_path.exists() or todo:
         cameras, lidars = build_cameras(cfg.rig), build_lidars(cfg.rig, cfg.lidar)
         rig = Rig(cameras=cameras, lidars=[LidarInfo(l.name, l.pose, to_plain(cfg.lidar)) for l in lidars],
-                  image_scale=float(getattr(cfg.render, "scale", 1.0)))
+                  image_scale=image_scale(cfg))
         meta = {"schema_version": shards.SCHEMA_VERSION, "fingerprint": fingerprint,
                 "num_frames": cfg.frames, "shard_frames": cfg.output.shard_frames, "fps": cfg.fps,
-                "seed": cfg.seed, "images": bool(cfg.output.images), "rig": rig.to_dict(),
+                "seed": cfg.seed, "images": bool(cfg.render.enabled), "rig": rig.to_dict(),
                 "joints15": list(__import__("sim.skeleton", fromlist=["JOINTS15"]).JOINTS15),
                 "config": to_plain(cfg), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         if meta_path.exists():  # keep the creation record of a resumed run

@@ -1,5 +1,3 @@
 shard_frames: 10     # frames per Parquet shard (the unit of atomic writes, resume and parallelism)
-images: true         # store RGB (and depth) PNGs in the images table
-depth: true
 workers: 1           # shards generated in parallel within one job (joblib processes)
 progress: true

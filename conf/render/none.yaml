@@ -1,0 +1,2 @@
+# No camera images: LiDAR, labels and simulated 2D detections only (fastest).
+enabled: false
