@@ -491,8 +491,9 @@ def returns_from_hits(lidar: Lidar, rays: np.ndarray, times: np.ndarray, hits: R
     intensity = signal
     if nz.intensity_falloff_m > 0:
         intensity = signal / (1 + (r * np.float32(1 / nz.intensity_falloff_m)) ** 2)
+    # rho <= 1, cos <= 1, falloff <= 1: intensity is already in [0, 1]
     return LidarScan(points=points, mesh_id=mesh_id, prim_id=hits.prim_id[idx], range=r,
-                     intensity=np.clip(intensity, 0, 1), ray_time=times[idx], lidar=lidar.name)
+                     intensity=intensity, ray_time=times[idx], lidar=lidar.name)
 
 
 # --- the paper's depth-image sampling ---------------------------------------------------------

@@ -45,7 +45,8 @@ class RenderConfig:
     enabled: bool = True
     backend: str = "egl"                  # egl | osmesa (one per process, see module doc)
     scale: float = 1.0                    # output size = camera size * scale ...
-    width: int | None = None              # ... unless width is given (height follows the aspect)
+    width: int | None = None              # ... or these overrides (one given: the other follows
+    height: int | None = None             #     the camera's aspect); intrinsics scale with them
     ambient: float = 0.35                 # ambient light level, 0..1
     light_intensity: float = 3.0          # directional head-light (along each view's axis)
     background: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -60,8 +61,10 @@ class RenderConfig:
                              f"{list(RENDER_BACKENDS)}")
         if not self.scale > 0:
             raise ValueError(f"render.scale: must be > 0, got {self.scale}")
-        if self.width is not None and int(self.width) < 1:
-            raise ValueError(f"render.width: must be a positive integer or null, got {self.width}")
+        for key in ("width", "height"):
+            value = getattr(self, key)
+            if value is not None and (int(value) != value or value < 1):
+                raise ValueError(f"render.{key}: must be a positive integer or null, got {value}")
         if not 0 <= self.ambient <= 1:
             raise ValueError(f"render.ambient: must be in [0, 1], got {self.ambient}")
         if not self.light_intensity >= 0:
@@ -313,8 +316,22 @@ class Renderer:
     # --- cameras ----------------------------------------------------------------------------
     def output_camera(self, camera: Camera) -> Camera:
         """The camera at the configured output size (intrinsics scaled accordingly)."""
-        factor = (self.cfg.width / camera.width) if self.cfg.width is not None else self.cfg.scale
-        return camera if factor == 1.0 else camera.scaled(factor)
+        w, h = self.cfg.width, self.cfg.height
+        if w is None and h is None:
+            factor = self.cfg.scale
+            return camera if factor == 1.0 else camera.scaled(factor)
+        sx = w / camera.width if w is not None else h / camera.height
+        sy = h / camera.height if h is not None else sx
+        w = w if w is not None else int(round(camera.width * sx))
+        h = h if h is not None else int(round(camera.height * sy))
+        if (w, h) == (camera.width, camera.height):
+            return camera
+        # pixel centres at integers: u' = (u + 0.5) * s - 0.5 (as Camera.scaled does)
+        K = camera.K.copy()
+        K[0, 0], K[0, 1], K[0, 2] = K[0, 0] * sx, K[0, 1] * sx, (K[0, 2] + 0.5) * sx - 0.5
+        K[1, 1], K[1, 2] = K[1, 1] * sy, (K[1, 2] + 0.5) * sy - 0.5
+        return Camera(K=K, R=camera.R, t=camera.t, width=w, height=h, dist=camera.dist,
+                      name=camera.name)
 
     def _target(self, width: int, height: int) -> _Target:
         key = (width, height)

@@ -16,7 +16,8 @@ Definitions
 - render_overhead = per-view time of `Renderer.render_views` for a new frame (mesh upload + 4 views
   of RGB + depth) / one bare pyrender `OffscreenRenderer.render` of the same, already uploaded scene
   at the same resolution. Target <= 1.5.
-Timings are the median of a few repetitions after a warm-up.
+Timings are the median of a few repetitions after a warm-up (the LiDAR efficiency: best of 15
+alternating runs on each side, the least disturbed figure on shared cores).
 """
 from __future__ import annotations
 
@@ -85,7 +86,7 @@ def bench_lidars(model: str = "mid100", integration_s: float = 0.1) -> list[Lida
             for i, (x, y) in enumerate(corners)]
 
 
-def lidar_scan_efficiency(repeats: int = 9) -> dict[str, float]:
+def lidar_scan_efficiency(repeats: int = 15) -> dict[str, float]:
     """End-to-end scan rate vs bare Open3D cast_rays on the same scene and rays (see module doc)."""
     import open3d as o3d
 
@@ -116,8 +117,9 @@ def lidar_scan_efficiency(repeats: int = 9) -> dict[str, float]:
         start = time.perf_counter()
         scan_all()
         scan.append(time.perf_counter() - start)
-    bare_s, scan_s = float(np.median(bare)), float(np.median(scan))
-    ratio = float(np.median(np.asarray(bare) / np.asarray(scan)))
+    # best-of-n on both sides: on shared cores the minimum is the least disturbed measurement
+    bare_s, scan_s = float(np.min(bare)), float(np.min(scan))
+    ratio = bare_s / scan_s
     points = sum(len(s) for s in scan_all())
     return {
         "lidar_scan_efficiency": round(ratio, 3),

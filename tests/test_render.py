@@ -115,6 +115,15 @@ def test_output_size_scaling_and_vertex_colours(renderer):
     assert c[1] > 100 and c[0] < 60 and c[2] < 60
     assert depth[H // 4, W // 4] == pytest.approx(3.5, abs=1e-3)
     small.close()
+    # an explicit output size: the box centre still lands where the scaled camera projects it
+    sized = Renderer(RenderConfig(width=100, height=50))
+    rgb, depth = sized.render(cam, [RenderMesh(v, f, vertex_colors=colours)])
+    assert rgb.shape == (50, 100, 3)
+    out_cam = sized.output_camera(cam)
+    uv, _ = out_cam.project(np.array([[0.0, 0.0, 0.5]]))
+    u, vv = np.rint(uv[0]).astype(int)
+    assert depth[vv, u] == pytest.approx(3.5, abs=1e-3)
+    sized.close()
 
 
 def test_config_and_mesh_validation():
