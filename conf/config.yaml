@@ -1,8 +1,8 @@
 # The default config: `python -m sim` writes a dataset of the basketball rig; `dvc repro` runs the
 # study (params.yaml is the composition of this file: regenerate it with `python -m sim.params`).
 defaults:
+  - lidar: mid100         # before rig: a rig preset may pick its LiDAR model (override /lidar)
   - rig: basketball
-  - lidar: mid100
   - avatars: default
   - motion: library
   - render: default

@@ -85,20 +85,24 @@ def _coerce(value, tp, path: str):
     return value
 
 
-def build_dataclass(cls, data, path: str):
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def build_dataclass(cls, data, path: str = ""):
     """Build dataclass `cls` from a mapping, naming the dotted key of any problem."""
     if isinstance(data, cls):
         return data
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping for {cls.__name__}, got {data!r}")
+        raise ConfigError(f"{path or 'config'}: expected a mapping for {cls.__name__}, got {data!r}")
     hints = typing.get_type_hints(cls)
     known = {f.name for f in dataclasses.fields(cls) if f.init}
     for key in data:
         if key not in known:
-            raise ConfigError(f"{path}.{key}: unknown key (valid keys: {', '.join(sorted(known))})")
-    kwargs = {k: _coerce(v, hints.get(k, Any), f"{path}.{k}") for k, v in data.items()}
+            raise ConfigError(f"{_join(path, key)}: unknown key (valid keys: {', '.join(sorted(known))})")
+    kwargs = {k: _coerce(v, hints.get(k, Any), _join(path, k)) for k, v in data.items()}
     try:
         obj = cls(**kwargs)
         validate = getattr(obj, "validate", None)
@@ -113,6 +117,8 @@ def build_dataclass(cls, data, path: str):
         if first.startswith(leaf + ".") or first == leaf + ":":  # message already names this section
             parent = path.rsplit(".", 1)[0] if "." in path else ""
             raise ConfigError(f"{parent}.{msg}" if parent else msg) from None
+        if not path:
+            raise ConfigError(msg) from None
         raise ConfigError(f"{path}.{msg}" if first.endswith(":") else f"{path}: {msg}") from None
     return obj
 
@@ -289,7 +295,7 @@ def load_config(cfg) -> SimConfig:
     sections = _section_schemas()
     for key, schema in sections.items():
         data[key] = build_dataclass(schema, data[key], key)
-    sim_cfg = build_dataclass(SimConfig, data, "config")
+    sim_cfg = build_dataclass(SimConfig, data, "")
     for name, split in sim_cfg.splits.items():
         build_dataclass(SplitConfig, split, f"splits.{name}")
     check_cameras_see_scene(sim_cfg.rig)

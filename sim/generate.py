@@ -71,12 +71,13 @@ class FrameSimulator:
 
     def __init__(self, cfg: SimConfig, threads: int | None = None):
         from sim.raycast import make_raycaster
-        from sim.scene import SceneSequence, scene_config_from_rig
+        from sim.rigs import scene_config_from_rig
+        from sim.scene import SceneSequence
 
         self.cfg = cfg
         self.cameras = build_cameras(cfg.rig)
         self.lidars = build_lidars(cfg.rig, cfg.lidar)
-        self.scene = SceneSequence(scene_config_from_rig(cfg.rig, cfg.fps), cfg.avatars, cfg.motion, cfg.seed)
+        self.scene = SceneSequence(scene_config_from_rig(cfg.rig, cfg.fps, cfg.frames), cfg.avatars, cfg.motion, cfg.seed)
         # workers x threads = cores: parallel shard workers must not oversubscribe the CPU
         caster_args = {"nthreads": threads} if (threads and cfg.raycaster == "open3d") else {}
         self.caster = make_raycaster(cfg.raycaster, **caster_args)

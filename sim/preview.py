@@ -94,13 +94,17 @@ def preview(path, frame: int = 0, out=None) -> Path:
     views = [draw_view(ds, f, v) for v in range(len(f.cameras))]
     bounds = ds.meta["config"]["rig"]["bounds"]
     tiles = views + [draw_bev(f, bounds)]
+    th = 360  # every tile at the same height, laid out in rows of up to 3
+    tiles = [t.resize((max(1, int(t.width * th / t.height)), th)) for t in tiles]
     cols = 2 if len(tiles) <= 4 else 3
-    rows = -(-len(tiles) // cols)
-    tw = max(t.width for t in tiles)
-    th = max(t.height for t in tiles)
-    sheet = Image.new("RGB", (cols * tw, rows * th), (40, 40, 40))
-    for i, t in enumerate(tiles):
-        sheet.paste(t, ((i % cols) * tw, (i // cols) * th))
+    rows = [tiles[r:r + cols] for r in range(0, len(tiles), cols)]
+    width = max(sum(t.width for t in row) for row in rows)
+    sheet = Image.new("RGB", (width, th * len(rows)), (40, 40, 40))
+    for r, row in enumerate(rows):
+        x = 0
+        for t in row:
+            sheet.paste(t, (x, r * th))
+            x += t.width
     out = Path(out or Path(path) / f"preview_{frame:05d}.png")
     sheet.save(out)
     return out

@@ -31,3 +31,12 @@ def build_lidars(rig, lidar_cfg) -> list:
     from sim.lidar import Lidar
 
     return [Lidar.from_config(name, pose, lidar_cfg) for name, pose in lidar_poses(rig)]
+
+
+def scene_config_from_rig(rig, fps: float, frames: int):
+    """The scene part of a rig preset (bounds, people, props) as the scene module's config."""
+    from sim.scene import SceneConfig
+
+    xmin, xmax, ymin, ymax = rig.bounds
+    return SceneConfig(num_people=rig.num_people, num_frames=frames, fps=fps, xmin=xmin, xmax=xmax,
+                       ymin=ymin, ymax=ymax, props=list(rig.props))

@@ -3,7 +3,7 @@
 name: basketball
 bounds: [-14.0, 14.0, -7.5, 7.5]   # xmin, xmax, ymin, ymax of the area people move in (m)
 num_people: 10
-props: [hoop, bench]
+props: [hoop, benches]
 nodes:
   - {name: node0, position: [-16.0, 9.0, 1.5], target: [0.0, 0.0, 0.8]}
   - {name: node1, position: [16.0, 9.0, 1.5], target: [0.0, 0.0, 0.8]}
@@ -15,4 +15,3 @@ camera:
   fx: 1207.0
   fy: 1207.0
   dist: [-0.10, 0.094, 0.0, 0.0, -0.017]   # k1 k2 p1 p2 k3, close to the real rig's lenses
-lidar_model: mid100

@@ -3,7 +3,7 @@
 name: mvor
 bounds: [-2.0, 2.0, -1.5, 1.5]
 num_people: 3
-props: [table, walls]
+props: [walls]
 nodes:
   - {name: node0, position: [-2.8, 2.3, 2.6], target: [0.0, 0.0, 0.8]}
   - {name: node1, position: [2.8, 2.3, 2.6], target: [0.0, 0.0, 0.8]}
@@ -14,4 +14,3 @@ camera:
   fx: 538.0
   fy: 538.0
   dist: [0.0, 0.0, 0.0, 0.0, 0.0]
-lidar_model: mid100

@@ -1,4 +1,7 @@
 # Panoptic-like rig (DESIGN.md section 8): 5 nodes (camera + Livox Mid-40) around a 5 m x 5 m stage.
+defaults:
+  - override /lidar@_global_.lidar: mid40
+
 name: panoptic
 bounds: [-2.5, 2.5, -2.5, 2.5]
 num_people: 4
@@ -15,4 +18,3 @@ camera:
   fx: 1000.0
   fy: 1000.0
   dist: [0.0, 0.0, 0.0, 0.0, 0.0]
-lidar_model: mid40

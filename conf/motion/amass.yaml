@@ -1,0 +1,5 @@
+# AMASS clips (SMPL+H or SMPL-X npz), retargeted onto the anny avatars. AMASS is licence-gated:
+# download it yourself and list the files, e.g. motion.amass_files='[/data/amass/CMU/01/01_01_poses.npz]'
+source: amass
+amass_files: []
+amass_pelvis_height: 0.93

@@ -1,0 +1,141 @@
+lidar:
+  model: mid100
+  integration_s: 0.1
+rig:
+  name: basketball
+  bounds:
+  - -14.0
+  - 14.0
+  - -7.5
+  - 7.5
+  num_people: 10
+  props:
+  - hoop
+  - benches
+  nodes:
+  - name: node0
+    position:
+    - -16.0
+    - 9.0
+    - 1.5
+    target:
+    - 0.0
+    - 0.0
+    - 0.8
+  - name: node1
+    position:
+    - 16.0
+    - 9.0
+    - 1.5
+    target:
+    - 0.0
+    - 0.0
+    - 0.8
+  - name: node2
+    position:
+    - 16.0
+    - -9.0
+    - 1.5
+    target:
+    - 0.0
+    - 0.0
+    - 0.8
+  - name: node3
+    position:
+    - -16.0
+    - -9.0
+    - 1.5
+    target:
+    - 0.0
+    - 0.0
+    - 0.8
+  camera:
+    width: 2048
+    height: 1536
+    fx: 1207.0
+    fy: 1207.0
+    dist:
+    - -0.1
+    - 0.094
+    - 0.0
+    - 0.0
+    - -0.017
+avatars:
+  adult_age_years:
+  - 18.0
+  - 75.0
+  child_age_years:
+  - 6.0
+  - 17.0
+  child_fraction: 0.1
+  female_fraction: 0.5
+  height_variety: 1.0
+  weight_range:
+  - 0.3
+  - 0.8
+  muscle_range:
+  - 0.3
+  - 0.8
+  proportions_range:
+  - 0.3
+  - 0.7
+motion:
+  source: library
+  action_weights:
+    walk: 3.0
+    run: 2.0
+    dribble: 2.0
+    idle: 1.0
+    turn: 0.5
+    jump: 0.5
+    shoot: 0.7
+    defend: 1.0
+    wave: 0.3
+    reach: 0.3
+    squat: 0.2
+  walk_speed:
+  - 0.9
+  - 1.6
+  run_speed:
+  - 2.5
+  - 4.0
+  dribble_speed:
+  - 1.0
+  - 2.5
+  action_duration:
+  - 3.0
+  - 8.0
+  blend_time: 0.5
+render:
+  enabled: true
+  backend: egl
+  scale: 0.25
+  width: null
+  ambient: 0.35
+  light_intensity: 3.0
+  distortion: true
+  antialias: false
+labels:
+  det2d_sigma_px: 4.0
+  det2d_outlier_prob: 0.02
+  det2d_swap_prob: 0.03
+  det2d_miss_occluded_prob: 0.5
+  det2d_miss_prob: 0.01
+  occlusion_tolerance_m: 0.05
+  box_margin_m: 0.0
+output:
+  shard_frames: 10
+  workers: 1
+  progress: true
+seed: 0
+frames: 20
+fps: 10.0
+out: data/sim/basketball_s0
+raycaster: open3d
+splits:
+  train:
+    seed: 0
+    frames: 60
+  test:
+    seed: 1000
+    frames: 20
