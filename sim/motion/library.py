@@ -1,0 +1,421 @@
+"""Embedded procedural motion library: walk, run, turn, idle, jump, squat, wave, reach, dribble,
+shoot, defend, in the SMPL 22-joint representation (sim.motion.joints), no download.
+
+Physically grounded where it matters for sensors and labels:
+- Legs are solved by two-link inverse kinematics on the avatar's own thigh / shin lengths, so the
+  ankle goes exactly where the gait puts it. In stance a foot moves backwards relative to the
+  pelvis at the walking speed, i.e. it stays still on the ground (no foot skating); the stride
+  length follows a Froude-number law of the leg length, and the cycle rate is speed / stride.
+- The pelvis height is the highest the stance legs allow (inverted-pendulum bob while walking,
+  flight phases when running, ballistic arcs for jumps).
+Poses are produced per frame from (action, time in action, gait phase, speed), so a scene planner
+can drive many people along its own paths: `body_pose` returns local rotations whose root entry is
+only the body tilt (canonical frame) plus the pelvis offset in the person's heading frame;
+`place_pose` puts that on a world path point and heading. `library_clip` renders a whole
+MotionClip on a straight path for a single person.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.motion.clip import LIBRARY_ACTIONS, MotionClip
+from sim.motion.joints import NUM_JOINTS, SJ
+from sim.motion.retarget import UPRIGHT_FACING_X
+from sim.motion.rotations import rot_x, rot_y, rot_z
+
+G = 9.81
+
+
+@dataclass
+class BodyDims:
+    """Leg geometry of one avatar (metres), from its T-posed pivots."""
+    thigh: float
+    shin: float
+    ankle_height: float      # ankle pivot above the sole, standing
+    hip_drop: float          # pelvis pivot above the hip pivots
+    hip_half_width: float
+    pelvis_height: float     # standing pelvis pivot height
+    hip_forward: float = 0.0  # hip pivots ahead of the pelvis pivot (negative: behind)
+
+    @property
+    def leg(self) -> float:
+        return self.thigh + self.shin
+
+    @classmethod
+    def from_avatars(cls, avatars, index: int) -> "BodyDims":
+        rot = np.broadcast_to(UPRIGHT_FACING_X, (1, NUM_JOINTS, 3, 3))
+        H = float(avatars.pelvis_height[index])
+        piv = avatars.pivots(rot, np.array([[0.0, 0.0, H]]), np.array([index]))[0]
+        hip, knee, ankle = piv[SJ["l_hip"]], piv[SJ["l_knee"]], piv[SJ["l_ankle"]]
+        return cls(thigh=float(np.linalg.norm(knee - hip)), shin=float(np.linalg.norm(ankle - knee)),
+                   ankle_height=float(ankle[2]), hip_drop=float(H - hip[2]),
+                   hip_half_width=float(abs(hip[1] - piv[0, 1])), pelvis_height=H,
+                   hip_forward=float(hip[0] - piv[0, 0]))
+
+
+@dataclass
+class Style:
+    """Per-person variation of the same action."""
+    arm_swing: float = 1.0
+    lean: float = 0.0           # extra forward lean (rad)
+    step_width: float = 0.02    # extra lateral foot offset (m)
+    cadence: float = 1.0        # stride-length multiplier^-1 (1 = the Froude law)
+    right_handed: bool = True
+    time_offset: float = 0.0    # phase offset of cyclic stationary actions (s)
+
+    @classmethod
+    def sample(cls, rng: np.random.Generator) -> "Style":
+        return cls(arm_swing=rng.uniform(0.7, 1.3), lean=rng.uniform(-0.03, 0.06),
+                   step_width=rng.uniform(0.0, 0.05), cadence=rng.uniform(0.93, 1.08),
+                   right_handed=bool(rng.uniform() < 0.85), time_offset=rng.uniform(0, 10))
+
+
+@dataclass
+class BodyPose:
+    rotations: np.ndarray   # (T, 22, 3, 3): [:, 0] = body tilt in the canonical frame
+    offset: np.ndarray      # (T, 3): pelvis (forward, left) offset from the path point, z height
+
+
+def stride_length(speed, body: BodyDims, style: Style | None = None) -> np.ndarray:
+    """Distance of one gait cycle (two steps) at `speed` (Froude law, walk and run)."""
+    v = np.maximum(np.asarray(speed, dtype=np.float64), 0.0)
+    froude = v / np.sqrt(G * body.leg)
+    k = np.interp(v, [1.8, 2.4], [1.15, 1.40])   # runners take relatively longer steps
+    scale = 1.0 if style is None else 1.0 / style.cadence
+    return 2.0 * body.leg * k * np.sqrt(froude) * scale
+
+
+def phase_rate(action: str, speed, body: BodyDims, style: Style | None = None) -> np.ndarray:
+    """Gait cycles per second for `action` at `speed`: the planner integrates it into a phase."""
+    v = np.asarray(speed, dtype=np.float64)
+    if action == "turn":
+        return np.full_like(v, 0.8)          # stepping in place, ~1.6 steps/s
+    if action in ("walk", "run", "dribble"):
+        S = stride_length(v, body, style)
+        return np.where(S > 1e-6, v / np.maximum(S, 1e-6), 0.0)
+    return np.zeros_like(v)
+
+
+def _legs(body: BodyDims, pelvis_z, feet, tilt, foot_pitch):
+    """Two-link IK. feet: (T, 2, 3) ankle targets as (forward, left, up) relative to the pelvis
+    ground point (leg 0 = left); tilt (T, 3, 3) body tilt (canonical); foot_pitch (T, 2) rad,
+    positive = toes down. Returns hip, knee, ankle local rotations, each (T, 2, 3, 3)."""
+    side = np.array([1.0, -1.0])
+    hip_c = np.stack([side * body.hip_half_width, np.full(2, -body.hip_drop),
+                      np.full(2, body.hip_forward)], -1)
+    hip_world = np.einsum("tij,kj->tki", tilt, hip_c)
+    hip_world[..., 1] += pelvis_z[:, None]
+    ankle_c = np.stack([feet[..., 1], feet[..., 2], feet[..., 0]], -1)    # canonical axes
+    t = np.einsum("tji,tkj->tki", tilt, ankle_c - hip_world)               # tilt^T (ankle - hip)
+    l1, l2 = body.thigh, body.shin
+    r = np.clip(np.linalg.norm(t, axis=-1), 0.35 * (l1 + l2), 0.999 * (l1 + l2))
+    phi = np.arctan2(t[..., 0], -t[..., 1])
+    alpha = np.arctan2(t[..., 2], np.hypot(t[..., 0], t[..., 1]))
+    delta = np.arccos(np.clip((l1 ** 2 + r ** 2 - l2 ** 2) / (2 * l1 * r), -1, 1))
+    kappa = np.pi - np.arccos(np.clip((l1 ** 2 + l2 ** 2 - r ** 2) / (2 * l1 * l2), -1, 1))
+    hip = rot_z(phi) @ rot_x(-(alpha + delta))
+    knee = rot_x(kappa)
+    chain = tilt[:, None] @ hip @ knee
+    ankle = np.swapaxes(chain, -1, -2) @ rot_x(foot_pitch)
+    return hip, knee, ankle
+
+
+def _arm(side: float, down, swing, elbow, twist=0.0):
+    """Shoulder and elbow rotations: arm lowered by `down` from the T-pose (rad, 0 = horizontal,
+    pi/2 = hanging), swung forward by `swing`, elbow flexed by `elbow` (forearm forward)."""
+    shoulder = rot_x(-np.asarray(swing)) @ rot_y(side * np.asarray(twist)) @ \
+        rot_z(-side * np.asarray(down))
+    return shoulder, rot_y(-side * np.asarray(elbow))
+
+
+def _frontal_arm(side: float, raise_angle, forearm_up):
+    """Arm raised sideways (`raise_angle` above horizontal) with the forearm rotated up in the
+    frontal plane by `forearm_up` (waving)."""
+    return rot_z(side * np.asarray(raise_angle)), rot_z(side * np.asarray(forearm_up))
+
+
+class _Pose:
+    """Mutable per-frame joint rotations with identity defaults."""
+
+    def __init__(self, T):
+        self.R = np.broadcast_to(np.eye(3), (T, NUM_JOINTS, 3, 3)).copy()
+        self.offset = np.zeros((T, 3))
+
+    def set(self, name, R):
+        self.R[:, SJ[name]] = R
+
+    def arms(self, left, right):
+        for name, (s, e) in (("l", left), ("r", right)):
+            self.set(f"{name}_shoulder", s)
+            self.set(f"{name}_elbow", e)
+
+    def legs(self, hip, knee, ankle):
+        for k, name in enumerate(("l", "r")):
+            self.set(f"{name}_hip", hip[:, k])
+            self.set(f"{name}_knee", knee[:, k])
+            self.set(f"{name}_ankle", ankle[:, k])
+
+    def trunk(self, lean, twist=0.0, side=0.0, head_comp=0.6):
+        """Spread a forward lean / twist / side bend over the three spine joints; the neck
+        compensates part of the lean so the gaze stays level."""
+        lean, twist, side = (np.asarray(a, dtype=np.float64) for a in (lean, twist, side))
+        seg = rot_x(lean / 3) @ rot_y(twist / 3) @ rot_z(side / 3)
+        for name in ("spine1", "spine2", "spine3"):
+            self.set(name, seg)
+        self.set("neck", rot_x(-head_comp * lean) @ rot_y(-0.5 * twist))
+
+    def result(self, tilt):
+        self.R[:, 0] = tilt
+        return BodyPose(rotations=self.R, offset=self.offset)
+
+
+def _standing_feet(body, style, T, extra_width=0.0, forward=0.0):
+    feet = np.zeros((T, 2, 3))
+    feet[..., 0] = np.reshape(forward, (-1, 1)) if np.ndim(forward) else forward
+    feet[..., 1] = np.array([1.0, -1.0]) * (body.hip_half_width + style.step_width + extra_width)
+    feet[..., 2] = body.ankle_height
+    return feet
+
+
+def _stand(body, style, T, drop, tilt, feet=None, pitch=None):
+    """Legs for a standing pose with the pelvis lowered by `drop` (feet flat)."""
+    feet = _standing_feet(body, style, T) if feet is None else feet
+    lateral = np.abs(feet[..., 1]) - body.hip_half_width
+    reach = (body.hip_drop + feet[..., 2] + np.sqrt(
+        np.maximum((0.995 * body.leg) ** 2 - lateral ** 2 - feet[..., 0] ** 2, 0))).min(axis=1)
+    z = np.minimum(body.pelvis_height - drop, reach)
+    pitch = np.zeros((T, 2)) if pitch is None else pitch
+    return z, _legs(body, z, feet, tilt, pitch)
+
+
+def _gait(t, phase, speed, body, style, action):
+    T = len(t)
+    v = np.maximum(speed, 0.0)
+    S = stride_length(v, body, style)
+    if action == "turn":
+        S = np.zeros(T)
+    beta = np.interp(v, [1.8, 2.4], [0.62, 0.38])          # stance fraction, walk -> run
+    run = np.interp(v, [1.8, 2.6], [0.0, 1.0])
+    moving = np.clip(np.maximum(v / 0.3, float(action == "turn")), 0, 1)
+    lift_h = moving * body.leg * (0.07 + 0.12 * run)
+    feet = _standing_feet(body, style, T)
+    pitch = np.zeros((T, 2))
+    unorm = np.zeros((T, 2))
+    comp = np.zeros(T)
+    knee_factor = 0.93 if action == "dribble" else 0.97
+    reach = np.zeros((T, 2))
+    for k, offset in enumerate((0.0, 0.5)):
+        psi = np.mod(phase + offset, 1.0)
+        stance = psi < beta
+        half = beta * S / 2
+        s_sw = np.clip((psi - beta) / np.maximum(1 - beta, 1e-6), 0, 1)
+        u = np.where(stance, half * (1 - 2 * psi / np.maximum(beta, 1e-6)),
+                     -half + 2 * half * (1 - np.cos(np.pi * s_sw)) / 2)
+        lift = np.where(stance, 0.0, lift_h * np.sin(np.pi * s_sw))
+        feet[:, k, 0] = u
+        feet[:, k, 2] = body.ankle_height + lift
+        pitch[:, k] = np.where(stance, 0.0, -0.35 * np.sin(np.pi * s_sw) * moving)
+        unorm[:, k] = np.where(half > 1e-6, u / np.maximum(half, 1e-6), 0.0)
+        Lk = knee_factor * body.leg
+        lateral = np.abs(feet[:, k, 1]) - body.hip_half_width
+        reach[:, k] = body.hip_drop + body.ankle_height + lift + np.sqrt(
+            np.maximum(Lk ** 2 - u ** 2 - lateral ** 2, 0))
+        # Running: the stance leg compresses like a spring (pelvis lowest mid-stance).
+        comp += np.where(stance, run * 0.05 * body.leg * np.sin(np.pi * psi / np.maximum(beta, 1e-6)), 0)
+    z = np.minimum(body.pelvis_height - 0.005, reach.min(axis=1)) - comp
+    lean = {"walk": 0.04, "turn": 0.0, "run": 0.04, "dribble": 0.30}[action] + 0.12 * run + style.lean
+    tilt = rot_x(lean * np.ones(T) * 0.5)
+    hip, knee, ankle = _legs(body, z, feet, tilt, pitch)
+    P = _Pose(T)
+    P.legs(hip, knee, ankle)
+    P.offset[:, 2] = z
+    amp = style.arm_swing * (0.30 * np.clip(v / 1.3, 0, 1.3) + 0.35 * run)
+    elbow_base = 0.25 + 1.15 * run
+    # Each arm swings with the opposite leg.
+    left = _arm(1.0, 1.35 - 0.1 * run, amp * unorm[:, 1], elbow_base + 0.2 * np.maximum(unorm[:, 1], 0))
+    right = _arm(-1.0, 1.35 - 0.1 * run, amp * unorm[:, 0], elbow_base + 0.2 * np.maximum(unorm[:, 0], 0))
+    if action == "dribble":
+        bounce = 0.5 + 0.5 * np.sin(4 * np.pi * phase)     # one bounce per step
+        ball = _arm(-1.0, 1.15, 0.55 + 0.15 * bounce, 0.35 + 0.6 * bounce)
+        if style.right_handed:
+            right = ball
+        else:
+            left = _arm(1.0, 1.15, 0.55 + 0.15 * bounce, 0.35 + 0.6 * bounce)
+    P.arms(left, right)
+    P.trunk(lean * 0.5, twist=-0.12 * amp * unorm[:, 0])
+    return P.result(tilt)
+
+
+def _cycle(t, period):
+    return np.mod(t, period) / period
+
+
+def _idle(t, body, style):
+    T = len(t)
+    tt = t + style.time_offset
+    sway = 0.025 * np.sin(2 * np.pi * tt / 4.0)
+    tilt = rot_x(np.full(T, 0.02)) @ rot_z(0.03 * np.sin(2 * np.pi * tt / 4.0))
+    feet = _standing_feet(body, style, T)
+    feet[..., 1] -= sway[:, None]
+    z, legs = _stand(body, style, T, 0.01, tilt, feet)
+    P = _Pose(T)
+    P.legs(*legs)
+    P.offset[:, 1] = sway
+    P.offset[:, 2] = z
+    breathe = 0.03 * np.sin(2 * np.pi * tt / 3.5)
+    P.arms(_arm(1.0, 1.38, 0.05 + breathe, 0.2), _arm(-1.0, 1.38, 0.05 - breathe, 0.2))
+    P.trunk(0.02 + breathe)
+    P.set("head", rot_y(0.4 * np.sin(2 * np.pi * tt / 7.0)))
+    return P.result(tilt)
+
+
+def _squat(t, body, style):
+    T = len(t)
+    c = _cycle(t + style.time_offset, 3.0)
+    depth = 0.5 * (1 - np.cos(2 * np.pi * c))
+    drop = 0.38 * body.leg * depth
+    lean = 0.55 * depth
+    tilt = rot_x(lean * 0.6)
+    feet = _standing_feet(body, style, T, extra_width=0.06, forward=0.04 + 0.12 * depth)
+    z, legs = _stand(body, style, T, drop, tilt, feet)
+    P = _Pose(T)
+    P.legs(*legs)
+    P.offset[:, 0] = -0.12 * depth
+    P.offset[:, 2] = z
+    arms = 1.5 * depth
+    P.arms(_arm(1.0, 1.38, arms, 0.2), _arm(-1.0, 1.38, arms, 0.2))
+    P.trunk(lean * 0.4)
+    return P.result(tilt)
+
+
+def _jump(t, body, style, height=0.25, period=2.2, arm_mode="jump"):
+    T = len(t)
+    c = np.mod(t, period)
+    flight = np.sqrt(8 * height / G)
+    t0, t1 = 0.55, 0.55 + 0.18                         # crouch until t0, push until t1
+    t2 = t1 + flight                                   # landing
+    crouch = np.interp(c, [0, t0, t1, t2, t2 + 0.15, t2 + 0.5], [0, 1, 0, 0, 0.6, 0])
+    lift = np.where((c >= t1) & (c < t2),
+                    4 * height * ((c - t1) / flight) * (1 - (c - t1) / flight), 0.0)
+    air = ((c >= t1) & (c < t2)).astype(float)
+    drop = 0.22 * body.leg * crouch
+    lean = 0.35 * crouch
+    tilt = rot_x(lean * 0.6)
+    feet = _standing_feet(body, style, T)
+    feet[..., 2] += lift[:, None] - 0.04 * air[:, None] * np.sin(np.pi * np.clip((c - t1) / flight, 0, 1))[:, None]
+    pitch = np.repeat((0.35 * air * np.sin(np.pi * np.clip((c - t1) / flight, 0, 1)))[:, None], 2, 1)
+    z, legs = _stand(body, style, T, drop - lift, tilt, feet, pitch)
+    P = _Pose(T)
+    P.legs(*legs)
+    P.offset[:, 2] = z
+    if arm_mode == "jump":
+        swing = np.interp(c, [0, t0, t1, t2, t2 + 0.5], [0.0, -0.7, 2.6, 2.4, 0.0])
+        P.arms(_arm(1.0, 1.3, swing, 0.3), _arm(-1.0, 1.3, swing, 0.3))
+    else:  # shot: ball to the chest, then both arms up with the elbows extending at release
+        swing = np.interp(c, [0, t0, t1, t1 + flight / 2, t2 + 0.6], [0.3, 1.2, 2.2, 2.7, 0.3])
+        elbow = np.interp(c, [0, t0, t1, t1 + flight / 2, t2 + 0.6], [0.3, 1.8, 1.5, 0.2, 0.3])
+        P.arms(_arm(1.0, 1.2, swing, elbow, twist=0.3), _arm(-1.0, 1.2, swing, elbow, twist=0.3))
+    P.trunk(lean * 0.4)
+    return P.result(tilt)
+
+
+def _wave(t, body, style):
+    P0 = _idle(t, body, style)
+    wave = 1.35 + 0.4 * np.sin(2 * np.pi * 2.0 * (t + style.time_offset))
+    side = -1.0 if style.right_handed else 1.0
+    s, e = _frontal_arm(side, np.full(len(t), 0.25), wave)
+    name = "r" if style.right_handed else "l"
+    P0.rotations[:, SJ[f"{name}_shoulder"]] = s
+    P0.rotations[:, SJ[f"{name}_elbow"]] = e
+    return P0
+
+
+def _reach(t, body, style):
+    P0 = _idle(t, body, style)
+    c = _cycle(t + style.time_offset, 2.5)
+    amount = 0.5 * (1 - np.cos(2 * np.pi * c))
+    side = -1.0 if style.right_handed else 1.0
+    s, e = _arm(side, 1.38 - 0.3 * amount, 0.1 + 2.1 * amount, 0.3 * (1 - amount))
+    name = "r" if style.right_handed else "l"
+    P0.rotations[:, SJ[f"{name}_shoulder"]] = s
+    P0.rotations[:, SJ[f"{name}_elbow"]] = e
+    return P0
+
+
+def _defend(t, body, style):
+    T = len(t)
+    tt = t + style.time_offset
+    sway = 0.07 * np.sin(2 * np.pi * 0.7 * tt)
+    bounce = 0.015 * np.sin(2 * np.pi * 2.8 * tt)
+    lean = 0.35
+    tilt = rot_x(np.full(T, lean * 0.6))
+    feet = _standing_feet(body, style, T, extra_width=0.18)
+    feet[..., 1] -= sway[:, None]
+    z, legs = _stand(body, style, T, 0.13 * body.leg + bounce, tilt, feet)
+    P = _Pose(T)
+    P.legs(*legs)
+    P.offset[:, 1] = sway
+    P.offset[:, 2] = z
+    P.arms(_arm(1.0, 0.55, 0.35, 0.5), _arm(-1.0, 0.55, 0.35, 0.5))
+    P.trunk(np.full(T, lean * 0.4))
+    return P.result(tilt)
+
+
+def body_pose(action: str, t, phase, speed, body: BodyDims, style: Style) -> BodyPose:
+    """The body of one person for frames with times-in-action `t` (T,), gait `phase` (T,) in
+    cycles and path `speed` (T,) m/s."""
+    t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+    phase = np.broadcast_to(np.asarray(phase, dtype=np.float64), t.shape)
+    speed = np.broadcast_to(np.asarray(speed, dtype=np.float64), t.shape)
+    if action in ("walk", "run", "dribble", "turn"):
+        return _gait(t, phase, speed, body, style, action)
+    if action == "idle":
+        return _idle(t, body, style)
+    if action == "squat":
+        return _squat(t, body, style)
+    if action == "jump":
+        return _jump(t, body, style)
+    if action == "shoot":
+        return _jump(t, body, style, height=0.18, period=2.6, arm_mode="shoot")
+    if action == "wave":
+        return _wave(t, body, style)
+    if action == "reach":
+        return _reach(t, body, style)
+    if action == "defend":
+        return _defend(t, body, style)
+    raise ValueError(f"action: unknown {action!r}; known: {LIBRARY_ACTIONS}")
+
+
+def place_pose(pose: BodyPose, path_xy, heading):
+    """World root rotation and pelvis for a BodyPose on path points (T, 2) with headings (T,).
+    Returns (rotations (T, 22, 3, 3) with the world root, pelvis (T, 3))."""
+    heading = np.asarray(heading, dtype=np.float64)
+    Rz = rot_z(heading)
+    rotations = pose.rotations.copy()
+    rotations[:, 0] = Rz @ UPRIGHT_FACING_X @ pose.rotations[:, 0]
+    c, s = np.cos(heading), np.sin(heading)
+    f, l = pose.offset[:, 0], pose.offset[:, 1]
+    pelvis = np.stack([path_xy[:, 0] + c * f - s * l, path_xy[:, 1] + s * f + c * l,
+                       pose.offset[:, 2]], -1)
+    return rotations, pelvis
+
+
+def library_clip(action: str, duration: float, fps: float, body: BodyDims, style: Style,
+                 speed: float = 0.0, heading: float = 0.0) -> MotionClip:
+    """One person doing `action` for `duration` s on a straight path from the origin, as a
+    MotionClip for this body (source_pelvis_height = its own, so retargeting keeps metres)."""
+    if duration <= 0 or fps <= 0:
+        raise ValueError(f"library_clip: duration and fps must be > 0, got {duration}, {fps}")
+    T = int(round(duration * fps)) + 1
+    t = np.arange(T) / fps
+    moving = action in ("walk", "run", "dribble")
+    v = np.full(T, speed if moving else 0.0)
+    phase = np.cumsum(np.r_[0.0, phase_rate(action, v[:-1], body, style) / fps])
+    d = v * t
+    path = np.stack([np.cos(heading) * d, np.sin(heading) * d], -1)
+    pose = body_pose(action, t, phase, v, body, style)
+    rotations, pelvis = place_pose(pose, path, np.full(T, heading))
+    return MotionClip(rotations=rotations, trans=pelvis, fps=fps, name=f"library:{action}",
+                      source_pelvis_height=body.pelvis_height)

@@ -1,0 +1,415 @@
+"""SceneSequence: people (anny avatars + motion) on a planned, collision-free set of paths inside
+the scene bounds, plus static props. `frame(i)` is a pure function of (configs, seed, i).
+
+The constructor plans everything that couples people or frames, cheaply and up front: 2D paths,
+headings, speeds, gait phases and the action schedule for all `num_frames`, by a deterministic
+step-by-step simulation at the scene rate (steer to a goal, turn-rate and acceleration limits, a
+move that would bring two people closer than the planning spacing or leave the bounds is
+refused: the person stops and picks a new goal). Frames only pose bodies from that plan.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim.avatars import AvatarConfig, build_avatars
+from sim.motion.clip import LIBRARY_ACTIONS, LOCOMOTION_ACTIONS, MotionConfig
+from sim.motion.library import BodyDims, BodyPose, Style, body_pose, phase_rate, place_pose
+from sim.motion.retarget import global_rotations
+from sim.motion.rotations import rot_z, slerp_matrices
+from sim.rng import rng_for
+
+PROP_KINDS = ("hoop", "benches", "walls")
+# Largest pelvis offset a library action puts between the pelvis and the planned path point
+# (defend sway, squat shift back): the planner keeps that much extra spacing.
+_MAX_POSE_OFFSET = 0.13
+
+
+@dataclass
+class SceneConfig:
+    num_people: int = 10
+    num_frames: int = 300
+    fps: float = 10.0
+    # Basketball court, 28 x 15 m, centred on the origin.
+    xmin: float = -14.0
+    xmax: float = 14.0
+    ymin: float = -7.5
+    ymax: float = 7.5
+    margin: float = 0.5            # people keep this far inside the bounds
+    min_distance: float = 0.6      # minimum pelvis-centre distance between two people (m)
+    props: list[str] = field(default_factory=lambda: ["hoop", "benches"])
+    ground: bool = True
+    ground_color: tuple[float, float, float] = (0.76, 0.60, 0.42)
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self):
+        if self.num_people < 0:
+            raise ValueError(f"num_people: must be >= 0, got {self.num_people}")
+        if self.num_frames < 1:
+            raise ValueError(f"num_frames: must be >= 1, got {self.num_frames}")
+        if not self.fps > 0:
+            raise ValueError(f"fps: must be > 0, got {self.fps}")
+        if not (self.xmax - self.xmin > 2 * self.margin and self.ymax - self.ymin > 2 * self.margin):
+            raise ValueError("xmin/xmax/ymin/ymax: bounds must be larger than twice the margin")
+        if self.min_distance <= 0:
+            raise ValueError(f"min_distance: must be > 0, got {self.min_distance}")
+        props = [self.props] if isinstance(self.props, str) else list(self.props)
+        props = [p for p in props if p != "none"]
+        unknown = [p for p in props if p not in PROP_KINDS]
+        if unknown:
+            raise ValueError(f"props: unknown {unknown}; known: {PROP_KINDS} or 'none'")
+        self.props = props
+
+
+@dataclass
+class StaticMesh:
+    name: str
+    vertices: np.ndarray   # (n, 3) float32 world
+    faces: np.ndarray      # (m, 3) int32
+    color: np.ndarray      # (3,) float32 RGB in [0, 1]
+
+
+@dataclass
+class SceneFrame:
+    index: int
+    time: float
+    person_ids: np.ndarray   # (P,) int64
+    vertices: np.ndarray     # (P, V, 3) float32
+    faces: np.ndarray        # (F, 3) int32
+    vertex_part: np.ndarray  # (V,) int16, sim.avatars.PART_NAMES
+    joints15: np.ndarray     # (P, 15, 3) float32
+    coco17: np.ndarray       # (P, 17, 3) float32
+    colors: np.ndarray       # (P, 3) float32
+    actions: list[str]
+    props: list[StaticMesh]
+
+
+# ---------------------------------------------------------------------------------------------
+# Props
+
+def _mesh(name, tm, color) -> StaticMesh:
+    return StaticMesh(name=name, vertices=np.asarray(tm.vertices, dtype=np.float32),
+                      faces=np.asarray(tm.faces, dtype=np.int32),
+                      color=np.asarray(color, dtype=np.float32))
+
+
+def _box(extents, center):
+    import trimesh
+
+    return trimesh.creation.box(extents=extents,
+                                transform=trimesh.transformations.translation_matrix(center))
+
+
+def build_props(cfg: SceneConfig) -> list[StaticMesh]:
+    """Ground quad plus the configured props, with regulation-like sizes."""
+    import trimesh
+
+    props = []
+    if cfg.ground:
+        pad = 6.0
+        x0, x1, y0, y1 = cfg.xmin - pad, cfg.xmax + pad, cfg.ymin - pad, cfg.ymax + pad
+        verts = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], dtype=np.float32)
+        props.append(StaticMesh("ground", verts, np.array([[0, 1, 2], [0, 2, 3]], np.int32),
+                                np.asarray(cfg.ground_color, np.float32)))
+    cy = (cfg.ymin + cfg.ymax) / 2
+    if "hoop" in cfg.props:
+        # Backboard 1.8 x 1.05 m, lower edge 2.90 m, 1.2 m in from the baseline; rim 3.05 m high,
+        # 0.45 m across, 0.15 m in front of the board; pole 1 m behind the baseline.
+        for k, (base, inward) in enumerate(((cfg.xmin, 1.0), (cfg.xmax, -1.0))):
+            board_x = base + inward * 1.2
+            pole_x = base - inward * 1.0
+            pole = trimesh.creation.cylinder(radius=0.1, height=3.5)
+            pole.apply_translation([pole_x, cy, 1.75])
+            arm = _box([abs(board_x - pole_x), 0.12, 0.12], [(board_x + pole_x) / 2, cy, 3.3])
+            board = _box([0.05, 1.8, 1.05], [board_x, cy, 2.9 + 0.525])
+            rim = trimesh.creation.torus(major_radius=0.225, minor_radius=0.01)
+            rim.apply_translation([board_x + inward * (0.15 + 0.225), cy, 3.05])
+            props.append(_mesh(f"hoop_pole_{k}", trimesh.util.concatenate([pole, arm]),
+                               (0.25, 0.25, 0.28)))
+            props.append(_mesh(f"hoop_board_{k}", board, (0.95, 0.95, 0.95)))
+            props.append(_mesh(f"hoop_rim_{k}", rim, (0.90, 0.35, 0.05)))
+    if "benches" in cfg.props:
+        # Two 4 m team benches, 0.45 m seat height, 1.5 m outside the sideline.
+        for k, x in enumerate((-3.0, 3.0)):
+            y = cfg.ymax + 1.5
+            seat = _box([4.0, 0.4, 0.05], [x + (cfg.xmin + cfg.xmax) / 2, y, 0.425])
+            legs = [_box([0.06, 0.36, 0.4], [x + (cfg.xmin + cfg.xmax) / 2 + dx, y, 0.2])
+                    for dx in (-1.9, 0.0, 1.9)]
+            props.append(_mesh(f"bench_{k}", trimesh.util.concatenate([seat] + legs),
+                               (0.45, 0.30, 0.18)))
+    if "walls" in cfg.props:
+        # Hall walls 4 m outside the bounds, 6 m high, 0.2 m thick.
+        pad, h, th = 4.0, 6.0, 0.2
+        x0, x1, y0, y1 = cfg.xmin - pad, cfg.xmax + pad, cfg.ymin - pad, cfg.ymax + pad
+        walls = [([x1 - x0 + th, th, h], [(x0 + x1) / 2, y0, h / 2]),
+                 ([x1 - x0 + th, th, h], [(x0 + x1) / 2, y1, h / 2]),
+                 ([th, y1 - y0, h], [x0, (y0 + y1) / 2, h / 2]),
+                 ([th, y1 - y0, h], [x1, (y0 + y1) / 2, h / 2])]
+        for k, (ext, c) in enumerate(walls):
+            props.append(_mesh(f"wall_{k}", _box(ext, c), (0.82, 0.82, 0.78)))
+    return props
+
+
+# ---------------------------------------------------------------------------------------------
+# Planning
+
+@dataclass
+class _Plan:
+    xy: np.ndarray          # (N, T, 2) path points
+    heading: np.ndarray     # (N, T)
+    speed: np.ndarray       # (N, T) realised path speed (m/s)
+    phase: np.ndarray       # (N, T) gait phase (cycles)
+    action: np.ndarray      # (N, T) index into the action list
+    action_start: np.ndarray  # (N, T) start frame of the current action segment
+    prev_action: np.ndarray   # (N, T) previous segment's action (-1 if none)
+    prev_start: np.ndarray    # (N, T) previous segment's start frame
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+class _Planner:
+    def __init__(self, cfg: SceneConfig, mcfg: MotionConfig, bodies, styles, seed, actions):
+        self.cfg, self.mcfg, self.bodies, self.styles = cfg, mcfg, bodies, styles
+        self.seed, self.actions = seed, actions
+        self.lo = np.array([cfg.xmin + cfg.margin, cfg.ymin + cfg.margin])
+        self.hi = np.array([cfg.xmax - cfg.margin, cfg.ymax - cfg.margin])
+        self.spacing = cfg.min_distance + 2 * _MAX_POSE_OFFSET
+
+    def _initial_positions(self, N):
+        rng = rng_for(self.seed, "scene_start")
+        pos = np.zeros((N, 2))
+        for i in range(N):
+            for _ in range(2000):
+                p = rng.uniform(self.lo, self.hi)
+                if i == 0 or np.min(np.linalg.norm(pos[:i] - p, axis=1)) >= self.spacing + 0.4:
+                    pos[i] = p
+                    break
+            else:
+                raise ValueError(f"num_people: cannot place {N} people {self.spacing + 0.4:.2f} m "
+                                 f"apart inside the bounds; enlarge the bounds or use fewer people")
+        return pos, rng.uniform(-np.pi, np.pi, N)
+
+    def _schedule(self, i, T):
+        """Per-frame action index and segment starts for person i."""
+        rng = rng_for(self.seed, "scene_actions", i)
+        names = list(self.mcfg.action_weights)
+        w = np.array([self.mcfg.action_weights[n] for n in names], dtype=np.float64)
+        w /= w.sum()
+        action = np.zeros(T, np.int64)
+        start = np.zeros(T, np.int64)
+        prev = np.full(T, -1, np.int64)
+        prev_start = np.zeros(T, np.int64)
+        k, last, last_start = 0, -1, 0
+        segments = []
+        while k < T:
+            n = max(1, int(round(rng.uniform(*self.mcfg.action_duration) * self.cfg.fps)))
+            a = self.actions.index(names[rng.choice(len(names), p=w)])
+            action[k:k + n], start[k:k + n] = a, k
+            prev[k:k + n], prev_start[k:k + n] = last, last_start
+            segments.append((k, n, a))
+            last, last_start = a, k
+            k += n
+        speeds = []
+        for _, n, a in segments:
+            name = self.actions[a]
+            rngv = {"walk": self.mcfg.walk_speed, "run": self.mcfg.run_speed,
+                    "dribble": self.mcfg.dribble_speed}.get(name)
+            speeds.append(rng.uniform(*rngv) if rngv else 0.0)
+        desired = np.zeros(T)
+        for (k0, n, _), v in zip(segments, speeds):
+            desired[k0:k0 + n] = v
+        turn_dir = np.where(rng.uniform(size=T) < 0.5, -1.0, 1.0)[start]
+        return action, start, prev, prev_start, desired, turn_dir
+
+    def plan(self) -> _Plan:
+        cfg = self.cfg
+        N, T, dt = cfg.num_people, cfg.num_frames, 1.0 / cfg.fps
+        xy = np.zeros((N, T, 2))
+        heading = np.zeros((N, T))
+        speed = np.zeros((N, T))
+        phase = np.zeros((N, T))
+        sched = [self._schedule(i, T) for i in range(N)]
+        action = np.array([s[0] for s in sched]).reshape(N, T)
+        start = np.array([s[1] for s in sched]).reshape(N, T)
+        prev = np.array([s[2] for s in sched]).reshape(N, T)
+        prev_start = np.array([s[3] for s in sched]).reshape(N, T)
+        desired = np.array([s[4] for s in sched]).reshape(N, T)
+        turn_dir = np.array([s[5] for s in sched]).reshape(N, T)
+        if N == 0:
+            return _Plan(xy, heading, speed, phase, action, start, prev, prev_start)
+        pos, head = self._initial_positions(N)
+        goal_rng = [rng_for(self.seed, "scene_goals", i) for i in range(N)]
+        goals = np.array([g.uniform(self.lo, self.hi) for g in goal_rng])
+        v = np.zeros(N)
+        ph = np.array([rng_for(self.seed, "scene_phase", i).uniform() for i in range(N)])
+        for k in range(T):
+            xy[:, k], heading[:, k], speed[:, k], phase[:, k] = pos, head, v, ph
+            if k == T - 1:
+                break
+            names = [self.actions[a] for a in action[:, k]]
+            new_head = head.copy()
+            target_v = np.zeros(N)
+            for i, name in enumerate(names):
+                if name in LOCOMOTION_ACTIONS:
+                    d = goals[i] - pos[i]
+                    if np.linalg.norm(d) < 1.0:
+                        goals[i] = goal_rng[i].uniform(self.lo, self.hi)
+                        d = goals[i] - pos[i]
+                    rate = np.radians(90 if name == "run" else 130)
+                    err = _wrap(np.arctan2(d[1], d[0]) - head[i])
+                    new_head[i] = head[i] + np.clip(err, -rate * dt, rate * dt)
+                    # Slow down while turning sharply, like people do.
+                    target_v[i] = desired[i, k] * max(0.3, np.cos(min(abs(err), np.pi / 2)))
+                elif name == "turn":
+                    new_head[i] = head[i] + turn_dir[i, k] * np.radians(70) * dt
+            accel = np.where(target_v > v, 2.5, 5.0) * dt
+            new_v = v + np.clip(target_v - v, -accel, accel)
+            step = new_v[:, None] * np.stack([np.cos(new_head), np.sin(new_head)], -1) * dt
+            cand = pos + step
+            moved = np.linalg.norm(step, axis=1) > 0
+            # Refuse moves that leave the bounds or come too close; stopping is always safe
+            # because the previous positions satisfied the spacing.
+            refused = moved & (np.any(cand < self.lo, axis=1) | np.any(cand > self.hi, axis=1))
+            cand[refused] = pos[refused]
+            while True:
+                diff = cand[:, None] - cand[None]
+                dist = np.linalg.norm(diff, axis=-1) + np.eye(N) * 1e9
+                close = dist < self.spacing
+                bad = np.any(close, axis=1) & moved & ~refused
+                if not bad.any():
+                    break
+                cand[bad] = pos[bad]
+                refused |= bad
+            for i in np.flatnonzero(refused):
+                goals[i] = goal_rng[i].uniform(self.lo, self.hi)
+            new_v[refused] = 0.0
+            realised = np.linalg.norm(cand - pos, axis=1) / dt
+            rates = np.array([float(phase_rate(names[i], realised[i], self.bodies[i],
+                                               self.styles[i])) for i in range(N)])
+            ph = ph + rates * dt
+            pos, head, v = cand, new_head, new_v
+            speed[:, k + 1] = realised
+        # speed[:, k] is the speed used to reach frame k; the gait pose at k uses it.
+        return _Plan(xy, heading, speed, phase, action, start, prev, prev_start)
+
+
+# ---------------------------------------------------------------------------------------------
+# The sequence
+
+class SceneSequence:
+    """People and props of one simulated scene; `frame(i)` for 0 <= i < num_frames."""
+
+    def __init__(self, scene_cfg: SceneConfig | None = None, avatar_cfg: AvatarConfig | None = None,
+                 motion_cfg: MotionConfig | None = None, seed: int = 0):
+        self.cfg = scene_cfg or SceneConfig()
+        self.avatar_cfg = avatar_cfg or AvatarConfig()
+        self.motion_cfg = motion_cfg or MotionConfig()
+        self.seed = int(seed)
+        N = self.cfg.num_people
+        self.avatars = build_avatars(self.avatar_cfg, N, self.seed)
+        self.bodies = [BodyDims.from_avatars(self.avatars, i) for i in range(N)]
+        self.styles = [Style.sample(rng_for(self.seed, "motion_style", i)) for i in range(N)]
+        self.person_ids = np.arange(N, dtype=np.int64)
+        self.colors = self.avatars.phenotypes.shirt.astype(np.float32)
+        self.vertex_colors = self.avatars.vertex_colors()   # (P, V, 3) shirt/trousers/skin/shoes
+        self.props = build_props(self.cfg)
+        self.actions = list(LIBRARY_ACTIONS)
+        self._clips = []
+        if self.motion_cfg.source == "amass":
+            self._load_amass()
+        self.plan = _Planner(self.cfg, self.motion_cfg, self.bodies, self.styles, self.seed,
+                             self.actions).plan()
+
+    def _load_amass(self):
+        """AMASS clips play in place on the planned (stationary) spot, looped, each person with
+        its own clip and start offset; their horizontal root motion is not used so that the
+        bounds and spacing guarantees hold (see docs/motion.md)."""
+        from sim.motion.amass import load_amass
+        from sim.motion.resample import resample
+
+        self._clips = [resample(load_amass(f, self.motion_cfg.amass_pelvis_height), self.cfg.fps)
+                       for f in self.motion_cfg.amass_files]
+        rng = rng_for(self.seed, "amass_assign")
+        self._clip_of = rng.integers(len(self._clips), size=self.cfg.num_people)
+        self._clip_start = rng.integers(0, 1 << 30, size=self.cfg.num_people)
+        # The planner keeps everyone in place: only 'idle' is scheduled.
+        self.motion_cfg = MotionConfig(**{**self.motion_cfg.__dict__,
+                                          "action_weights": {"idle": 1.0}})
+
+    def __len__(self):
+        return self.cfg.num_frames
+
+    @property
+    def num_frames(self) -> int:
+        return self.cfg.num_frames
+
+    @property
+    def faces(self) -> np.ndarray:
+        return self.avatars.faces
+
+    def _library_pose(self, p, i) -> tuple[BodyPose, str]:
+        plan, fps = self.plan, self.cfg.fps
+        a = self.actions[plan.action[p, i]]
+        t = (i - plan.action_start[p, i]) / fps
+        args = (plan.phase[p, i:i + 1], plan.speed[p, i:i + 1], self.bodies[p], self.styles[p])
+        pose = body_pose(a, np.array([t]), *args)
+        blend = self.motion_cfg.blend_time
+        prev = plan.prev_action[p, i]
+        if prev >= 0 and t < blend:
+            t_prev = (i - plan.prev_start[p, i]) / fps
+            old = body_pose(self.actions[prev], np.array([t_prev]), *args)
+            w = t / blend
+            w = w * w * (3 - 2 * w)  # smoothstep
+            rot = slerp_matrices(old.rotations, pose.rotations, w)
+            pose = BodyPose(rotations=rot, offset=old.offset * (1 - w) + pose.offset * w)
+        return pose, a
+
+    def _amass_pose(self, p, i):
+        clip = self._clips[self._clip_of[p]]
+        k = int((self._clip_start[p] + i) % clip.num_frames)
+        # Yaw of the clip relative to its first frame, applied on top of the planned heading.
+        root = clip.rotations[k, 0]
+        rot = clip.rotations[k].copy()
+        first_fwd = clip.rotations[0, 0] @ np.array([0.0, 0.0, 1.0])
+        yaw0 = np.arctan2(first_fwd[1], first_fwd[0])
+        rot[0] = rot_z(-yaw0) @ root
+        s = self.avatars.pelvis_height[p] / clip.source_pelvis_height
+        z = self.avatars.pelvis_height[p] + s * (clip.trans[k, 2] - clip.source_pelvis_height)
+        return rot, z, f"amass:{clip.name}"
+
+    def frame(self, i: int) -> SceneFrame:
+        i = int(i)
+        if not 0 <= i < self.cfg.num_frames:
+            raise ValueError(f"frame index: {i} is outside [0, {self.cfg.num_frames}) "
+                             f"(SceneConfig.num_frames)")
+        N = self.cfg.num_people
+        rotations = np.zeros((N, 22, 3, 3))
+        pelvis = np.zeros((N, 3))
+        actions = []
+        plan = self.plan
+        for p in range(N):
+            if self._clips:
+                rot, z, a = self._amass_pose(p, i)
+                rot[0] = rot_z(plan.heading[p, i]) @ rot[0]
+                rotations[p], pelvis[p] = rot, (*plan.xy[p, i], z)
+            else:
+                pose, a = self._library_pose(p, i)
+                r, pel = place_pose(pose, plan.xy[p, i:i + 1], plan.heading[p, i:i + 1])
+                rotations[p], pelvis[p] = r[0], pel[0]
+            actions.append(a)
+        glob = global_rotations(rotations)
+        if self._clips:
+            # Ground each AMASS frame: the lowest foot contact on z = 0 (skeletons differ).
+            gap = self.avatars.ground_gap(self.avatars.pivots(glob, pelvis))
+            pelvis[:, 2] -= gap
+        bodies = self.avatars.pose(glob, pelvis)
+        return SceneFrame(index=i, time=i / self.cfg.fps, person_ids=self.person_ids,
+                          vertices=bodies.vertices, faces=self.avatars.faces,
+                          vertex_part=self.avatars.vertex_part, joints15=bodies.joints15,
+                          coco17=bodies.coco17, colors=self.colors, actions=actions,
+                          props=self.props)

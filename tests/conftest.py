@@ -1,0 +1,11 @@
+"""Shared pytest fixtures. Kept minimal: expensive shared resources only."""
+import pytest
+
+
+@pytest.fixture(scope="session")
+def anny_model():
+    """The one anny body model for the whole session (first build on a fresh machine takes
+    1-2 minutes and fills anny's cache; later sessions load it in seconds)."""
+    from sim.avatars import load_anny_model
+
+    return load_anny_model()
