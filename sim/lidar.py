@@ -521,45 +521,57 @@ def virtual_depth_camera(lidar: Lidar, sensor_dirs: np.ndarray, pixel_deg: float
                   height=height, name=f"{lidar.name}_depth")
 
 
-def scan_depth_image(lidar: Lidar, caster: Raycaster, rng: np.random.Generator,
-                     reflectivity=None, pixel_deg: float = 0.05,
-                     interpolation: str = "nearest") -> LidarScan:
-    """The paper's way: a dense depth image from a virtual pinhole camera at the LiDAR pose, sampled
-    at the pattern's directions (nearest pixel, or bilinear where all 4 neighbours hit the same
-    mesh), then the same return model as `Lidar.scan`. Same rng use as `scan`, so the same seed
-    gives the same directions."""
+def depth_image_hits(lidar: Lidar, caster: Raycaster, rays: np.ndarray, pixel_deg: float = 0.05,
+                     interpolation: str = "nearest") -> RayHits:
+    """First hits of `rays` (N, 6) read from a dense depth image instead of cast one by one.
+
+    The image is ray cast from a virtual pinhole camera at the LiDAR pose covering the rays, with
+    pixels of `pixel_deg`; each ray takes the depth of its nearest pixel, or ("bilinear") the
+    inverse-depth interpolation of its 4 neighbours where all 4 hit the same mesh (1/z is affine
+    across a planar face, so this is exact inside a face). Mesh, triangle and normal come from
+    the nearest pixel.
+    """
     if interpolation not in ("nearest", "bilinear"):
         raise ValueError(f"interpolation: must be 'nearest' or 'bilinear', got {interpolation!r}")
-    rays, times = lidar.world_rays(rng)
-    sensor_dirs = rays[:, 3:].astype(np.float64) @ lidar.pose[:3, :3]
-    cam = virtual_depth_camera(lidar, sensor_dirs, pixel_deg)
+    world_dirs = rays[:, 3:].astype(np.float64)
+    cam = virtual_depth_camera(lidar, world_dirs @ lidar.pose[:3, :3], pixel_deg)
     # dense depth image by ray casting the pixel grid (z-depth = t * cos(angle to the axis))
     uu, vv = np.meshgrid(np.arange(cam.width), np.arange(cam.height))
     pix_dirs = cam.pixel_rays(np.stack([uu, vv], -1).reshape(-1, 2), undistort=False)
     img_hits = caster.cast(np.broadcast_to(lidar.origin, pix_dirs.shape), pix_dirs)
     axis = cam.R[2]
-    depth = (img_hits.t * (pix_dirs @ axis)).astype(np.float32)  # inf on miss
+    depth = img_hits.t * (pix_dirs @ axis)  # inf on miss
     W = cam.width
 
-    world_dirs = rays[:, 3:].astype(np.float64)
     uv, _ = cam.project(lidar.origin.astype(np.float64) + world_dirs, distort=False)
     cos_axis = world_dirs @ axis
-    ui, vi = np.rint(uv[:, 0]).astype(np.int64), np.rint(uv[:, 1]).astype(np.int64)
-    nearest = vi * W + ui
+    nearest = np.rint(uv[:, 1]).astype(np.int64) * W + np.rint(uv[:, 0]).astype(np.int64)
     z = depth[nearest]
     mesh_id = img_hits.mesh_id[nearest]
     if interpolation == "bilinear":
         u0 = np.floor(uv[:, 0]).astype(np.int64)
         v0 = np.floor(uv[:, 1]).astype(np.int64)
         fu, fv = uv[:, 0] - u0, uv[:, 1] - v0
-        taps = [(v0 * W + u0, (1 - fu) * (1 - fv)), (v0 * W + u0 + 1, fu * (1 - fv)),
-                (v0 * W + W + u0, (1 - fu) * fv), (v0 * W + W + u0 + 1, fu * fv)]
+        base = v0 * W + u0
+        taps = [(base, (1 - fu) * (1 - fv)), (base + 1, fu * (1 - fv)),
+                (base + W, (1 - fu) * fv), (base + W + 1, fu * fv)]
         same = np.ones(len(z), dtype=bool)
         for flat, _ in taps:
             same &= (img_hits.mesh_id[flat] == mesh_id) & np.isfinite(depth[flat])
-        zb = sum(np.where(same, depth[flat], 0.0) * w for flat, w in taps)
-        z = np.where(same, zb, z).astype(np.float32)
-    t = (z / cos_axis).astype(np.float32)
-    hits = RayHits(t=np.where(mesh_id >= 0, t, np.inf).astype(np.float32), mesh_id=mesh_id,
-                   prim_id=img_hits.prim_id[nearest], normal=img_hits.normal[nearest])
+        inv = sum(np.where(same, 1.0 / np.where(same, depth[flat], 1.0), 0.0) * w
+                  for flat, w in taps)
+        z = np.where(same, 1.0 / np.where(same, inv, 1.0), z)
+    t = np.where(mesh_id >= 0, z / cos_axis, np.inf).astype(np.float32)
+    return RayHits(t=t, mesh_id=mesh_id, prim_id=img_hits.prim_id[nearest],
+                   normal=img_hits.normal[nearest])
+
+
+def scan_depth_image(lidar: Lidar, caster: Raycaster, rng: np.random.Generator,
+                     reflectivity=None, pixel_deg: float = 0.05,
+                     interpolation: str = "nearest") -> LidarScan:
+    """The paper's way: the pattern's rays read from a dense depth image (`depth_image_hits`),
+    then the same return model as `Lidar.scan`. It uses the rng exactly as `scan` does, so the
+    same seed gives the same rays and, with the same hits, the same returns."""
+    rays, times = lidar.world_rays(rng)
+    hits = depth_image_hits(lidar, caster, rays, pixel_deg, interpolation)
     return returns_from_hits(lidar, rays, times, hits, rng, reflectivity, caster.num_meshes)

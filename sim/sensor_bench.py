@@ -157,6 +157,33 @@ def raycaster_comparison(repeats: int = 3) -> dict[str, float]:
     return out
 
 
+def depth_image_vs_raycast(pixel_deg: float = 0.05) -> dict[str, float]:
+    """The paper's depth-image sampling vs direct ray casting on one Mid-100 frame of the bench
+    scene: per-ray hit-point error where both hit the same mesh, and the time ratio."""
+    from sim.lidar import depth_image_hits
+
+    meshes = bench_scene()
+    caster = make_raycaster("open3d").build(meshes)
+    lidar = bench_lidars()[0]
+    rays, _ = lidar.world_rays(lidar_rng(0, 0, 1))
+    direct_s = _median_seconds(lambda: caster.cast_rays6(rays), repeats=3)
+    direct = caster.cast_rays6(rays)
+    out: dict[str, float] = {}
+    for interpolation in ("nearest", "bilinear"):
+        start = time.perf_counter()
+        sampled = depth_image_hits(lidar, caster, rays, pixel_deg, interpolation)
+        sampled_s = time.perf_counter() - start
+        both = direct.hit & (direct.mesh_id == sampled.mesh_id)
+        err = np.abs(direct.t[both] - sampled.t[both])  # unit rays: point distance = |dt|
+        out[f"depth_image_{interpolation}_median_err_cm"] = round(float(np.median(err)) * 100, 3)
+        out[f"depth_image_{interpolation}_p95_err_cm"] = round(
+            float(np.quantile(err, 0.95)) * 100, 3)
+        out[f"depth_image_{interpolation}_mesh_agreement"] = round(
+            float(np.mean(direct.mesh_id == sampled.mesh_id)), 4)
+        out[f"depth_image_{interpolation}_time_ratio"] = round(sampled_s / direct_s, 1)
+    return out
+
+
 def render_overhead(width: int = 1280, height: int = 720, views: int = 4,
                     repeats: int = 3, backend: str = "egl") -> dict[str, float]:
     """Per-view Renderer time for a new frame / bare pyrender render of the same scene."""
@@ -203,6 +230,7 @@ def run_all() -> dict[str, object]:
     figures: dict[str, object] = {}
     figures.update(lidar_scan_efficiency())
     figures.update(raycaster_comparison())
+    figures.update(depth_image_vs_raycast())
     figures.update(render_overhead())
     return figures
 

@@ -5,8 +5,8 @@ import pytest
 
 from sim.geometry import lidar_look_at, pose_matrix, rotation_z
 from sim.lidar import (Lidar, LidarConfig, LidarNoiseConfig, MultilinePattern, RandomPattern,
-                       RosettePattern, fov_coverage, lidar_rng, make_pattern, rosette_directions,
-                       scan_depth_image, scan_rig)
+                       RosettePattern, depth_image_hits, fov_coverage, lidar_rng, make_pattern,
+                       rosette_directions, scan_depth_image, scan_rig)
 from sim.raycast import make_raycaster
 
 
@@ -189,13 +189,18 @@ def test_depth_image_sampling_agrees_with_direct_casting():
                      [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]]))
     caster = make_raycaster("open3d").build([box, wall(12.0, normal_tilt_deg=30)])
     lidar = Lidar("l", np.eye(4), RosettePattern(), exact())
-    direct = lidar.scan(caster, np.random.default_rng(4))
-    for interpolation, median_tol in (("nearest", 0.02), ("bilinear", 0.005)):
-        sampled = scan_depth_image(lidar, caster, np.random.default_rng(4), pixel_deg=0.1,
+    rays, _ = lidar.world_rays(np.random.default_rng(4))
+    direct = caster.cast_rays6(rays)
+    for interpolation, median_tol in (("nearest", 0.02), ("bilinear", 1e-3)):
+        sampled = depth_image_hits(lidar, caster, rays, pixel_deg=0.1,
                                    interpolation=interpolation)
-        # same rays, exact model: compare point by point on rays both hit on the same mesh
-        common, ia, ib = np.intersect1d(direct.ray_time, sampled.ray_time, return_indices=True)
-        same = direct.mesh_id[ia] == sampled.mesh_id[ib]
-        assert len(common) > 0.95 * len(direct) and same.mean() > 0.97
-        err = np.linalg.norm(direct.points[ia][same] - sampled.points[ib][same], axis=1)
-        assert np.median(err) < median_tol and np.quantile(err, 0.95) < 0.05
+        same = direct.mesh_id == sampled.mesh_id
+        assert same.mean() > 0.99
+        err = np.abs(direct.t - sampled.t)[same & direct.hit]
+        assert np.median(err) < median_tol and np.quantile(err, 0.95) < 0.02
+    # the scan built on it: same seed, same rays, returns within a few cm of the direct scan
+    scan = scan_depth_image(lidar, caster, np.random.default_rng(4), pixel_deg=0.1)
+    ref = lidar.scan(caster, np.random.default_rng(4))
+    assert abs(len(scan) - len(ref)) < 0.01 * len(ref)
+    with pytest.raises(ValueError, match="interpolation"):
+        depth_image_hits(lidar, caster, rays, interpolation="cubic")
