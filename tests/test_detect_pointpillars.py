@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from pipeline.detect import DetectorConfig, build_model, evaluate_detections, load_detector
-from pipeline.detect.pointpillars import PointPillarsDetector, point_features, prepare_cloud
+from pipeline.detect.pointpillars import PointPillarsDetector, fuse_batchnorm, point_features, prepare_cloud
 from pipeline.detect.synthetic import SyntheticDataset, synthetic_frame
 from pipeline.detect.train import build_targets, train_detector
 
@@ -35,9 +35,13 @@ def test_forward_shapes_and_translation_invariant_features():
     cfg = small_cfg()
     frame = synthetic_frame(0, 0, **FRAME)
     cloud = prepare_cloud(frame.points, None, cfg)
-    feats, pillar_of_point, cells = point_features([cloud], cfg)
-    assert feats.shape == (len(cloud.xyz), 7) and pillar_of_point.max() < len(cells)
-    heat, reg = build_model(cfg).eval()(feats, pillar_of_point, cells, 1)
+    inputs = point_features([cloud], cfg)
+    feats, pillar_of_point, cells = inputs.features, inputs.pillar_of_point, inputs.pillar_cells
+    above = int((cloud.height >= cfg.ground_cut).sum())
+    assert feats.shape == (above, 7) and pillar_of_point.max() < len(cells)
+    assert int(inputs.ground_count.sum()) == len(cloud.xyz) - above
+    model = build_model(cfg).eval()
+    heat, reg = model(inputs, 1)
     nx, ny = cfg.grid_shape
     assert heat.shape == (1, 1, ny // 2, nx // 2) and reg.shape == (1, 8, ny // 2, nx // 2)
     # shifting the cloud and the range by whole pillars gives the same features
@@ -45,9 +49,19 @@ def test_forward_shapes_and_translation_invariant_features():
     moved_cfg = small_cfg(x_range=(cfg.x_range[0] + shift[0], cfg.x_range[1] + shift[0]),
                           y_range=(cfg.y_range[0] + shift[1], cfg.y_range[1] + shift[1]))
     moved = prepare_cloud(frame.points + shift, None, moved_cfg)
-    feats2, _, cells2 = point_features([moved], moved_cfg)
-    torch.testing.assert_close(feats2, feats, atol=1e-4, rtol=0)
-    assert torch.equal(cells2, cells)
+    moved_inputs = point_features([moved], moved_cfg)
+    torch.testing.assert_close(moved_inputs.features, feats, atol=1e-4, rtol=0)
+    assert torch.equal(moved_inputs.pillar_cells, cells)
+    # folding BatchNorm for inference changes nothing but rounding
+    with torch.no_grad():
+        for module in model.modules():          # non-trivial BN statistics
+            if isinstance(module, (torch.nn.BatchNorm1d, torch.nn.BatchNorm2d)):
+                module.running_mean.uniform_(-0.5, 0.5)
+                module.running_var.uniform_(0.5, 2.0)
+        ref = model(inputs, 1)
+        fused = fuse_batchnorm(model)(inputs, 1)
+    torch.testing.assert_close(fused[0], ref[0], atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(fused[1], ref[1], atol=1e-4, rtol=1e-4)
 
 
 def test_targets_mark_each_person_centre():

@@ -5,6 +5,7 @@ x_range: [-18.0, 18.0]      # world x/y search range (m); an inference setting (
 y_range: [-9.6, 9.6]
 z_range: [-0.3, 2.7]        # heights relative to the estimated ground plane
 pillar_size: 0.16
+ground_cut: 0.15          # m; lower points only feed the per-cell floor count
 use_intensity: false        # simulated and real Livox intensities differ; off by default
 ground_ransac_iters: 64
 ground_ransac_threshold: 0.05

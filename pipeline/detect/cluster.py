@@ -47,23 +47,28 @@ def fit_box(points: np.ndarray, ground_z: float, margin: float = 0.0,
     """(7,) box around a cluster: min-area yaw, from the ground (or the lowest point if below) to the top."""
     xy = points[:, :2].astype(np.float64)
     centre = xy.mean(axis=0)
-    c, s = np.cos(_YAW_STEPS), np.sin(_YAW_STEPS)
     d = xy - centre
-    u = d[:, :1] * c + d[:, 1:2] * s                       # (n, angles) along the heading
-    v = -d[:, :1] * s + d[:, 1:2] * c
-    # trimmed extents: a few stray points (noise, a neighbour's hand) must not inflate the box
     trim = (trim_percent, 100 - trim_percent) if len(xy) >= 50 else (0, 100)
+    # yaw search on at most 256 evenly strided points (the percentiles over all angles dominate
+    # the cost otherwise); the extents at the chosen yaw use every point
+    sub = d[:: max(1, len(d) // 256)]
+    c, s = np.cos(_YAW_STEPS), np.sin(_YAW_STEPS)
+    u = sub[:, :1] * c + sub[:, 1:2] * s                   # (n, angles) along the heading
+    v = -sub[:, :1] * s + sub[:, 1:2] * c
+    # trimmed extents: a few stray points (noise, a neighbour's hand) must not inflate the box
     u_lo, u_hi = np.percentile(u, trim, axis=0)
     v_lo, v_hi = np.percentile(v, trim, axis=0)
-    extent_u, extent_v = u_hi - u_lo, v_hi - v_lo
-    k = int(np.argmin(extent_u * extent_v))
-    mid_u, mid_v = (u_hi[k] + u_lo[k]) / 2, (v_hi[k] + v_lo[k]) / 2
+    k = int(np.argmin((u_hi - u_lo) * (v_hi - v_lo)))
+    u = d[:, 0] * c[k] + d[:, 1] * s[k]
+    v = -d[:, 0] * s[k] + d[:, 1] * c[k]
+    (u_lo, u_hi), (v_lo, v_hi) = np.percentile(u, trim), np.percentile(v, trim)
+    mid_u, mid_v = (u_hi + u_lo) / 2, (v_hi + v_lo) / 2
     yaw = _YAW_STEPS[k]
     cx = centre[0] + mid_u * np.cos(yaw) - mid_v * np.sin(yaw)
     cy = centre[1] + mid_u * np.sin(yaw) + mid_v * np.cos(yaw)
     bottom = min(ground_z, float(points[:, 2].min()))
     top = float(np.percentile(points[:, 2], 100 - trim_percent)) if len(points) >= 50 else float(points[:, 2].max())
-    return np.array([cx, cy, (bottom + top) / 2, extent_u[k] + 2 * margin, extent_v[k] + 2 * margin,
+    return np.array([cx, cy, (bottom + top) / 2, u_hi - u_lo + 2 * margin, v_hi - v_lo + 2 * margin,
                      top - bottom + margin, yaw])
 
 

@@ -54,6 +54,7 @@ class DetectorConfig:
     y_range: tuple[float, float] = (-9.6, 9.6)
     z_range: tuple[float, float] = (-0.3, 2.7)   # relative to the ground plane
     pillar_size: float = 0.16
+    ground_cut: float = 0.15            # m; lower points only feed the per-cell floor count
     use_intensity: bool = False         # simulated and real intensities differ
     ground_ransac_iters: int = 64
     ground_ransac_threshold: float = 0.05
@@ -110,6 +111,8 @@ class DetectorConfig:
                 raise ValueError(f"detect.{name}: must be [low, high] with low < high, got {lo_hi}")
         if not 0.02 <= self.pillar_size <= 1.0:
             raise ValueError(f"detect.pillar_size: must be in [0.02, 1.0] m, got {self.pillar_size}")
+        if not self.z_range[0] <= self.ground_cut < self.z_range[1]:
+            raise ValueError(f"detect.ground_cut: must lie within z_range {self.z_range}, got {self.ground_cut}")
         nx, ny = self.grid_shape
         if nx * ny > 4_000_000:
             raise ValueError(f"detect.x_range/y_range: {nx}x{ny} pillars is too large a grid")

@@ -57,7 +57,7 @@ def sanitize_points(points, intensity=None, *, name: str = "points"):
 
 
 def estimate_ground(points: np.ndarray, *, iterations: int = 64, threshold: float = 0.05,
-                    seed: int = 0, max_tilt_deg: float = 10.0, sample: int = 4000) -> GroundPlane:
+                    seed: int = 0, max_tilt_deg: float = 10.0, sample: int = 1500) -> GroundPlane:
     """Fit the floor: RANSAC on the lowest part of the cloud, restricted to near-horizontal planes.
 
     The candidates are the points in the lowest 30 % of the height range (people and clutter stand
@@ -66,6 +66,10 @@ def estimate_ground(points: np.ndarray, *, iterations: int = 64, threshold: floa
     with no floor) — documented, never an error; an empty cloud gives z = 0."""
     if len(points) == 0:
         return GroundPlane()
+    rng = rng_for(seed, "detect_ground")
+    if len(points) > 5 * sample:
+        # statistics of a large cloud from a random subset (with replacement: O(subset), not O(N))
+        points = points[rng.integers(0, len(points), 5 * sample)]
     z = points[:, 2]
     z_lo = np.percentile(z, 1.0)
     z_hi = z_lo + 0.25          # the floor is the lowest surface; bench tops etc. stay out
@@ -73,9 +77,8 @@ def estimate_ground(points: np.ndarray, *, iterations: int = 64, threshold: floa
     low = points[z <= z_hi].astype(np.float64)
     if len(low) < 3:
         return fallback
-    rng = rng_for(seed, "detect_ground")
     if len(low) > sample:
-        low = low[rng.choice(len(low), sample, replace=False)]
+        low = low[rng.integers(0, len(low), sample)]
     triples = low[rng.integers(0, len(low), size=(iterations, 3))]       # (H, 3, 3)
     normal = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
     norm = np.linalg.norm(normal, axis=1)
@@ -86,7 +89,10 @@ def estimate_ground(points: np.ndarray, *, iterations: int = 64, threshold: floa
         return fallback
     normal, anchor = normal[ok], triples[ok, 0]
     offset = -(normal * anchor).sum(axis=1)
-    distance = np.abs(low @ normal.T + offset)                            # (n, H)
+    # elementwise rather than `low @ normal.T`: a BLAS call this small costs more in thread
+    # start-up than it computes (measured 30-90 ms on a busy 2-core machine, vs ~1 ms)
+    distance = np.abs(low[:, :1] * normal[:, 0] + low[:, 1:2] * normal[:, 1]
+                      + low[:, 2:3] * normal[:, 2] + offset)                 # (n, H)
     inliers = (distance < threshold).sum(axis=0)
     best = int(np.argmax(inliers))
     if inliers[best] < max(3, 0.05 * len(low)):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -52,29 +53,41 @@ def prepare_cloud(points, intensity, cfg: DetectorConfig, ground: GroundPlane | 
                          ground=ground, num_input=len(xyz))
 
 
-def point_features(clouds: list[PreparedCloud], cfg: DetectorConfig, device="cpu"):
-    """Per-point features (M, F), pillar index per point (M,), flat BEV cell per pillar (P,)."""
+class PillarInput(NamedTuple):
+    features: torch.Tensor         # (M, F) per above-ground point
+    pillar_of_point: torch.Tensor  # (M,) pillar index of each point
+    pillar_cells: torch.Tensor     # (P,) flat BEV cell (b * ny * nx + iy * nx + ix) per pillar
+    ground_count: torch.Tensor     # (B * ny * nx,) floor points per BEV cell
+
+
+def point_features(clouds: list[PreparedCloud], cfg: DetectorConfig, device="cpu") -> PillarInput:
+    """Pillar inputs for a batch of clouds.
+
+    Points lower than `cfg.ground_cut` above the ground (the floor: ~80 % of a court frame) skip
+    the per-point network and only feed a per-cell count channel, which keeps the visibility cue
+    (floor seen / shadowed) at a fifth of the cost."""
     nx, ny = cfg.grid_shape
-    xs, feats_h, inten, batch = [], [], [], []
-    for b, c in enumerate(clouds):
-        xs.append(c.xyz[:, :2])
-        feats_h.append(c.height)
-        inten.append(c.intensity)
-        batch.append(np.full(len(c.xyz), b, dtype=np.int64))
-    xy = torch.from_numpy(np.concatenate(xs)).to(device)
-    h = torch.from_numpy(np.concatenate(feats_h)).to(device)
-    it = torch.from_numpy(np.concatenate(inten)).to(device)
-    bidx = torch.from_numpy(np.concatenate(batch)).to(device)
+    xy = torch.from_numpy(np.concatenate([c.xyz[:, :2] for c in clouds])).to(device)
+    h = torch.from_numpy(np.concatenate([c.height for c in clouds])).to(device)
+    it = torch.from_numpy(np.concatenate([c.intensity for c in clouds])).to(device)
+    bidx = torch.from_numpy(np.concatenate([np.full(len(c.xyz), b, dtype=np.int64)
+                                            for b, c in enumerate(clouds)])).to(device)
     origin = torch.tensor([cfg.x_range[0], cfg.y_range[0]], device=device, dtype=xy.dtype)
     cell = ((xy - origin) / cfg.pillar_size).floor().long()
     cell[:, 0].clamp_(0, nx - 1)
     cell[:, 1].clamp_(0, ny - 1)
     flat = (bidx * ny + cell[:, 1]) * nx + cell[:, 0]
+    num_cells = len(clouds) * ny * nx
+    is_floor = h < cfg.ground_cut
+    ground_count = torch.zeros(num_cells, device=device).index_add_(
+        0, flat[is_floor], torch.ones(int(is_floor.sum()), device=device))
+    body = ~is_floor
+    xy, h, it, cell, flat = xy[body], h[body], it[body], cell[body], flat[body]
     # occupied cells without sorting: a count per BEV cell, then a cell -> pillar lookup table
-    cell_count = torch.zeros(len(clouds) * ny * nx, device=device).index_add_(0, flat, torch.ones_like(h))
+    cell_count = torch.zeros(num_cells, device=device).index_add_(0, flat, torch.ones_like(h))
     pillar_cells = torch.nonzero(cell_count, as_tuple=True)[0]
     num_pillars = len(pillar_cells)
-    lookup = torch.empty(len(cell_count), dtype=torch.long, device=device)
+    lookup = torch.empty(num_cells, dtype=torch.long, device=device)
     lookup[pillar_cells] = torch.arange(num_pillars, device=device)
     pillar_of_point = lookup[flat]
     count = cell_count[pillar_cells]
@@ -88,7 +101,7 @@ def point_features(clouds: list[PreparedCloud], cfg: DetectorConfig, device="cpu
                 torch.log1p(count[pillar_of_point])[:, None] / 4.0]          # pillar occupancy
     if cfg.use_intensity:
         features.append(it[:, None])
-    return torch.cat(features, dim=1), pillar_of_point, pillar_cells
+    return PillarInput(torch.cat(features, dim=1), pillar_of_point, pillar_cells, ground_count)
 
 
 def num_point_features(cfg: DetectorConfig) -> int:
@@ -107,7 +120,7 @@ class PointPillarsNet(nn.Module):
         c0, (c1, c2), ch = cfg.pfn_channels, cfg.backbone_channels, cfg.head_channels
         self.pfn = nn.Sequential(nn.Linear(num_point_features(cfg), c0, bias=False),
                                  nn.BatchNorm1d(c0), nn.ReLU(inplace=True))
-        self.block1 = nn.Sequential(_conv(c0, c1, 2), _conv(c1, c1), _conv(c1, c1))
+        self.block1 = nn.Sequential(_conv(c0 + 1, c1, 2), _conv(c1, c1), _conv(c1, c1))
         self.block2 = nn.Sequential(_conv(c1, c2, 2), _conv(c2, c2), _conv(c2, c2))
         self.up2 = nn.Sequential(nn.ConvTranspose2d(c2, c1, 2, 2, bias=False), nn.BatchNorm2d(c1),
                                  nn.ReLU(inplace=True))
@@ -116,16 +129,19 @@ class PointPillarsNet(nn.Module):
         self.regression = nn.Conv2d(ch, NUM_REG, 1)
         nn.init.constant_(self.heatmap.bias, -4.0)   # focal-loss prior: most cells are background
 
-    def forward(self, features, pillar_of_point, pillar_cells, batch_size: int):
+    def forward(self, inputs: PillarInput, batch_size: int):
         nx, ny = self.cfg.grid_shape
-        per_point = self.pfn(features)
-        pillars = torch.zeros(len(pillar_cells), per_point.shape[1], device=features.device,
+        per_point = self.pfn(inputs.features)
+        pillars = torch.zeros(len(inputs.pillar_cells), per_point.shape[1], device=per_point.device,
                               dtype=per_point.dtype)
-        index = pillar_of_point[:, None].expand_as(per_point)
+        index = inputs.pillar_of_point[:, None].expand_as(per_point)
+        # features are >= 0 after the ReLU, so a zero initial value is a neutral start for max
         pillars = pillars.scatter_reduce(0, index, per_point, reduce="amax", include_self=True)
-        canvas = torch.zeros(batch_size * ny * nx, pillars.shape[1], device=features.device,
+        canvas = torch.zeros(batch_size * ny * nx, pillars.shape[1], device=per_point.device,
                              dtype=pillars.dtype)
-        canvas = canvas.index_copy(0, pillar_cells, pillars)
+        canvas = canvas.index_copy(0, inputs.pillar_cells, pillars)
+        floor = torch.log1p(inputs.ground_count)[:, None] / 4.0
+        canvas = torch.cat([canvas, floor.to(canvas.dtype)], dim=1)
         canvas = canvas.view(batch_size, ny, nx, -1).permute(0, 3, 1, 2)
         x1 = self.block1(canvas)
         x2 = self.up2(self.block2(x1))
@@ -182,8 +198,10 @@ def decode(heatmap: torch.Tensor, regression: torch.Tensor, cfg: DetectorConfig,
 class PointPillarsDetector:
     """Inference wrapper: `detector(points, intensity=None) -> Detections` (world-frame boxes)."""
 
-    def __init__(self, model: PointPillarsNet, cfg: DetectorConfig, device="cpu"):
+    def __init__(self, model: PointPillarsNet, cfg: DetectorConfig, device="cpu", fuse: bool = True):
         self.model = model.to(device).eval()
+        if fuse:
+            self.model = fuse_batchnorm(self.model)
         self.cfg = cfg
         self.device = device
 
@@ -197,9 +215,33 @@ class PointPillarsDetector:
                               f"{self.cfg.z_range} above ground; no detections", RuntimeWarning,
                               stacklevel=2)
             return empty_detections()
-        features, pillar_of_point, pillar_cells = point_features([cloud], self.cfg, self.device)
-        heatmap, regression = self.model(features, pillar_of_point, pillar_cells, 1)
+        heatmap, regression = self.model(point_features([cloud], self.cfg, self.device), 1)
         return decode(heatmap, regression, self.cfg, [cloud.ground])[0]
+
+
+def fuse_batchnorm(model: PointPillarsNet) -> PointPillarsNet:
+    """An inference copy with every BatchNorm folded into the preceding conv / linear layer
+    (same outputs up to float rounding; BatchNorm was ~20 % of the CPU forward time)."""
+    import copy
+
+    from torch.nn.utils.fusion import fuse_conv_bn_eval, fuse_linear_bn_eval
+    fused = copy.deepcopy(model).eval()
+    for seq in fused.modules():
+        if not isinstance(seq, nn.Sequential):
+            continue
+        for i in range(len(seq) - 1):
+            layer, norm = seq[i], seq[i + 1]
+            if isinstance(norm, (nn.BatchNorm1d, nn.BatchNorm2d)):
+                if isinstance(layer, nn.ConvTranspose2d):
+                    seq[i] = fuse_conv_bn_eval(layer, norm, transpose=True)
+                elif isinstance(layer, nn.Conv2d):
+                    seq[i] = fuse_conv_bn_eval(layer, norm)
+                elif isinstance(layer, nn.Linear):
+                    seq[i] = fuse_linear_bn_eval(layer, norm)
+                else:
+                    continue
+                seq[i + 1] = nn.Identity()
+    return fused
 
 
 def build_model(cfg: DetectorConfig) -> PointPillarsNet:
@@ -207,7 +249,7 @@ def build_model(cfg: DetectorConfig) -> PointPillarsNet:
     return PointPillarsNet(cfg.validate())
 
 
-MODEL_SHAPE_KEYS = ("pillar_size", "use_intensity", "pfn_channels", "backbone_channels", "head_channels",
+MODEL_SHAPE_KEYS = ("pillar_size", "ground_cut", "use_intensity", "pfn_channels", "backbone_channels", "head_channels",
                     "z_range")
 
 

@@ -194,8 +194,7 @@ def train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool = True,
                 boxes_list.append(boxes)
             if not clouds:
                 continue
-            features, pillar_of_point, pillar_cells = point_features(clouds, cfg, device)
-            heat_logits, reg_pred = model(features, pillar_of_point, pillar_cells, len(clouds))
+            heat_logits, reg_pred = model(point_features(clouds, cfg, device), len(clouds))
             heat_t, reg_t, mask = build_targets(boxes_list, [c.ground for c in clouds], cfg)
             loss, parts = detection_loss(heat_logits, reg_pred, heat_t.to(device), reg_t.to(device),
                                          mask.to(device))

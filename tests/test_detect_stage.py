@@ -1,0 +1,88 @@
+"""Stage entry points (train / eval) against a fake dataset with the SimDataset reader API,
+and the params.yaml `detect` section."""
+import csv
+import json
+
+import pytest
+import torch
+import yaml
+
+from pipeline.detect.config import ClusterConfig, DetectorConfig
+from pipeline.detect.stage import load_params, main, run_eval, run_train
+from pipeline.detect.synthetic import SyntheticDataset
+
+FRAME = dict(court=(8, 5), num_points=8000, num_people=3)
+DETECT = {"x_range": [-4.8, 4.8], "y_range": [-3.2, 3.2], "epochs": 2, "batch_size": 2,
+          "aug_copy_paste": 1, "score_threshold": 0.1, "cluster": {"min_points": 10}}
+
+
+def fake_factory(path):
+    # a different seed per split, as the simulator's splits use unseen seeds
+    return SyntheticDataset(11 if str(path).endswith("train") else 12, 3, **FRAME)
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_params_section_and_validation(tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"seed": 0, "detect": DETECT}))
+    cfg = load_params(params)
+    assert cfg.x_range == (-4.8, 4.8) and cfg.cluster.min_points == 10
+    params.write_text(yaml.safe_dump({"detect": {"pilar_size": 0.2}}))
+    with pytest.raises(ValueError, match="detect.pilar_size: unknown key"):
+        load_params(params)
+    params.write_text(yaml.safe_dump({"detect": {"cluster": {"min_points": 0}}}))
+    with pytest.raises(ValueError, match="detect.cluster.min_points"):
+        load_params(params)
+    params.write_text(yaml.safe_dump({"seed": 0}))
+    assert load_params(params) == DetectorConfig().validate()       # no section: defaults
+
+
+def test_conf_group_files_are_valid_configs():
+    from pathlib import Path
+    root = Path(__file__).parents[1] / "conf" / "detector"
+    for name, method in (("pointpillars", "pointpillars"), ("cluster", "cluster")):
+        text = (root / f"{name}.yaml").read_text()
+        assert text.startswith("# @package detect")
+        cfg = DetectorConfig.from_dict(yaml.safe_load(text))
+        assert cfg.method == method
+        # the files spell out every default, so they cannot silently drift from the dataclass
+        assert cfg == DetectorConfig(method=method, cluster=ClusterConfig()).validate()
+
+
+def test_train_then_eval_writes_metrics_and_pr_curves(tmp_path):
+    cfg = DetectorConfig.from_dict(DETECT)
+    ckpt = run_train(cfg, tmp_path / "sim" / "train", tmp_path / "detect", dataset_factory=fake_factory,
+                     progress=False)
+    assert ckpt == tmp_path / "detect" / "pointpillars.pt" and ckpt.is_file()
+    assert (tmp_path / "detect" / "checkpoints" / "epoch_001.pt").is_file()
+    metrics = run_eval(cfg, tmp_path / "sim" / "test", ckpt, tmp_path / "metrics" / "detect.json",
+                       tmp_path / "metrics" / "detect_pr.csv", dataset_factory=fake_factory)
+    saved = json.loads((tmp_path / "metrics" / "detect.json").read_text())
+    assert saved == metrics
+    for method in ("pointpillars", "cluster"):
+        for key in ("AP50_3d", "AP70_3d", "AP50_bev", "AP70_bev"):
+            assert 0.0 <= saved[method][key] <= 100.0
+        assert saved[method]["num_gt"] == 9
+    assert saved["cluster"]["AP50_bev"] > 50          # the baseline works on these frames
+    rows = list(csv.DictReader((tmp_path / "metrics" / "detect_pr.csv").open()))
+    assert set(rows[0]) == {"method", "iou", "mode", "recall", "precision"}
+    assert {r["method"] for r in rows} == {"pointpillars", "cluster"} or \
+        {r["method"] for r in rows} == {"cluster"}    # an untrained net may detect nothing
+    assert {r["iou"] for r in rows if r["method"] == "cluster"} == {"0.50", "0.70"}
+
+
+def test_cli_errors_are_one_line(tmp_path, capsys):
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"detect": DETECT}))
+    rc = main(["eval", "--params", str(params), "--test", str(tmp_path / "missing"),
+               "--checkpoint", str(tmp_path / "none.pt")])
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and len(err.splitlines()) == 1
