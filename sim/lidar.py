@@ -460,7 +460,11 @@ def returns_from_hits(lidar: Lidar, rays: np.ndarray, times: np.ndarray, hits: R
     r = t[idx]
     mesh_id = hits.mesh_id[idx]
     rows = np.take(rays, idx, axis=0)
-    cos_inc = np.abs(np.einsum("ij,ij->i", rows[:, 3:], np.take(hits.normal, idx, axis=0)))
+    nrm = np.take(hits.normal, idx, axis=0)
+    cos_inc = rows[:, 3] * nrm[:, 0]  # column products beat einsum here (hot path)
+    cos_inc += rows[:, 4] * nrm[:, 1]
+    cos_inc += rows[:, 5] * nrm[:, 2]
+    np.abs(cos_inc, out=cos_inc)
     if reflectivity is None:
         signal = cos_inc * np.float32(nz.default_reflectivity)
     else:

@@ -110,19 +110,24 @@ def lidar_scan_efficiency(repeats: int = 15) -> dict[str, float]:
     scan_all()
     scene.cast_rays(rays_t)
     bare, scan = [], []
+    bare_cpu = scan_cpu = 0.0
     for _ in range(max(3, repeats)):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         scene.cast_rays(rays_t)
         bare.append(time.perf_counter() - start)
-        start = time.perf_counter()
+        bare_cpu += time.process_time() - cpu
+        start, cpu = time.perf_counter(), time.process_time()
         scan_all()
         scan.append(time.perf_counter() - start)
+        scan_cpu += time.process_time() - cpu
     # best-of-n on both sides: on shared cores the minimum is the least disturbed measurement
     bare_s, scan_s = float(np.min(bare)), float(np.min(scan))
     ratio = bare_s / scan_s
     points = sum(len(s) for s in scan_all())
     return {
         "lidar_scan_efficiency": round(ratio, 3),
+        # the same ratio in process CPU time (all threads): less sensitive to other load
+        "lidar_scan_efficiency_cpu_time": round(bare_cpu / scan_cpu, 3),
         "lidar_scan_mrays_s": round(n_rays / scan_s / 1e6, 2),
         "lidar_bare_cast_mrays_s": round(n_rays / bare_s / 1e6, 2),
         "lidar_rays_per_frame": n_rays,
