@@ -364,6 +364,7 @@ class Lidar:
         self.noise = (noise or LidarNoiseConfig()).validate()
         self.origin = pose[:3, 3].astype(np.float32)
         self._world_tables: dict[int, np.ndarray] = {}
+        self._tables_pose = pose.copy()
 
     @classmethod
     def from_config(cls, name: str, pose: np.ndarray, cfg: LidarConfig) -> "Lidar":
@@ -386,6 +387,10 @@ class Lidar:
         With `reuse_buffer` the arrays may be views of this Lidar's cached tables or buffers that
         its next call overwrites: read them, do not modify or keep them.
         """
+        if not np.array_equal(self.pose, self._tables_pose):  # pose changed: rebuild caches
+            self._world_tables.clear()
+            self._tables_pose = self.pose.copy()
+            self.origin = self.pose[:3, 3].astype(np.float32)
         segments, times = [], []
         R = self.pose[:3, :3]
         for b in self.pattern.blocks(rng):

@@ -121,6 +121,15 @@ def test_exact_scan_hits_the_wall_in_world_frame():
     assert len(away.scan(caster, np.random.default_rng(0))) == 0
 
 
+def test_moving_a_lidar_updates_its_cached_rays():
+    caster = make_raycaster("open3d").build([wall(10.0)])
+    lidar = Lidar("l0", np.eye(4), RosettePattern(), exact())
+    first = lidar.scan(caster, np.random.default_rng(0))
+    lidar.pose = pose_matrix(np.eye(3), [4.0, 0.0, 0.0])
+    moved = lidar.scan(caster, np.random.default_rng(0))
+    np.testing.assert_allclose(moved.range, first.range * 0.6, rtol=1e-5)  # wall 6 m, not 10
+
+
 def test_lidar_look_at_pose_points_at_target():
     caster = make_raycaster("open3d").build([wall(12.0)])
     lidar = Lidar("l0", lidar_look_at([0, 0, 0], [12, 3, 0]), RosettePattern(), exact())
