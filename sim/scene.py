@@ -173,8 +173,10 @@ def _wrap(a):
 
 
 class _Planner:
-    def __init__(self, cfg: SceneConfig, mcfg: MotionConfig, bodies, styles, seed, actions):
+    def __init__(self, cfg: SceneConfig, mcfg: MotionConfig, action_weights, bodies, styles,
+                 seed, actions):
         self.cfg, self.mcfg, self.bodies, self.styles = cfg, mcfg, bodies, styles
+        self.action_weights = action_weights
         self.seed, self.actions = seed, actions
         self.lo = np.array([cfg.xmin + cfg.margin, cfg.ymin + cfg.margin])
         self.hi = np.array([cfg.xmax - cfg.margin, cfg.ymax - cfg.margin])
@@ -197,8 +199,8 @@ class _Planner:
     def _schedule(self, i, T):
         """Per-frame action index and segment starts for person i."""
         rng = rng_for(self.seed, "scene_actions", i)
-        names = list(self.mcfg.action_weights)
-        w = np.array([self.mcfg.action_weights[n] for n in names], dtype=np.float64)
+        names = list(self.action_weights)
+        w = np.array([self.action_weights[n] for n in names], dtype=np.float64)
         w /= w.sum()
         action = np.zeros(T, np.int64)
         start = np.zeros(T, np.int64)
@@ -320,10 +322,11 @@ class SceneSequence:
         self.props = build_props(self.cfg)
         self.actions = list(LIBRARY_ACTIONS)
         self._clips = []
+        self._action_weights = dict(self.motion_cfg.action_weights)
         if self.motion_cfg.source == "amass":
             self._load_amass()
-        self.plan = _Planner(self.cfg, self.motion_cfg, self.bodies, self.styles, self.seed,
-                             self.actions).plan()
+        self.plan = _Planner(self.cfg, self.motion_cfg, self._action_weights, self.bodies,
+                             self.styles, self.seed, self.actions).plan()
 
     def _load_amass(self):
         """AMASS clips play in place on the planned (stationary) spot, looped, each person with
@@ -338,8 +341,7 @@ class SceneSequence:
         self._clip_of = rng.integers(len(self._clips), size=self.cfg.num_people)
         self._clip_start = rng.integers(0, 1 << 30, size=self.cfg.num_people)
         # The planner keeps everyone in place: only 'idle' is scheduled.
-        self.motion_cfg = MotionConfig(**{**self.motion_cfg.__dict__,
-                                          "action_weights": {"idle": 1.0}})
+        self._action_weights = {"idle": 1.0}
 
     def __len__(self):
         return self.cfg.num_frames

@@ -44,7 +44,8 @@ def load_amass(path, pelvis_height: float = 0.93, up_axis: str = "z") -> MotionC
                 raise ValueError(f"{name}: key 'poses' must be (T, >=66) axis-angle, "
                                  f"got shape {poses.shape}")
             body = poses[:, :3 * NUM_JOINTS]
-            fps_key = "mocap_framerate" if "mocap_framerate" in keys else "mocap_frame_rate"
+            fps_key = "mocap_frame_rate" if "mocap_frame_rate" in keys and \
+                "mocap_framerate" not in keys else "mocap_framerate"
         elif "root_orient" in keys or "pose_body" in keys:
             root = _get(data, name, "root_orient")
             pose_body = _get(data, name, "pose_body")
