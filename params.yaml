@@ -1,6 +1,33 @@
 lidar:
   model: mid100
   integration_s: 0.1
+  rate_hz: null
+  fov_deg: 38.4
+  rosette_k: 3.825
+  rosette_step_rad: 0.0017
+  mid100_yaws_deg:
+  - -30.0
+  - 0.0
+  - 30.0
+  channels: 32
+  vertical_fov_deg:
+  - -25.0
+  - 15.0
+  horizontal_fov_deg: 360.0
+  horizontal_resolution_deg: 0.2
+  seed_offset: 0
+  noise:
+    enabled: true
+    range_sigma_m: 0.02
+    angular_sigma_deg: 0.0
+    dropout_prob: 0.01
+    max_range_m: 90.0
+    reference_reflectivity: 0.1
+    detection_softness: 0.25
+    min_range_m: 1.0
+    hard_max_range_m: 260.0
+    default_reflectivity: 0.5
+    intensity_falloff_m: 50.0
 rig:
   name: basketball
   bounds:
@@ -79,8 +106,25 @@ avatars:
   proportions_range:
   - 0.3
   - 0.7
+  skin_tones:
+  - - 0.96
+    - 0.8
+    - 0.69
+  - - 0.88
+    - 0.67
+    - 0.52
+  - - 0.76
+    - 0.57
+    - 0.42
+  - - 0.55
+    - 0.38
+    - 0.26
+  - - 0.36
+    - 0.24
+    - 0.16
 motion:
   source: library
+  amass_files: []
   action_weights:
     walk: 3.0
     run: 2.0
@@ -106,13 +150,21 @@ motion:
   - 3.0
   - 8.0
   blend_time: 0.5
+  amass_pelvis_height: 0.93
 render:
   enabled: true
   backend: egl
   scale: 0.25
   width: null
+  height: null
   ambient: 0.35
   light_intensity: 3.0
+  background:
+  - 0.0
+  - 0.0
+  - 0.0
+  znear: 0.05
+  zfar: 500.0
   distortion: true
   antialias: false
 labels:

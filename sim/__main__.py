@@ -1,3 +1,3 @@
-from sim.app import main
+from sim.app import cli
 
-main()
+cli()

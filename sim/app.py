@@ -34,3 +34,25 @@ def run(cfg) -> Path:
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
 def main(cfg: DictConfig) -> None:
     run(cfg)
+
+
+def _precheck_overrides(argv: list[str]) -> None:
+    """Compose once before Hydra does, so an override Hydra rejects (unknown key, unknown group
+    option, bad syntax) is reported as one line instead of Hydra's multi-line report."""
+    if any(a.startswith("-") for a in argv):  # -m sweeps, --help, --cfg ...: leave to Hydra
+        return
+    overrides = [a for a in argv if not a.lstrip("+~").startswith(("hydra.", "hydra/"))]
+    from hydra import compose, initialize_config_dir
+
+    try:
+        with initialize_config_dir(CONF_DIR, version_base="1.3"):
+            compose("config", overrides=overrides)
+    except Exception as e:  # Hydra's composition and override-parser errors
+        text = " ".join(str(e).split())
+        print(f"config error: {text}", file=sys.stderr)
+        sys.exit(2)
+
+
+def cli() -> None:
+    _precheck_overrides(sys.argv[1:])
+    main()

@@ -1,12 +1,12 @@
 # @package detect
 # PointPillars person detector (pipeline.detect.config.DetectorConfig). Composed under `detect`.
 method: pointpillars
-x_range: [-18.0, 18.0]      # world x/y search range (m); an inference setting (the net is translation invariant)
+x_range: [-18.0, 18.0]
 y_range: [-9.6, 9.6]
-z_range: [-0.3, 2.7]        # heights relative to the estimated ground plane
+z_range: [-0.3, 2.7]
 pillar_size: 0.16
-ground_cut: 0.15          # m; lower points only feed the per-cell floor count
-use_intensity: false        # simulated and real Livox intensities differ; off by default
+ground_cut: 0.15
+use_intensity: false
 ground_ransac_iters: 64
 ground_ransac_threshold: 0.05
 pfn_channels: 32

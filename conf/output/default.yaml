@@ -1,3 +1,3 @@
-shard_frames: 10     # frames per Parquet shard (the unit of atomic writes, resume and parallelism)
-workers: 1           # shards generated in parallel within one job (joblib processes)
+shard_frames: 10
+workers: 1
 progress: true

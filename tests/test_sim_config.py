@@ -1,0 +1,100 @@
+"""Config validation (one-line errors naming the key), params.yaml = composition of conf/, and the
+Hydra app: a plain run, a multirun sweep with the joblib launcher, and submitit's local executor."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.config import ConfigError, load_config
+from tests.simdata import compose_raw
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_default_configs_of_every_rig_validate():
+    for rig in ("basketball", "panoptic", "mvor"):
+        cfg = load_config(compose_raw(f"rig={rig}"))
+        assert cfg.rig.name == rig and len(cfg.rig.nodes) >= 3
+    assert load_config(compose_raw("rig=panoptic")).lidar.model == "mid40"
+    assert load_config(compose_raw("rig=panoptic", "lidar=multiline")).lidar.model == "multiline"
+
+
+@pytest.mark.parametrize("overrides, key", [
+    (["+rig.colour=red"], "rig.colour: unknown key"),
+    (["lidar.fov_deg=-10"], "lidar.fov_deg"),
+    (["rig.num_people=0"], "rig.num_people: must be at least 1"),
+    (["rig.nodes.0.position=[0.0,-9.0,-0.5]"], "rig.nodes[0].position"),
+    (["rig.nodes.1.target=[16.0,40.0,1.5]"], "rig.nodes[1].target: camera node1 does not see the scene"),
+    (["frames=0"], "frames: must be at least 1"),
+    (["raycaster=optix"], "raycaster: unknown backend"),
+    (["lidar.model=velodyne"], "lidar.model: unknown model"),
+    (["render.scale=0"], "render.scale"),
+    (["+motion.action_weights.moonwalk=1.0"], "motion.action_weights"),
+    (["rig.nodes.0.position=[1,2]"], "rig.nodes[0].position"),
+    (["labels.det2d_swap_prob=1.5"], "labels.det2d_swap_prob"),
+    (["seed=abc"], "seed: expected an integer"),
+])
+def test_invalid_config_names_key_in_one_line(overrides, key):
+    with pytest.raises(ConfigError) as e:
+        load_config(compose_raw(*overrides))
+    msg = str(e.value)
+    assert key in msg, msg
+    assert "\n" not in msg
+
+
+def test_cli_invalid_config_exits_with_one_line(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "sim", "rig.num_people=0", f"out={tmp_path}/x",
+                        f"hydra.run.dir={tmp_path}/h"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 2
+    lines = [l for l in r.stderr.strip().splitlines() if l.strip()]
+    assert lines == ["config error: rig.num_people: must be at least 1, got 0"], r.stderr
+    assert not (tmp_path / "x").exists(), "nothing is written before validation passes"
+
+
+def test_params_yaml_is_the_composition_of_conf():
+    from sim.params import compose_params
+
+    assert (ROOT / "params.yaml").read_text() == compose_params(), \
+        "params.yaml is stale: run `python -m sim.params`"
+
+
+SWEEP = ["rig.num_people=1", "frames=1", "render=none", "lidar.integration_s=0.02", "output.progress=false"]
+
+
+def _run_sim(args, tmp_path, timeout=600):
+    env = dict(os.environ, PYOPENGL_PLATFORM=os.environ.get("PYOPENGL_PLATFORM", "egl"))
+    r = subprocess.run([sys.executable, "-m", "sim", *args, *SWEEP, f"hydra.sweep.dir={tmp_path}/multirun",
+                        f"hydra.run.dir={tmp_path}/run"], capture_output=True, text=True, cwd=ROOT,
+                       timeout=timeout, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return r
+
+
+def test_multirun_sweep_over_rigs_with_joblib_launcher(tmp_path):
+    from sim.dataset import SimDataset
+
+    _run_sim(["-m", "rig=basketball,panoptic", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
+              f"out={tmp_path}/data/${{rig.name}}"], tmp_path)
+    bb, pa = SimDataset(tmp_path / "data/basketball"), SimDataset(tmp_path / "data/panoptic")
+    assert bb.num_views == 4 and pa.num_views == 5
+    assert len(bb.frame(0).points) > 1000 and len(pa.frame(0).points) > 1000
+
+
+def test_submitit_local_executor(tmp_path):
+    from sim.dataset import SimDataset
+
+    _run_sim(["-m", "seed=3", "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10",
+              f"out={tmp_path}/data/s${{seed}}"], tmp_path)
+    ds = SimDataset(tmp_path / "data/s3")
+    assert ds.meta["seed"] == 3 and np.isfinite(ds.frame(0).points).all()
+
+
+def test_cli_unknown_override_key_is_one_line(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "sim", "rig.colour=red", f"hydra.run.dir={tmp_path}/h"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 2
+    lines = [l for l in r.stderr.strip().splitlines() if l.strip()]
+    assert len(lines) == 1 and "rig.colour" in lines[0], r.stderr
