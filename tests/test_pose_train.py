@@ -111,3 +111,16 @@ def test_ddp_two_cpu_processes_end_with_identical_weights(tmp_path):
     from pipeline.pose.estimator import PoseEstimator
     fresh = PoseEstimator(MODEL, CUBE).state_dict()
     assert any(not torch.equal(fresh[k], w0[k]) for k in w0 if w0[k].is_floating_point())
+
+
+def test_lockstep_training_of_variants_equals_training_each_alone(tmp_path):
+    from pipeline.pose.train import fit_many
+    cam = PoseModelConfig(name="fast", width=4, modality="camera_only")
+    out = fit_many(_samples(), {"fused": (MODEL, tmp_path / "f.pt"), "camera_only": (cam, tmp_path / "c.pt")},
+                   CUBE, _cfg(1), AugmentConfig())
+    for cfg, key in ((MODEL, "fused"), (cam, "camera_only")):
+        alone, hist = fit(_samples(), tmp_path / f"alone_{key}.pt", cfg, CUBE, _cfg(1), AugmentConfig())
+        a, b = alone.state_dict(), out[key][0].state_dict()
+        assert hist == out[key][1]
+        for k in a:
+            assert torch.equal(a[k], b[k]), (key, k)

@@ -154,3 +154,24 @@ def synthetic_sample(seed: int, index: int = 0, n_views: int = 4, n_points: int 
     center = (pts.min(0) + pts.max(0)) / 2
     return PersonSample(points=pts, center=center, cameras=cams, det2d=det, joints15=joints,
                         person_id=index, frame_index=index)
+
+
+def synthetic_rig_samples(cameras: list[Camera], n: int, seed: int, xy_min, xy_max,
+                          floor_z: float = 0.0, n_points: int = 300, noise_px: float = 3.0) -> list[PersonSample]:
+    """`n` synthetic persons standing on the plane z = floor_z inside [xy_min, xy_max], seen by a
+    given (e.g. real, imported) camera rig: a quick stand-in training set for that rig when no
+    simulated dataset exists. Persons seen in fewer than two views are skipped and redrawn."""
+    out, k = [], 0
+    lo, hi = np.asarray(xy_min, dtype=np.float64), np.asarray(xy_max, dtype=np.float64)
+    while len(out) < n:
+        rng = rng_for(seed, "pose_synthetic_rig", k)
+        k += 1
+        joints = synthetic_skeleton(rng, root_xy=rng.uniform(lo, hi))
+        joints[:, 2] += floor_z
+        det = detections_from_joints(joints, cameras, rng, noise_px=noise_px)
+        if ((det[..., 2] > 0).sum(1) >= 8).sum() < 2:
+            continue
+        pts = synthetic_points(joints, rng, n=n_points)
+        out.append(PersonSample(points=pts, center=(pts.min(0) + pts.max(0)) / 2, cameras=list(cameras),
+                                det2d=det, joints15=joints, person_id=k, frame_index=k))
+    return out

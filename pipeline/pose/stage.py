@@ -26,7 +26,7 @@ from pipeline.baselines.dlt import triangulate_joints
 from pipeline.metrics import pose_report
 from pipeline.pose.nets import MODALITIES, PoseModelConfig
 from pipeline.pose.samples import PersonSample, samples_from_frame
-from pipeline.pose.train import AugmentConfig, TrainConfig, load_estimator, train
+from pipeline.pose.train import AugmentConfig, TrainConfig, fit_many, load_estimator
 from pipeline.pose.volume import CubeConfig
 from sim.rng import rng_for
 from sim.skeleton import JOINTS15
@@ -143,11 +143,10 @@ def pretrain(cfg: PoseStageConfig, ds=None) -> dict[str, list[float]]:
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     samples = training_samples(cfg, ds)
-    out = {}
-    for variant in cfg.variants:
-        out[variant] = train(samples, Path(cfg.out_dir) / f"{variant}.pt", cfg.model_config(variant),
-                             cfg.cube, cfg.train, cfg.augment)
-    return out
+    # all variants in lockstep: each augmented batch is encoded once (encoding dominates on CPU)
+    models = {v: (cfg.model_config(v), Path(cfg.out_dir) / f"{v}.pt") for v in cfg.variants}
+    out = fit_many(samples, models, cfg.cube, cfg.train, cfg.augment)
+    return {v: hist for v, (_, hist) in out.items()}
 
 
 def predict(estimator, samples: list[PersonSample], batch_size: int = 16):

@@ -205,30 +205,59 @@ def fit(samples: Sequence[PersonSample], out_path, model_cfg: PoseModelConfig | 
     epoch. Under DDP (world_size > 1, process group initialised by the caller) every rank trains on
     its shard of each epoch's shuffled order; only rank 0 writes. Returns the estimator (this
     rank's copy) and the mean loss per epoch."""
-    model_cfg, cube_cfg = model_cfg or PoseModelConfig(), cube_cfg or CubeConfig()
+    model_cfg = model_cfg or PoseModelConfig()
+    out = fit_many(samples, {"model": (model_cfg, out_path)}, cube_cfg, train_cfg, aug_cfg, rank,
+                   world_size, device)
+    return out["model"]
+
+
+def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelConfig, str | Path]],
+             cube_cfg: CubeConfig | None = None, train_cfg: TrainConfig | None = None,
+             aug_cfg: AugmentConfig | None = None, rank: int = 0, world_size: int = 1,
+             device: str | torch.device = "cpu") -> dict[str, tuple[PoseEstimator, list[float]]]:
+    """Train several models (e.g. the fused, LiDAR-only and camera-only variants) in lockstep on
+    the same augmented batches, so each batch is encoded once for all of them. Every model gets
+    exactly the weights it would get trained alone by `fit` (same seed, same batches; a model
+    ignores the inputs of the modality it does not use), its own optimizer and its own
+    checkpoint; resuming continues each model from its own last epoch."""
+    cube_cfg = cube_cfg or CubeConfig()
     train_cfg, aug_cfg = train_cfg or TrainConfig(), aug_cfg if aug_cfg is not None else AugmentConfig()
     if len(samples) == 0:
         raise ValueError("samples: the training set is empty")
-    out_path = Path(out_path)
-    torch.manual_seed(train_cfg.seed)
-    est = PoseEstimator(model_cfg, cube_cfg).to(device)
-    opt = torch.optim.Adam(est.parameters(), lr=train_cfg.lr)
-    start, history = 0, []
-    if out_path.exists():
-        ck = load_checkpoint(out_path)
-        if ck.get("model_cfg") != asdict(model_cfg) or ck.get("cube_cfg") != asdict(cube_cfg):
-            raise ValueError(f"{out_path}: checkpoint was trained with another model/cube config; "
-                             "delete it or use a different output path")
-        est.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        start, history = ck["epoch"] + 1, list(ck["history"])
-    net = est
-    if world_size > 1:
-        net = torch.nn.parallel.DistributedDataParallel(est, device_ids=None if str(device) == "cpu" else [device])
-    data = EncodedSamples(samples, cube_cfg, model_cfg, aug_cfg, seed=train_cfg.seed)
+    if not models:
+        raise ValueError("models: nothing to train")
+    state = {}
+    for key, (model_cfg, out_path) in models.items():
+        out_path = Path(out_path)
+        torch.manual_seed(train_cfg.seed)
+        est = PoseEstimator(model_cfg, cube_cfg).to(device)
+        opt = torch.optim.Adam(est.parameters(), lr=train_cfg.lr)
+        start, history = 0, []
+        if out_path.exists():
+            ck = load_checkpoint(out_path)
+            if ck.get("model_cfg") != asdict(model_cfg) or ck.get("cube_cfg") != asdict(cube_cfg):
+                raise ValueError(f"{out_path}: checkpoint was trained with another model/cube config; "
+                                 "delete it or use a different output path")
+            est.load_state_dict(ck["model"])
+            opt.load_state_dict(ck["optimizer"])
+            start, history = ck["epoch"] + 1, list(ck["history"])
+        net = est
+        if world_size > 1:
+            net = torch.nn.parallel.DistributedDataParallel(
+                est, device_ids=None if str(device) == "cpu" else [device])
+        state[key] = {"est": est, "net": net, "opt": opt, "start": start, "history": history,
+                      "path": out_path, "cfg": model_cfg}
+    union = PoseModelConfig(num_joints=next(iter(models.values()))[0].num_joints)  # fused: both inputs
+    data = EncodedSamples(samples, cube_cfg, union, aug_cfg, seed=train_cfg.seed)
+    lidar_needed = any(st["est"].uses_lidar for st in state.values())
+    camera_needed = any(st["est"].uses_camera for st in state.values())
+    data.lidar, data.camera = lidar_needed, camera_needed
     from tqdm import tqdm
 
-    for epoch in range(start, train_cfg.epochs):
+    first = min(st["start"] for st in state.values())
+    names = "+".join(st["cfg"].modality for st in state.values())
+    for epoch in range(first, train_cfg.epochs):
+        active = {k: st for k, st in state.items() if st["start"] <= epoch}
         data.set_epoch(epoch)
         order = rng_for(train_cfg.seed, "pose_shuffle", epoch).permutation(len(data))
         per_rank = len(order) // world_size
@@ -237,33 +266,37 @@ def fit(samples: Sequence[PersonSample], out_path, model_cfg: PoseModelConfig | 
         shard = order[rank * per_rank:(rank + 1) * per_rank].tolist()  # equal step counts per rank
         loader = DataLoader(torch.utils.data.Subset(data, shard), batch_size=train_cfg.batch_size,
                             shuffle=False, collate_fn=_collate, num_workers=train_cfg.num_workers)
-        est.train()
-        total, n = 0.0, 0
-        bar = tqdm(loader, desc=f"pose {model_cfg.modality} epoch {epoch + 1}/{train_cfg.epochs}",
+        sums = {k: [0.0, 0] for k in active}
+        for st in active.values():
+            st["est"].train()
+        bar = tqdm(loader, desc=f"pose {names} epoch {epoch + 1}/{train_cfg.epochs}",
                    disable=not train_cfg.progress or rank != 0, leave=False)
         for batch in bar:
             batch = {k: v.to(device) for k, v in batch.items()}
-            pred, _ = net(batch["occupancy"], batch["heatmaps"], batch["center"])
-            loss = l1_joint_loss(pred, batch["target"])
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            total += loss.item() * len(pred)
-            n += len(pred)
-            bar.set_postfix(l1_mm=f"{1000 * total / n:.1f}")
-        mean = total / max(n, 1)
-        if world_size > 1:
-            t = torch.tensor([total, float(n)], dtype=torch.float64)
-            dist.all_reduce(t)
-            mean = float(t[0] / t[1].clamp(min=1))
-            for buf in est.buffers():   # BatchNorm statistics: take rank 0's, so all ranks agree
-                dist.broadcast(buf, src=0)
-        history.append(mean)
-        if rank == 0:
-            save_checkpoint(out_path, est, opt, epoch, history)
+            for k, st in active.items():
+                pred, _ = st["net"](batch["occupancy"], batch["heatmaps"], batch["center"])
+                loss = l1_joint_loss(pred, batch["target"])
+                st["opt"].zero_grad(set_to_none=True)
+                loss.backward()
+                st["opt"].step()
+                sums[k][0] += loss.item() * len(pred)
+                sums[k][1] += len(pred)
+            bar.set_postfix({f"{k}_mm": f"{1000 * v[0] / max(v[1], 1):.0f}" for k, v in sums.items()})
+        for k, st in active.items():
+            total, n = sums[k]
+            mean = total / max(n, 1)
+            if world_size > 1:
+                t = torch.tensor([total, float(n)], dtype=torch.float64)
+                dist.all_reduce(t)
+                mean = float(t[0] / t[1].clamp(min=1))
+                for buf in st["est"].buffers():   # BatchNorm statistics: rank 0's, so all ranks agree
+                    dist.broadcast(buf, src=0)
+            st["history"].append(mean)
+            if rank == 0:
+                save_checkpoint(st["path"], st["est"], st["opt"], epoch, st["history"])
         if world_size > 1:
             dist.barrier()
-    return est, history
+    return {k: (st["est"], st["history"]) for k, st in state.items()}
 
 
 def main(argv=None):

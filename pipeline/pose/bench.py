@@ -1,0 +1,115 @@
+"""Speed figures of the pose estimator (2 CPU cores), one `name: value` line each.
+
+    python -m pipeline.pose.bench
+
+pose_train_speedup_vs_paper_net  default (fast, fused) training samples/s over the paper network's,
+                                 both built here at the same grid (BENCH_GRID = 32, batch 4), on the
+                                 same pre-encoded input volumes (network forward + backward + Adam)
+pose_train_samples_per_s         default model, full training step incl. input encoding
+pose_infer_persons_per_s         default model, end to end (crop, occupancy, heatmaps,
+                                 back-projection, network, soft-argmax), 8-person frames
+pose_paper_train_samples_per_s   the paper network's training speed at BENCH_GRID (for the record)
+The paper network is slow (about 1 sample/s at 32^3 on 2 quiet cores), so it runs 1 timed step (after a warm-up step).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from pipeline.pose.estimator import PoseEstimator
+from pipeline.pose.infer import estimate_poses
+from pipeline.pose.nets import PoseModelConfig
+from pipeline.pose.samples import encode_sample, synthetic_sample
+from pipeline.pose.train import l1_joint_loss
+from pipeline.pose.volume import CubeConfig
+
+BENCH_GRID = 32
+BATCH = 4
+
+
+def _batch(cube: CubeConfig, n: int, seed: int = 0) -> dict[str, torch.Tensor]:
+    enc = [encode_sample(synthetic_sample(seed, i), cube) for i in range(n)]
+    return {k: torch.from_numpy(np.stack([e[k] for e in enc])) for k in enc[0]}
+
+
+def train_samples_per_s(est: PoseEstimator, batch: dict, steps: int) -> float:
+    opt = torch.optim.Adam(est.parameters(), lr=1e-3)
+    est.train()
+
+    def step():
+        pred, _ = est(batch["occupancy"], batch["heatmaps"], batch["center"])
+        loss = l1_joint_loss(pred, batch["target"])
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    step()  # warm-up (allocator, oneDNN primitive selection)
+    t = time.perf_counter()
+    for _ in range(steps):
+        step()
+    return steps * len(batch["center"]) / (time.perf_counter() - t)
+
+
+def run(threads: int = 2, paper_steps: int = 1, fast_steps: int = 10) -> dict[str, float]:
+    torch.set_num_threads(threads)
+    torch.manual_seed(0)
+    cube = CubeConfig(grid=BENCH_GRID)
+    batch = _batch(cube, BATCH)
+    fast = PoseEstimator(PoseModelConfig(name="fast", modality="fused"), cube)
+    paper = PoseEstimator(PoseModelConfig(name="paper", modality="fused"), cube)
+    fast_sps = train_samples_per_s(fast, batch, fast_steps)
+    paper_sps = train_samples_per_s(paper, batch, paper_steps)
+
+    # full training step including encoding of fresh samples
+    samples = [synthetic_sample(1, i) for i in range(BATCH * 4)]
+    opt = torch.optim.Adam(fast.parameters(), lr=1e-3)
+    t = time.perf_counter()
+    for b in range(0, len(samples), BATCH):
+        enc = [encode_sample(s, cube) for s in samples[b:b + BATCH]]
+        bt = {k: torch.from_numpy(np.stack([e[k] for e in enc])) for k in enc[0]}
+        pred, _ = fast(bt["occupancy"], bt["heatmaps"], bt["center"])
+        loss = l1_joint_loss(pred, bt["target"])
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    e2e_sps = len(samples) / (time.perf_counter() - t)
+
+    # end-to-end inference on 8-person frames
+    fast.eval()
+    frames = []
+    for f in range(3):
+        people = [synthetic_sample(2, 8 * f + i) for i in range(8)]
+        frames.append(people)
+    estimate_poses(fast, None, frames[0][0].cameras, np.stack([p.det2d for p in frames[0]]),
+                   person_points=[p.points for p in frames[0]])  # warm-up
+    t = time.perf_counter()
+    n = 0
+    for people in frames:
+        # each synthetic person has its own rig; run them as one-person frames of that rig
+        for p in people:
+            estimate_poses(fast, None, p.cameras, p.det2d[None], person_points=[p.points])
+            n += 1
+    infer_single = n / (time.perf_counter() - t)
+    # batched: 8 persons seen by one rig
+    rig = frames[0][0].cameras
+    from pipeline.pose.samples import detections_from_joints
+    rng = np.random.default_rng(0)
+    det = np.stack([detections_from_joints(p.joints15, rig, rng) for p in frames[0]])
+    t = time.perf_counter()
+    for _ in range(3):
+        estimate_poses(fast, None, rig, det, person_points=[p.points for p in frames[0]])
+    infer_batched = 3 * len(frames[0]) / (time.perf_counter() - t)
+    return {"pose_train_speedup_vs_paper_net": fast_sps / paper_sps,
+            "pose_train_samples_per_s": e2e_sps,
+            "pose_fast_net_train_samples_per_s": fast_sps,
+            "pose_paper_train_samples_per_s": paper_sps,
+            "pose_infer_persons_per_s": infer_batched,
+            "pose_infer_persons_per_s_unbatched": infer_single,
+            "pose_bench_grid": float(BENCH_GRID)}
+
+
+if __name__ == "__main__":
+    for name, value in run().items():
+        print(f"{name}: {value:.3f}")
