@@ -181,6 +181,9 @@ class _Planner:
         self.lo = np.array([cfg.xmin + cfg.margin, cfg.ymin + cfg.margin])
         self.hi = np.array([cfg.xmax - cfg.margin, cfg.ymax - cfg.margin])
         self.spacing = cfg.min_distance + 2 * _MAX_POSE_OFFSET
+        cy = (cfg.ymin + cfg.ymax) / 2
+        self.hoops = np.array([[cfg.xmin + 1.575, cy], [cfg.xmax - 1.575, cy]]) \
+            if "hoop" in cfg.props else None
 
     def _initial_positions(self, N):
         rng = rng_for(self.seed, "scene_start")
@@ -269,6 +272,18 @@ class _Planner:
                     target_v[i] = desired[i, k] * max(0.3, np.cos(min(abs(err), np.pi / 2)))
                 elif name == "turn":
                     new_head[i] = head[i] + turn_dir[i, k] * np.radians(70) * dt
+                elif name in ("shoot", "defend") and (self.hoops is not None or N > 1):
+                    # Shooters face the nearest hoop, defenders the nearest other player.
+                    if name == "shoot" and self.hoops is not None:
+                        target = self.hoops[np.argmin(np.linalg.norm(self.hoops - pos[i], axis=1))]
+                    else:
+                        d = np.linalg.norm(pos - pos[i], axis=1)
+                        d[i] = np.inf
+                        target = pos[np.argmin(d)]
+                    d = target - pos[i]
+                    err = _wrap(np.arctan2(d[1], d[0]) - head[i])
+                    rate = np.radians(150) * dt
+                    new_head[i] = head[i] + np.clip(err, -rate, rate)
             accel = np.where(target_v > v, 2.5, 5.0) * dt
             new_v = v + np.clip(target_v - v, -accel, accel)
             step = new_v[:, None] * np.stack([np.cos(new_head), np.sin(new_head)], -1) * dt
@@ -415,3 +430,23 @@ class SceneSequence:
                           vertex_part=self.avatars.vertex_part, joints15=bodies.joints15,
                           coco17=bodies.coco17, colors=self.colors, actions=actions,
                           props=self.props)
+
+
+def _benchmark(frames: int = 30, seed: int = 0) -> None:
+    """Time the default scene: construction and posing (run: python -m sim.scene)."""
+    import time
+
+    t0 = time.perf_counter()
+    seq = SceneSequence(SceneConfig(num_frames=max(frames, 1)), seed=seed)
+    t1 = time.perf_counter()
+    times = []
+    for i in range(frames):
+        s = time.perf_counter()
+        seq.frame(i)
+        times.append(time.perf_counter() - s)
+    print(f"construct {t1 - t0:.2f} s (incl. anny load); frame of {seq.cfg.num_people} people: "
+          f"median {1e3 * np.median(times):.1f} ms, min {1e3 * np.min(times):.1f} ms")
+
+
+if __name__ == "__main__":
+    _benchmark()
