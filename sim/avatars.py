@@ -172,7 +172,9 @@ def load_anny_model():
 
     import anny
 
-    model = anny.Anny(rig="anny", topology="anny")
+    # Dense LBS: only the rest shapes are taken from anny (posing is done here), and it avoids
+    # compiling NVIDIA Warp kernels on a fresh machine.
+    model = anny.Anny(rig="anny", topology="anny", skinning_method="lbs")
     model.requires_grad_(False)
     return model
 
@@ -485,7 +487,7 @@ class AvatarSet:
         # elementwise work on contiguous (P, 3, V) arrays.
         A = np.concatenate([seg_rot, trans[..., None]], axis=-1)            # (P, 22, 3, 4)
         A = A.transpose(0, 3, 2, 1).reshape(P * 12, NUM_JOINTS).astype(np.float32)
-        blended = (A @ self._segment_weights_t).reshape(P, 4, 3, -1)
+        blended = (A @ self._segment_weights_t).reshape(P, 4, 3, self._rest_t.shape[-1])
         rest = self._rest_t[idx]                                             # (P, 3, V)
         verts_t = blended[:, 3] + blended[:, 0] * rest[:, 0:1] + blended[:, 1] * rest[:, 1:2] \
             + blended[:, 2] * rest[:, 2:3]

@@ -118,3 +118,9 @@ def test_amass_source_scene(tmp_path, anny_model):
     f = seq.frame(5)
     assert all(a == "amass:clip.npz" for a in f.actions)
     np.testing.assert_allclose(f.vertices[:, :, 2].min(axis=1), 0.0, atol=0.01)
+
+
+def test_empty_scene_has_props_only(anny_model):
+    f = SceneSequence(SceneConfig(num_people=0, num_frames=2)).frame(1)
+    assert f.vertices.shape[0] == 0 and f.joints15.shape == (0, 15, 3) and f.actions == []
+    assert f.props[0].name == "ground"
