@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from fractions import Fraction
+from functools import lru_cache
 
 import numpy as np
 
@@ -182,6 +183,15 @@ def rosette_directions(n: np.ndarray, theta0: float = 0.0, fov_deg: float = MID4
     return np.stack([np.cos(r), sin_r * np.cos(theta), sin_r * np.sin(theta)], axis=1)
 
 
+@lru_cache(maxsize=8)
+def _rosette_table(length: int, fov_deg: float, k: float, step: float) -> np.ndarray:
+    """Read-only float32 rosette directions for n in [0, length), shared by all patterns (and so
+    all LiDARs) with the same parameters."""
+    table = rosette_directions(np.arange(length), 0.0, fov_deg, k, step).astype(np.float32)
+    table.setflags(write=False)
+    return table
+
+
 class RosettePattern(ScanPattern):
     """Livox Mid-40 (one unit) or Mid-100 (units yawed about z) rosette pattern."""
 
@@ -209,9 +219,8 @@ class RosettePattern(ScanPattern):
     def table(self) -> np.ndarray:
         """Cached directions for n in [0, period + points_per_unit): any frame is a slice."""
         if self._table is None:
-            n = np.arange(self.period_points + self.points_per_unit)
-            self._table = rosette_directions(n, 0.0, self.fov_deg, self.k, self.step) \
-                .astype(np.float32)
+            self._table = _rosette_table(self.period_points + self.points_per_unit, self.fov_deg,
+                                         self.k, self.step)
         return self._table
 
     def blocks(self, rng: np.random.Generator) -> list[PatternBlock]:

@@ -213,3 +213,17 @@ def test_depth_image_sampling_agrees_with_direct_casting():
     assert abs(len(scan) - len(ref)) < 0.01 * len(ref)
     with pytest.raises(ValueError, match="interpolation"):
         depth_image_hits(lidar, caster, rays, interpolation="cubic")
+
+
+def test_configs_compose_as_structured_configs():
+    from omegaconf import OmegaConf
+
+    base = OmegaConf.structured(LidarConfig)
+    merged = OmegaConf.merge(base, OmegaConf.create(
+        {"model": "mid100", "vertical_fov_deg": [-10, 10], "noise": {"range_sigma_m": 0.03}}))
+    cfg = OmegaConf.to_object(merged)
+    assert isinstance(cfg, LidarConfig) and isinstance(cfg.noise, LidarNoiseConfig)
+    assert make_pattern(cfg).num_rays == 30_000 and cfg.noise.range_sigma_m == 0.03
+    bad = OmegaConf.to_object(OmegaConf.merge(base, {"noise": {"max_range_m": 0}}))
+    with pytest.raises(ValueError, match=r"noise\.max_range_m"):
+        bad.validate()
