@@ -93,6 +93,10 @@ def lidar_scan_efficiency(repeats: int = 15) -> dict[str, float]:
     meshes = bench_scene()
     caster = make_raycaster("open3d")
     build_s = _median_seconds(lambda: caster.build(meshes), repeats=3)
+    cpu = time.process_time()
+    for _ in range(3):
+        caster.build(meshes)
+    build_cpu_s = (time.process_time() - cpu) / 3  # less sensitive to other jobs' load
     lidars = bench_lidars()
 
     frame = [0]
@@ -133,6 +137,7 @@ def lidar_scan_efficiency(repeats: int = 15) -> dict[str, float]:
         "lidar_rays_per_frame": n_rays,
         "lidar_points_per_frame": points,
         "lidar_scene_build_ms": round(build_s * 1e3, 1),
+        "lidar_scene_build_cpu_ms": round(build_cpu_s * 1e3, 1),
         "lidar_scene_triangles": int(sum(len(f) for _, f in meshes)),
     }
 
