@@ -10,6 +10,7 @@ stages:
       - seed
       - fps
       - raycaster
+      - raycast_faces
       - splits
       - rig
       - lidar

@@ -262,6 +262,7 @@ class SimConfig:
     fps: float = 10.0
     out: str = "data/sim/default"
     raycaster: str = "open3d"
+    raycast_faces: int = 4000
     splits: dict = field(default_factory=dict)
 
     def validate(self):
@@ -269,6 +270,8 @@ class SimConfig:
             raise ValueError(f"frames: must be at least 1, got {self.frames}")
         if self.fps <= 0:
             raise ValueError(f"fps: must be positive, got {self.fps}")
+        if self.raycast_faces < 0:
+            raise ValueError("raycast_faces: must be >= 0 (0 = cast against the full body mesh)")
         from sim.raycast import RAYCASTERS
 
         if self.raycaster not in RAYCASTERS:

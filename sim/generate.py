@@ -70,7 +70,7 @@ class FrameSimulator:
     """Everything needed to simulate frames of one config; built once per worker process."""
 
     def __init__(self, cfg: SimConfig, threads: int | None = None):
-        from sim.raycast import make_raycaster
+        from sim.raycast_layers import LayeredRaycaster
         from sim.rigs import scene_config_from_rig
         from sim.scene import SceneSequence
 
@@ -80,14 +80,14 @@ class FrameSimulator:
         self.scene = SceneSequence(scene_config_from_rig(cfg.rig, cfg.fps, cfg.frames), cfg.avatars, cfg.motion, cfg.seed)
         # workers x threads = cores: parallel shard workers must not oversubscribe the CPU
         caster_args = {"nthreads": threads} if (threads and cfg.raycaster == "open3d") else {}
-        self.caster = make_raycaster(cfg.raycaster, **caster_args)
+        self.caster = LayeredRaycaster(cfg.raycaster, **caster_args)
         self.renderer = None
         if cfg.render.enabled:
             from sim.render import Renderer
 
             self.renderer = Renderer(cfg.render)
         self._static_uploaded = False
-        self._face_part = None
+        self._proxy = None  # built from the first frame (all avatars share one topology)
 
     @property
     def rig(self) -> Rig:
@@ -99,16 +99,25 @@ class FrameSimulator:
         cfg = self.cfg
         sf = self.scene.frame(i)
         P = len(sf.person_ids)
-        if self._face_part is None:
-            self._face_part = sf.vertex_part[sf.faces[:, 0]].astype(np.int16)
-        meshes = [(sf.vertices[p], sf.faces) for p in range(P)] + [(m.vertices, m.faces) for m in sf.props]
-        self.caster.build(meshes)
+        if cfg.raycast_faces > 0:
+            if self._proxy is None:
+                from sim.proxy import RaycastProxy
+
+                self._proxy = RaycastProxy(sf.vertices[0], sf.faces, sf.vertex_part, cfg.raycast_faces)
+            cast_vertices, cast_faces = self._proxy.vertices(sf.vertices), self._proxy.faces
+            face_part = self._proxy.face_part
+        else:
+            cast_vertices, cast_faces = sf.vertices, sf.faces
+            face_part = sf.vertex_part[sf.faces[:, 0]].astype(np.int16)
+        # props never move within a sequence: their layer is built once
+        self.caster.set_static([(m.vertices, m.faces) for m in sf.props], key="props")
+        self.caster.build([(cast_vertices[p], cast_faces) for p in range(P)])
 
         # LiDAR: every sensor's own noise stream, keyed by (seed, sensor, frame)
         pts, lid, inten, ptime, person, part = [], [], [], [], [], []
         for s, lidar in enumerate(self.lidars):
             scan = lidar.scan(self.caster, rng_for(cfg.seed, "lidar", s, i))
-            pp, pa = point_labels(scan.mesh_id, scan.prim_id, sf.person_ids, self._face_part, P)
+            pp, pa = point_labels(scan.mesh_id, scan.prim_id, sf.person_ids, face_part, P)
             pts.append(scan.points)
             lid.append(np.full(len(scan.points), s, dtype=np.int16))
             inten.append(scan.intensity)
