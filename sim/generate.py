@@ -113,10 +113,12 @@ class FrameSimulator:
         self.caster.set_static([(m.vertices, m.faces) for m in sf.props], key="props")
         self.caster.build([(cast_vertices[p], cast_faces) for p in range(P)])
 
-        # LiDAR: every sensor's own noise stream, keyed by (seed, sensor, frame)
+        # LiDAR: every sensor has its own noise stream, keyed by (seed, sensor, frame); one batched cast
+        from sim.lidar import lidar_rng, scan_rig
+
+        rngs = [lidar_rng(cfg.seed, s, i, cfg.lidar.seed_offset) for s in range(len(self.lidars))]
         pts, lid, inten, ptime, person, part = [], [], [], [], [], []
-        for s, lidar in enumerate(self.lidars):
-            scan = lidar.scan(self.caster, rng_for(cfg.seed, "lidar", s, i))
+        for s, scan in enumerate(scan_rig(self.lidars, self.caster, rngs)):
             pp, pa = point_labels(scan.mesh_id, scan.prim_id, sf.person_ids, face_part, P)
             pts.append(scan.points)
             lid.append(np.full(len(scan.points), s, dtype=np.int16))
