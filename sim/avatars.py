@@ -138,6 +138,7 @@ class Phenotypes:
     params: np.ndarray        # (N, 6) in anny's phenotype_labels order
     labels: tuple[str, ...]
     age_years: np.ndarray     # (N,)
+    female: np.ndarray        # (N,) bool
     shirt: np.ndarray         # (N, 3) RGB in [0, 1]
     trousers: np.ndarray      # (N, 3)
     skin: np.ndarray          # (N, 3)
@@ -288,6 +289,7 @@ def sample_phenotypes(cfg: AvatarConfig, n: int, seed: int) -> Phenotypes:
     rng = rng_for(seed, "avatar_phenotypes")
     params = np.zeros((n, len(labels)))
     years = np.zeros(n)
+    females = np.zeros(n, dtype=bool)
     shirts, trousers, skins, shoes = (np.zeros((n, 3)) for _ in range(4))
     # Shirt hues spread around the colour wheel from a random start so people differ in images.
     hue0 = rng.uniform()
@@ -295,7 +297,8 @@ def sample_phenotypes(cfg: AvatarConfig, n: int, seed: int) -> Phenotypes:
         child = rng.uniform() < cfg.child_fraction
         lo, hi = cfg.child_age_years if child else cfg.adult_age_years
         years[i] = rng.uniform(lo, hi)
-        female = rng.uniform() < cfg.female_fraction
+        female = bool(rng.uniform() < cfg.female_fraction)
+        females[i] = female
         age = float(_years_to_anny_age(np.array([years[i]]))[0])
         a, b = _height_beta(age, female)
         mean = a / (a + b)
@@ -314,7 +317,7 @@ def sample_phenotypes(cfg: AvatarConfig, n: int, seed: int) -> Phenotypes:
         trousers[i] = _hsv_to_rgb(rng.uniform(), rng.uniform(0.1, 0.6), rng.uniform(0.15, 0.55))
         skins[i] = np.array(cfg.skin_tones[rng.integers(len(cfg.skin_tones))])
         shoes[i] = np.full(3, rng.uniform(0.05, 0.9))
-    return Phenotypes(params=params, labels=labels, age_years=years, shirt=shirts,
+    return Phenotypes(params=params, labels=labels, age_years=years, female=females, shirt=shirts,
                       trousers=trousers, skin=skins, shoes=shoes)
 
 

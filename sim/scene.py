@@ -282,7 +282,7 @@ class _Planner:
                         target = pos[np.argmin(d)]
                     d = target - pos[i]
                     err = _wrap(np.arctan2(d[1], d[0]) - head[i])
-                    rate = np.radians(150) * dt
+                    rate = np.radians(60) * dt   # slow: the planted feet pivot with the body
                     new_head[i] = head[i] + np.clip(err, -rate, rate)
             accel = np.where(target_v > v, 2.5, 5.0) * dt
             new_v = v + np.clip(target_v - v, -accel, accel)

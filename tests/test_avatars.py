@@ -35,6 +35,9 @@ def test_sampling_is_seeded(anny_model):
     assert not np.allclose(a.params, c.params)
     # Default basketball crowd: adults only unless children are asked for.
     assert (sample_phenotypes(AvatarConfig(child_fraction=0.0), 20, 1).age_years >= 18).all()
+    women = sample_phenotypes(AvatarConfig(female_fraction=1.0), 6, 2)
+    assert women.female.all()
+    assert (women.params[:, list(women.labels).index("gender")] > 0.8).all()
 
 
 def test_config_validation():
