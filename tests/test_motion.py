@@ -114,3 +114,24 @@ def test_motion_config_validation():
         MotionConfig(action_weights={"fly": 1.0})
     with pytest.raises(ValueError, match="walk_speed"):
         MotionConfig(walk_speed=(2.0, 1.0))
+
+
+@pytest.mark.parametrize("action,t", [("squat", 1.5), ("run", 0.3), ("shoot", 0.6)])
+def test_joints_stay_inside_deformed_body(action, t, avatars, body):
+    import trimesh
+
+    from sim.skeleton import JOINTS15
+
+    clip = library_clip(action, 2.0, 10, body, Style(), speed=3.5 if action == "run" else 0.0)
+    rt = retarget_clip(clip, avatars, 0)
+    f = int(t * 10)
+    posed = avatars.pose(rt.rotations[f:f + 1], rt.pelvis[f:f + 1], np.array([0]))
+    verts, joints = posed.vertices[0], posed.joints15[0]
+    normals = trimesh.Trimesh(verts, avatars.faces, process=False).vertex_normals
+    for k, name in enumerate(JOINTS15):
+        if name == "nose":
+            continue
+        d = np.linalg.norm(verts - joints[k], axis=1)
+        nearest = np.argsort(d)[:20]
+        assert d[nearest[0]] < 0.12, name
+        assert np.median(np.einsum("ij,ij->i", joints[k] - verts[nearest], normals[nearest])) < 0
