@@ -11,6 +11,7 @@ stages:
       - fps
       - raycaster
       - raycast_faces
+      - lidar_sampling
       - splits
       - rig
       - lidar

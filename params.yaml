@@ -184,6 +184,7 @@ frames: 20
 fps: 10.0
 out: data/sim/basketball_s0
 raycaster: open3d
+lidar_sampling: raycast
 raycast_faces: 4000
 splits:
   train:

@@ -15,6 +15,7 @@ frames: 20
 fps: 10.0
 out: data/sim/${rig.name}_s${seed}
 raycaster: open3d        # ray casting backend: open3d (default, fastest measured) | embree
+lidar_sampling: raycast  # raycast (rays from each LiDAR) | depth_image (the paper's: rosette samples of a depth image)
 raycast_faces: 4000      # triangles of each body's ray-casting proxy (0 = the full 27,420-face mesh)
 
 # What the DVC `simulate` stage writes (data/sim/<split>); the test split uses unseen seeds, so

@@ -263,6 +263,7 @@ class SimConfig:
     out: str = "data/sim/default"
     raycaster: str = "open3d"
     raycast_faces: int = 4000
+    lidar_sampling: str = "raycast"
     splits: dict = field(default_factory=dict)
 
     def validate(self):
@@ -270,6 +271,8 @@ class SimConfig:
             raise ValueError(f"frames: must be at least 1, got {self.frames}")
         if self.fps <= 0:
             raise ValueError(f"fps: must be positive, got {self.fps}")
+        if self.lidar_sampling not in ("raycast", "depth_image"):
+            raise ValueError(f"lidar_sampling: must be 'raycast' or 'depth_image', got {self.lidar_sampling!r}")
         if self.raycast_faces < 0:
             raise ValueError("raycast_faces: must be >= 0 (0 = cast against the full body mesh)")
         from sim.raycast import RAYCASTERS

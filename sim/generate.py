@@ -118,7 +118,13 @@ class FrameSimulator:
 
         rngs = [lidar_rng(cfg.seed, s, i, cfg.lidar.seed_offset) for s in range(len(self.lidars))]
         pts, lid, inten, ptime, person, part = [], [], [], [], [], []
-        for s, scan in enumerate(scan_rig(self.lidars, self.caster, rngs)):
+        if cfg.lidar_sampling == "depth_image":  # the paper's way: rosette samples of a depth image
+            from sim.lidar import scan_depth_image
+
+            scans = [scan_depth_image(l, self.caster, r) for l, r in zip(self.lidars, rngs)]
+        else:
+            scans = scan_rig(self.lidars, self.caster, rngs)
+        for s, scan in enumerate(scans):
             pp, pa = point_labels(scan.mesh_id, scan.prim_id, sf.person_ids, face_part, P)
             pts.append(scan.points)
             lid.append(np.full(len(scan.points), s, dtype=np.int16))

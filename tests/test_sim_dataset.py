@@ -165,3 +165,17 @@ def test_corrupt_or_missing_files_give_one_line_errors(tiny_dataset, tmp_path):
         SimDataset(bad)
     with pytest.raises(DatasetError, match="not found"):
         SimDataset(tmp_path / "nowhere")
+
+
+def test_depth_image_sampling_agrees_with_ray_casting(tmp_path):
+    """The paper-faithful LiDAR (rosette samples of a depth image) sees the same people."""
+    from sim.generate import FrameSimulator
+
+    a = FrameSimulator(tiny_config("render=none")).simulate(0)
+    b = FrameSimulator(tiny_config("render=none", "lidar_sampling=depth_image")).simulate(0)
+    for pid in a.person_ids:
+        na, nb = (a.point_person == pid).sum(), (b.point_person == pid).sum()
+        assert na > 50 and abs(int(na) - int(nb)) < 0.2 * na
+        ca = a.points[a.point_person == pid].mean(axis=0)
+        cb = b.points[b.point_person == pid].mean(axis=0)
+        assert np.linalg.norm(ca - cb) < 0.05
