@@ -377,7 +377,10 @@ class Renderer:
         remap = self._remaps.get(key)
         if remap is None:
             remap = self._remaps[key] = _DistortionRemap(cam)
-        rgb, depth = self._render_pinhole(remap.canvas)
+        # the remap is shared by cameras of equal intrinsics: pose its canvas for *this* camera
+        canvas = Camera(K=remap.canvas.K, R=cam.R, t=cam.t, width=remap.canvas.width,
+                        height=remap.canvas.height, name=cam.name)
+        rgb, depth = self._render_pinhole(canvas)
         return remap.apply(rgb, depth, self._background)
 
     def render_views(self, cameras: list[Camera], meshes: list[RenderMesh] | None = None):

@@ -169,3 +169,21 @@ def test_osmesa_backend_renders_the_same_depth():
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert res["depth"] == pytest.approx(3.5, abs=1e-3)
     assert res["covered"] > 100 and res["rgb"][0] > 100 and res["rgb"][2] < 60
+
+
+def test_cameras_sharing_distorted_intrinsics_render_their_own_views(renderer):
+    """Regression: the distortion remap is cached per intrinsics; each camera must still be
+    rendered from its own pose."""
+    v, f = box_mesh([0, 0, 1.0], (0.6, 0.6, 2.0))
+    dist = [-0.2, 0.05, 0.0, 0.0, 0.0]
+    cams = []
+    for eye in ([3, -2, 1.5], [-3, -1, 1.2], [0.5, 3.5, 2.0]):
+        p = Camera.look_at(eye, [0.8, 0.0, 1.0], W, H, fx=110)
+        cams.append(Camera(K=p.K, R=p.R, t=p.t, width=W, height=H, dist=dist))
+    depths = [d for _, d in renderer.render_views(cams, [RenderMesh(v, f)])]
+    for cam, depth in zip(cams, depths):
+        z = raycast_depth(cam, [(v, f)])
+        both = (depth > 0) & np.isfinite(z)
+        assert ((depth > 0) != np.isfinite(z)).sum() < 0.03 * max(1, (depth > 0).sum())
+        assert np.median(np.abs(depth[both] - z[both])) < 3e-3
+    assert not np.array_equal(depths[0] > 0, depths[1] > 0)
