@@ -37,12 +37,23 @@ def test_rotation_about_z_keeps_projections_of_points_and_joints():
 
 def test_augment_is_seeded_and_keeps_a_view():
     s = _samples(1)[0]
-    a = augment(s, AugmentConfig(view_drop=1.0), np.random.default_rng(3))
-    b = augment(s, AugmentConfig(view_drop=1.0), np.random.default_rng(3))
+    cfg = AugmentConfig(view_drop=1.0, no_camera=0.0)
+    a = augment(s, cfg, np.random.default_rng(3))
+    b = augment(s, cfg, np.random.default_rng(3))
     assert np.array_equal(a.points, b.points) and np.array_equal(a.det2d, b.det2d, equal_nan=True)
     has_det = (np.nan_to_num(a.det2d[..., 2]) > 0).any(axis=1)
     assert has_det.sum() == 1          # every view dropped but one
     assert len(a.points) <= len(s.points)
+
+
+def test_augment_can_remove_a_whole_modality_but_never_both():
+    s = _samples(1)[0]
+    only_cam = augment(s, AugmentConfig(no_lidar=1.0, no_camera=0.0), np.random.default_rng(0))
+    assert len(only_cam.points) == 0 and (only_cam.det2d[..., 2] > 0).any()
+    only_lidar = augment(s, AugmentConfig(no_lidar=0.0, no_camera=1.0), np.random.default_rng(0))
+    assert len(only_lidar.points) > 0 and not (np.nan_to_num(only_lidar.det2d[..., 2]) > 0).any()
+    with pytest.raises(ValueError, match="no_lidar"):
+        AugmentConfig(no_lidar=1.5)
 
 
 def test_l1_loss_masks_missing_joints():

@@ -38,6 +38,8 @@ class AugmentConfig:
     det_noise_px: float = 2.0      # px, std of 2D keypoint noise (full resolution)
     keypoint_drop: float = 0.05    # probability a 2D keypoint is missed
     view_drop: float = 0.15        # probability a view has no detection (at least one kept)
+    no_camera: float = 0.05        # probability a sample has no 2D detection at all (LiDAR only)
+    no_lidar: float = 0.05         # probability a sample has no points (camera only)
 
     def __post_init__(self):
         self.validate()
@@ -46,9 +48,11 @@ class AugmentConfig:
         for k in ("center_jitter", "rotate_z", "point_noise", "det_noise_px"):
             if getattr(self, k) < 0:
                 raise ValueError(f"{k}: must be >= 0, got {getattr(self, k)}")
-        for k in ("point_dropout", "keypoint_drop", "view_drop"):
+        for k in ("point_dropout", "keypoint_drop", "view_drop", "no_camera", "no_lidar"):
             if not 0 <= getattr(self, k) <= 1:
                 raise ValueError(f"{k}: must be in [0, 1], got {getattr(self, k)}")
+        if self.no_camera + self.no_lidar > 1:
+            raise ValueError("no_camera + no_lidar: must be <= 1 (a sample never loses both)")
 
 
 @dataclass
@@ -106,12 +110,19 @@ def augment(sample: PersonSample, cfg: AugmentConfig, rng: np.random.Generator) 
     if len(pts):
         keep = rng.uniform(size=len(pts)) >= rng.uniform(0, cfg.point_dropout)
         pts = pts[keep] + rng.normal(0, cfg.point_noise, (int(keep.sum()), 3))
+    # a whole missing modality happens at inference (a person hidden from every LiDAR, or with no
+    # 2D detection), so the fused model sees it in training too; never both at once
+    modality_draw = rng.uniform()
+    if modality_draw < cfg.no_lidar:
+        pts = pts[:0]
     det = np.array(s.det2d, dtype=np.float64, copy=True)
     det[..., :2] += rng.normal(0, cfg.det_noise_px, det[..., :2].shape)
     miss = rng.uniform(size=det.shape[:2]) < cfg.keypoint_drop
     drop_view = rng.uniform(size=det.shape[0]) < cfg.view_drop
     if drop_view.all():
         drop_view[rng.integers(det.shape[0])] = False
+    if cfg.no_lidar <= modality_draw < cfg.no_lidar + cfg.no_camera:
+        drop_view[:] = True
     miss |= drop_view[:, None]
     det[miss] = [np.nan, np.nan, 0.0]
     center = np.asarray(s.center) + rng.normal(0, cfg.center_jitter, 3)
