@@ -1,7 +1,9 @@
 """Real-data check on the bundled Livox BasketBall frame (skipped without ../shared).
 
-Uses the clustering baseline: a PointPillars model cannot be trained meaningfully within a unit
-test's time budget, and no trained checkpoint is committed (see docs/detection.md)."""
+The always-run check uses the clustering baseline: a PointPillars model cannot be trained
+meaningfully within a unit test's time budget and no checkpoint is committed. The PointPillars
+check runs when a model trained on simulated data exists (data/detect/pointpillars.pt from the
+detect_train stage, or DETECT_CHECKPOINT=path)."""
 from pathlib import Path
 
 import numpy as np
@@ -47,3 +49,20 @@ def test_each_annotated_player_is_found(scene):
         centre = (player.min(0) + player.max(0)) / 2
         nearest = min(crops, key=lambda c: np.linalg.norm(c.center[:2] - centre[:2]))
         assert np.linalg.norm(nearest.center - centre) < 0.25
+
+
+def _trained_checkpoint():
+    import os
+    path = Path(os.environ.get("DETECT_CHECKPOINT", Path(__file__).parents[1] / "data" / "detect" / "pointpillars.pt"))
+    return path if path.is_file() else None
+
+
+@pytest.mark.skipif(_trained_checkpoint() is None,
+                    reason="no trained PointPillars (run the detect_train stage, or set DETECT_CHECKPOINT)")
+def test_pointpillars_trained_on_simulation_finds_the_real_players(scene):
+    from pipeline.detect import load_detector
+    points, intensity, players = scene
+    det = load_detector(_trained_checkpoint(), x_range=(0.0, 34.0), y_range=(-16.5, 1.0))(points, intensity)
+    for k, player in enumerate(players, start=1):
+        best = max(points_in_box(player, box, enlarge=0.1).mean() for box in det.boxes)
+        assert best >= 0.8, f"player {k}: best box holds {best:.0%} of its points"

@@ -70,6 +70,7 @@ def test_train_then_eval_writes_metrics_and_pr_curves(tmp_path):
         for key in ("AP50_3d", "AP70_3d", "AP50_bev", "AP70_bev"):
             assert 0.0 <= saved[method][key] <= 100.0
         assert saved[method]["num_gt"] == 9
+        assert {"MOTA", "IDF1", "id_switches"} <= set(saved[method])
     assert saved["cluster"]["AP50_bev"] > 50          # the baseline works on these frames
     rows = list(csv.DictReader((tmp_path / "metrics" / "detect_pr.csv").open()))
     assert set(rows[0]) == {"method", "iou", "mode", "recall", "precision"}

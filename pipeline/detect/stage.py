@@ -21,6 +21,7 @@ import yaml
 
 from .config import DetectorConfig
 from .evaluate import evaluate_detections
+from .track import Tracker, TrackerConfig, tracking_metrics
 from .train import FINAL_NAME, frame_arrays, train_detector
 
 
@@ -61,6 +62,18 @@ def _thin(recall, precision, max_points: int = 200):
     return recall[keep], precision[keep]
 
 
+def _tracking(detections, gt_tracks, times, cfg: DetectorConfig) -> dict:
+    """Track the detections through the split (frames in index order) and score the ids."""
+    tracker = Tracker(TrackerConfig())
+    tracks = []
+    for k, (boxes, scores) in enumerate(detections):
+        dt = times[k] - times[k - 1] if k else 0.1
+        keep = scores >= cfg.score_threshold
+        tracks.append(tracker.update(boxes[keep], scores[keep], dt if dt > 0 else 0.1))
+    m = tracking_metrics(gt_tracks, tracks)
+    return {"MOTA": round(100 * m.mota, 3), "IDF1": round(100 * m.idf1, 3), "id_switches": m.id_switches}
+
+
 def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *,
              dataset_factory: Callable = _sim_dataset, methods=("pointpillars", "cluster")) -> dict:
     """Evaluate each method on every frame of the test split; writes the metrics JSON and the PR CSV."""
@@ -77,12 +90,15 @@ def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *
                                               y_range=cfg.y_range)
         else:
             detectors[method] = make_detector(method, cfg)
-    results, ground_truth = {m: [] for m in detectors}, []
+    results, ground_truth, gt_tracks, times = {m: [] for m in detectors}, [], [], []
     seconds = {m: 0.0 for m in detectors}
     for i in range(len(dataset)):
         frame = dataset.frame(i, labels=True)
         points, intensity, boxes = frame_arrays(frame, name=f"{test_dir} frame {i}")
         ground_truth.append(boxes)
+        ids = getattr(frame, "person_ids", None)
+        gt_tracks.append((boxes, np.arange(len(boxes)) if ids is None else np.asarray(ids)))
+        times.append(float(getattr(frame, "time", i * 0.1)))
         for method, detector in detectors.items():
             start = time.perf_counter()
             det = detector(points, intensity)
@@ -95,6 +111,7 @@ def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *
         metrics[method]["num_gt"] = aps["AP50_3d"].num_gt
         metrics[method]["num_detections"] = aps["AP50_3d"].num_det
         metrics[method]["latency_ms"] = round(1000 * seconds[method] / len(dataset), 2)
+        metrics[method].update(_tracking(results[method], gt_tracks, times, cfg))
         for key, r in aps.items():
             recall, precision = _thin(r.recall, r.precision)
             rows += [(method, r.iou_threshold, r.mode, float(a), float(b)) for a, b in zip(recall, precision)]
