@@ -52,10 +52,19 @@ def train_samples_per_s(est: PoseEstimator, batch: dict, steps: int) -> float:
     return steps * len(batch["center"]) / (time.perf_counter() - t)
 
 
-def run(threads: int = 2, paper_steps: int = 1, fast_steps: int = 10) -> dict[str, float]:
+def run(threads: int = 2, paper_steps: int = 1, fast_steps: int = 10, grid: int = BENCH_GRID) -> dict[str, float]:
+    """All figures (see module docstring); torch's thread count is restored afterwards."""
+    old = torch.get_num_threads()
     torch.set_num_threads(threads)
+    try:
+        return _run(paper_steps, fast_steps, grid)
+    finally:
+        torch.set_num_threads(old)
+
+
+def _run(paper_steps: int, fast_steps: int, grid: int) -> dict[str, float]:
     torch.manual_seed(0)
-    cube = CubeConfig(grid=BENCH_GRID)
+    cube = CubeConfig(grid=grid)
     batch = _batch(cube, BATCH)
     fast = PoseEstimator(PoseModelConfig(name="fast", modality="fused"), cube)
     paper = PoseEstimator(PoseModelConfig(name="paper", modality="fused"), cube)
@@ -107,7 +116,7 @@ def run(threads: int = 2, paper_steps: int = 1, fast_steps: int = 10) -> dict[st
             "pose_paper_train_samples_per_s": paper_sps,
             "pose_infer_persons_per_s": infer_batched,
             "pose_infer_persons_per_s_unbatched": infer_single,
-            "pose_bench_grid": float(BENCH_GRID)}
+            "pose_bench_grid": float(grid)}
 
 
 if __name__ == "__main__":
