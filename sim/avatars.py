@@ -100,7 +100,7 @@ class AvatarConfig:
     child_age_years: tuple[float, float] = (6.0, 17.0)
     child_fraction: float = 0.1        # share of children (basketball default: mostly adults)
     female_fraction: float = 0.5
-    height_variety: float = 1.0        # 1 = anny's WHO-calibrated height spread at that age, 0 = mean
+    height_variety: float = 1.0        # 1 = anny's calibrated height spread at that age, 0 = mean
     weight_range: tuple[float, float] = (0.3, 0.8)
     muscle_range: tuple[float, float] = (0.3, 0.8)
     proportions_range: tuple[float, float] = (0.3, 0.7)

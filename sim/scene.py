@@ -52,7 +52,8 @@ class SceneConfig:
             raise ValueError(f"num_frames: must be >= 1, got {self.num_frames}")
         if not self.fps > 0:
             raise ValueError(f"fps: must be > 0, got {self.fps}")
-        if not (self.xmax - self.xmin > 2 * self.margin and self.ymax - self.ymin > 2 * self.margin):
+        if not (self.xmax - self.xmin > 2 * self.margin
+                and self.ymax - self.ymin > 2 * self.margin):
             raise ValueError("xmin/xmax/ymin/ymax: bounds must be larger than twice the margin")
         if self.min_distance <= 0:
             raise ValueError(f"min_distance: must be > 0, got {self.min_distance}")

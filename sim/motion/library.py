@@ -49,7 +49,8 @@ class BodyDims:
         H = float(avatars.pelvis_height[index])
         piv = avatars.pivots(rot, np.array([[0.0, 0.0, H]]), np.array([index]))[0]
         hip, knee, ankle = piv[SJ["l_hip"]], piv[SJ["l_knee"]], piv[SJ["l_ankle"]]
-        return cls(thigh=float(np.linalg.norm(knee - hip)), shin=float(np.linalg.norm(ankle - knee)),
+        return cls(thigh=float(np.linalg.norm(knee - hip)),
+                   shin=float(np.linalg.norm(ankle - knee)),
                    ankle_height=float(ankle[2]), hip_drop=float(H - hip[2]),
                    hip_half_width=float(abs(hip[1] - piv[0, 1])), pelvis_height=H,
                    hip_forward=float(hip[0] - piv[0, 0]))
@@ -223,9 +224,11 @@ def _gait(t, phase, speed, body, style, action):
         reach[:, k] = body.hip_drop + body.ankle_height + lift + np.sqrt(
             np.maximum(Lk ** 2 - u ** 2 - lateral ** 2, 0))
         # Running: the stance leg compresses like a spring (pelvis lowest mid-stance).
-        comp += np.where(stance, run * 0.05 * body.leg * np.sin(np.pi * psi / np.maximum(beta, 1e-6)), 0)
+        squash = np.sin(np.pi * psi / np.maximum(beta, 1e-6))
+        comp += np.where(stance, run * 0.05 * body.leg * squash, 0)
     z = np.minimum(body.pelvis_height - 0.005, reach.min(axis=1)) - comp
-    lean = {"walk": 0.04, "turn": 0.0, "run": 0.04, "dribble": 0.30}[action] + 0.12 * run + style.lean
+    lean = {"walk": 0.04, "turn": 0.0, "run": 0.04, "dribble": 0.30}[action]
+    lean = lean + 0.12 * run + style.lean
     tilt = rot_x(lean * np.ones(T) * 0.5)
     hip, knee, ankle = _legs(body, z, feet, tilt, pitch)
     P = _Pose(T)
@@ -234,8 +237,9 @@ def _gait(t, phase, speed, body, style, action):
     amp = style.arm_swing * (0.30 * np.clip(v / 1.3, 0, 1.3) + 0.35 * run)
     elbow_base = 0.25 + 1.15 * run
     # Each arm swings with the opposite leg.
-    left = _arm(1.0, 1.35 - 0.1 * run, amp * unorm[:, 1], elbow_base + 0.2 * np.maximum(unorm[:, 1], 0))
-    right = _arm(-1.0, 1.35 - 0.1 * run, amp * unorm[:, 0], elbow_base + 0.2 * np.maximum(unorm[:, 0], 0))
+    hang = 1.35 - 0.1 * run
+    left = _arm(1.0, hang, amp * unorm[:, 1], elbow_base + 0.2 * np.maximum(unorm[:, 1], 0))
+    right = _arm(-1.0, hang, amp * unorm[:, 0], elbow_base + 0.2 * np.maximum(unorm[:, 0], 0))
     if action == "dribble":
         bounce = 0.5 + 0.5 * np.sin(4 * np.pi * phase)     # one bounce per step
         ball = _arm(-1.0, 1.15, 0.55 + 0.15 * bounce, 0.35 + 0.6 * bounce)
@@ -304,8 +308,9 @@ def _jump(t, body, style, height=0.25, period=2.2, arm_mode="jump"):
     lean = 0.35 * crouch
     tilt = rot_x(lean * 0.6)
     feet = _standing_feet(body, style, T)
-    feet[..., 2] += lift[:, None] - 0.04 * air[:, None] * np.sin(np.pi * np.clip((c - t1) / flight, 0, 1))[:, None]
-    pitch = np.repeat((0.35 * air * np.sin(np.pi * np.clip((c - t1) / flight, 0, 1)))[:, None], 2, 1)
+    tuck = air * np.sin(np.pi * np.clip((c - t1) / flight, 0, 1))   # legs tuck, toes point
+    feet[..., 2] += (lift - 0.04 * tuck)[:, None]
+    pitch = np.repeat((0.35 * tuck)[:, None], 2, 1)
     z, legs = _stand(body, style, T, drop - lift, tilt, feet, pitch)
     P = _Pose(T)
     P.legs(*legs)
