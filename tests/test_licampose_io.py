@@ -87,3 +87,17 @@ def test_readers_and_bad_files(tmp_path):
         read_ply_xyz(tmp_path / "x.ply")
     with pytest.raises(ValueError, match="not a LiCamPose"):
         detect_layout(tmp_path)
+
+
+@needs_examples
+def test_basketball_sync_joints_labels_are_reordered_to_z_up(tmp_path):
+    import shutil
+    root = tmp_path / "sync"
+    shutil.copytree(EXAMPLES / "BasketBallSync_example", root)
+    f0 = load_licampose(root)
+    zup = np.random.default_rng(0).normal(size=(15, 3)) + f0.person_points[0].mean(0)
+    (root / "joints" / "0").mkdir(parents=True)
+    np.savetxt(root / "joints" / "0" / "joints_0.txt", zup[:, [0, 2, 1]])   # Unity (x, y_up, z)
+    f = load_licampose(root)
+    assert np.allclose(f.joints15[0], zup)
+    assert np.isnan(f.joints15[1:]).all()        # other persons unlabelled

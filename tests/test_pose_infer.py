@@ -92,3 +92,26 @@ def test_cli_on_a_licampose_folder_and_overlay(tmp_path, monkeypatch):
     poses = estimate_poses(est, None, fr.cameras, fr.det2d[:1], person_points=fr.person_points[:1])
     pic = render_overlay([None] * 4, fr.cameras, poses, tmp_path / "o.png", det2d=fr.det2d[:1], width=256)
     assert pic.is_file()
+
+
+def test_cli_scores_poses_when_labels_exist(tmp_path):
+    import shutil
+    from pathlib import Path
+    ex = Path(__file__).resolve().parents[1].parent / "shared" / "licampose_examples" / "BasketBallSync_example"
+    if not ex.is_dir():
+        pytest.skip("../shared/licampose_examples absent")
+    root = tmp_path / "sync"
+    shutil.copytree(ex, root)
+    from pipeline.io.licampose import load_licampose
+    pts = load_licampose(root).person_points[0]
+    (root / "joints" / "0").mkdir(parents=True)
+    gt = np.tile(pts.mean(0), (15, 1))
+    np.savetxt(root / "joints" / "0" / "joints_0.txt", gt[:, [0, 2, 1]])
+    ck = tmp_path / "m.pt"
+    save_checkpoint(ck, _estimator(), None, 0, [])
+    out = tmp_path / "p.json"
+    main(["--checkpoint", str(ck), "--licampose", str(root), "--out", str(out)])
+    doc = json.loads(out.read_text())
+    assert doc["metrics"]["count"] == 1 and doc["metrics"]["mpjpe"] > 0
+    est_joints = np.array(doc["persons"][0]["joints15"])
+    assert doc["metrics"]["mpjpe"] == pytest.approx(1000 * np.linalg.norm(est_joints - gt, axis=1).mean(), rel=1e-3)

@@ -200,13 +200,14 @@ def main(argv=None):
         poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d[keep],
                                person_points=[fr.person_points[k] for k in keep], person_ids=fr.person_ids[keep])
         cams, images, det = fr.cameras, fr.image_paths, fr.det2d[keep]
+        labels = None if fr.joints15 is None else fr.joints15[keep]
     else:
         from sim.dataset import SimDataset
 
         ds = SimDataset(args.sim)
         fr = ds.frame(args.frame, labels=True)
         poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d, boxes=fr.boxes, person_ids=fr.person_ids)
-        cams, det = fr.cameras, fr.det2d
+        cams, det, labels = fr.cameras, fr.det2d, fr.joints15
         try:
             imgs = fr.images()
             images = []
@@ -221,6 +222,13 @@ def main(argv=None):
         except Exception:
             images = [None] * len(cams)
     doc = {"frame": args.frame, "checkpoint": str(args.checkpoint), "persons": [p.to_dict() for p in poses]}
+    if labels is not None:  # 3D labels exist (simulated data, BasketBallSync joints/): score them
+        from pipeline.metrics import pose_report
+
+        labelled = np.isfinite(labels).all(axis=(1, 2))
+        if labelled.any():
+            rep = pose_report(np.stack([p.joints for p in poses])[labelled], labels[labelled])
+            doc["metrics"] = {k: rep[k] for k in ("mpjpe", "pa_mpjpe", "rr_mpjpe", "count")}
     text = json.dumps(doc, indent=1)
     if args.out:
         Path(args.out).write_text(text + "\n")
