@@ -173,6 +173,12 @@ def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
+def _root_yaw(root: np.ndarray) -> np.ndarray:
+    """World yaw of the body's forward axis (canonical +z) for root rotations (T, 3, 3)."""
+    forward = root[:, :, 2]
+    return np.arctan2(forward[:, 1], forward[:, 0])
+
+
 class _Planner:
     def __init__(self, cfg: SceneConfig, mcfg: MotionConfig, action_weights, bodies, styles,
                  seed, actions):
@@ -232,7 +238,9 @@ class _Planner:
         turn_dir = np.where(rng.uniform(size=T) < 0.5, -1.0, 1.0)[start]
         return action, start, prev, prev_start, desired, turn_dir
 
-    def plan(self) -> _Plan:
+    def plan(self, root_motion=None) -> _Plan:
+        """Simulate all paths. root_motion = (steps (N, T, 2) forward/left per frame, turns
+        (N, T)) replays recorded root motion (AMASS) instead of steering to goals."""
         cfg = self.cfg
         N, T, dt = cfg.num_people, cfg.num_frames, 1.0 / cfg.fps
         xy = np.zeros((N, T, 2))
@@ -252,6 +260,7 @@ class _Planner:
         goal_rng = [rng_for(self.seed, "scene_goals", i) for i in range(N)]
         goals = np.array([g.uniform(self.lo, self.hi) for g in goal_rng])
         v = np.zeros(N)
+        avoid = np.zeros(N, dtype=np.int64)
         ph = np.array([rng_for(self.seed, "scene_phase", i).uniform() for i in range(N)])
         for k in range(T):
             xy[:, k], heading[:, k], speed[:, k], phase[:, k] = pos, head, v, ph
@@ -260,7 +269,18 @@ class _Planner:
             names = [self.actions[a] for a in action[:, k]]
             new_head = head.copy()
             target_v = np.zeros(N)
+            if root_motion is not None:
+                steps, turns = root_motion
+                c, s_ = np.cos(head), np.sin(head)
+                f, l = steps[:, k, 0], steps[:, k, 1]
+                step = np.stack([c * f - s_ * l, s_ * f + c * l], -1)
+                # A refused person keeps turning away for a while (avoid[i] frames).
+                new_head = head + turns[:, k] + np.where(avoid > 0, np.radians(90) * dt, 0.0)
+                avoid = np.maximum(avoid - 1, 0)
+                new_v = np.linalg.norm(step, axis=1) / dt
             for i, name in enumerate(names):
+                if root_motion is not None:
+                    break
                 if name in LOCOMOTION_ACTIONS:
                     d = goals[i] - pos[i]
                     if np.linalg.norm(d) < 1.0:
@@ -285,9 +305,10 @@ class _Planner:
                     err = _wrap(np.arctan2(d[1], d[0]) - head[i])
                     rate = np.radians(60) * dt   # slow: the planted feet pivot with the body
                     new_head[i] = head[i] + np.clip(err, -rate, rate)
-            accel = np.where(target_v > v, 2.5, 5.0) * dt
-            new_v = v + np.clip(target_v - v, -accel, accel)
-            step = new_v[:, None] * np.stack([np.cos(new_head), np.sin(new_head)], -1) * dt
+            if root_motion is None:
+                accel = np.where(target_v > v, 2.5, 5.0) * dt
+                new_v = v + np.clip(target_v - v, -accel, accel)
+                step = new_v[:, None] * np.stack([np.cos(new_head), np.sin(new_head)], -1) * dt
             cand = pos + step
             moved = np.linalg.norm(step, axis=1) > 0
             # Refuse moves that leave the bounds or come too close; stopping is always safe
@@ -305,6 +326,7 @@ class _Planner:
                 refused |= bad
             for i in np.flatnonzero(refused):
                 goals[i] = goal_rng[i].uniform(self.lo, self.hi)
+                avoid[i] = int(round(cfg.fps))
             new_v[refused] = 0.0
             realised = np.linalg.norm(cand - pos, axis=1) / dt
             rates = np.array([float(phase_rate(names[i], realised[i], self.bodies[i],
@@ -341,23 +363,63 @@ class SceneSequence:
         self._action_weights = dict(self.motion_cfg.action_weights)
         if self.motion_cfg.source == "amass":
             self._load_amass()
+        root_motion = self._amass_root_motion() if self._clips else None
         self.plan = _Planner(self.cfg, self.motion_cfg, self._action_weights, self.bodies,
-                             self.styles, self.seed, self.actions).plan()
+                             self.styles, self.seed, self.actions).plan(root_motion)
 
     def _load_amass(self):
-        """AMASS clips play in place on the planned (stationary) spot, looped, each person with
-        its own clip and start offset; their horizontal root motion is not used so that the
-        bounds and spacing guarantees hold (see docs/motion.md)."""
+        """AMASS clips, looped, one per person with its own start frame. Their root motion is
+        dead-reckoned in each body's own frame (forward / sideways step and yaw change per
+        frame), scaled to the avatar, and replayed from the person's planned start under the
+        planner's bounds and spacing rules (see docs/motion.md)."""
         from sim.motion.amass import load_amass
         from sim.motion.resample import resample
+        from sim.motion.retarget import global_rotations
 
         self._clips = [resample(load_amass(f, self.motion_cfg.amass_pelvis_height), self.cfg.fps)
                        for f in self.motion_cfg.amass_files]
         rng = rng_for(self.seed, "amass_assign")
-        self._clip_of = rng.integers(len(self._clips), size=self.cfg.num_people)
-        self._clip_start = rng.integers(0, 1 << 30, size=self.cfg.num_people)
-        # The planner keeps everyone in place: only 'idle' is scheduled.
-        self._action_weights = {"idle": 1.0}
+        N = self.cfg.num_people
+        self._clip_of = rng.integers(len(self._clips), size=N)
+        self._clip_start = rng.integers(0, 1 << 30, size=N)
+        self._clip_yaw = [_root_yaw(c.rotations[:, 0]) for c in self._clips]
+        self._clip_scale = np.array([self.avatars.pelvis_height[p] /
+                                     self._clips[self._clip_of[p]].source_pelvis_height
+                                     for p in range(N)])
+        # One vertical offset per person and clip puts its lowest foot contact on the ground.
+        self._clip_z0 = np.zeros(N)
+        for p in range(N):
+            clip = self._clips[self._clip_of[p]]
+            z = self._clip_pelvis_z(p, np.arange(clip.num_frames))
+            idx = np.full(clip.num_frames, p)
+            piv = self.avatars.pivots(global_rotations(clip.rotations),
+                                      np.c_[np.zeros((clip.num_frames, 2)), z], idx)
+            self._clip_z0[p] = -self.avatars.ground_gap(piv, idx).min()
+        self._action_weights = {"idle": 1.0}   # labels come from the clip names
+
+    def _clip_pelvis_z(self, p, k):
+        clip = self._clips[self._clip_of[p]]
+        return self.avatars.pelvis_height[p] + self._clip_scale[p] * (
+            clip.trans[k, 2] - clip.source_pelvis_height)
+
+    def _amass_root_motion(self):
+        """Per person and frame: the clip's step (forward, left) in its body frame, scaled to the
+        avatar, and its yaw change; zero across the loop seam."""
+        N, T = self.cfg.num_people, self.cfg.num_frames
+        steps = np.zeros((N, T, 2))
+        turns = np.zeros((N, T))
+        for p in range(N):
+            clip, yaw = self._clips[self._clip_of[p]], self._clip_yaw[self._clip_of[p]]
+            k = (self._clip_start[p] + np.arange(T)) % clip.num_frames
+            k1 = k + 1
+            seam = k1 >= clip.num_frames
+            k1 = np.where(seam, k, k1)
+            d = clip.trans[k1, :2] - clip.trans[k, :2]
+            c, s_ = np.cos(yaw[k]), np.sin(yaw[k])
+            steps[p, :, 0] = (c * d[:, 0] + s_ * d[:, 1]) * self._clip_scale[p]
+            steps[p, :, 1] = (-s_ * d[:, 0] + c * d[:, 1]) * self._clip_scale[p]
+            turns[p] = _wrap(yaw[k1] - yaw[k])
+        return steps, turns
 
     def __len__(self):
         return self.cfg.num_frames
@@ -390,14 +452,10 @@ class SceneSequence:
     def _amass_pose(self, p, i):
         clip = self._clips[self._clip_of[p]]
         k = int((self._clip_start[p] + i) % clip.num_frames)
-        # Yaw of the clip relative to its first frame, applied on top of the planned heading.
-        root = clip.rotations[k, 0]
         rot = clip.rotations[k].copy()
-        first_fwd = clip.rotations[0, 0] @ np.array([0.0, 0.0, 1.0])
-        yaw0 = np.arctan2(first_fwd[1], first_fwd[0])
-        rot[0] = rot_z(-yaw0) @ root
-        s = self.avatars.pelvis_height[p] / clip.source_pelvis_height
-        z = self.avatars.pelvis_height[p] + s * (clip.trans[k, 2] - clip.source_pelvis_height)
+        # The planned heading replaces the clip's own yaw (it was integrated from it).
+        rot[0] = rot_z(-self._clip_yaw[self._clip_of[p]][k]) @ rot[0]
+        z = float(self._clip_pelvis_z(p, k)) + self._clip_z0[p]
         return rot, z, f"amass:{clip.name}"
 
     def frame(self, i: int) -> SceneFrame:
@@ -421,10 +479,6 @@ class SceneSequence:
                 rotations[p], pelvis[p] = r[0], pel[0]
             actions.append(a)
         glob = global_rotations(rotations)
-        if self._clips:
-            # Ground each AMASS frame: the lowest foot contact on z = 0 (skeletons differ).
-            gap = self.avatars.ground_gap(self.avatars.pivots(glob, pelvis))
-            pelvis[:, 2] -= gap
         bodies = self.avatars.pose(glob, pelvis)
         return SceneFrame(index=i, time=i / self.cfg.fps, person_ids=self.person_ids,
                           vertices=bodies.vertices, faces=self.avatars.faces,

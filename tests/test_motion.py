@@ -104,6 +104,14 @@ def test_resample_slerp_and_linear():
         resample(clip, 0)
 
 
+def test_axis_angle_round_trip():
+    from sim.motion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+
+    aa = np.random.default_rng(0).normal(0, 1.0, (200, 3))
+    aa *= np.minimum(1.0, 3.0 / np.linalg.norm(aa, axis=1, keepdims=True))   # angles < pi
+    np.testing.assert_allclose(matrix_to_axis_angle(axis_angle_to_matrix(aa)), aa, atol=1e-9)
+
+
 def test_motion_config_validation():
     assert MotionConfig().source == "library"
     with pytest.raises(ValueError, match="source"):

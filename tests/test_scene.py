@@ -104,20 +104,31 @@ def test_config_validation(anny_model):
         SceneSequence(SceneConfig(num_people=40, xmin=-1, xmax=1, ymin=-1, ymax=1, num_frames=2))
 
 
-def test_amass_source_scene(tmp_path, anny_model):
-    T = 30
-    poses = np.zeros((T, 156))
-    poses[:, 0] = np.pi / 2
-    poses[:, 3 * 18 + 1] = -np.linspace(0, 1.5, T)      # left elbow flexing
-    np.savez(tmp_path / "clip.npz", poses=poses, trans=np.tile([0, 0, 0.93], (T, 1)),
-             mocap_framerate=30.0)
-    seq = SceneSequence(SceneConfig(num_people=3, num_frames=10),
-                        motion_cfg=MotionConfig(source="amass",
-                                                amass_files=[str(tmp_path / "clip.npz")]),
+def test_amass_source_scene(tmp_path, crowd):
+    """An AMASS walk (here the library's walk exported as an SMPL+H npz) plays with its own root
+    motion, inside the bounds and apart."""
+    from sim.motion.library import Style, library_clip
+    from sim.motion.rotations import matrix_to_axis_angle
+
+    clip = library_clip("walk", 4.0, 30, crowd.bodies[0], Style(), speed=1.3)
+    poses = np.zeros((clip.num_frames, 156))
+    poses[:, :66] = matrix_to_axis_angle(clip.rotations).reshape(-1, 66)
+    trans = clip.trans + [0, 0, 0.93 - crowd.bodies[0].pelvis_height]
+    np.savez(tmp_path / "walk.npz", poses=poses, trans=trans, mocap_framerate=30.0)
+    cfg = SceneConfig(num_people=3, num_frames=40, xmin=-4, xmax=4, ymin=-4, ymax=4)
+    seq = SceneSequence(cfg, motion_cfg=MotionConfig(source="amass",
+                                                     amass_files=[str(tmp_path / "walk.npz")]),
                         seed=1)
-    f = seq.frame(5)
-    assert all(a == "amass:clip.npz" for a in f.actions)
-    np.testing.assert_allclose(f.vertices[:, :, 2].min(axis=1), 0.0, atol=0.01)
+    frames = [seq.frame(i) for i in range(0, 40, 3)]
+    assert all(a == "amass:walk.npz" for a in frames[0].actions)
+    for f in frames:
+        c = f.joints15[:, J15["mid_hip"], :2]
+        assert (np.abs(c) <= 4).all()
+        d = np.linalg.norm(c[:, None] - c[None], axis=-1) + np.eye(3) * 1e9
+        assert d.min() >= cfg.min_distance
+        np.testing.assert_allclose(f.vertices[:, :, 2].min(axis=1), 0.0, atol=0.03)
+    travel = np.linalg.norm(seq.plan.xy[:, -1] - seq.plan.xy[:, 0], axis=1)
+    assert (travel > 1.0).sum() >= 2
 
 
 def test_empty_scene_has_props_only(anny_model):

@@ -113,3 +113,12 @@ def rotation_angle(R: np.ndarray) -> np.ndarray:
     """Angle (rad) of rotation matrices."""
     tr = np.trace(R, axis1=-2, axis2=-1)
     return np.arccos(np.clip((tr - 1) / 2, -1.0, 1.0))
+
+
+def matrix_to_axis_angle(R: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> (..., 3) rotation vectors (angle in [0, pi])."""
+    q = matrix_to_quat(R)
+    v = q[..., 1:]
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    angle = 2 * np.arctan2(s, q[..., :1])
+    return np.where(s > 1e-12, v / np.where(s > 1e-12, s, 1.0) * angle, 2 * v)
