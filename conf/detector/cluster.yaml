@@ -15,6 +15,7 @@ head_channels: 32
 score_threshold: 0.3
 nms_iou: 0.1
 max_detections: 64
+refine_height: true         # box bottom = floor, top = the points' height under the box
 seed: 0
 epochs: 20
 batch_size: 4

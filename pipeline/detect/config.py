@@ -66,6 +66,7 @@ class DetectorConfig:
     score_threshold: float = 0.3
     nms_iou: float = 0.1                # BEV IoU above which the lower-scored box is suppressed
     max_detections: int = 64
+    refine_height: bool = True          # box bottom = floor, top = the points' height under the box
     # --- training ---
     seed: int = 0
     epochs: int = 20

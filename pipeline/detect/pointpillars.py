@@ -216,7 +216,34 @@ class PointPillarsDetector:
                               stacklevel=2)
             return empty_detections()
         heatmap, regression = self.model(point_features([cloud], self.cfg, self.device), 1)
-        return decode(heatmap, regression, self.cfg, [cloud.ground])[0]
+        found = decode(heatmap, regression, self.cfg, [cloud.ground])[0]
+        if self.cfg.refine_height and len(found):
+            found = refine_heights(found, cloud, self.cfg.ground_cut)
+        return found
+
+
+def refine_heights(found: Detections, cloud: PreparedCloud, ground_cut: float,
+                   min_points: int = 10) -> Detections:
+    """Box bottoms on the floor and tops at the points' height (the highest body point under each
+    box's footprint, ignoring points more than 0.3 m above the regressed top): the points measure
+    a person's height better than the regression does (docs/detection.md, measured)."""
+    from pipeline.crops import points_in_box
+    body = cloud.height >= ground_cut
+    xyz, height = cloud.xyz[body], cloud.height[body]
+    boxes = found.boxes.copy()
+    for k, box in enumerate(boxes):
+        footprint = box.copy()
+        footprint[2], footprint[5] = 0.0, 1e9                  # a BEV test only
+        inside = points_in_box(xyz, footprint, enlarge=0.05)
+        bottom = float(cloud.ground.z_at(box[0], box[1]))
+        regressed_top = box[2] + box[5] / 2 - bottom
+        h = height[inside]
+        h = h[h <= regressed_top + 0.3]
+        if len(h) < min_points:
+            continue
+        top = float(h.max())
+        boxes[k, 2], boxes[k, 5] = bottom + top / 2, top
+    return Detections(boxes, found.scores)
 
 
 def fuse_batchnorm(model: PointPillarsNet) -> PointPillarsNet:
