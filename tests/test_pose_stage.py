@@ -73,3 +73,37 @@ def test_params_file_reading_and_validation(tmp_path):
         load_stage_config(tmp_path / "nope.yaml")
     p.write_text("seed: 1\n")
     assert load_stage_config(p).model == "fast"
+
+
+def test_stage_cli_reads_params_and_datasets(tmp_path, monkeypatch, capsys):
+    import pipeline.pose.stage as stage
+    opened = []
+
+    def fake_open(path):
+        opened.append(path)
+        return FakeDataset(3, seed=0 if path.endswith("train") else 1)
+
+    monkeypatch.setattr(stage, "_open_dataset", fake_open)
+    p = tmp_path / "params.yaml"
+    p.write_text(f"""
+pose:
+  width: 4
+  variants: [fused, camera_only]
+  cube: {{grid: 8}}
+  train: {{epochs: 1, batch_size: 4, progress: false}}
+  out_dir: {tmp_path}/pose
+  metrics: {tmp_path}/m/pose.json
+  per_joint_csv: {tmp_path}/m/pj.csv
+  train_data: {tmp_path}/sim/train
+  test_data: {tmp_path}/sim/test
+  max_train_persons: 4
+  max_test_persons: 4
+""")
+    stage.main(["pretrain", "--params", str(p)])
+    stage.main(["evaluate", "--params", str(p)])
+    assert opened == [f"{tmp_path}/sim/train", f"{tmp_path}/sim/test"]
+    out = capsys.readouterr().out
+    assert "fused: MPJPE" in out and "camera_only: MPJPE" in out and "dlt: MPJPE" in out
+    table = json.loads((tmp_path / "m/pose.json").read_text())
+    assert set(table) == {"fused", "camera_only", "dlt", "config"}
+    assert not (tmp_path / "pose" / "lidar_only.pt").exists()
