@@ -336,6 +336,22 @@ def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3) + k + k @ k * ((1 - c) / s ** 2)
 
 
+class _single_thread:
+    """Run torch ops on one intra-op thread, restoring the caller's setting afterwards."""
+
+    def __init__(self, torch):
+        self.torch = torch
+
+    def __enter__(self):
+        self.saved = self.torch.get_num_threads()
+        if self.saved != 1:
+            self.torch.set_num_threads(1)
+
+    def __exit__(self, *exc):
+        if self.saved != 1:
+            self.torch.set_num_threads(self.saved)
+
+
 class AvatarSet:
     """N anny bodies with their rest shapes precomputed, posed in batches.
 
@@ -367,8 +383,11 @@ class AvatarSet:
             heads = np.zeros((0, len(model.bone_labels), 3))
         verts, heads = self._to_rest_frame(verts, heads)
         self.rest_vertices = verts.astype(np.float32)               # (N, V, 3) anny A-pose
-        self._rest_t = np.ascontiguousarray(self.rest_vertices.transpose(0, 2, 1))
-        self._segment_weights_t = np.ascontiguousarray(self.segment_weights.T)
+        self._rest_tt = torch.from_numpy(
+            np.ascontiguousarray(self.rest_vertices.transpose(0, 2, 1)))   # (N, 3, V)
+        self._segment_weights_tt = torch.from_numpy(
+            np.ascontiguousarray(self.segment_weights.T))                  # (22, V)
+        self._coco_tt = torch.from_numpy(np.ascontiguousarray(self._coco))  # (17, V)
         self.rest_pivots = heads[:, tables.pivot_bone]              # (N, 22, 3)
         self.tpose = np.stack([self._tpose_rotations(heads[i], tables) for i in range(n)]) \
             if n else np.zeros((0, NUM_JOINTS, 3, 3))
@@ -394,6 +413,10 @@ class AvatarSet:
 
     def __len__(self):
         return len(self.rest_vertices)
+
+    @property
+    def num_vertices(self) -> int:
+        return self.rest_vertices.shape[1]
 
     @staticmethod
     def _to_rest_frame(verts: np.ndarray, heads: np.ndarray):
@@ -487,15 +510,20 @@ class AvatarSet:
         seg_rot, pos = self._forward_kinematics(rotations, pelvis, idx)
         trans = pos - np.einsum("pjik,pjk->pji", seg_rot, self.rest_pivots[idx])
         # One GEMM for everyone: (P*12, 22) x (22, V), coordinate-major so the rest is cheap
-        # elementwise work on contiguous (P, 3, V) arrays.
+        # elementwise work on contiguous (P, 3, V) arrays. Done in torch on one thread: a
+        # multi-threaded BLAS call this small is 10x slower when the cores are shared with
+        # other work (parallel shard workers, sensors).
+        import torch
+
         A = np.concatenate([seg_rot, trans[..., None]], axis=-1)            # (P, 22, 3, 4)
         A = A.transpose(0, 3, 2, 1).reshape(P * 12, NUM_JOINTS).astype(np.float32)
-        blended = (A @ self._segment_weights_t).reshape(P, 4, 3, self._rest_t.shape[-1])
-        rest = self._rest_t[idx]                                             # (P, 3, V)
-        verts_t = blended[:, 3] + blended[:, 0] * rest[:, 0:1] + blended[:, 1] * rest[:, 1:2] \
-            + blended[:, 2] * rest[:, 2:3]
-        verts = np.ascontiguousarray(verts_t.transpose(0, 2, 1))           # (P, V, 3)
-        coco = np.matmul(self._coco[None], verts)  # (P, 17, 3)
+        with _single_thread(torch):
+            B = (torch.from_numpy(A) @ self._segment_weights_tt).view(P, 4, 3, self.num_vertices)
+            rest = self._rest_tt[torch.from_numpy(np.ascontiguousarray(idx))]   # (P, 3, V)
+            vt = torch.addcmul(B[:, 3], B[:, 0], rest[:, 0:1])
+            vt.addcmul_(B[:, 1], rest[:, 1:2]).addcmul_(B[:, 2], rest[:, 2:3])
+            coco = (vt @ self._coco_tt.T).transpose(1, 2).numpy()              # (P, 17, 3)
+            verts = vt.transpose(1, 2).contiguous().numpy()                   # (P, V, 3)
         pivots = pos.astype(np.float32)
         j15 = np.empty((P, len(JOINTS15), 3), dtype=np.float32)
         for k, name in enumerate(JOINTS15):
