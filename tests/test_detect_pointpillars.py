@@ -147,3 +147,21 @@ def test_training_frames_may_be_plain_dicts(tmp_path):
     assert path.is_file()
     with pytest.raises(ValueError, match="'points' and 'boxes'"):
         train_detector([{"points": frames[0]["points"]}], small_cfg(epochs=1), tmp_path / "x", progress=False)
+
+
+def test_point_refinement_pulls_boxes_onto_the_people():
+    from pipeline.detect.pointpillars import Detections, refine_boxes
+    cfg = small_cfg()
+    frame = synthetic_frame(4, 0, ground_z=-1.235, **FRAME)
+    cloud = prepare_cloud(frame.points, None, cfg)
+    off = frame.boxes.copy()
+    off[:, 0] += 0.15                     # regressed centres a half cell off
+    off[:, 2] += 0.2                      # floating
+    off[:, 5] -= 0.3                      # too short
+    refined = refine_boxes(Detections(off, np.ones(len(off))), cloud, cfg.ground_cut, margin=0.0).boxes
+    before = np.hypot(*(off[:, :2] - frame.boxes[:, :2]).T)
+    after = np.hypot(*(refined[:, :2] - frame.boxes[:, :2]).T)
+    assert (after < before).all() and after.mean() < 0.5 * before.mean()
+    np.testing.assert_allclose(refined[:, 2] - refined[:, 5] / 2, -1.235, atol=0.03)   # on the floor
+    np.testing.assert_allclose(refined[:, 5], frame.boxes[:, 5], atol=0.1)
+    np.testing.assert_array_equal(refined[:, 6], off[:, 6])                           # yaw kept

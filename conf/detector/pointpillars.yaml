@@ -15,7 +15,8 @@ head_channels: 32
 score_threshold: 0.3
 nms_iou: 0.1
 max_detections: 64
-refine_height: true         # box bottom = floor, top = the points' height under the box
+refine_boxes: true          # point-based refinement of centre, l/w and height
+refine_margin: 0.06         # m added to the refined l and w (chosen on the train split)
 seed: 0
 epochs: 20
 batch_size: 4

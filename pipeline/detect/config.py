@@ -66,7 +66,8 @@ class DetectorConfig:
     score_threshold: float = 0.3
     nms_iou: float = 0.1                # BEV IoU above which the lower-scored box is suppressed
     max_detections: int = 64
-    refine_height: bool = True          # box bottom = floor, top = the points' height under the box
+    refine_boxes: bool = True           # point-based refinement of centre, l/w and height
+    refine_margin: float = 0.06         # m added to the refined l and w (chosen on the train split)
     # --- training ---
     seed: int = 0
     epochs: int = 20
@@ -133,6 +134,8 @@ class DetectorConfig:
             raise ValueError(f"detect.aug_point_dropout: must be in [0, 1), got {self.aug_point_dropout}")
         if self.aug_copy_paste < 0:
             raise ValueError(f"detect.aug_copy_paste: must be >= 0, got {self.aug_copy_paste}")
+        if self.refine_margin < 0:
+            raise ValueError(f"detect.refine_margin: must be >= 0, got {self.refine_margin}")
         if self.heatmap_sigma <= 0:
             raise ValueError(f"detect.heatmap_sigma: must be > 0, got {self.heatmap_sigma}")
         self.cluster.validate()

@@ -12,7 +12,7 @@ so a model trained on one court layout runs on any x/y range (the range is an in
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
@@ -217,16 +217,22 @@ class PointPillarsDetector:
             return empty_detections()
         heatmap, regression = self.model(point_features([cloud], self.cfg, self.device), 1)
         found = decode(heatmap, regression, self.cfg, [cloud.ground])[0]
-        if self.cfg.refine_height and len(found):
-            found = refine_heights(found, cloud, self.cfg.ground_cut)
+        if self.cfg.refine_boxes and len(found):
+            found = refine_boxes(found, cloud, self.cfg.ground_cut, self.cfg.refine_margin)
         return found
 
 
-def refine_heights(found: Detections, cloud: PreparedCloud, ground_cut: float,
-                   min_points: int = 10) -> Detections:
-    """Box bottoms on the floor and tops at the points' height (the highest body point under each
-    box's footprint, ignoring points more than 0.3 m above the regressed top): the points measure
-    a person's height better than the regression does (docs/detection.md, measured)."""
+def refine_boxes(found: Detections, cloud: PreparedCloud, ground_cut: float, margin: float,
+                 min_points: int = 20) -> Detections:
+    """Point-based refinement of each detected box, keeping its yaw and score (measured in
+    docs/detection.md: the points locate a person better than the 0.32 m-cell regression does).
+
+    The body points under the box's BEV footprint (grown by 0.1 m) give, along the box's own axes,
+    1-99 % trimmed extents: the centre moves to their middle, and l / w become the mean of the
+    regressed and the point extents plus `margin` (visible points cover only the sides facing a
+    sensor, so point extents alone are too small). Heights: bottom on the floor, top at the
+    highest point under the box (ignoring points > 0.3 m above the regressed top). Boxes with
+    fewer than `min_points` points keep their regressed values."""
     from pipeline.crops import points_in_box
     body = cloud.height >= ground_cut
     xyz, height = cloud.xyz[body], cloud.height[body]
@@ -234,14 +240,22 @@ def refine_heights(found: Detections, cloud: PreparedCloud, ground_cut: float,
     for k, box in enumerate(boxes):
         footprint = box.copy()
         footprint[2], footprint[5] = 0.0, 1e9                  # a BEV test only
-        inside = points_in_box(xyz, footprint, enlarge=0.05)
+        inside = points_in_box(xyz, footprint, enlarge=0.1)
         bottom = float(cloud.ground.z_at(box[0], box[1]))
         regressed_top = box[2] + box[5] / 2 - bottom
-        h = height[inside]
-        h = h[h <= regressed_top + 0.3]
-        if len(h) < min_points:
+        keep = inside & (height <= regressed_top + 0.3)
+        if keep.sum() < min_points:
             continue
-        top = float(h.max())
+        d = xyz[keep, :2].astype(np.float64) - box[:2]
+        c, s = np.cos(box[6]), np.sin(box[6])
+        u_lo, u_hi = np.percentile(c * d[:, 0] + s * d[:, 1], [1.0, 99.0])
+        v_lo, v_hi = np.percentile(-s * d[:, 0] + c * d[:, 1], [1.0, 99.0])
+        mid_u, mid_v = (u_lo + u_hi) / 2, (v_lo + v_hi) / 2
+        top = float(height[keep].max())
+        boxes[k, 0] += c * mid_u - s * mid_v
+        boxes[k, 1] += s * mid_u + c * mid_v
+        boxes[k, 3] = (box[3] + u_hi - u_lo) / 2 + margin
+        boxes[k, 4] = (box[4] + v_hi - v_lo) / 2 + margin
         boxes[k, 2], boxes[k, 5] = bottom + top / 2, top
     return Detections(boxes, found.scores)
 
@@ -286,7 +300,11 @@ def load_detector(path, device="cpu", **overrides) -> PointPillarsDetector:
     state = torch.load(path, map_location=device, weights_only=True)
     if not isinstance(state, dict) or "model" not in state or "config" not in state:
         raise ValueError(f"{path}: not a detector checkpoint (needs 'model' and 'config')")
-    values = dict(state["config"])
+    known = {f.name for f in fields(DetectorConfig)}
+    stale = sorted(set(state["config"]) - known)
+    if stale:       # settings of an older version of this package: ignored, not fatal
+        warnings.warn(f"{path}: ignoring unknown saved settings {stale}", RuntimeWarning, stacklevel=2)
+    values = {k: v for k, v in state["config"].items() if k in known}
     for key in overrides:
         if key in MODEL_SHAPE_KEYS:
             raise ValueError(f"{key}: changes the network's shape; cannot override at load time")

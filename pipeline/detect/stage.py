@@ -37,6 +37,9 @@ def load_params(path) -> DetectorConfig:
     return DetectorConfig.from_dict(section)
 
 
+AP_SCORE_THRESHOLD = 0.05
+
+
 def _sim_dataset(path):
     from sim.dataset import SimDataset
     return SimDataset(path)
@@ -86,8 +89,9 @@ def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *
         if method == "pointpillars":
             if not Path(checkpoint).is_file():
                 raise ValueError(f"{checkpoint}: no trained detector (run the detect_train stage)")
+            # AP ranks all detections: keep low-scored ones (tracking applies cfg.score_threshold)
             detectors[method] = make_detector(method, checkpoint=checkpoint, x_range=cfg.x_range,
-                                              y_range=cfg.y_range)
+                                              y_range=cfg.y_range, score_threshold=AP_SCORE_THRESHOLD)
         else:
             detectors[method] = make_detector(method, cfg)
     results, ground_truth, gt_tracks, times = {m: [] for m in detectors}, [], [], []
