@@ -15,12 +15,14 @@ import numpy as np
 
 from sim.avatars import AvatarConfig, build_avatars
 from sim.motion.clip import LIBRARY_ACTIONS, LOCOMOTION_ACTIONS, MotionConfig
-from sim.motion.library import BodyDims, BodyPose, Style, body_pose, phase_rate, place_pose
+from sim.motion.library import (BodyDims, BodyPose, Style, body_pose, phase_rate, place_pose,
+                                stance_touchdown)
 from sim.motion.retarget import global_rotations
 from sim.motion.rotations import rot_z, slerp_matrices
 from sim.rng import rng_for
 
 PROP_KINDS = ("hoop", "benches", "walls")
+_GAIT_ACTIONS = ("walk", "run", "dribble", "turn")
 # Largest pelvis offset a library action puts between the pelvis and the planned path point
 # (defend sway, squat shift back): the planner keeps that much extra spacing.
 _MAX_POSE_OFFSET = 0.13
@@ -162,6 +164,7 @@ class _Plan:
     xy: np.ndarray          # (N, T, 2) path points
     heading: np.ndarray     # (N, T)
     speed: np.ndarray       # (N, T) realised path speed (m/s)
+    gait_speed: np.ndarray  # (N, T) smoothed speed setting the stride geometry
     phase: np.ndarray       # (N, T) gait phase (cycles)
     action: np.ndarray      # (N, T) index into the action list
     action_start: np.ndarray  # (N, T) start frame of the current action segment
@@ -255,12 +258,15 @@ class _Planner:
         desired = np.array([s[4] for s in sched]).reshape(N, T)
         turn_dir = np.array([s[5] for s in sched]).reshape(N, T)
         if N == 0:
-            return _Plan(xy, heading, speed, phase, action, start, prev, prev_start)
+            return _Plan(xy, heading, speed, speed.copy(), phase, action, start, prev,
+                         prev_start)
         pos, head = self._initial_positions(N)
         goal_rng = [rng_for(self.seed, "scene_goals", i) for i in range(N)]
         goals = np.array([g.uniform(self.lo, self.hi) for g in goal_rng])
         v = np.zeros(N)
         avoid = np.zeros(N, dtype=np.int64)
+        gait_speed = np.zeros((N, T))
+        vg = np.zeros(N)
         ph = np.array([rng_for(self.seed, "scene_phase", i).uniform() for i in range(N)])
         for k in range(T):
             xy[:, k], heading[:, k], speed[:, k], phase[:, k] = pos, head, v, ph
@@ -286,7 +292,7 @@ class _Planner:
                     if np.linalg.norm(d) < 1.0:
                         goals[i] = goal_rng[i].uniform(self.lo, self.hi)
                         d = goals[i] - pos[i]
-                    rate = np.radians(90 if name == "run" else 130)
+                    rate = np.radians(75 if name == "run" else 100)
                     err = _wrap(np.arctan2(d[1], d[0]) - head[i])
                     new_head[i] = head[i] + np.clip(err, -rate * dt, rate * dt)
                     # Slow down while turning sharply, like people do.
@@ -303,8 +309,10 @@ class _Planner:
                         target = pos[np.argmin(d)]
                     d = target - pos[i]
                     err = _wrap(np.arctan2(d[1], d[0]) - head[i])
-                    rate = np.radians(60) * dt   # slow: the planted feet pivot with the body
-                    new_head[i] = head[i] + np.clip(err, -rate, rate)
+                    # Re-face during the first second of the action only (the feet pivot).
+                    if k - start[i, k] < cfg.fps:
+                        rate = np.radians(90) * dt
+                        new_head[i] = head[i] + np.clip(err, -rate, rate)
             if root_motion is None:
                 accel = np.where(target_v > v, 2.5, 5.0) * dt
                 new_v = v + np.clip(target_v - v, -accel, accel)
@@ -329,13 +337,17 @@ class _Planner:
                 avoid[i] = int(round(cfg.fps))
             new_v[refused] = 0.0
             realised = np.linalg.norm(cand - pos, axis=1) / dt
+            # Stride geometry follows the path speed with a 0.3 s lag (no instant stride change
+            # when a move is refused).
+            vg = vg + (realised - vg) * min(1.0, dt / 0.3)
             rates = np.array([float(phase_rate(names[i], realised[i], self.bodies[i],
-                                               self.styles[i])) for i in range(N)])
+                                               self.styles[i], vg[i])) for i in range(N)])
             ph = ph + rates * dt
             pos, head, v = cand, new_head, new_v
             speed[:, k + 1] = realised
+            gait_speed[:, k + 1] = vg
         # speed[:, k] is the speed used to reach frame k; the gait pose at k uses it.
-        return _Plan(xy, heading, speed, phase, action, start, prev, prev_start)
+        return _Plan(xy, heading, speed, gait_speed, phase, action, start, prev, prev_start)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -432,12 +444,55 @@ class SceneSequence:
     def faces(self) -> np.ndarray:
         return self.avatars.faces
 
+    def _planted_feet(self, p, i, action):
+        """(1, 2, 2) body-frame (forward, left) at frame i of each foot's contact point: where
+        it touched down for its current stance, or for the stance it just left when swinging.
+        Found from the planned phase, path and heading (NaN: touched down in another action)."""
+        plan = self.plan
+        out = np.full((1, 2, 2), np.nan)
+        if action not in _GAIT_ACTIONS:
+            return out
+        body, style = self.bodies[p], self.styles[p]
+        ph = plan.phase[p, :i + 1]
+        c, s = np.cos(plan.heading[p, i]), np.sin(plan.heading[p, i])
+        for k, (offset, side) in enumerate(((0.0, 1.0), (0.5, -1.0))):
+            psi = (ph[i] + offset) % 1.0
+            touch = ph[i] - psi                       # phase value at this cycle's touchdown
+            if touch < ph[0]:
+                # Touched down before the sequence started: the contact is where the gait put
+                # the foot at frame 0 (if it was in stance then).
+                psi0 = (ph[0] + offset) % 1.0
+                beta0, half0, lat = stance_touchdown(plan.gait_speed[p, 0], body, style, action)
+                if psi0 >= beta0 or self.actions[plan.action[p, 0]] != action:
+                    continue
+                j0, w, fwd = 0, 0.0, float(half0 * (1 - 2 * psi0 / beta0))
+            else:
+                j = int(np.searchsorted(ph, touch, side="left"))
+                f = 0.0 if j == 0 else \
+                    j - 1 + (touch - ph[j - 1]) / max(ph[j] - ph[j - 1], 1e-12)
+                j0 = int(np.floor(f))
+                w = f - j0
+                if self.actions[plan.action[p, j0]] != action:
+                    continue                          # touched down during another action
+                v = plan.gait_speed[p, j0] * (1 - w) + plan.gait_speed[p, min(j0 + 1, i)] * w
+                _, fwd, lat = stance_touchdown(v, body, style, action)
+                fwd = float(fwd)
+            j1 = min(j0 + 1, i)
+            xy = plan.xy[p, j0] * (1 - w) + plan.xy[p, j1] * w
+            head = plan.heading[p, j0] + w * _wrap(plan.heading[p, j1] - plan.heading[p, j0])
+            world = xy + fwd * np.array([np.cos(head), np.sin(head)]) \
+                + side * lat * np.array([-np.sin(head), np.cos(head)])
+            d = world - plan.xy[p, i]
+            out[0, k] = (c * d[0] + s * d[1], -s * d[0] + c * d[1])
+        return out
+
     def _library_pose(self, p, i) -> tuple[BodyPose, str]:
         plan, fps = self.plan, self.cfg.fps
         a = self.actions[plan.action[p, i]]
         t = (i - plan.action_start[p, i]) / fps
-        args = (plan.phase[p, i:i + 1], plan.speed[p, i:i + 1], self.bodies[p], self.styles[p])
-        pose = body_pose(a, np.array([t]), *args)
+        args = (plan.phase[p, i:i + 1], plan.gait_speed[p, i:i + 1], self.bodies[p],
+                self.styles[p])
+        pose = body_pose(a, np.array([t]), *args, plant=self._planted_feet(p, i, a))
         blend = self.motion_cfg.blend_time
         prev = plan.prev_action[p, i]
         if prev >= 0 and t < blend:

@@ -135,3 +135,19 @@ def test_empty_scene_has_props_only(anny_model):
     f = SceneSequence(SceneConfig(num_people=0, num_frames=2)).frame(1)
     assert f.vertices.shape[0] == 0 and f.joints15.shape == (0, 15, 3) and f.actions == []
     assert f.props[0].name == "ground"
+
+
+def test_planted_feet_do_not_skate(crowd, frames):
+    """Walking feet stay where they touched down, also while the path turns or slows."""
+    slides = []
+    clear = crowd.avatars.foot_clearance[:, 0]
+    for a, b in zip(frames[:-1], frames[1:]):
+        for p in range(len(a.person_ids)):
+            if a.actions[p] != "walk" or b.actions[p] != "walk":
+                continue
+            for k in (J15["l_ankle"], J15["r_ankle"]):
+                if a.joints15[p, k, 2] < clear[p] + 0.005 and b.joints15[p, k, 2] < clear[p] + 0.005:
+                    slides.append(np.linalg.norm(b.joints15[p, k, :2] - a.joints15[p, k, :2]))
+    assert len(slides) > 20
+    assert np.percentile(slides, 90) < 0.005    # metres per 0.1 s frame
+    assert np.mean(slides) < 0.01

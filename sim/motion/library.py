@@ -88,14 +88,21 @@ def stride_length(speed, body: BodyDims, style: Style | None = None) -> np.ndarr
     return 2.0 * body.leg * k * np.sqrt(froude) * scale
 
 
-def phase_rate(action: str, speed, body: BodyDims, style: Style | None = None) -> np.ndarray:
-    """Gait cycles per second for `action` at `speed`: the planner integrates it into a phase."""
+def phase_rate(action: str, speed, body: BodyDims, style: Style | None = None,
+               gait_speed=None) -> np.ndarray:
+    """Gait cycles per second for `action`: the planner integrates it into a phase.
+
+    `speed` is the path speed actually covered; `gait_speed` (default: the same) the smoothed
+    speed that sets the stride geometry. The phase advances by distance / stride, and people
+    whose path is blocked keep stepping in place (~1.6 steps/s) instead of freezing mid-step."""
     v = np.asarray(speed, dtype=np.float64)
     if action == "turn":
         return np.full_like(v, 0.8)          # stepping in place, ~1.6 steps/s
     if action in ("walk", "run", "dribble"):
-        S = stride_length(v, body, style)
-        return np.where(S > 1e-6, v / np.maximum(S, 1e-6), 0.0)
+        vg = v if gait_speed is None else np.asarray(gait_speed, dtype=np.float64)
+        S = stride_length(np.maximum(vg, 0.5 * v), body, style)
+        rate = np.where(S > 1e-6, v / np.maximum(S, 1e-6), 0.0)
+        return np.maximum(rate, 0.8 * np.clip(1 - vg / 0.6, 0, 1))
     return np.zeros_like(v)
 
 
@@ -191,7 +198,17 @@ def _stand(body, style, T, drop, tilt, feet=None, pitch=None):
     return z, _legs(body, z, feet, tilt, pitch)
 
 
-def _gait(t, phase, speed, body, style, action):
+def stance_touchdown(speed, body: BodyDims, style: Style, action: str):
+    """Gait geometry at touchdown: (stance fraction, forward foot offset from the pelvis ground
+    point, lateral foot offset) at `speed`. A scene that knows when and where a foot touched
+    down can keep it planted through turns and speed changes (see `body_pose(plant=...)`)."""
+    v = np.maximum(np.asarray(speed, dtype=np.float64), 0.0)
+    beta = np.interp(v, [1.8, 2.4], [0.62, 0.38])
+    S = np.zeros_like(v) if action == "turn" else stride_length(v, body, style)
+    return beta, beta * S / 2, body.hip_half_width + style.step_width
+
+
+def _gait(t, phase, speed, body, style, action, plant=None):
     T = len(t)
     v = np.maximum(speed, 0.0)
     S = stride_length(v, body, style)
@@ -199,7 +216,7 @@ def _gait(t, phase, speed, body, style, action):
         S = np.zeros(T)
     beta = np.interp(v, [1.8, 2.4], [0.62, 0.38])          # stance fraction, walk -> run
     run = np.interp(v, [1.8, 2.6], [0.0, 1.0])
-    moving = np.clip(np.maximum(v / 0.3, float(action == "turn")), 0, 1)
+    moving = 1.0   # gait actions always step (in place when the path is blocked)
     lift_h = moving * body.leg * (0.07 + 0.12 * run)
     feet = _standing_feet(body, style, T)
     pitch = np.zeros((T, 2))
@@ -216,13 +233,23 @@ def _gait(t, phase, speed, body, style, action):
                      -half + 2 * half * (1 - np.cos(np.pi * s_sw)) / 2)
         lift = np.where(stance, 0.0, lift_h * np.sin(np.pi * s_sw))
         feet[:, k, 0] = u
+        if plant is not None:
+            # World-fixed contacts given by the caller (body-frame forward, left): in stance the
+            # foot stays there; in swing it leaves from there and blends into the gait's own
+            # path, reaching the gait's touchdown point (where the next contact is placed).
+            known = np.isfinite(plant[:, k, 0])
+            w_sw = np.where(stance, 0.0, (1 - np.cos(np.pi * s_sw)) / 2)
+            du = np.where(known, plant[:, k, 0] - np.where(stance, u, -half), 0.0)
+            dl = np.where(known, plant[:, k, 1] - feet[:, k, 1], 0.0)
+            feet[:, k, 0] = u + (1 - w_sw) * du
+            feet[:, k, 1] = feet[:, k, 1] + (1 - w_sw) * dl
         feet[:, k, 2] = body.ankle_height + lift
         pitch[:, k] = np.where(stance, 0.0, -0.35 * np.sin(np.pi * s_sw) * moving)
         unorm[:, k] = np.where(half > 1e-6, u / np.maximum(half, 1e-6), 0.0)
         Lk = knee_factor * body.leg
         lateral = np.abs(feet[:, k, 1]) - body.hip_half_width
         reach[:, k] = body.hip_drop + body.ankle_height + lift + np.sqrt(
-            np.maximum(Lk ** 2 - u ** 2 - lateral ** 2, 0))
+            np.maximum(Lk ** 2 - feet[:, k, 0] ** 2 - lateral ** 2, 0))
         # Running: the stance leg compresses like a spring (pelvis lowest mid-stance).
         squash = np.sin(np.pi * psi / np.maximum(beta, 1e-6))
         comp += np.where(stance, run * 0.05 * body.leg * squash, 0)
@@ -368,14 +395,18 @@ def _defend(t, body, style):
     return P.result(tilt)
 
 
-def body_pose(action: str, t, phase, speed, body: BodyDims, style: Style) -> BodyPose:
+def body_pose(action: str, t, phase, speed, body: BodyDims, style: Style,
+              plant=None) -> BodyPose:
     """The body of one person for frames with times-in-action `t` (T,), gait `phase` (T,) in
-    cycles and path `speed` (T,) m/s."""
+    cycles and path `speed` (T,) m/s. For gait actions, `plant` (T, 2, 2) optionally gives each
+    foot's current contact point (forward, left) relative to the pelvis ground point: where it
+    touched down for its current or last stance (NaN: use the gait's own). Feet then stay where
+    they touched down while the path turns or changes speed, and swing from there."""
     t = np.atleast_1d(np.asarray(t, dtype=np.float64))
     phase = np.broadcast_to(np.asarray(phase, dtype=np.float64), t.shape)
     speed = np.broadcast_to(np.asarray(speed, dtype=np.float64), t.shape)
     if action in ("walk", "run", "dribble", "turn"):
-        return _gait(t, phase, speed, body, style, action)
+        return _gait(t, phase, speed, body, style, action, plant)
     if action == "idle":
         return _idle(t, body, style)
     if action == "squat":
