@@ -16,7 +16,7 @@ import numpy as np
 from sim.avatars import AvatarConfig, build_avatars
 from sim.motion.clip import LIBRARY_ACTIONS, LOCOMOTION_ACTIONS, MotionConfig
 from sim.motion.library import (BodyDims, BodyPose, Style, body_pose, phase_rate, place_pose,
-                                stance_touchdown)
+                                stack_bodies, stack_styles, stance_touchdown, take_rows)
 from sim.motion.retarget import global_rotations
 from sim.motion.rotations import rot_z, slerp_matrices
 from sim.rng import rng_for
@@ -366,6 +366,8 @@ class SceneSequence:
         self.avatars = build_avatars(self.avatar_cfg, N, self.seed)
         self.bodies = [BodyDims.from_avatars(self.avatars, i) for i in range(N)]
         self.styles = [Style.sample(rng_for(self.seed, "motion_style", i)) for i in range(N)]
+        self._stacked_bodies = stack_bodies(self.bodies)
+        self._stacked_styles = stack_styles(self.styles)
         self.person_ids = np.arange(N, dtype=np.int64)
         self.colors = self.avatars.phenotypes.shirt.astype(np.float32)
         self.vertex_colors = self.avatars.vertex_colors()   # (P, V, 3) shirt/trousers/skin/shoes
@@ -486,23 +488,36 @@ class SceneSequence:
             out[0, k] = (c * d[0] + s * d[1], -s * d[0] + c * d[1])
         return out
 
-    def _library_pose(self, p, i) -> tuple[BodyPose, str]:
-        plan, fps = self.plan, self.cfg.fps
-        a = self.actions[plan.action[p, i]]
-        t = (i - plan.action_start[p, i]) / fps
-        args = (plan.phase[p, i:i + 1], plan.gait_speed[p, i:i + 1], self.bodies[p],
-                self.styles[p])
-        pose = body_pose(a, np.array([t]), *args, plant=self._planted_feet(p, i, a))
+    def _library_poses(self, i) -> tuple[BodyPose, list[str]]:
+        """Everyone's library body at frame i, one batched body_pose call per action; people in
+        an action's first `blend_time` cross-fade from their previous action (slerp)."""
+        plan, fps, N = self.plan, self.cfg.fps, self.cfg.num_people
+        cur = plan.action[:, i]
+        t_cur = (i - plan.action_start[:, i]) / fps
         blend = self.motion_cfg.blend_time
-        prev = plan.prev_action[p, i]
-        if prev >= 0 and t < blend:
-            t_prev = (i - plan.prev_start[p, i]) / fps
-            old = body_pose(self.actions[prev], np.array([t_prev]), *args)
-            w = t / blend
+        fading = np.flatnonzero((plan.prev_action[:, i] >= 0) & (t_cur < blend))
+        person = np.concatenate([np.arange(N), fading])
+        action = np.concatenate([cur, plan.prev_action[fading, i]])
+        t = np.concatenate([t_cur, (i - plan.prev_start[fading, i]) / fps])
+        rot = np.zeros((len(person), 22, 3, 3))
+        off = np.zeros((len(person), 3))
+        for a in np.unique(action):
+            rows = np.flatnonzero(action == a)
+            who = person[rows]
+            name = self.actions[a]
+            plant = np.concatenate([self._planted_feet(p, i, name) for p in who])
+            pose = body_pose(name, t[rows], plan.phase[who, i], plan.gait_speed[who, i],
+                             take_rows(self._stacked_bodies, who),
+                             take_rows(self._stacked_styles, who), plant=plant)
+            rot[rows], off[rows] = pose.rotations, pose.offset
+        rot_now, off_now = rot[:N], off[:N]
+        if len(fading):
+            w = t_cur[fading] / blend
             w = w * w * (3 - 2 * w)  # smoothstep
-            rot = slerp_matrices(old.rotations, pose.rotations, w)
-            pose = BodyPose(rotations=rot, offset=old.offset * (1 - w) + pose.offset * w)
-        return pose, a
+            old = np.arange(N, N + len(fading))
+            rot_now[fading] = slerp_matrices(rot[old], rot_now[fading], w[:, None])
+            off_now[fading] = off[old] * (1 - w[:, None]) + off_now[fading] * w[:, None]
+        return BodyPose(rotations=rot_now, offset=off_now), [self.actions[a] for a in cur]
 
     def _amass_pose(self, p, i):
         clip = self._clips[self._clip_of[p]]
@@ -519,20 +534,19 @@ class SceneSequence:
             raise ValueError(f"frame index: {i} is outside [0, {self.cfg.num_frames}) "
                              f"(SceneConfig.num_frames)")
         N = self.cfg.num_people
-        rotations = np.zeros((N, 22, 3, 3))
-        pelvis = np.zeros((N, 3))
-        actions = []
         plan = self.plan
-        for p in range(N):
-            if self._clips:
+        if self._clips:
+            rotations = np.zeros((N, 22, 3, 3))
+            pelvis = np.zeros((N, 3))
+            actions = []
+            for p in range(N):
                 rot, z, a = self._amass_pose(p, i)
                 rot[0] = rot_z(plan.heading[p, i]) @ rot[0]
                 rotations[p], pelvis[p] = rot, (*plan.xy[p, i], z)
-            else:
-                pose, a = self._library_pose(p, i)
-                r, pel = place_pose(pose, plan.xy[p, i:i + 1], plan.heading[p, i:i + 1])
-                rotations[p], pelvis[p] = r[0], pel[0]
-            actions.append(a)
+                actions.append(a)
+        else:
+            pose, actions = self._library_poses(i)
+            rotations, pelvis = place_pose(pose, plan.xy[:, i], plan.heading[:, i])
         glob = global_rotations(rotations)
         bodies = self.avatars.pose(glob, pelvis)
         return SceneFrame(index=i, time=i / self.cfg.fps, person_ids=self.person_ids,

@@ -143,3 +143,21 @@ def test_joints_stay_inside_deformed_body(action, t, avatars, body):
         nearest = np.argsort(d)[:20]
         assert d[nearest[0]] < 0.12, name
         assert np.median(np.einsum("ij,ij->i", joints[k] - verts[nearest], normals[nearest])) < 0
+
+
+@pytest.mark.parametrize("action", LIBRARY_ACTIONS)
+def test_batched_people_equal_single_people(action, avatars):
+    """Scenes pose everyone doing one action in one call: rows = people."""
+    from sim.motion.library import stack_bodies, stack_styles
+
+    bodies = [BodyDims.from_avatars(avatars, i) for i in range(2)]
+    styles = [Style(right_handed=True), Style(arm_swing=1.2, right_handed=False, lean=0.05)]
+    t, ph, v = np.array([0.4, 1.9]), np.array([0.2, 1.65]), np.array([1.1, 3.2])
+    plant = np.full((2, 2, 2), np.nan)
+    plant[1, 0] = (0.05, 0.2)
+    both = body_pose(action, t, ph, v, stack_bodies(bodies), stack_styles(styles), plant=plant)
+    for i in range(2):
+        one = body_pose(action, t[i:i + 1], ph[i:i + 1], v[i:i + 1], bodies[i], styles[i],
+                        plant=plant[i:i + 1])
+        np.testing.assert_allclose(both.rotations[i], one.rotations[0], atol=1e-12)
+        np.testing.assert_allclose(both.offset[i], one.offset[0], atol=1e-12)

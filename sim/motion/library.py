@@ -16,7 +16,7 @@ MotionClip on a straight path for a single person.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -73,6 +73,24 @@ class Style:
                    right_handed=bool(rng.uniform() < 0.85), time_offset=rng.uniform(0, 10))
 
 
+def stack_bodies(bodies) -> BodyDims:
+    """Several people's BodyDims as one whose fields are (n,) arrays: body_pose then poses one
+    person per row (times, phases and speeds given per row)."""
+    return BodyDims(**{f.name: np.array([getattr(b, f.name) for b in bodies], dtype=np.float64)
+                       for f in fields(BodyDims)})
+
+
+def stack_styles(styles) -> Style:
+    """Several people's Styles as one with (n,) array fields (see stack_bodies)."""
+    return Style(**{f.name: np.array([getattr(st, f.name) for st in styles])
+                    for f in fields(Style)})
+
+
+def take_rows(stacked, rows):
+    """The people `rows` of a stacked BodyDims / Style."""
+    return type(stacked)(**{f.name: getattr(stacked, f.name)[rows] for f in fields(stacked)})
+
+
 @dataclass
 class BodyPose:
     rotations: np.ndarray   # (T, 22, 3, 3): [:, 0] = body tilt in the canonical frame
@@ -110,14 +128,17 @@ def _legs(body: BodyDims, pelvis_z, feet, tilt, foot_pitch):
     """Two-link IK. feet: (T, 2, 3) ankle targets as (forward, left, up) relative to the pelvis
     ground point (leg 0 = left); tilt (T, 3, 3) body tilt (canonical); foot_pitch (T, 2) rad,
     positive = toes down. Returns hip, knee, ankle local rotations, each (T, 2, 3, 3)."""
+    T = len(pelvis_z)
     side = np.array([1.0, -1.0])
-    hip_c = np.stack([side * body.hip_half_width, np.full(2, -body.hip_drop),
-                      np.full(2, body.hip_forward)], -1)
-    hip_world = np.einsum("tij,kj->tki", tilt, hip_c)
+    ones = np.ones(2)
+    hip_c = np.stack(np.broadcast_arrays(side * _col(body.hip_half_width),
+                                         -_col(body.hip_drop) * ones,
+                                         _col(body.hip_forward) * ones), -1)
+    hip_world = np.einsum("tij,tkj->tki", tilt, np.broadcast_to(hip_c, (T, 2, 3)))
     hip_world[..., 1] += pelvis_z[:, None]
     ankle_c = np.stack([feet[..., 1], feet[..., 2], feet[..., 0]], -1)    # canonical axes
     t = np.einsum("tji,tkj->tki", tilt, ankle_c - hip_world)               # tilt^T (ankle - hip)
-    l1, l2 = body.thigh, body.shin
+    l1, l2 = _col(body.thigh), _col(body.shin)
     r = np.clip(np.linalg.norm(t, axis=-1), 0.35 * (l1 + l2), 0.999 * (l1 + l2))
     phi = np.arctan2(t[..., 0], -t[..., 1])
     alpha = np.arctan2(t[..., 2], np.hypot(t[..., 0], t[..., 1]))
@@ -179,20 +200,26 @@ class _Pose:
         return BodyPose(rotations=self.R, offset=self.offset)
 
 
+def _col(x):
+    """Scalar -> (1,), per-row array (T,) -> (T, 1): broadcasts against (T, 2) leg arrays."""
+    return np.asarray(x, dtype=np.float64)[..., None]
+
+
 def _standing_feet(body, style, T, extra_width=0.0, forward=0.0):
     feet = np.zeros((T, 2, 3))
     feet[..., 0] = np.reshape(forward, (-1, 1)) if np.ndim(forward) else forward
-    feet[..., 1] = np.array([1.0, -1.0]) * (body.hip_half_width + style.step_width + extra_width)
-    feet[..., 2] = body.ankle_height
+    feet[..., 1] = np.array([1.0, -1.0]) * _col(body.hip_half_width + style.step_width
+                                                 + extra_width)
+    feet[..., 2] = _col(body.ankle_height)
     return feet
 
 
 def _stand(body, style, T, drop, tilt, feet=None, pitch=None):
     """Legs for a standing pose with the pelvis lowered by `drop` (feet flat)."""
     feet = _standing_feet(body, style, T) if feet is None else feet
-    lateral = np.abs(feet[..., 1]) - body.hip_half_width
-    reach = (body.hip_drop + feet[..., 2] + np.sqrt(
-        np.maximum((0.995 * body.leg) ** 2 - lateral ** 2 - feet[..., 0] ** 2, 0))).min(axis=1)
+    lateral = np.abs(feet[..., 1]) - _col(body.hip_half_width)
+    reach = (_col(body.hip_drop) + feet[..., 2] + np.sqrt(np.maximum(
+        _col(0.995 * body.leg) ** 2 - lateral ** 2 - feet[..., 0] ** 2, 0))).min(axis=1)
     z = np.minimum(body.pelvis_height - drop, reach)
     pitch = np.zeros((T, 2)) if pitch is None else pitch
     return z, _legs(body, z, feet, tilt, pitch)
@@ -269,11 +296,11 @@ def _gait(t, phase, speed, body, style, action, plant=None):
     right = _arm(-1.0, hang, amp * unorm[:, 0], elbow_base + 0.2 * np.maximum(unorm[:, 0], 0))
     if action == "dribble":
         bounce = 0.5 + 0.5 * np.sin(4 * np.pi * phase)     # one bounce per step
-        ball = _arm(-1.0, 1.15, 0.55 + 0.15 * bounce, 0.35 + 0.6 * bounce)
-        if style.right_handed:
-            right = ball
-        else:
-            left = _arm(1.0, 1.15, 0.55 + 0.15 * bounce, 0.35 + 0.6 * bounce)
+        ball_r = _arm(-1.0, 1.15, 0.55 + 0.15 * bounce, 0.35 + 0.6 * bounce)
+        ball_l = _arm(1.0, 1.15, 0.55 + 0.15 * bounce, 0.35 + 0.6 * bounce)
+        rh = np.broadcast_to(np.asarray(style.right_handed, dtype=bool), (T,))[:, None, None]
+        right = tuple(np.where(rh, b, r) for b, r in zip(ball_r, right))
+        left = tuple(np.where(rh, lt, b) for b, lt in zip(ball_l, left))
     P.arms(left, right)
     P.trunk(lean * 0.5, twist=-0.12 * amp * unorm[:, 0])
     return P.result(tilt)
@@ -356,23 +383,27 @@ def _jump(t, body, style, height=0.25, period=2.2, arm_mode="jump"):
 def _wave(t, body, style):
     P0 = _idle(t, body, style)
     wave = 1.35 + 0.4 * np.sin(2 * np.pi * 2.0 * (t + style.time_offset))
-    side = -1.0 if style.right_handed else 1.0
-    s, e = _frontal_arm(side, np.full(len(t), 0.25), wave)
-    name = "r" if style.right_handed else "l"
-    P0.rotations[:, SJ[f"{name}_shoulder"]] = s
-    P0.rotations[:, SJ[f"{name}_elbow"]] = e
+    for side, name in ((-1.0, "r"), (1.0, "l")):
+        s, e = _frontal_arm(side, np.full(len(t), 0.25), wave)
+        _set_hand_arm(P0, style, name, s, e)
     return P0
+
+
+def _set_hand_arm(pose, style, name, shoulder, elbow):
+    """Use the arm rotations on the rows whose preferred hand is `name` ('r' or 'l')."""
+    rh = np.broadcast_to(np.asarray(style.right_handed, dtype=bool), (len(shoulder),))
+    rows = rh if name == "r" else ~rh
+    pose.rotations[rows, SJ[f"{name}_shoulder"]] = shoulder[rows]
+    pose.rotations[rows, SJ[f"{name}_elbow"]] = elbow[rows]
 
 
 def _reach(t, body, style):
     P0 = _idle(t, body, style)
     c = _cycle(t + style.time_offset, 2.5)
     amount = 0.5 * (1 - np.cos(2 * np.pi * c))
-    side = -1.0 if style.right_handed else 1.0
-    s, e = _arm(side, 1.38 - 0.3 * amount, 0.1 + 2.1 * amount, 0.3 * (1 - amount))
-    name = "r" if style.right_handed else "l"
-    P0.rotations[:, SJ[f"{name}_shoulder"]] = s
-    P0.rotations[:, SJ[f"{name}_elbow"]] = e
+    for side, name in ((-1.0, "r"), (1.0, "l")):
+        s, e = _arm(side, 1.38 - 0.3 * amount, 0.1 + 2.1 * amount, 0.3 * (1 - amount))
+        _set_hand_arm(P0, style, name, s, e)
     return P0
 
 
