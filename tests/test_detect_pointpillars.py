@@ -152,7 +152,7 @@ def test_training_frames_may_be_plain_dicts(tmp_path):
 def test_point_refinement_pulls_boxes_onto_the_people():
     from pipeline.detect.pointpillars import Detections, refine_boxes
     cfg = small_cfg()
-    frame = synthetic_frame(4, 0, ground_z=-1.235, **FRAME)
+    frame = synthetic_frame(4, 0, ground_z=-1.235, court=(8, 5), num_points=30000, num_people=3)
     cloud = prepare_cloud(frame.points, None, cfg)
     off = frame.boxes.copy()
     off[:, 0] += 0.15                     # regressed centres a half cell off

@@ -222,6 +222,16 @@ class PointPillarsDetector:
         return found
 
 
+def _dense_top(heights: np.ndarray, support: int = 3, gap: float = 0.1) -> float:
+    """The highest point with `support` more points within `gap` metres below it: the top of
+    the head, not a stray noise return above it (a head holds few points, so no percentile)."""
+    ordered = np.sort(heights)[::-1]
+    if len(ordered) <= support:
+        return float(ordered[0])
+    dense = np.flatnonzero(ordered[:-support] - ordered[support:] < gap)
+    return float(ordered[dense[0]] if len(dense) else ordered[len(ordered) // 100])
+
+
 def refine_boxes(found: Detections, cloud: PreparedCloud, ground_cut: float, margin: float,
                  min_points: int = 20) -> Detections:
     """Point-based refinement of each detected box, keeping its yaw and score (measured in
@@ -231,7 +241,8 @@ def refine_boxes(found: Detections, cloud: PreparedCloud, ground_cut: float, mar
     1-99 % trimmed extents: the centre moves to their middle, and l / w become the mean of the
     regressed and the point extents plus `margin` (visible points cover only the sides facing a
     sensor, so point extents alone are too small). Heights: bottom on the floor, top at the
-    highest point under the box (ignoring points > 0.3 m above the regressed top). Boxes with
+    highest supported point under the box (`_dense_top`; points > 0.3 m above the regressed top
+    are ignored). Boxes with
     fewer than `min_points` points keep their regressed values."""
     from pipeline.crops import points_in_box
     body = cloud.height >= ground_cut
@@ -251,7 +262,7 @@ def refine_boxes(found: Detections, cloud: PreparedCloud, ground_cut: float, mar
         u_lo, u_hi = np.percentile(c * d[:, 0] + s * d[:, 1], [1.0, 99.0])
         v_lo, v_hi = np.percentile(-s * d[:, 0] + c * d[:, 1], [1.0, 99.0])
         mid_u, mid_v = (u_lo + u_hi) / 2, (v_lo + v_hi) / 2
-        top = float(height[keep].max())
+        top = _dense_top(height[keep])
         boxes[k, 0] += c * mid_u - s * mid_v
         boxes[k, 1] += s * mid_u + c * mid_v
         boxes[k, 3] = (box[3] + u_hi - u_lo) / 2 + margin
