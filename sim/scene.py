@@ -24,8 +24,9 @@ from sim.rng import rng_for
 PROP_KINDS = ("hoop", "benches", "walls")
 _GAIT_ACTIONS = ("walk", "run", "dribble", "turn")
 # Largest pelvis offset a library action puts between the pelvis and the planned path point
-# (defend sway, squat shift back): the planner keeps that much extra spacing.
-_MAX_POSE_OFFSET = 0.13
+# (defend sway, squat shift back, the hips around the pelvis pivot): the planner keeps that
+# much extra spacing per person.
+_MAX_POSE_OFFSET = 0.16
 
 
 @dataclass

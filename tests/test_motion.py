@@ -161,3 +161,18 @@ def test_batched_people_equal_single_people(action, avatars):
                         plant=plant[i:i + 1])
         np.testing.assert_allclose(both.rotations[i], one.rotations[0], atol=1e-12)
         np.testing.assert_allclose(both.offset[i], one.offset[0], atol=1e-12)
+
+
+@pytest.mark.parametrize("action", LIBRARY_ACTIONS)
+def test_pelvis_stays_near_the_path_point(action, avatars, body):
+    """The scene's spacing guarantee relies on this bound (sim.scene._MAX_POSE_OFFSET)."""
+    from sim.scene import _MAX_POSE_OFFSET
+    from sim.skeleton import J15
+
+    speed = {"walk": 1.3, "run": 3.5, "dribble": 2.0}.get(action, 0.0)
+    clip = library_clip(action, 3.0, 10, body, Style(lean=0.06, step_width=0.05), speed=speed)
+    rt = retarget_clip(clip, avatars, 0, ground=False)
+    j = avatars.pose(rt.rotations, rt.pelvis, np.zeros(clip.num_frames, int)).joints15
+    t = np.arange(clip.num_frames) / 10
+    path = np.stack([speed * t, np.zeros_like(t)], -1)
+    assert np.linalg.norm(j[:, J15["mid_hip"], :2] - path, axis=1).max() <= _MAX_POSE_OFFSET
