@@ -246,9 +246,13 @@ def refine_boxes(found: Detections, cloud: PreparedCloud, ground_cut: float, mar
     fewer than `min_points` points keep their regressed values."""
     from pipeline.crops import points_in_box
     body = cloud.height >= ground_cut
-    xyz, height = cloud.xyz[body], cloud.height[body]
+    order = np.argsort(cloud.xyz[body, 0], kind="stable")       # x-sorted: each box reads a slice
+    xyz_all, height_all = cloud.xyz[body][order], cloud.height[body][order]
     boxes = found.boxes.copy()
     for k, box in enumerate(boxes):
+        reach = 0.5 * np.hypot(box[3], box[4]) + 0.1
+        lo, hi = np.searchsorted(xyz_all[:, 0], [box[0] - reach, box[0] + reach])
+        xyz, height = xyz_all[lo:hi], height_all[lo:hi]
         footprint = box.copy()
         footprint[2], footprint[5] = 0.0, 1e9                  # a BEV test only
         inside = points_in_box(xyz, footprint, enlarge=0.1)
