@@ -239,7 +239,9 @@ class _Planner:
         desired = np.zeros(T)
         for (k0, n, _), v in zip(segments, speeds):
             desired[k0:k0 + n] = v
-        turn_dir = np.where(rng.uniform(size=T) < 0.5, -1.0, 1.0)[start]
+        # 'turn': a turn of 90-200 deg to a random side, then stepping in place.
+        turn_dir = (np.where(rng.uniform(size=T) < 0.5, -1.0, 1.0)
+                    * np.radians(rng.uniform(90, 200, size=T)))[start]
         return action, start, prev, prev_start, desired, turn_dir
 
     def plan(self, root_motion=None) -> _Plan:
@@ -299,7 +301,10 @@ class _Planner:
                     # Slow down while turning sharply, like people do.
                     target_v[i] = desired[i, k] * max(0.3, np.cos(min(abs(err), np.pi / 2)))
                 elif name == "turn":
-                    new_head[i] = head[i] + turn_dir[i, k] * np.radians(70) * dt
+                    rate = np.radians(70) * dt
+                    done = (k - start[i, k]) * rate
+                    new_head[i] = head[i] + np.sign(turn_dir[i, k]) * \
+                        np.clip(abs(turn_dir[i, k]) - done, 0.0, rate)
                 elif name in ("shoot", "defend") and (self.hoops is not None or N > 1):
                     # Shooters face the nearest hoop, defenders the nearest other player.
                     if name == "shoot" and self.hoops is not None:
