@@ -183,6 +183,26 @@ def _root_yaw(root: np.ndarray) -> np.ndarray:
     return np.arctan2(forward[:, 1], forward[:, 0])
 
 
+def initial_positions(cfg: SceneConfig, seed: int):
+    """Start points (N, 2) and headings (N,) of the people, well apart inside the bounds."""
+    lo = np.array([cfg.xmin + cfg.margin, cfg.ymin + cfg.margin])
+    hi = np.array([cfg.xmax - cfg.margin, cfg.ymax - cfg.margin])
+    apart = cfg.min_distance + 2 * _MAX_POSE_OFFSET + 0.4
+    rng = rng_for(seed, "scene_start")
+    N = cfg.num_people
+    pos = np.zeros((N, 2))
+    for i in range(N):
+        for _ in range(2000):
+            p = rng.uniform(lo, hi)
+            if i == 0 or np.min(np.linalg.norm(pos[:i] - p, axis=1)) >= apart:
+                pos[i] = p
+                break
+        else:
+            raise ValueError(f"num_people: cannot place {N} people {apart:.2f} m apart inside "
+                             f"the bounds; enlarge the bounds or use fewer people")
+    return pos, rng.uniform(-np.pi, np.pi, N)
+
+
 class _Planner:
     def __init__(self, cfg: SceneConfig, mcfg: MotionConfig, action_weights, bodies, styles,
                  seed, actions):
@@ -197,18 +217,7 @@ class _Planner:
             if "hoop" in cfg.props else None
 
     def _initial_positions(self, N):
-        rng = rng_for(self.seed, "scene_start")
-        pos = np.zeros((N, 2))
-        for i in range(N):
-            for _ in range(2000):
-                p = rng.uniform(self.lo, self.hi)
-                if i == 0 or np.min(np.linalg.norm(pos[:i] - p, axis=1)) >= self.spacing + 0.4:
-                    pos[i] = p
-                    break
-            else:
-                raise ValueError(f"num_people: cannot place {N} people {self.spacing + 0.4:.2f} m "
-                                 f"apart inside the bounds; enlarge the bounds or use fewer people")
-        return pos, rng.uniform(-np.pi, np.pi, N)
+        return initial_positions(self.cfg, self.seed)
 
     def _schedule(self, i, T):
         """Per-frame action index and segment starts for person i."""
@@ -369,6 +378,7 @@ class SceneSequence:
         self.motion_cfg = motion_cfg or MotionConfig()
         self.seed = int(seed)
         N = self.cfg.num_people
+        initial_positions(self.cfg, self.seed)   # fail fast, before building bodies
         self.avatars = build_avatars(self.avatar_cfg, N, self.seed)
         self.bodies = [BodyDims.from_avatars(self.avatars, i) for i in range(N)]
         self.styles = [Style.sample(rng_for(self.seed, "motion_style", i)) for i in range(N)]

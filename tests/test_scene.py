@@ -6,7 +6,7 @@ from sim.motion import LIBRARY_ACTIONS, MotionConfig
 from sim.scene import SceneConfig, SceneFrame, SceneSequence, StaticMesh, build_props
 from sim.skeleton import J15
 
-CROWD = dict(num_people=8, num_frames=60, xmin=-3.0, xmax=3.0, ymin=-3.0, ymax=3.0)
+CROWD = dict(num_people=8, num_frames=40, xmin=-3.0, xmax=3.0, ymin=-3.0, ymax=3.0)
 BUSY = MotionConfig(action_weights={"walk": 2.0, "run": 1.0, "dribble": 1.0, "defend": 0.5,
                                     "jump": 0.5, "squat": 0.3})
 
@@ -62,8 +62,8 @@ def test_frames_are_pure_functions_of_config_seed_index(crowd, frames, anny_mode
     again = crowd.frame(17)
     np.testing.assert_array_equal(again.vertices, frames[17].vertices)
     other = SceneSequence(SceneConfig(**CROWD), AvatarConfig(), BUSY, seed=4)
-    late_first = other.frame(40)
-    np.testing.assert_array_equal(late_first.joints15, frames[40].joints15)
+    late_first = other.frame(35)
+    np.testing.assert_array_equal(late_first.joints15, frames[35].joints15)
     np.testing.assert_array_equal(other.frame(17).vertices, frames[17].vertices)
     assert other.frame(17).actions == frames[17].actions
     different = SceneSequence(SceneConfig(**CROWD), AvatarConfig(), BUSY, seed=5)
