@@ -107,3 +107,24 @@ pose:
     table = json.loads((tmp_path / "m/pose.json").read_text())
     assert set(table) == {"fused", "camera_only", "dlt", "config"}
     assert not (tmp_path / "pose" / "lidar_only.pt").exists()
+
+
+def test_shared_encoding_predictions_equal_separate_ones():
+    import torch
+
+    from pipeline.pose.estimator import PoseEstimator
+    from pipeline.pose.nets import PoseModelConfig
+    from pipeline.pose.stage import predict, predict_many
+    from pipeline.pose.samples import synthetic_sample
+    from pipeline.pose.volume import CubeConfig
+    samples = [synthetic_sample(9, i, n_points=60) for i in range(3)]
+    ests = {}
+    for m in ("fused", "lidar_only", "camera_only"):
+        torch.manual_seed(0)
+        e = PoseEstimator(PoseModelConfig(width=4, modality=m), CubeConfig(grid=8)).eval()
+        torch.nn.init.normal_(e.net.out.weight)
+        ests[m] = e
+    shared = predict_many(ests, samples, batch_size=2)
+    for m, e in ests.items():
+        j, h = predict(e, samples)
+        assert np.allclose(shared[m][0], j, atol=1e-6) and np.allclose(shared[m][1], h, atol=1e-5)

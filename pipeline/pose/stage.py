@@ -151,19 +151,31 @@ def pretrain(cfg: PoseStageConfig, ds=None) -> dict[str, list[float]]:
 
 def predict(estimator, samples: list[PersonSample], batch_size: int = 16):
     """(joints (N,15,3), entropy (N,15)) for samples, no augmentation."""
+    return predict_many({"model": estimator}, samples, batch_size)["model"]
+
+
+def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int = 16) -> dict:
+    """Like `predict` for several estimators sharing one cube config: each batch is encoded once
+    (with the inputs any of them needs). Returns {name: (joints, entropy)}."""
     from pipeline.pose.samples import encode_sample
 
-    joints, ents = [], []
-    lidar, camera = estimator.uses_lidar, estimator.uses_camera
+    ests = list(estimators.values())
+    cube = ests[0].cube_cfg
+    if any(e.cube_cfg != cube for e in ests):
+        raise ValueError("estimators: all must use the same cube config to share encodings")
+    lidar = any(e.uses_lidar for e in ests)
+    camera = any(e.uses_camera for e in ests)
+    out = {k: ([], []) for k in estimators}
     with torch.no_grad():
         for b in range(0, len(samples), batch_size):
-            enc = [encode_sample(s, estimator.cube_cfg, lidar=lidar, camera=camera,
-                                 num_joints=estimator.model_cfg.num_joints) for s in samples[b:b + batch_size]]
+            enc = [encode_sample(s, cube, lidar=lidar, camera=camera, num_joints=ests[0].model_cfg.num_joints)
+                   for s in samples[b:b + batch_size]]
             t = {k: torch.from_numpy(np.stack([e[k] for e in enc])) for k in ("occupancy", "heatmaps", "center")}
-            j, h = estimator(t["occupancy"], t["heatmaps"], t["center"])
-            joints.append(j.numpy())
-            ents.append(h.numpy())
-    return np.concatenate(joints).astype(np.float64), np.concatenate(ents)
+            for name, est in estimators.items():
+                j, h = est.eval()(t["occupancy"], t["heatmaps"], t["center"])
+                out[name][0].append(j.numpy())
+                out[name][1].append(h.numpy())
+    return {k: (np.concatenate(j).astype(np.float64), np.concatenate(h)) for k, (j, h) in out.items()}
 
 
 def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
@@ -175,9 +187,10 @@ def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
                               cfg.crop_enlarge, "pose_test_crops")
     gt = np.stack([s.joints15 for s in samples])
     results, per_joint = {}, []
+    estimators = {v: load_estimator(Path(cfg.out_dir) / f"{v}.pt") for v in cfg.variants}
+    predictions = predict_many(estimators, samples)
     for variant in cfg.variants:
-        est = load_estimator(Path(cfg.out_dir) / f"{variant}.pt")
-        pred, ent = predict(est, samples)
+        pred, ent = predictions[variant]
         rep = pose_report(pred, gt)
         rep["mean_entropy"] = float(ent.mean())
         results[variant] = rep
