@@ -21,7 +21,7 @@ from sim.motion.retarget import global_rotations
 from sim.motion.rotations import rot_z, slerp_matrices
 from sim.rng import rng_for
 
-PROP_KINDS = ("hoop", "benches", "walls")
+PROP_KINDS = ("hoop", "benches", "walls", "equipment")
 _GAIT_ACTIONS = ("walk", "run", "dribble", "turn")
 # Largest pelvis offset a library action puts between the pelvis and the planned path point
 # (defend sway, squat shift back, the hips around the pelvis pivot): the planner keeps that
@@ -154,6 +154,27 @@ def build_props(cfg: SceneConfig) -> list[StaticMesh]:
                  ([th, y1 - y0, h], [x1, (y0 + y1) / 2, h / 2])]
         for k, (ext, c) in enumerate(walls):
             props.append(_mesh(f"wall_{k}", _box(ext, c), (0.82, 0.82, 0.78)))
+    if "equipment" in cfg.props:
+        # Operating-room clutter (MVOR-like), just outside the walking area so nobody walks through
+        # it: an instrument table, an anaesthesia cart, a monitor on a pole, and a surgical lamp
+        # hanging 2.1 m above the room centre, which occludes ceiling-mounted views.
+        cx = (cfg.xmin + cfg.xmax) / 2
+        table = _box([1.2, 0.6, 0.05], [cfg.xmax + 0.8, cy, 0.9])
+        table_legs = [_box([0.05, 0.05, 0.88], [cfg.xmax + 0.8 + dx, cy + dy, 0.44])
+                      for dx in (-0.55, 0.55) for dy in (-0.25, 0.25)]
+        props.append(_mesh("instrument_table", trimesh.util.concatenate([table] + table_legs),
+                           (0.75, 0.78, 0.80)))
+        props.append(_mesh("anaesthesia_cart", _box([0.7, 0.7, 1.5], [cfg.xmin - 0.7, cfg.ymax - 0.2, 0.75]),
+                           (0.55, 0.65, 0.60)))
+        pole = trimesh.creation.cylinder(radius=0.03, height=1.8)
+        pole.apply_translation([cfg.xmin - 0.6, cfg.ymin + 0.3, 0.9])
+        screen = _box([0.1, 0.55, 0.4], [cfg.xmin - 0.6, cfg.ymin + 0.3, 1.75])
+        props.append(_mesh("monitor", trimesh.util.concatenate([pole, screen]), (0.2, 0.2, 0.22)))
+        lamp = trimesh.creation.cylinder(radius=0.35, height=0.12)
+        lamp.apply_translation([cx + 0.3, cy, 2.1])
+        arm = trimesh.creation.cylinder(radius=0.03, height=0.9)
+        arm.apply_translation([cx + 0.3, cy, 2.6])
+        props.append(_mesh("surgical_lamp", trimesh.util.concatenate([lamp, arm]), (0.9, 0.9, 0.85)))
     return props
 
 

@@ -1,9 +1,9 @@
-# Operating-room-like rig (MVOR, DESIGN.md section 8): 3 ceiling-mounted nodes in a cluttered 6 m x 5 m
+# Operating-room-like rig (MVOR, DESIGN.md section 8): 3 ceiling-mounted nodes in a cluttered
 # room; the Mid-100 is simulated as three rosettes.
 name: mvor
 bounds: [-2.0, 2.0, -1.5, 1.5]
 num_people: 3
-props: [walls]
+props: [walls, equipment]
 nodes:
   - {name: node0, position: [-2.8, 2.3, 2.6], target: [0.0, 0.0, 0.8]}
   - {name: node1, position: [2.8, 2.3, 2.6], target: [0.0, 0.0, 0.8]}
