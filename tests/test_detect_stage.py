@@ -87,3 +87,12 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and len(err.splitlines()) == 1
+
+
+def test_bench_reports_latencies_for_both_methods():
+    from pipeline.detect.bench import run
+    figures = run(threads=1, repeats=1, checkpoint=None)
+    for key in ("detect_latency_ms", "detect_cluster_latency_ms", "detect_latency_cpu_ms"):
+        assert figures[key] > 0
+    assert figures["detect_points"] == 120_000 and figures["detect_trained_checkpoint"] == 0.0
+    assert 0.0 <= figures["detect_anchor_no_positive_frac"] <= 1.0

@@ -18,7 +18,7 @@ max_detections: 64
 refine_boxes: true          # point-based refinement of centre, l/w and height
 refine_margin: 0.06         # m added to the refined l and w (chosen on the train split)
 seed: 0
-epochs: 20
+epochs: 60
 batch_size: 4
 lr: 0.002
 weight_decay: 0.0001

@@ -1,10 +1,11 @@
 """Detection speed on one synthetic basketball frame (4 sensors, 10 people, ~120,000 points,
 28 x 15 m court inside the default 36 x 19.2 m range):
 
-    python -m pipeline.detect.bench [--threads 2] [--checkpoint data/detect/pointpillars.pt]
+    python -m pipeline.detect.bench [--threads 1] [--checkpoint data/detect/pointpillars.pt]
 
-prints `name: value` lines. Without a checkpoint the PointPillars latency is measured with an
-untrained network whose score threshold is 0 and max_detections 16, so that 32 heatmap peaks go
+prints `name: value` lines. One torch thread by default: on the shared 2-core development machine
+two threads contend with other processes and measured 2-3x slower wall times (docs/detection.md).
+Without a trained checkpoint the PointPillars latency is measured with an untrained network whose score threshold is 0 and max_detections 16, so that 32 heatmap peaks go
 through decoding and rotated NMS, about what a trained model passes for 10 people."""
 from __future__ import annotations
 
@@ -57,7 +58,10 @@ def anchor_match_study(boxes: np.ndarray, cfg: DetectorConfig, anchor_lw=(0.40, 
             "detect_anchor_best_iou_mean": float(np.mean(best)) if best else 0.0}
 
 
-def run(threads: int = 2, repeats: int = 9, checkpoint=None) -> dict[str, float]:
+DEFAULT_CHECKPOINT = Path("data/detect/pointpillars.pt")
+
+
+def run(threads: int = 1, repeats: int = 9, checkpoint=DEFAULT_CHECKPOINT) -> dict[str, float]:
     from . import ClusterDetector
     from .pointpillars import PointPillarsDetector, build_model, load_detector
 
@@ -65,7 +69,8 @@ def run(threads: int = 2, repeats: int = 9, checkpoint=None) -> dict[str, float]
     torch.set_num_threads(threads)
     try:
         frame = synthetic_frame(0, 0, num_people=10, court=(28.0, 15.0), num_points=120_000)
-        if checkpoint is not None and Path(checkpoint).is_file():
+        trained = checkpoint is not None and Path(checkpoint).is_file()
+        if trained:
             pointpillars = load_detector(checkpoint)
         else:
             cfg = DetectorConfig(score_threshold=0.0, max_detections=16).validate()
@@ -82,6 +87,7 @@ def run(threads: int = 2, repeats: int = 9, checkpoint=None) -> dict[str, float]
             "detect_cluster_latency_min_ms": cl_min,
             "detect_cluster_latency_cpu_ms": cl_cpu,
             "detect_threads": float(threads),
+            "detect_trained_checkpoint": float(trained),
         }
         boxes = np.concatenate([synthetic_frame(0, i, num_people=10, court=(28.0, 15.0),
                                                 num_points=20_000).boxes for i in range(10)])
@@ -96,9 +102,9 @@ def run(threads: int = 2, repeats: int = 9, checkpoint=None) -> dict[str, float]
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m pipeline.detect.bench")
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=9)
-    parser.add_argument("--checkpoint", default=None)
+    parser.add_argument("--checkpoint", default=str(DEFAULT_CHECKPOINT))
     args = parser.parse_args(argv)
     for name, value in run(args.threads, args.repeats, args.checkpoint).items():
         print(f"{name}: {value:.2f}" if not float(value).is_integer() else f"{name}: {int(value)}")

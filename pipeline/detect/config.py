@@ -70,7 +70,7 @@ class DetectorConfig:
     refine_margin: float = 0.06         # m added to the refined l and w (chosen on the train split)
     # --- training ---
     seed: int = 0
-    epochs: int = 20
+    epochs: int = 60
     batch_size: int = 4
     lr: float = 2e-3
     weight_decay: float = 1e-4
