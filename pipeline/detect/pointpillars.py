@@ -1,10 +1,11 @@
 """PointPillars for the person class, plain PyTorch (CPU and GPU), with a centre-based head.
 
-points -> pillars (vectorised voxelisation with torch.unique) -> per-point augmented features ->
+points -> pillars (vectorised voxelisation: per-cell counts + a lookup table) -> per-point features ->
 shared linear + BN + ReLU -> max per pillar (scatter_reduce) -> scatter to a BEV pseudo-image ->
 2-stage 2D backbone (strides 2 and 4, upsampled and concatenated at stride 2) -> heads:
 a person-centre heatmap and per-cell box regression (sub-cell offset, centre height above ground,
-log l/w/h, sin/cos of 2*yaw) -> peak picking -> rotated-BEV NMS.
+log l/w/h, sin/cos of 2*yaw) -> peak picking -> rotated-BEV NMS -> point-based box refinement
+(refine.py).
 
 Translation invariance (a choice, see docs/detection.md): the per-point features are the height
 above the estimated ground and offsets to the pillar's centre and point mean, never absolute x/y,
@@ -21,6 +22,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from .boxes import rotated_nms
+from .refine import refine_boxes
 from .config import DetectorConfig
 from .ground import GroundPlane, estimate_ground, sanitize_points
 
@@ -220,59 +222,6 @@ class PointPillarsDetector:
         if self.cfg.refine_boxes and len(found):
             found = refine_boxes(found, cloud, self.cfg.ground_cut, self.cfg.refine_margin)
         return found
-
-
-def _dense_top(heights: np.ndarray, support: int = 3, gap: float = 0.1) -> float:
-    """The highest point with `support` more points within `gap` metres below it: the top of
-    the head, not a stray noise return above it (a head holds few points, so no percentile)."""
-    ordered = np.sort(heights)[::-1]
-    if len(ordered) <= support:
-        return float(ordered[0])
-    dense = np.flatnonzero(ordered[:-support] - ordered[support:] < gap)
-    return float(ordered[dense[0]] if len(dense) else ordered[len(ordered) // 100])
-
-
-def refine_boxes(found: Detections, cloud: PreparedCloud, ground_cut: float, margin: float,
-                 min_points: int = 20) -> Detections:
-    """Point-based refinement of each detected box, keeping its yaw and score (measured in
-    docs/detection.md: the points locate a person better than the 0.32 m-cell regression does).
-
-    The body points under the box's BEV footprint (grown by 0.1 m) give, along the box's own axes,
-    1-99 % trimmed extents: the centre moves to their middle, and l / w become the mean of the
-    regressed and the point extents plus `margin` (visible points cover only the sides facing a
-    sensor, so point extents alone are too small). Heights: bottom on the floor, top at the
-    highest supported point under the box (`_dense_top`; points > 0.3 m above the regressed top
-    are ignored). Boxes with
-    fewer than `min_points` points keep their regressed values."""
-    from pipeline.crops import points_in_box
-    body = cloud.height >= ground_cut
-    order = np.argsort(cloud.xyz[body, 0], kind="stable")       # x-sorted: each box reads a slice
-    xyz_all, height_all = cloud.xyz[body][order], cloud.height[body][order]
-    boxes = found.boxes.copy()
-    for k, box in enumerate(boxes):
-        reach = 0.5 * np.hypot(box[3], box[4]) + 0.1
-        lo, hi = np.searchsorted(xyz_all[:, 0], [box[0] - reach, box[0] + reach])
-        xyz, height = xyz_all[lo:hi], height_all[lo:hi]
-        footprint = box.copy()
-        footprint[2], footprint[5] = 0.0, 1e9                  # a BEV test only
-        inside = points_in_box(xyz, footprint, enlarge=0.1)
-        bottom = float(cloud.ground.z_at(box[0], box[1]))
-        regressed_top = box[2] + box[5] / 2 - bottom
-        keep = inside & (height <= regressed_top + 0.3)
-        if keep.sum() < min_points:
-            continue
-        d = xyz[keep, :2].astype(np.float64) - box[:2]
-        c, s = np.cos(box[6]), np.sin(box[6])
-        u_lo, u_hi = np.percentile(c * d[:, 0] + s * d[:, 1], [1.0, 99.0])
-        v_lo, v_hi = np.percentile(-s * d[:, 0] + c * d[:, 1], [1.0, 99.0])
-        mid_u, mid_v = (u_lo + u_hi) / 2, (v_lo + v_hi) / 2
-        top = _dense_top(height[keep])
-        boxes[k, 0] += c * mid_u - s * mid_v
-        boxes[k, 1] += s * mid_u + c * mid_v
-        boxes[k, 3] = (box[3] + u_hi - u_lo) / 2 + margin
-        boxes[k, 4] = (box[4] + v_hi - v_lo) / 2 + margin
-        boxes[k, 2], boxes[k, 5] = bottom + top / 2, top
-    return Detections(boxes, found.scores)
 
 
 def fuse_batchnorm(model: PointPillarsNet) -> PointPillarsNet:
