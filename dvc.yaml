@@ -23,3 +23,31 @@ stages:
     outs:
       - data/sim/train
       - data/sim/test
+
+  detect_train:
+    cmd: python -m pipeline.detect.stage train --params params.yaml --train data/sim/train --out data/detect
+    deps:
+      - pipeline/detect
+      - data/sim/train
+    params:
+      - detect
+    outs:
+      - data/detect
+
+  detect_eval:
+    cmd: python -m pipeline.detect.stage eval --params params.yaml --test data/sim/test --checkpoint data/detect/pointpillars.pt --metrics metrics/detect.json --pr metrics/detect_pr.csv
+    deps:
+      - pipeline/detect
+      - data/sim/test
+      - data/detect/pointpillars.pt
+    params:
+      - detect
+    metrics:
+      - metrics/detect.json:
+          cache: false
+    plots:
+      - metrics/detect_pr.csv:
+          cache: false
+          x: recall
+          y: precision
+          template: linear

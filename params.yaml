@@ -179,6 +179,57 @@ output:
   shard_frames: 10
   workers: 1
   progress: true
+detect:
+  method: pointpillars
+  x_range:
+  - -18.0
+  - 18.0
+  y_range:
+  - -9.6
+  - 9.6
+  z_range:
+  - -0.3
+  - 2.7
+  pillar_size: 0.16
+  ground_cut: 0.15
+  use_intensity: false
+  ground_ransac_iters: 64
+  ground_ransac_threshold: 0.05
+  pfn_channels: 32
+  backbone_channels:
+  - 32
+  - 64
+  head_channels: 32
+  score_threshold: 0.3
+  nms_iou: 0.1
+  max_detections: 64
+  refine_boxes: true
+  refine_margin: 0.06
+  seed: 0
+  epochs: 12
+  batch_size: 4
+  lr: 0.002
+  weight_decay: 0.0001
+  heatmap_sigma: 1.0
+  num_threads: 0
+  aug_rotation: 3.14159265
+  aug_flip: true
+  aug_scale:
+  - 0.95
+  - 1.05
+  aug_point_dropout: 0.1
+  aug_copy_paste: 4
+  cluster:
+    ground_threshold: 0.12
+    cluster_radius: 0.25
+    body_min_height: 0.6
+    min_points: 15
+    min_height: 0.9
+    max_height: 2.4
+    min_footprint: 0.15
+    max_footprint: 1.5
+    max_bottom: 0.6
+    box_margin: 0.05
 seed: 0
 frames: 20
 fps: 10.0

@@ -8,6 +8,7 @@ defaults:
   - render: default
   - labels: default
   - output: default
+  - detector: pointpillars   # -> section `detect` (pipeline/detect, docs/detection.md)
   - _self_
 
 seed: 0
@@ -23,3 +24,8 @@ raycast_faces: 4000      # triangles of each body's ray-casting proxy (0 = the f
 splits:
   train: {seed: 0, frames: 60}
   test: {seed: 1000, frames: 20}
+
+# The default study must finish in ~20 minutes on 2 CPU cores: fewer detector epochs than the
+# documented full run (`detect.epochs=60`, docs/detection.md).
+detect:
+  epochs: 12
