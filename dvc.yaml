@@ -5,7 +5,6 @@ stages:
     cmd: python -m sim.stage --params params.yaml --out-root data/sim
     deps:
       - sim
-      - conf
     params:
       - seed
       - fps
@@ -51,3 +50,34 @@ stages:
           x: recall
           y: precision
           template: linear
+
+  pretrain:
+    cmd: python -m pipeline.pose.stage pretrain --params params.yaml
+    deps:
+      - pipeline/pose
+      - pipeline/crops.py
+      - data/sim/train
+    params:
+      - pose
+    outs:
+      - data/pose
+
+  evaluate:
+    cmd: python -m pipeline.pose.stage evaluate --params params.yaml
+    deps:
+      - pipeline/pose
+      - pipeline/baselines
+      - pipeline/metrics.py
+      - data/pose
+      - data/sim/test
+    params:
+      - pose
+    metrics:
+      - metrics/pose.json:
+          cache: false
+    plots:
+      - metrics/pose_per_joint.csv:
+          cache: false
+          x: joint
+          y: mpjpe
+          template: bar_horizontal

@@ -230,6 +230,47 @@ detect:
     max_footprint: 1.5
     max_bottom: 0.6
     box_margin: 0.05
+pose:
+  model: fast
+  width: 16
+  beta: 100.0
+  cube:
+    edge: 2.0
+    grid: 32
+    heatmap_scale: 0.25
+    sigma: 2.0
+  variants:
+  - fused
+  - lidar_only
+  - camera_only
+  train:
+    epochs: 4
+    batch_size: 8
+    lr: 0.001
+    seed: 0
+    num_workers: 0
+    progress: true
+  augment:
+    enabled: true
+    center_jitter: 0.05
+    rotate_z: 180.0
+    point_dropout: 0.3
+    point_noise: 0.01
+    det_noise_px: 2.0
+    keypoint_drop: 0.05
+    view_drop: 0.15
+    no_camera: 0.05
+    no_lidar: 0.05
+  train_data: data/sim/train
+  test_data: data/sim/test
+  out_dir: data/pose
+  metrics: metrics/pose.json
+  per_joint_csv: metrics/pose_per_joint.csv
+  max_train_persons: 400
+  max_test_persons: 400
+  box_jitter: 0.05
+  crop_enlarge: 0.2
+  torch_threads: 0
 seed: 0
 frames: 20
 fps: 10.0

@@ -9,6 +9,7 @@ defaults:
   - labels: default
   - output: default
   - detector: pointpillars   # -> section `detect` (pipeline/detect, docs/detection.md)
+  - model: fast              # -> section `pose` (network + cube; pipeline/pose, docs/pose.md)
   - _self_
 
 seed: 0
@@ -29,3 +30,36 @@ splits:
 # documented full run (`detect.epochs=60`, docs/detection.md).
 detect:
   epochs: 12
+
+# Pose pretraining and evaluation (pipeline.pose.stage.PoseStageConfig; the network and cube come
+# from the `model` group). Sized for the ~20-minute CPU budget of the default study.
+pose:
+  variants: [fused, lidar_only, camera_only]
+  train:
+    epochs: 4
+    batch_size: 8
+    lr: 0.001
+    seed: 0
+    num_workers: 0
+    progress: true
+  augment:
+    enabled: true
+    center_jitter: 0.05
+    rotate_z: 180.0
+    point_dropout: 0.3
+    point_noise: 0.01
+    det_noise_px: 2.0
+    keypoint_drop: 0.05
+    view_drop: 0.15
+    no_camera: 0.05
+    no_lidar: 0.05
+  train_data: data/sim/train
+  test_data: data/sim/test
+  out_dir: data/pose
+  metrics: metrics/pose.json
+  per_joint_csv: metrics/pose_per_joint.csv
+  max_train_persons: 400
+  max_test_persons: 400
+  box_jitter: 0.05
+  crop_enlarge: 0.2
+  torch_threads: 0
