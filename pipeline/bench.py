@@ -1,0 +1,35 @@
+"""Pipeline speed figures, one `name: value` line each (recorded in docs/benchmarks.md).
+
+    python -m pipeline.bench [--skip-pose] [--skip-detect] [--grid 32]
+
+- detect_latency_ms (PointPillars and the clustering baseline) on one basketball-sized frame:
+  pipeline.detect.bench
+- pose_train_speedup_vs_paper_net, pose_infer_persons_per_s: pipeline.pose.bench (the paper's
+  three-V2V network is built in the same process at the same grid)
+"""
+from __future__ import annotations
+
+import argparse
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--skip-detect", action="store_true")
+    ap.add_argument("--skip-pose", action="store_true")
+    ap.add_argument("--grid", type=int, default=32, help="pose cube grid for the speed comparison")
+    args = ap.parse_args(argv)
+    figures = {}
+    if not args.skip_detect:
+        from pipeline.detect import bench as detect_bench
+
+        figures.update(detect_bench.run())
+    if not args.skip_pose:
+        from pipeline.pose import bench as pose_bench
+
+        figures.update(pose_bench.run(grid=args.grid))
+    for k, v in figures.items():
+        print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
+
+
+if __name__ == "__main__":
+    main()
