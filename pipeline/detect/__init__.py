@@ -10,7 +10,7 @@ from .cluster import detect_clusters
 from .config import ClusterConfig, DetectorConfig
 from .evaluate import APResult, average_precision, evaluate_detections
 from .ground import GroundPlane, estimate_ground, sanitize_points
-from .io import read_cloud
+from pipeline.io.clouds import read_cloud
 from .pointpillars import Detections, PointPillarsDetector, build_model, load_detector
 from .track import Tracker, TrackerConfig, track_sequence, tracking_metrics
 from .train import train_detector

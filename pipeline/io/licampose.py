@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.io.clouds import read_cloud
+
 from sim.geometry import Camera
 
 NUM_JOINTS = 15
@@ -52,71 +54,14 @@ class LiCamPoseFrame:
 
 # --- file readers -------------------------------------------------------------------------------
 def read_pcd(path) -> np.ndarray:
-    """ASCII PCD (v0.7) -> (N, F) float32 with the file's fields (x y z [intensity ...])."""
-    path = Path(path)
-    with open(path, "r", errors="replace") as f:
-        header = {}
-        for line in f:
-            parts = line.strip().split()
-            if not parts or parts[0].startswith("#"):
-                continue
-            header[parts[0].upper()] = parts[1:]
-            if parts[0].upper() == "DATA":
-                break
-        if header.get("DATA", [""])[0].lower() != "ascii":
-            raise ValueError(f"{path}: only ASCII PCD is supported (DATA {header.get('DATA')})")
-        fields_ = header.get("FIELDS", [])
-        if fields_[:3] != ["x", "y", "z"]:
-            raise ValueError(f"{path}: PCD fields must start with x y z, got {fields_}")
-        data = np.loadtxt(f, dtype=np.float32, ndmin=2)
-    n = int(header.get("POINTS", [len(data)])[0])
-    if data.shape[0] != n or data.shape[1] != len(fields_):
-        raise ValueError(f"{path}: expected {n} rows of {len(fields_)} fields, got {data.shape}")
-    return data
-
-
-_PLY_TYPES = {"double": "f8", "float64": "f8", "float": "f4", "float32": "f4", "int": "i4",
-              "int32": "i4", "uint": "u4", "uchar": "u1", "uint8": "u1", "char": "i1", "short": "i2",
-              "ushort": "u2", "int16": "i2", "uint16": "u2", "int8": "i1"}
+    """PCD -> (N, F) float32: x, y, z and intensity when the file has it (pipeline.io.clouds)."""
+    points, intensity = read_cloud(path)
+    return points if intensity is None else np.column_stack([points, intensity]).astype(np.float32)
 
 
 def read_ply_xyz(path) -> np.ndarray:
-    """Vertex x, y, z of a PLY file (binary little-endian or ASCII; scalar vertex properties)."""
-    path = Path(path)
-    raw = path.read_bytes()
-    end = raw.find(b"end_header")
-    if not raw.startswith(b"ply") or end < 0:
-        raise ValueError(f"{path}: not a PLY file")
-    body_start = raw.index(b"\n", end) + 1
-    header = raw[:body_start].decode("ascii", errors="replace").splitlines()
-    fmt, n, props, in_vertex = None, 0, [], False
-    for line in header:
-        p = line.split()
-        if not p:
-            continue
-        if p[0] == "format":
-            fmt = p[1]
-        elif p[0] == "element":
-            in_vertex = p[1] == "vertex"
-            if in_vertex:
-                n = int(p[2])
-        elif p[0] == "property" and in_vertex:
-            if p[1] == "list":
-                raise ValueError(f"{path}: list properties in the vertex element are not supported")
-            props.append((p[2], _PLY_TYPES[p[1]]))
-    names = [p[0] for p in props]
-    if names[:3] != ["x", "y", "z"]:
-        raise ValueError(f"{path}: vertex properties must start with x y z, got {names}")
-    if fmt == "binary_little_endian":
-        dt = np.dtype([(nm, "<" + t) for nm, t in props])
-        if len(raw) - body_start < n * dt.itemsize:
-            raise ValueError(f"{path}: truncated ({n} vertices declared)")
-        v = np.frombuffer(raw, dtype=dt, count=n, offset=body_start)
-        return np.stack([v["x"], v["y"], v["z"]], 1).astype(np.float64)
-    if fmt == "ascii":
-        rows = np.loadtxt(raw[body_start:].decode().splitlines()[:n], ndmin=2)
-        return rows[:, :3].astype(np.float64)
-    raise ValueError(f"{path}: unsupported PLY format {fmt}")
+    """Vertex x, y, z of a PLY file (binary or ASCII), via the project's one cloud reader."""
+    return read_cloud(path)[0].astype(np.float64)
 
 
 def read_pose_json(path) -> np.ndarray:
