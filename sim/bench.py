@@ -29,7 +29,7 @@ def compose_config(overrides=()):
 def basketball_frames_per_s(frames: int = 20) -> dict:
     from sim.generate import FrameSimulator
 
-    cfg = compose_config(["rig=basketball", "render=none"])
+    cfg = compose_config(["rig=basketball", "render=none", f"frames={frames + 1}"])
     sim = FrameSimulator(cfg)
     sim.simulate(0)  # warm-up: model caches, first BVH build
     t0 = time.perf_counter()
@@ -39,23 +39,31 @@ def basketball_frames_per_s(frames: int = 20) -> dict:
     return {"basketball_frames_per_s": frames / dt}
 
 
-def shard_scaling(frames_per_shard: int = 5, shards: int = 4) -> dict:
+def shard_scaling(frames_per_shard: int = 5, shards: int = 8) -> dict:
+    """Dataset throughput (frames/s, Parquet writing included) with 1 and 2 worker processes.
+
+    Steady state: the simulator of each process (anny model, avatars, ray-casting proxy) and the
+    worker pool are warmed up by a first run, as they are in any long generation; the cold figure,
+    with process start-up, is reported beside it."""
     from sim.generate import generate_dataset
 
     cfg = compose_config(["rig=basketball", "render=none", "output.progress=false",
                           f"frames={frames_per_shard * shards}", f"output.shard_frames={frames_per_shard}"])
-    rates = {}
+    rates, cold = {}, {}
     tmp = Path(tempfile.mkdtemp(prefix="licam-bench-"))
     try:
         for workers in (1, 2):
-            out = tmp / f"w{workers}"
             t0 = time.perf_counter()
-            generate_dataset(cfg, out=out, workers=workers)
+            generate_dataset(cfg, out=tmp / f"cold{workers}", workers=workers)
+            cold[workers] = cfg.frames / (time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            generate_dataset(cfg, out=tmp / f"w{workers}", workers=workers)
             rates[workers] = cfg.frames / (time.perf_counter() - t0)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return {"shard_frames_per_s_1_worker": rates[1], "shard_frames_per_s_2_workers": rates[2],
-            "shard_scaling_2_workers": rates[2] / rates[1]}
+            "shard_scaling_2_workers": rates[2] / rates[1],
+            "shard_scaling_2_workers_cold_start": cold[2] / cold[1]}
 
 
 def main(argv=None):
