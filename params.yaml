@@ -206,7 +206,7 @@ detect:
   refine_boxes: true
   refine_margin: 0.06
   seed: 0
-  epochs: 12
+  epochs: 30
   batch_size: 4
   lr: 0.002
   weight_decay: 0.0001

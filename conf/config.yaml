@@ -29,7 +29,7 @@ splits:
 # The default study must finish in ~20 minutes on 2 CPU cores: fewer detector epochs than the
 # documented full run (`detect.epochs=60`, docs/detection.md).
 detect:
-  epochs: 12
+  epochs: 30
 
 # Pose pretraining and evaluation (pipeline.pose.stage.PoseStageConfig; the network and cube come
 # from the `model` group). Sized for the ~20-minute CPU budget of the default study.
