@@ -271,9 +271,8 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
                 "num_frames": cfg.frames, "shard_frames": cfg.output.shard_frames, "fps": cfg.fps,
                 "seed": cfg.seed, "images": bool(cfg.render.enabled), "rig": rig.to_dict(),
                 "joints15": list(__import__("sim.skeleton", fromlist=["JOINTS15"]).JOINTS15),
-                "config": to_plain(cfg), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-        if meta_path.exists():  # keep the creation record of a resumed run
-            meta["created"] = json.loads(meta_path.read_text()).get("created", meta["created"])
+                "config": to_plain(cfg)}
+        # no timestamps: the same config and seed give byte-identical files (and DVC hashes)
         shards.write_json_atomic(meta_path, meta)
     if not todo:
         return out
