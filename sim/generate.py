@@ -10,7 +10,6 @@ import hashlib
 import io
 import json
 import os
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from sim.dataset import LidarInfo, Rig
 from sim.labels import fit_boxes, heading_yaw, occlusion_mask, point_labels, project_joints, simulate_detections
 from sim.rigs import build_cameras, build_lidars
 from sim.rng import rng_for
+from sim.skeleton import JOINTS15
 
 
 def _png(array: np.ndarray) -> bytes:
@@ -88,12 +88,6 @@ class FrameSimulator:
             self.renderer = Renderer(cfg.render)
         self._static_uploaded = False
         self._proxy = None  # built from the first frame (all avatars share one topology)
-
-    @property
-    def rig(self) -> Rig:
-        return Rig(cameras=self.cameras,
-                   lidars=[LidarInfo(l.name, l.pose, to_plain(self.cfg.lidar)) for l in self.lidars],
-                   image_scale=image_scale(self.cfg))
 
     def simulate(self, i: int) -> FrameRecord:
         cfg = self.cfg
@@ -270,7 +264,7 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
         meta = {"schema_version": shards.SCHEMA_VERSION, "fingerprint": fingerprint,
                 "num_frames": cfg.frames, "shard_frames": cfg.output.shard_frames, "fps": cfg.fps,
                 "seed": cfg.seed, "images": bool(cfg.render.enabled), "rig": rig.to_dict(),
-                "joints15": list(__import__("sim.skeleton", fromlist=["JOINTS15"]).JOINTS15),
+                "joints15": list(JOINTS15),
                 "config": to_plain(cfg)}
         # no timestamps: the same config and seed give byte-identical files (and DVC hashes)
         shards.write_json_atomic(meta_path, meta)

@@ -23,6 +23,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from sim.atomic import write_text_atomic
+
 SCHEMA_VERSION = 1
 
 
@@ -76,10 +78,7 @@ def make_table(name: str, columns: dict[str, object]) -> pa.Table:
 
 
 def write_json_atomic(path: Path, obj) -> None:
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1))
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(obj, indent=1))
 
 
 def shard_complete(root: Path, index: int) -> bool:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -18,6 +17,8 @@ from typing import Callable
 
 import numpy as np
 import yaml
+
+from sim.atomic import atomic_path, write_text_atomic
 
 from .config import DetectorConfig
 from .evaluate import evaluate_detections
@@ -49,13 +50,6 @@ def run_train(cfg: DetectorConfig, train_dir, out_dir, *, dataset_factory: Calla
               progress: bool = True) -> Path:
     dataset = dataset_factory(train_dir)
     return train_detector(dataset, cfg, out_dir, progress=progress)
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def _thin(recall, precision, max_points: int = 200):
@@ -120,15 +114,11 @@ def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *
             recall, precision = _thin(r.recall, r.precision)
             rows += [(method, r.iou_threshold, r.mode, float(a), float(b)) for a, b in zip(recall, precision)]
     metrics["num_frames"] = len(dataset)
-    _write_atomic(Path(metrics_path), json.dumps(metrics, indent=2) + "\n")
-    pr_path = Path(pr_path)
-    pr_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = pr_path.with_name(pr_path.name + ".tmp")
-    with tmp.open("w", newline="") as fh:
+    write_text_atomic(metrics_path, json.dumps(metrics, indent=2) + "\n")
+    with atomic_path(pr_path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["method", "iou", "mode", "recall", "precision"])
         writer.writerows((m, f"{iou:.2f}", mode, f"{r:.6f}", f"{p:.6f}") for m, iou, mode, r, p in rows)
-    os.replace(tmp, pr_path)
     return metrics
 
 

@@ -7,7 +7,6 @@ the checkpoint of epoch e-1 continues exactly as the uninterrupted run would hav
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 from typing import Any, Callable
 
@@ -16,6 +15,7 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
+from sim.atomic import atomic_path
 from sim.rng import rng_for
 
 from .augment import augment_frame, collect_person_bank
@@ -120,10 +120,8 @@ def detection_loss(heat_logits, reg_pred, heat_target, reg_target, mask):
 def save_atomic(obj: dict[str, Any], path: Path) -> None:
     """Write to a temporary file in the same folder, then os.replace: a crash never leaves a
     half-written checkpoint under the real name."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        torch.save(obj, tmp)
 
 
 def _check_resumable(state, cfg: DetectorConfig, path: Path):

@@ -13,9 +13,7 @@ PA-MPJPE, root-relative MPJPE per method: the variants and the DLT baseline) and
 from __future__ import annotations
 
 import argparse
-import csv
 import json
-import os
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -28,6 +26,7 @@ from pipeline.pose.nets import MODALITIES, PoseModelConfig
 from pipeline.pose.samples import PersonSample, samples_from_frame
 from pipeline.pose.train import AugmentConfig, TrainConfig, fit_many, load_estimator
 from pipeline.pose.volume import CubeConfig
+from sim.atomic import write_text_atomic
 from sim.rng import rng_for
 from sim.skeleton import JOINTS15
 
@@ -208,17 +207,11 @@ def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
                        "test_persons": len(samples)}
     for path in (cfg.metrics, cfg.per_joint_csv):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(cfg.metrics, json.dumps(table, indent=2) + "\n")
+    write_text_atomic(cfg.metrics, json.dumps(table, indent=2) + "\n")
     lines = ["method,joint,mpjpe,pa_mpjpe,rr_mpjpe"] + [
         f"{r['method']},{r['joint']},{r['mpjpe']},{r['pa_mpjpe']},{r['rr_mpjpe']}" for r in per_joint]
-    _atomic_write(cfg.per_joint_csv, "\n".join(lines) + "\n")
+    write_text_atomic(cfg.per_joint_csv, "\n".join(lines) + "\n")
     return table
-
-
-def _atomic_write(path, text: str):
-    tmp = f"{path}.tmp{os.getpid()}"
-    Path(tmp).write_text(text)
-    os.replace(tmp, path)
 
 
 def main(argv=None):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -25,6 +25,7 @@ from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.samples import PersonSample, encode_sample
 from pipeline.pose.volume import CubeConfig
 from sim.geometry import Camera, rotation_z
+from sim.atomic import atomic_path
 from sim.rng import rng_for
 
 
@@ -166,13 +167,10 @@ def l1_joint_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 # --- checkpoints --------------------------------------------------------------------------------
 def save_checkpoint(path, estimator: PoseEstimator, optimizer, epoch: int, history: list[float]):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    torch.save({"model": estimator.state_dict(), "optimizer": optimizer.state_dict() if optimizer else {},
-                "epoch": int(epoch), "history": [float(h) for h in history],
-                "model_cfg": asdict(estimator.model_cfg), "cube_cfg": asdict(estimator.cube_cfg)}, tmp)
-    os.replace(tmp, path)  # atomic: a crash leaves the previous checkpoint intact
+    with atomic_path(path) as tmp:  # a crash leaves the previous checkpoint intact
+        torch.save({"model": estimator.state_dict(), "optimizer": optimizer.state_dict() if optimizer else {},
+                    "epoch": int(epoch), "history": [float(h) for h in history],
+                    "model_cfg": asdict(estimator.model_cfg), "cube_cfg": asdict(estimator.cube_cfg)}, tmp)
 
 
 def load_checkpoint(path) -> dict:
