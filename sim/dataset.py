@@ -230,10 +230,12 @@ class SimDataset:
             yield self.frame(i, labels=labels)
 
     def persons(self, labels: bool = True, enlarge: float = 0.2, boxes=None, min_points: int = 0):
-        """Per-person samples: the points in the person's (enlarged) box, the cube centre and the
-        person's 2D detections in every view. Boxes default to the stored ground-truth boxes; pass
+        """Per-person samples (`pipeline.pose.samples.PersonSample`, the one sample type the pose
+        stages use): the points in the person's (enlarged) box, the cube centre and the person's
+        2D detections in every view. Boxes default to the stored ground-truth boxes; pass
         `boxes={frame_index: (boxes (P,7), person_ids (P,))}` to use detections instead."""
         from pipeline.crops import person_crops
+        from pipeline.pose.samples import PersonSample
 
         for f in self.frames(labels=labels or boxes is None):
             if boxes is not None:
@@ -241,29 +243,15 @@ class SimDataset:
             else:
                 fb, fids = f.boxes, f.person_ids
             crops = person_crops(f.points, fb, enlarge=enlarge, track_ids=fids)
-            for p, crop in enumerate(crops):
+            for crop in crops:
                 if len(crop.points) < min_points:
                     continue
                 k = np.flatnonzero(f.person_ids == crop.track_id)
-                sample = PersonSample(frame=f.index, person=int(crop.track_id), points=crop.points,
-                                      center=crop.center, box=crop.box, cameras=f.cameras,
-                                      det2d=f.det2d[k[0]] if len(k) else
-                                      np.full((len(f.cameras), 15, 3), np.nan, np.float32))
-                if labels and f.joints15 is not None and len(k):
-                    sample.joints15 = f.joints15[k[0]]
-                yield sample
-
-
-@dataclass
-class PersonSample:
-    frame: int
-    person: int
-    points: np.ndarray        # (n, 3) points inside the enlarged box
-    center: np.ndarray        # (3,) cube centre (centre of the points' bounding box)
-    box: np.ndarray           # (7,)
-    cameras: list[Camera]
-    det2d: np.ndarray         # (V, 15, 3)
-    joints15: np.ndarray | None = None  # (15, 3) ground truth, only with labels
+                det2d = f.det2d[k[0]] if len(k) else np.full((len(f.cameras), 15, 3), np.nan, np.float32)
+                joints = f.joints15[k[0]] if (labels and f.joints15 is not None and len(k)) else None
+                yield PersonSample(points=crop.points, center=crop.center, cameras=f.cameras, det2d=det2d,
+                                   joints15=joints, person_id=int(crop.track_id), frame_index=f.index,
+                                   meta={"box": crop.box})
 
 
 class PersonTorchDataset:

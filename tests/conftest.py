@@ -9,3 +9,14 @@ def anny_model():
     from sim.avatars import load_anny_model
 
     return load_anny_model()
+
+
+@pytest.fixture
+def one_thread():
+    """Run a test with one torch thread (restored afterwards): stable timings, no oversubscription."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)

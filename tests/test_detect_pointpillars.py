@@ -23,12 +23,7 @@ def small_cfg(**kw):
     return DetectorConfig(**base).validate()
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")  # tests/conftest.py
 
 
 def test_forward_shapes_and_translation_invariant_features():

@@ -4,7 +4,6 @@ import csv
 import json
 
 import pytest
-import torch
 import yaml
 
 from pipeline.detect.config import ClusterConfig, DetectorConfig
@@ -21,12 +20,7 @@ def fake_factory(path):
     return SyntheticDataset(11 if str(path).endswith("train") else 12, 3, **FRAME)
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")  # tests/conftest.py
 
 
 def test_params_section_and_validation(tmp_path):
