@@ -34,7 +34,7 @@ import numpy as np
 
 from sim.geometry import Camera, rotation_z
 from sim.raycast import Raycaster, RayHits
-from sim.rng import rng_for
+from sim.rng import normal_f32, rng_for
 
 MID40_FOV_DEG = 38.4
 MID40_RATE_HZ = 100_000.0
@@ -389,38 +389,57 @@ class Lidar:
             self._world_tables[unit] = table
         return table
 
-    def world_rays(self, rng: np.random.Generator, reuse_buffer: bool = False
-                   ) -> tuple[np.ndarray, np.ndarray]:
+    def world_rays(self, rng: np.random.Generator, reuse_buffer: bool = False,
+                   out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(rays (N,6) float32 [origin, unit dir] world, times (N,)) of one frame.
 
         With `reuse_buffer` the arrays may be views of this Lidar's cached tables or buffers that
-        its next call overwrites: read them, do not modify or keep them.
+        its next call overwrites: read them, do not modify or keep them. With `out` (a float32
+        (M, 6) array, M >= N) the rays are written into out[:N] and that view is returned: the
+        rig scan fills one buffer for all sensors instead of concatenating copies.
         """
         if not np.array_equal(self.pose, self._tables_pose):  # pose changed: rebuild caches
             self._world_tables.clear()
             self._tables_pose = self.pose.copy()
             self.origin = self.pose[:3, 3].astype(np.float32)
-        segments, times = [], []
+        blocks = self.pattern.blocks(rng)
+        n_total = sum(len(b.dirs) for b in blocks)
+        if out is not None:
+            if out.dtype != np.float32 or out.ndim != 2 or out.shape[1] != 6 or len(out) < n_total:
+                raise ValueError(f"out: need a float32 (>={n_total}, 6) array, got "
+                                 f"{out.dtype} {out.shape}")
+            rays = out[:n_total]
+        elif len(blocks) == 1 and blocks[0].unit >= 0 and not self._angular_noise:
+            b = blocks[0]
+            rays = self._world_table(b.unit)[b.offset:b.offset + len(b.dirs)]
+            if not reuse_buffer:
+                rays = rays.copy()
+            return rays, (b.times if reuse_buffer else np.array(b.times, copy=True))
+        else:
+            rays = np.empty((n_total, 6), dtype=np.float32)
         R = self.pose[:3, :3]
-        for b in self.pattern.blocks(rng):
-            n = len(b.dirs)
+        start = 0
+        for b in blocks:
+            stop = start + len(b.dirs)
             if b.unit >= 0:
-                segments.append(self._world_table(b.unit)[b.offset:b.offset + n])
+                rays[start:stop] = self._world_table(b.unit)[b.offset:b.offset + len(b.dirs)]
             else:
-                dirs = b.dirs @ (R @ b.rotation).T.astype(np.float32)
-                segments.append(np.concatenate([np.broadcast_to(self.origin, dirs.shape), dirs], 1))
-            times.append(b.times)
-        rays = segments[0] if len(segments) == 1 else np.concatenate(segments)
-        times = times[0] if len(times) == 1 else np.concatenate(times)
-        if self.noise.enabled and self.noise.angular_sigma_deg > 0:
-            rays = rays.copy()
+                rays[start:stop, :3] = self.origin
+                np.matmul(b.dirs, (R @ b.rotation).T.astype(np.float32), out=rays[start:stop, 3:])
+            start = stop
+        times = blocks[0].times if len(blocks) == 1 else np.concatenate([b.times for b in blocks])
+        if self._angular_noise:
             d = rays[:, 3:]
             d += rng.standard_normal(d.shape, dtype=np.float32) * np.float32(
                 math.radians(self.noise.angular_sigma_deg))
             d /= np.linalg.norm(d, axis=1, keepdims=True)
         if reuse_buffer:
             return rays, times
-        return np.array(rays, copy=True), np.array(times, copy=True)
+        return rays, np.array(times, copy=True)
+
+    @property
+    def _angular_noise(self) -> bool:
+        return self.noise.enabled and self.noise.angular_sigma_deg > 0
 
     def scan(self, caster: Raycaster, rng: np.random.Generator,
              reflectivity: np.ndarray | None = None) -> LidarScan:
@@ -439,8 +458,14 @@ def scan_rig(lidars: list[Lidar], caster: Raycaster, rngs: list[np.random.Genera
     calling `Lidar.scan` on each with the same Generators."""
     if len(rngs) != len(lidars):
         raise ValueError(f"rngs: {len(rngs)} generators for {len(lidars)} lidars")
-    per = [lid.world_rays(rng, reuse_buffer=True) for lid, rng in zip(lidars, rngs)]
-    rays = np.concatenate([r for r, _ in per]) if len(per) != 1 else per[0][0]
+    # one buffer for all sensors' rays (views of it per sensor): one backend call, no concatenation
+    rays = np.empty((sum(lid.pattern.num_rays for lid in lidars), 6), dtype=np.float32)
+    per, start = [], 0
+    for lid, rng in zip(lidars, rngs):
+        r, times = lid.world_rays(rng, reuse_buffer=True, out=rays[start:])
+        per.append((r, times))
+        start += len(r)
+    rays = rays[:start]
     hits = caster.cast_rays6(rays)
     scans, start = [], 0
     for lid, rng, (r, times) in zip(lidars, rngs, per):
@@ -471,8 +496,8 @@ def returns_from_hits(lidar: Lidar, rays: np.ndarray, times: np.ndarray, hits: R
     t = hits.t
     # np.take on rows is several times faster than fancy indexing: this is the scan's hot path
     idx = np.flatnonzero((t >= nz.min_range_m) & (t <= nz.hard_max_range_m))  # inf fails
-    r = t[idx]
-    mesh_id = hits.mesh_id[idx]
+    r = np.take(t, idx)
+    mesh_id = np.take(hits.mesh_id, idx)
     rows = np.take(rays, idx, axis=0)
     nrm = np.take(hits.normal, idx, axis=0)
     cos_inc = rows[:, 3] * nrm[:, 0]  # column products beat einsum here (hot path)
@@ -500,18 +525,21 @@ def returns_from_hits(lidar: Lidar, rays: np.ndarray, times: np.ndarray, hits: R
         np.clip(p_detect, 0, 1, out=p_detect)
         p_detect *= np.float32(1 - nz.dropout_prob)
         keep = np.flatnonzero(rng.random(len(idx), dtype=np.float32) < p_detect)
-        idx, r, mesh_id, signal = idx[keep], r[keep], mesh_id[keep], signal[keep]
+        idx, r, mesh_id, signal = (np.take(a, keep) for a in (idx, r, mesh_id, signal))
         rows = np.take(rows, keep, axis=0)
         if nz.range_sigma_m > 0:
-            r = r + rng.standard_normal(len(r), dtype=np.float32) * np.float32(nz.range_sigma_m)
-    points = rows[:, 3:] * r[:, None]
-    points += rows[:, :3]
+            r += normal_f32(rng, len(r), nz.range_sigma_m)  # r is a fresh array (np.take)
+    # column by column: a broadcast (n, 3) product over strided views is ~3x slower (hot path)
+    points = np.empty((len(r), 3), dtype=np.float32)
+    for k in range(3):
+        np.multiply(rows[:, 3 + k], r, out=points[:, k])
+        points[:, k] += rows[:, k]
     intensity = signal
     if nz.intensity_falloff_m > 0:
         intensity = signal / (1 + (r * np.float32(1 / nz.intensity_falloff_m)) ** 2)
     # rho <= 1, cos <= 1, falloff <= 1: intensity is already in [0, 1]
-    return LidarScan(points=points, mesh_id=mesh_id, prim_id=hits.prim_id[idx], range=r,
-                     intensity=intensity, ray_time=times[idx], lidar=lidar.name)
+    return LidarScan(points=points, mesh_id=mesh_id, prim_id=np.take(hits.prim_id, idx), range=r,
+                     intensity=intensity, ray_time=np.take(times, idx), lidar=lidar.name)
 
 
 # --- the paper's depth-image sampling ---------------------------------------------------------

@@ -227,3 +227,32 @@ def test_configs_compose_as_structured_configs():
     bad = OmegaConf.to_object(OmegaConf.merge(base, {"noise": {"max_range_m": 0}}))
     with pytest.raises(ValueError, match=r"noise\.max_range_m"):
         bad.validate()
+
+
+def test_normal_f32_is_seeded_gaussian():
+    from sim.rng import normal_f32
+
+    x = normal_f32(np.random.default_rng(3), 200_001, sigma=0.02)
+    assert x.dtype == np.float32 and x.shape == (200_001,) and np.isfinite(x).all()
+    z = x / 0.02
+    assert abs(z.mean()) < 0.01 and z.std() == pytest.approx(1.0, abs=0.01)
+    assert (z ** 4).mean() == pytest.approx(3.0, abs=0.05)          # Gaussian tails
+    assert (np.abs(z) < 1).mean() == pytest.approx(0.6827, abs=0.005)
+    np.testing.assert_array_equal(x, normal_f32(np.random.default_rng(3), 200_001, sigma=0.02))
+
+
+def test_scan_rig_equals_individual_scans_for_generated_rays_and_angular_noise():
+    # random patterns (rays generated per frame, not sliced from a table) and angular noise take
+    # the other branch of world_rays: the shared buffer must give the same rays as separate scans
+    caster = make_raycaster("open3d").build([wall(10.0), wall(-10.0)])
+    noisy = LidarNoiseConfig(angular_sigma_deg=0.05)
+    lidars = [Lidar.from_config("a", np.eye(4), LidarConfig(model="random", noise=noisy)),
+              Lidar.from_config("b", pose_matrix(rotation_z(np.pi), [0, 0, 0]),
+                                LidarConfig(model="mid100", noise=noisy))]
+    together = scan_rig(lidars, caster, [lidar_rng(2, i, 1) for i in range(2)])
+    alone = [lid.scan(caster, lidar_rng(2, i, 1)) for i, lid in enumerate(lidars)]
+    for x, y in zip(together, alone):
+        assert len(x) > 1000
+        np.testing.assert_array_equal(x.points, y.points)
+    with pytest.raises(ValueError, match="out"):
+        lidars[0].world_rays(lidar_rng(2, 0, 1), out=np.empty((10, 6), np.float32))
