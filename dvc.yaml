@@ -68,8 +68,11 @@ stages:
       - pipeline/pose
       - pipeline/baselines
       - pipeline/metrics.py
+      - pipeline/crops.py
+      - pipeline/detect
       - data/pose
       - data/sim/test
+      - data/detect/pointpillars.pt
     params:
       - pose
     metrics:

@@ -250,6 +250,8 @@ pose:
     seed: 0
     num_workers: 0
     progress: true
+    lr_schedule: cosine
+    lr_min_factor: 0.05
   augment:
     enabled: true
     center_jitter: 0.05
@@ -270,6 +272,8 @@ pose:
   max_test_persons: 400
   box_jitter: 0.05
   crop_enlarge: 0.2
+  detector_checkpoint: data/detect/pointpillars.pt
+  detector_match_m: 0.5
   torch_threads: 0
 seed: 0
 frames: 20

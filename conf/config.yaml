@@ -42,6 +42,8 @@ pose:
     seed: 0
     num_workers: 0
     progress: true
+    lr_schedule: cosine     # constant | cosine (per step down to lr * lr_min_factor)
+    lr_min_factor: 0.05
   augment:
     enabled: true
     center_jitter: 0.05
@@ -62,4 +64,7 @@ pose:
   max_test_persons: 400
   box_jitter: 0.05
   crop_enlarge: 0.2
+  # evaluation crops: the detect_train stage's PointPillars ("" = ground-truth boxes + box_jitter)
+  detector_checkpoint: data/detect/pointpillars.pt
+  detector_match_m: 0.5
   torch_threads: 0

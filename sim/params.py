@@ -3,6 +3,7 @@ enabled), so plain `dvc repro` and `dvc exp run -S ...` see the same parameters.
 
     python -m sim.params            # rewrite params.yaml
     python -m sim.params --check    # exit 1 if params.yaml is out of date
+    python -m sim.params --out params_pose_long.yaml +experiment=pose_long   # a composed variant
 """
 from __future__ import annotations
 
@@ -26,9 +27,11 @@ def compose_params(overrides=()) -> str:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--check", action="store_true")
+    ap.add_argument("--out", default=None, help="file to write (default: the committed params.yaml)")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. +experiment=pose_long")
     args = ap.parse_args(argv)
-    text = compose_params()
-    target = ROOT / "params.yaml"
+    text = compose_params(args.overrides)
+    target = Path(args.out) if args.out else ROOT / "params.yaml"
     if args.check:
         if not target.exists() or target.read_text() != text:
             print("params.yaml differs from the composition of conf/; run: python -m sim.params", file=sys.stderr)

@@ -128,3 +128,71 @@ def test_shared_encoding_predictions_equal_separate_ones():
     for m, e in ests.items():
         j, h = predict(e, samples)
         assert np.allclose(shared[m][0], j, atol=1e-6) and np.allclose(shared[m][1], h, atol=1e-5)
+
+
+def test_match_boxes_is_one_to_one_and_gated():
+    from pipeline.pose.stage import match_boxes
+
+    gt = np.array([[0, 0, 1, .5, .5, 1.8, 0], [2, 0, 1, .5, .5, 1.8, 0]], float)
+    det = np.array([[2.1, 0, 1, .5, .5, 1.8, 0],      # -> gt 1
+                    [0.2, 0.1, 1, .5, .5, 1.8, 0],    # -> gt 0 (0.22 m)
+                    [0.1, 0.0, 1, .5, .5, 1.8, 0],    # closer to gt 0, but the pair sum is worse
+                    [9, 9, 1, .5, .5, 1.8, 0]], float)  # nothing within 0.5 m
+    pairs = dict(match_boxes(det, gt, 0.5))
+    assert set(pairs.values()) == {0, 1} and pairs[0] == 1 and 3 not in pairs
+    assert match_boxes(det[:0], gt, 0.5) == [] and match_boxes(det, gt[:0], 0.5) == []
+    assert match_boxes(det[3:], gt, 0.5) == []
+
+
+def test_evaluate_with_detector_crops_reports_coverage(tmp_path, monkeypatch):
+    import pipeline.detect as detect
+    from pipeline.detect.pointpillars import Detections
+
+    cfg = _cfg(tmp_path)
+    pretrain(cfg, FakeDataset(4, seed=0))
+    test = FakeDataset(3, seed=1)
+
+    class Detector:
+        """Finds person 0 of every frame (box shifted 10 cm) plus one false box; misses person 1."""
+
+        def __call__(self, points, intensity=None):
+            i = self.calls = getattr(self, "calls", -1) + 1
+            box = test.frame(i).boxes[0] + np.array([0.1, 0, 0, 0, 0, 0, 0])
+            return Detections(np.stack([box, [20, 20, 1, .5, .5, 1.8, 0]]), np.array([0.9, 0.8]))
+
+    ckpt = tmp_path / "det.pt"
+    cfg.detector_checkpoint = str(ckpt)
+    with pytest.raises(ValueError, match="pose.detector_checkpoint"):
+        evaluate(cfg, test)
+    ckpt.write_bytes(b"stand-in: load_detector is replaced below")
+    monkeypatch.setattr(detect, "load_detector", lambda path: Detector())
+    table = evaluate(cfg, test)
+    crops = table["config"]["crops"]
+    assert crops["persons"] == 6 and crops["matched"] == 3 and crops["missed"] == 3
+    assert crops["false_detections"] == 3 and crops["source"].startswith("detector")
+    assert table["fused"]["count"] == 3 and table["dlt"]["count"] == 3
+
+
+def test_training_reads_a_list_of_datasets(tmp_path, monkeypatch):
+    import pipeline.pose.stage as stage
+
+    monkeypatch.setattr(stage, "_open_dataset", lambda path: FakeDataset(2, seed=len(path)))
+    cfg = PoseStageConfig.from_dict({"train_data": ["a/train", "bb/train"], "max_train_persons": 100})
+    samples = stage.training_samples(cfg)
+    assert len(samples) == 8                    # 2 datasets x 2 frames x 2 persons
+    assert cfg.train_paths() == ["a/train", "bb/train"]
+    with pytest.raises(ValueError, match="train_data"):
+        PoseStageConfig.from_dict({"train_data": []})
+
+
+def test_long_run_experiment_composes_to_a_valid_pose_config():
+    from sim.params import compose_params
+    import yaml
+
+    params = yaml.safe_load(compose_params(["+experiment=pose_long"]))
+    assert len(params["splits"]) == 11 and params["splits"]["test"]["seed"] == 1000
+    cfg = PoseStageConfig.from_dict(params["pose"])
+    assert len(cfg.train_paths()) == 10 and cfg.train.epochs == 10 and cfg.max_train_persons >= 6000
+    assert params["render"]["enabled"] is False
+    # unseen test seed: no training split shares it
+    assert all(s["seed"] != 1000 for k, s in params["splits"].items() if k != "test")

@@ -135,3 +135,17 @@ def test_lockstep_training_of_variants_equals_training_each_alone(tmp_path):
         assert hist == out[key][1]
         for k in a:
             assert torch.equal(a[k], b[k]), (key, k)
+
+
+def test_cosine_learning_rate_schedule():
+    from pipeline.pose.train import TrainConfig
+
+    cfg = TrainConfig(lr=1e-3, lr_schedule="cosine", lr_min_factor=0.1)
+    lrs = [cfg.lr_at(p) for p in np.linspace(0, 1, 11)]
+    assert lrs[0] == pytest.approx(1e-3) and lrs[-1] == pytest.approx(1e-4)
+    assert lrs[5] == pytest.approx(0.55e-3) and all(a >= b for a, b in zip(lrs, lrs[1:]))
+    assert TrainConfig(lr=2e-3, lr_schedule="constant").lr_at(0.7) == 2e-3
+    with pytest.raises(ValueError, match="lr_schedule"):
+        TrainConfig(lr_schedule="step")
+    with pytest.raises(ValueError, match="lr_min_factor"):
+        TrainConfig(lr_min_factor=2.0)

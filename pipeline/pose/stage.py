@@ -4,8 +4,10 @@
     python -m pipeline.pose.stage evaluate --params params.yaml
 
 Both read the `pose` section of params.yaml (PoseStageConfig; every key optional, unknown keys are
-an error) and the simulated datasets through sim.dataset.SimDataset. Crops use ground-truth boxes
-with centre jitter (`box_jitter`), the documented stand-in until detector boxes are wired in.
+an error) and the simulated datasets through sim.dataset.SimDataset. Training crops use
+ground-truth boxes with centre jitter (`box_jitter`), as imperfect as a detector's; evaluation uses
+the detection stage's boxes when `detector_checkpoint` is set (the default study: PointPillars from
+`detect_train`), each matched to a labelled person, and ground-truth boxes otherwise.
 pretrain writes <out_dir>/<variant>.pt for every variant; evaluate writes `metrics` (JSON: MPJPE,
 PA-MPJPE, root-relative MPJPE per method: the variants and the DLT baseline) and `per_joint_csv`
 (long format: method, joint, mpjpe, pa_mpjpe, rr_mpjpe) for DVC plots.
@@ -21,6 +23,7 @@ import numpy as np
 import torch
 
 from pipeline.baselines.dlt import triangulate_joints
+from pipeline.crops import person_crops
 from pipeline.metrics import pose_report
 from pipeline.pose.nets import MODALITIES, PoseModelConfig
 from pipeline.pose.samples import PersonSample, samples_from_frame
@@ -40,7 +43,7 @@ class PoseStageConfig:
     cube: CubeConfig = field(default_factory=CubeConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
-    train_data: str = "data/sim/train"
+    train_data: str | list = "data/sim/train"   # one dataset directory or a list of them
     test_data: str = "data/sim/test"
     out_dir: str = "data/pose"
     metrics: str = "metrics/pose.json"
@@ -48,6 +51,10 @@ class PoseStageConfig:
     max_train_persons: int = 400             # CPU budget: persons drawn (seeded) from train_data
     max_test_persons: int = 400
     box_jitter: float = 0.05                 # m, std of the GT box centre jitter for crops
+    # evaluate: crops from this PointPillars checkpoint when set (the study's detector), matched
+    # to ground-truth persons by bird's-eye centre distance <= detector_match_m; "" = GT boxes
+    detector_checkpoint: str = ""
+    detector_match_m: float = 0.5
     crop_enlarge: float = 0.2                # m, box enlargement when cropping points
     torch_threads: int = 0                   # 0 = torch default
 
@@ -62,8 +69,16 @@ class PoseStageConfig:
         for k in ("max_train_persons", "max_test_persons"):
             if getattr(self, k) < 1:
                 raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)}")
+        paths = self.train_paths()
+        if not paths or not all(isinstance(p, str) and p for p in paths):
+            raise ValueError(f"train_data: must be a dataset path or a non-empty list of paths, got {self.train_data!r}")
+        if not self.detector_match_m > 0:
+            raise ValueError(f"detector_match_m: must be > 0, got {self.detector_match_m}")
         if self.box_jitter < 0 or self.crop_enlarge < 0:
             raise ValueError("box_jitter/crop_enlarge: must be >= 0")
+
+    def train_paths(self) -> list:
+        return list(self.train_data) if isinstance(self.train_data, (list, tuple)) else [self.train_data]
 
     def model_config(self, variant: str) -> PoseModelConfig:
         return PoseModelConfig(name=self.model, modality=variant, width=self.width, beta=self.beta)
@@ -85,7 +100,7 @@ class PoseStageConfig:
                         raise ValueError(f"pose.{k}.{sk}: unknown key (known: {sorted(sub_known)})")
                 kw[k] = nested[k](**(v or {}))
             else:
-                kw[k] = list(v) if k == "variants" else v
+                kw[k] = list(v) if k == "variants" or (k == "train_data" and isinstance(v, (list, tuple))) else v
         return cls(**kw)
 
     def to_dict(self) -> dict:
@@ -113,16 +128,18 @@ def _open_dataset(path):
 def dataset_samples(ds, max_persons: int, seed: int, box_jitter: float, enlarge: float,
                     purpose: str) -> list[PersonSample]:
     """Per-person labelled samples from every frame of a dataset (any object with len() and
-    frame(i, labels=True)), then a seeded subset of at most `max_persons`."""
+    frame(i, labels=True)) or of a list of datasets, then a seeded subset of at most
+    `max_persons`."""
     samples = []
-    for i in range(len(ds)):
-        frame = ds.frame(i, labels=True)
-        if frame.boxes is None or len(frame.boxes) == 0:
-            continue
-        for s in samples_from_frame(frame, enlarge=enlarge, box_jitter=box_jitter,
-                                    rng=rng_for(seed, purpose, i)):
-            if s.joints15 is not None and np.isfinite(s.joints15).any():
-                samples.append(s)
+    for d, one in enumerate(ds if isinstance(ds, (list, tuple)) else [ds]):
+        for i in range(len(one)):
+            frame = one.frame(i, labels=True)
+            if frame.boxes is None or len(frame.boxes) == 0:
+                continue
+            for s in samples_from_frame(frame, enlarge=enlarge, box_jitter=box_jitter,
+                                        rng=rng_for(seed, purpose, d, i)):
+                if s.joints15 is not None and np.isfinite(s.joints15).any():
+                    samples.append(s)
     if not samples:
         raise ValueError(f"{purpose}: the dataset holds no labelled persons")
     if len(samples) > max_persons:
@@ -131,8 +148,59 @@ def dataset_samples(ds, max_persons: int, seed: int, box_jitter: float, enlarge:
     return samples
 
 
+def match_boxes(det_boxes: np.ndarray, gt_boxes: np.ndarray, max_dist: float) -> list[tuple[int, int]]:
+    """One-to-one (detection, ground truth) pairs minimising bird's-eye centre distance
+    (Hungarian), pairs farther apart than `max_dist` (m) dropped."""
+    from scipy.optimize import linear_sum_assignment
+
+    det_boxes, gt_boxes = np.asarray(det_boxes).reshape(-1, 7), np.asarray(gt_boxes).reshape(-1, 7)
+    if len(det_boxes) == 0 or len(gt_boxes) == 0:
+        return []
+    dist = np.linalg.norm(det_boxes[:, None, :2] - gt_boxes[None, :, :2], axis=-1)
+    rows, cols = linear_sum_assignment(np.where(dist <= max_dist, dist, 1e6))
+    return [(int(r), int(c)) for r, c in zip(rows, cols) if dist[r, c] <= max_dist]
+
+
+def detected_samples(ds, detector, max_persons: int, seed: int, enlarge: float, max_dist: float,
+                     purpose: str) -> tuple[list[PersonSample], dict]:
+    """Test samples cropped by `detector` (points -> Detections): each detection matched to a
+    labelled person (`match_boxes`) becomes that person's sample, with its 2D detections and 3D
+    label; then a seeded subset of at most `max_persons`. Also returns the counts (persons,
+    matched, missed, unmatched detections) so the pose metrics say how many people they cover."""
+    from pipeline.detect.train import frame_arrays
+
+    samples, counts = [], {"persons": 0, "matched": 0, "missed": 0, "false_detections": 0}
+    for i in range(len(ds)):
+        frame = ds.frame(i, labels=True)
+        points, intensity, gt = frame_arrays(frame, name=f"test frame {i}")
+        labelled = [p for p in range(len(gt)) if frame.joints15 is not None
+                    and np.isfinite(frame.joints15[p]).any()]
+        det = detector(points, intensity)
+        pairs = [(d, g) for d, g in match_boxes(det.boxes, gt, max_dist) if g in labelled]
+        counts["persons"] += len(labelled)
+        counts["matched"] += len(pairs)
+        counts["missed"] += len(labelled) - len(pairs)
+        counts["false_detections"] += len(det.boxes) - len(pairs)
+        if not pairs:
+            continue
+        det_idx = [d for d, _ in pairs]
+        crops = person_crops(np.asarray(frame.points, np.float64).reshape(-1, 3), det.boxes[det_idx],
+                             enlarge=enlarge)
+        det2d = np.asarray(frame.det2d, dtype=np.float64)
+        for crop, (_, g) in zip(crops, pairs):
+            samples.append(PersonSample(points=crop.points, center=crop.center, cameras=list(frame.cameras),
+                                        det2d=det2d[g], joints15=np.asarray(frame.joints15[g]),
+                                        person_id=int(frame.person_ids[g]), frame_index=int(frame.index)))
+    if not samples:
+        raise ValueError(f"{purpose}: the detector matched no labelled person in the test split")
+    if len(samples) > max_persons:
+        keep = np.sort(rng_for(seed, purpose + "_subset").choice(len(samples), max_persons, replace=False))
+        samples = [samples[k] for k in keep]
+    return samples, counts
+
+
 def training_samples(cfg: PoseStageConfig, ds=None) -> list[PersonSample]:
-    ds = ds if ds is not None else _open_dataset(cfg.train_data)
+    ds = ds if ds is not None else [_open_dataset(p) for p in cfg.train_paths()]
     return dataset_samples(ds, cfg.max_train_persons, cfg.train.seed, cfg.box_jitter,
                            cfg.crop_enlarge, "pose_train_crops")
 
@@ -182,8 +250,20 @@ def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     ds = ds if ds is not None else _open_dataset(cfg.test_data)
-    samples = dataset_samples(ds, cfg.max_test_persons, cfg.train.seed + 1, cfg.box_jitter,
-                              cfg.crop_enlarge, "pose_test_crops")
+    crops = {"source": "ground-truth boxes", "box_jitter_m": cfg.box_jitter}
+    if cfg.detector_checkpoint:
+        from pipeline.detect import load_detector
+
+        if not Path(cfg.detector_checkpoint).is_file():
+            raise ValueError(f"pose.detector_checkpoint: {cfg.detector_checkpoint} not found "
+                             "(run the detect_train stage, or set it to '' for ground-truth boxes)")
+        detector = load_detector(cfg.detector_checkpoint)
+        samples, counts = detected_samples(ds, detector, cfg.max_test_persons, cfg.train.seed + 1,
+                                           cfg.crop_enlarge, cfg.detector_match_m, "pose_test_crops")
+        crops = {"source": f"detector {cfg.detector_checkpoint}", "match_m": cfg.detector_match_m, **counts}
+    else:
+        samples = dataset_samples(ds, cfg.max_test_persons, cfg.train.seed + 1, cfg.box_jitter,
+                                  cfg.crop_enlarge, "pose_test_crops")
     gt = np.stack([s.joints15 for s in samples])
     results, per_joint = {}, []
     estimators = {v: load_estimator(Path(cfg.out_dir) / f"{v}.pt") for v in cfg.variants}
@@ -204,7 +284,7 @@ def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
         table[method] = {k: round(v, 2) if isinstance(v, float) else v
                          for k, v in rep.items() if k != "per_joint"}
     table["config"] = {"model": cfg.model, "grid": cfg.cube.grid, "epochs": cfg.train.epochs,
-                       "test_persons": len(samples)}
+                       "test_persons": len(samples), "crops": crops}
     for path in (cfg.metrics, cfg.per_joint_csv):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(cfg.metrics, json.dumps(table, indent=2) + "\n")

@@ -10,6 +10,7 @@ initialised process group). Checkpoints load with torch.load(weights_only=True).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -64,6 +65,8 @@ class TrainConfig:
     seed: int = 0
     num_workers: int = 0           # DataLoader workers (input encoding is the CPU-heavy part)
     progress: bool = True
+    lr_schedule: str = "cosine"    # constant | cosine (per step, from lr down to lr * lr_min_factor)
+    lr_min_factor: float = 0.05
 
     def __post_init__(self):
         self.validate()
@@ -77,6 +80,21 @@ class TrainConfig:
             raise ValueError(f"lr: must be > 0, got {self.lr}")
         if self.num_workers < 0:
             raise ValueError(f"num_workers: must be >= 0, got {self.num_workers}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule: must be one of {list(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+        if not 0 <= self.lr_min_factor <= 1:
+            raise ValueError(f"lr_min_factor: must be in [0, 1], got {self.lr_min_factor}")
+
+    def lr_at(self, progress: float) -> float:
+        """Learning rate at `progress` in [0, 1] of the whole run (a function of the step only, so
+        a resumed run follows the same schedule)."""
+        if self.lr_schedule == "constant":
+            return self.lr
+        low = self.lr * self.lr_min_factor
+        return low + (self.lr - low) * 0.5 * (1 + math.cos(math.pi * min(max(progress, 0.0), 1.0)))
+
+
+LR_SCHEDULES = ("constant", "cosine")
 
 
 # --- augmentation -------------------------------------------------------------------------------
@@ -223,12 +241,15 @@ def fit(samples: Sequence[PersonSample], out_path, model_cfg: PoseModelConfig | 
 def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelConfig, str | Path]],
              cube_cfg: CubeConfig | None = None, train_cfg: TrainConfig | None = None,
              aug_cfg: AugmentConfig | None = None, rank: int = 0, world_size: int = 1,
-             device: str | torch.device = "cpu") -> dict[str, tuple[PoseEstimator, list[float]]]:
+             device: str | torch.device = "cpu", on_epoch_end=None
+             ) -> dict[str, tuple[PoseEstimator, list[float]]]:
     """Train several models (e.g. the fused, LiDAR-only and camera-only variants) in lockstep on
     the same augmented batches, so each batch is encoded once for all of them. Every model gets
     exactly the weights it would get trained alone by `fit` (same seed, same batches; a model
     ignores the inputs of the modality it does not use), its own optimizer and its own
-    checkpoint; resuming continues each model from its own last epoch."""
+    checkpoint; resuming continues each model from its own last epoch. `on_epoch_end(epoch,
+    {name: estimator})`, if given, is called on rank 0 after each epoch's checkpoints are written
+    (e.g. for a validation curve)."""
     cube_cfg = cube_cfg or CubeConfig()
     train_cfg, aug_cfg = train_cfg or TrainConfig(), aug_cfg if aug_cfg is not None else AugmentConfig()
     if len(samples) == 0:
@@ -280,9 +301,13 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
             st["est"].train()
         bar = tqdm(loader, desc=f"pose {names} epoch {epoch + 1}/{train_cfg.epochs}",
                    disable=not train_cfg.progress or rank != 0, leave=False)
-        for batch in bar:
+        steps = len(loader)
+        for step, batch in enumerate(bar):
             batch = {k: v.to(device) for k, v in batch.items()}
+            lr = train_cfg.lr_at((epoch + step / steps) / train_cfg.epochs)
             for k, st in active.items():
+                for group in st["opt"].param_groups:
+                    group["lr"] = lr
                 pred, _ = st["net"](batch["occupancy"], batch["heatmaps"], batch["center"])
                 loss = l1_joint_loss(pred, batch["target"])
                 st["opt"].zero_grad(set_to_none=True)
@@ -303,6 +328,8 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
             st["history"].append(mean)
             if rank == 0:
                 save_checkpoint(st["path"], st["est"], st["opt"], epoch, st["history"])
+        if on_epoch_end is not None and rank == 0:
+            on_epoch_end(epoch, {k: st["est"] for k, st in active.items()})
         if world_size > 1:
             dist.barrier()
     return {k: (st["est"], st["history"]) for k, st in state.items()}

@@ -135,7 +135,10 @@ def heatmap_volume(cameras: list[Camera], det2d: np.ndarray, center, cfg: CubeCo
     # float32 nodes: half the projection cost, and far below the heatmaps' pixel precision
     nodes = cube_nodes(center, cfg).reshape(-1, 3).astype(np.float32)
     total = torch.zeros((J, nodes.shape[0]))
-    count = torch.zeros((J, nodes.shape[0]))
+    # weight[v, j] * inside[v, n] says which (view, joint, node) enter the average; the sampled
+    # values are already 0 wherever that weight is 0 (score-0 heatmaps, nodes sent off the grid),
+    # so the sum needs no mask and the counts are one small product at the end (hot path)
+    weights, insides = [], []
     margin = int(np.ceil(3 * cfg.sigma)) + 1
     for v, cam in enumerate(cameras):
         if not valid[v].any():
@@ -156,10 +159,13 @@ def heatmap_volume(cameras: list[Camera], det2d: np.ndarray, center, cfg: CubeCo
         g = np.stack([2 * (uv[:, 0] - u0) / (u1 - u0 - 1) - 1,
                       2 * (uv[:, 1] - v0) / (v1 - v0 - 1) - 1], -1)
         g = np.where(inside[:, None], g, -10.0).astype(np.float32)
-        sampled = F.grid_sample(hm[None], torch.from_numpy(g)[None, None], mode="bilinear",
-                                padding_mode="zeros", align_corners=True)[0, :, 0]   # (J, N)
-        weight = torch.from_numpy(valid[v].astype(np.float32))[:, None] * torch.from_numpy(inside)[None]
-        total += sampled * weight
-        count += weight
-    out = torch.where(count > 0, total / count.clamp(min=1.0), torch.zeros(())).numpy()
-    return out.reshape(J, G, G, G).astype(np.float32)
+        total += F.grid_sample(hm[None], torch.from_numpy(g)[None, None], mode="bilinear",
+                               padding_mode="zeros", align_corners=True)[0, :, 0]   # (J, N)
+        weights.append(valid[v])
+        insides.append(inside)
+    if not weights:
+        return np.zeros((J, G, G, G), dtype=np.float32)
+    count = torch.from_numpy(np.stack(weights).T.astype(np.float32)) @ torch.from_numpy(
+        np.stack(insides).astype(np.float32))                                     # (J, N)
+    total /= count.clamp_(min=1.0)  # nodes no view counts have total 0 and stay 0
+    return total.numpy().reshape(J, G, G, G)
