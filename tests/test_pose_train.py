@@ -7,7 +7,7 @@ import torch.multiprocessing as mp
 
 from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.samples import synthetic_sample
-from pipeline.pose.train import (AugmentConfig, TrainConfig, augment, fit, l1_joint_loss, load_checkpoint,
+from pipeline.pose.train import (AugmentConfig, TrainConfig, augment, fit, fit_many, l1_joint_loss, load_checkpoint,
                                  load_estimator, rotate_sample_z, train)
 from pipeline.pose.volume import CubeConfig
 
@@ -77,7 +77,16 @@ def test_resume_after_interruption_matches_uninterrupted_run(tmp_path):
     full = tmp_path / "full.pt"
     train(_samples(), full, MODEL, CUBE, _cfg(2), AugmentConfig())
     part = tmp_path / "part.pt"
-    train(_samples(), part, MODEL, CUBE, _cfg(1), AugmentConfig())  # "interrupted" after epoch 1
+
+    class Interrupted(Exception):
+        pass
+
+    def stop(epoch, estimators):
+        raise Interrupted  # killed right after epoch 1's checkpoint was written
+
+    with pytest.raises(Interrupted):
+        fit_many(_samples(), {"model": (MODEL, part)}, CUBE, _cfg(2), AugmentConfig(), on_epoch_end=stop)
+    assert load_checkpoint(part)["epoch"] == 0
     hist = train(_samples(), part, MODEL, CUBE, _cfg(2), AugmentConfig())  # resumes at epoch 2
     a, b = load_checkpoint(full), load_checkpoint(part)
     assert len(hist) == 2 and hist == a["history"]

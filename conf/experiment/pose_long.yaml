@@ -32,5 +32,5 @@ pose:
   max_train_persons: 100000
   max_test_persons: 1000
   train:
-    epochs: 10
+    epochs: 7
     num_workers: 1       # input encoding in a worker process, overlapping the training step
