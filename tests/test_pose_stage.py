@@ -192,7 +192,7 @@ def test_long_run_experiment_composes_to_a_valid_pose_config():
     params = yaml.safe_load(compose_params(["+experiment=pose_long"]))
     assert len(params["splits"]) == 11 and params["splits"]["test"]["seed"] == 1000
     cfg = PoseStageConfig.from_dict(params["pose"])
-    assert len(cfg.train_paths()) == 10 and cfg.train.epochs == 7 and cfg.max_train_persons >= 6000
+    assert len(cfg.train_paths()) == 10 and cfg.train.epochs == 5 and cfg.max_train_persons >= 6000
     assert params["render"]["enabled"] is False
     # unseen test seed: no training split shares it
     assert all(s["seed"] != 1000 for k, s in params["splits"].items() if k != "test")

@@ -32,5 +32,5 @@ pose:
   max_train_persons: 100000
   max_test_persons: 1000
   train:
-    epochs: 7
+    epochs: 5
     num_workers: 1       # input encoding in a worker process, overlapping the training step
