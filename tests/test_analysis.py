@@ -1,0 +1,28 @@
+import numpy as np
+
+from pipeline.analysis.detect_errors import box_errors, oracle_ap
+
+
+def _frames(yaw_error_deg=30.0):
+    rng = np.random.default_rng(0)
+    frames = []
+    for _ in range(3):
+        gt = np.column_stack([rng.uniform(-5, 5, (4, 2)), np.full(4, 0.85), np.full(4, 0.7),
+                              np.full(4, 0.35), np.full(4, 1.7), rng.uniform(-np.pi, np.pi, 4)])
+        det = gt.copy()
+        det[:, 6] += np.radians(yaw_error_deg)
+        frames.append((det, np.linspace(0.9, 0.6, 4), gt))
+    return frames
+
+
+def test_oracle_rows_say_which_field_limits_ap():
+    frames = _frames()
+    assert oracle_ap(frames)["AP70_3d"] < 50            # 30 deg of yaw on 0.7 x 0.35 m boxes
+    assert oracle_ap(frames, [6])["AP70_3d"] == 100.0   # the yaw was the only error
+    assert oracle_ap(frames, [3, 4])["AP70_3d"] < 50    # sizes were right already
+
+
+def test_box_errors_measure_yaw_modulo_pi():
+    err = box_errors(_frames(30.0))
+    assert err["matched"] == 12 and abs(err["abs_yaw_deg"] - 30.0) < 1e-6 and err["abs_xy"] == 0
+    assert abs(box_errors(_frames(170.0))["abs_yaw_deg"] - 10.0) < 1e-6   # a box is pi-periodic
