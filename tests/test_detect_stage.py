@@ -90,3 +90,16 @@ def test_bench_reports_latencies_for_both_methods():
         assert figures[key] > 0
     assert figures["detect_points"] == 120_000 and figures["detect_trained_checkpoint"] == 0.0
     assert 0.0 <= figures["detect_anchor_no_positive_frac"] <= 1.0
+
+
+def test_cross_rig_experiment_composes_to_a_panoptic_detector_config():
+    import yaml
+
+    from pipeline.detect.config import DetectorConfig
+    from sim.params import compose_params
+
+    params = yaml.safe_load(compose_params(["+experiment=detect_cross_rig"]))
+    assert params["rig"]["name"] == "panoptic" and params["lidar"]["model"] == "mid40"
+    cfg = DetectorConfig.from_dict(params["detect"])
+    assert tuple(cfg.x_range) == (-5.12, 5.12) and tuple(cfg.y_range) == (-5.12, 5.12)
+    assert params["render"]["enabled"] is False
