@@ -49,11 +49,13 @@ def encode_sample(sample: PersonSample, cube: CubeConfig, lidar: bool = True, ca
 
 # --- adapters from dataset frames -------------------------------------------------------------
 def samples_from_frame(frame, boxes=None, enlarge: float = 0.2, box_jitter: float = 0.0,
-                       rng: np.random.Generator | None = None, with_labels: bool = True) -> list[PersonSample]:
+                       rng: np.random.Generator | None = None, with_labels: bool = True,
+                       persons=None) -> list[PersonSample]:
     """Per-person samples from a sim.dataset Frame (or any object with points, cameras, det2d,
     person_ids and, for ground-truth crops, boxes / joints15). `boxes` overrides frame.boxes (e.g.
-    detector output, one per person in frame order). `box_jitter` (m) perturbs box centres, so
-    training sees crops as imperfect as a detector's."""
+    detector output), one per person in frame order, or one per entry of `persons` (indices of the
+    frame's persons, e.g. those a detection was matched to). `box_jitter` (m) perturbs box
+    centres, so training sees crops as imperfect as a detector's."""
     boxes = np.array(frame.boxes if boxes is None else boxes, dtype=np.float64).reshape(-1, 7)
     if box_jitter > 0:
         rng = rng or np.random.default_rng(0)
@@ -62,8 +64,11 @@ def samples_from_frame(frame, boxes=None, enlarge: float = 0.2, box_jitter: floa
     crops = person_crops(points, boxes, enlarge=enlarge)
     det2d = np.asarray(frame.det2d, dtype=np.float64)
     joints = getattr(frame, "joints15", None) if with_labels else None
+    persons = range(len(crops)) if persons is None else [int(p) for p in persons]
+    if len(persons) != len(crops):
+        raise ValueError(f"persons: {len(persons)} indices for {len(crops)} boxes")
     out = []
-    for p, crop in enumerate(crops):
+    for p, crop in zip(persons, crops):
         out.append(PersonSample(points=crop.points, center=crop.center, cameras=list(frame.cameras),
                                 det2d=det2d[p], joints15=None if joints is None else np.asarray(joints[p]),
                                 person_id=int(frame.person_ids[p]), frame_index=int(frame.index)))

@@ -23,7 +23,6 @@ import numpy as np
 import torch
 
 from pipeline.baselines.dlt import triangulate_joints
-from pipeline.crops import person_crops
 from pipeline.metrics import pose_report
 from pipeline.pose.nets import MODALITIES, PoseModelConfig
 from pipeline.pose.samples import PersonSample, samples_from_frame
@@ -142,10 +141,15 @@ def dataset_samples(ds, max_persons: int, seed: int, box_jitter: float, enlarge:
                     samples.append(s)
     if not samples:
         raise ValueError(f"{purpose}: the dataset holds no labelled persons")
-    if len(samples) > max_persons:
-        keep = np.sort(rng_for(seed, purpose + "_subset").choice(len(samples), max_persons, replace=False))
-        samples = [samples[k] for k in keep]
-    return samples
+    return _seeded_subset(samples, max_persons, seed, purpose)
+
+
+def _seeded_subset(samples: list, max_persons: int, seed: int, purpose: str) -> list:
+    """At most `max_persons` of `samples`, drawn by (seed, purpose), in their original order."""
+    if len(samples) <= max_persons:
+        return samples
+    keep = np.sort(rng_for(seed, purpose + "_subset").choice(len(samples), max_persons, replace=False))
+    return [samples[k] for k in keep]
 
 
 def match_boxes(det_boxes: np.ndarray, gt_boxes: np.ndarray, max_dist: float) -> list[tuple[int, int]]:
@@ -183,20 +187,11 @@ def detected_samples(ds, detector, max_persons: int, seed: int, enlarge: float, 
         counts["false_detections"] += len(det.boxes) - len(pairs)
         if not pairs:
             continue
-        det_idx = [d for d, _ in pairs]
-        crops = person_crops(np.asarray(frame.points, np.float64).reshape(-1, 3), det.boxes[det_idx],
-                             enlarge=enlarge)
-        det2d = np.asarray(frame.det2d, dtype=np.float64)
-        for crop, (_, g) in zip(crops, pairs):
-            samples.append(PersonSample(points=crop.points, center=crop.center, cameras=list(frame.cameras),
-                                        det2d=det2d[g], joints15=np.asarray(frame.joints15[g]),
-                                        person_id=int(frame.person_ids[g]), frame_index=int(frame.index)))
+        samples += samples_from_frame(frame, boxes=det.boxes[[d for d, _ in pairs]], enlarge=enlarge,
+                                      persons=[g for _, g in pairs])
     if not samples:
         raise ValueError(f"{purpose}: the detector matched no labelled person in the test split")
-    if len(samples) > max_persons:
-        keep = np.sort(rng_for(seed, purpose + "_subset").choice(len(samples), max_persons, replace=False))
-        samples = [samples[k] for k in keep]
-    return samples, counts
+    return _seeded_subset(samples, max_persons, seed, purpose), counts
 
 
 def training_samples(cfg: PoseStageConfig, ds=None) -> list[PersonSample]:
