@@ -272,6 +272,7 @@ pose:
   max_test_persons: 400
   box_jitter: 0.05
   crop_enlarge: 0.2
+  tta_views: 8
   detector_checkpoint: data/detect/pointpillars.pt
   detector_match_m: 0.5
   torch_threads: 0

@@ -64,6 +64,9 @@ pose:
   max_test_persons: 400
   box_jitter: 0.05
   crop_enlarge: 0.2
+  # evaluate: test-time views averaged per person (rotations about z + sub-voxel shifts,
+  # pipeline/pose/predict.py); 1 = one forward pass. Metrics keep the one-view MPJPE beside it.
+  tta_views: 8
   # evaluation crops: the detect_train stage's PointPillars ("" = ground-truth boxes + box_jitter)
   detector_checkpoint: data/detect/pointpillars.pt
   detector_match_m: 0.5

@@ -103,3 +103,35 @@ def test_cross_rig_experiment_composes_to_a_panoptic_detector_config():
     cfg = DetectorConfig.from_dict(params["detect"])
     assert tuple(cfg.x_range) == (-5.12, 5.12) and tuple(cfg.y_range) == (-5.12, 5.12)
     assert params["render"]["enabled"] is False
+
+
+def test_training_on_several_splits_concatenates_them(tmp_path):
+    import numpy as np
+
+    from pipeline.detect.train import FrameSource
+    a, b = SyntheticDataset(11, 3, **FRAME), SyntheticDataset(13, 2, **FRAME)
+    source = FrameSource([a, b])
+    assert len(source) == 5
+    for i, (ds, j) in enumerate([(a, 0), (a, 1), (a, 2), (b, 0), (b, 1)]):
+        want = ds.frame(j, labels=True)
+        points, _, boxes = source.arrays(i)
+        assert np.array_equal(points, want.points) and np.array_equal(boxes, want.boxes)
+    factory = {"s1": a, "s2": b}.__getitem__
+    cfg = DetectorConfig.from_dict({**DETECT, "epochs": 1})
+    ckpt = run_train(cfg, ["s1", "s2"], tmp_path / "detect", dataset_factory=factory, progress=False)
+    import torch
+    hist = torch.load(ckpt, weights_only=True)["history"]
+    assert len(hist) == 1 and np.isfinite(hist[0]["loss"])
+
+
+def test_long_run_experiment_composes_to_a_valid_detector_config():
+    from sim.params import compose_params
+
+    params = yaml.safe_load(compose_params(["+experiment=detect_long"]))
+    cfg = DetectorConfig.from_dict(params["detect"])
+    assert cfg.epochs == 12 and cfg.x_range == DetectorConfig().x_range
+    train = [k for k in params["splits"] if k != "test"]
+    assert len(train) == 10 and len({params["splits"][k]["seed"] for k in train}) == 10
+    # the held-out split (the default study's test seed) is in no training sequence
+    default = yaml.safe_load(compose_params([]))
+    assert all(params["splits"][k]["seed"] != default["splits"]["test"]["seed"] for k in train)

@@ -56,6 +56,15 @@ def test_pretrain_then_evaluate_writes_checkpoints_and_metrics(tmp_path):
     assert on_disk["dlt"]["mpjpe"] < 60
     rows = list(csv.DictReader(open(tmp_path / "metrics/pose_per_joint.csv")))
     assert len(rows) == 4 * 15 and {r["method"] for r in rows} == {"fused", "lidar_only", "camera_only", "dlt"}
+    assert on_disk["config"]["tta_views"] == 1 and "mpjpe_single_view" not in on_disk["fused"]
+    # test-time views: the one-view figure is kept beside the averaged one, and equals the plain run
+    cfg.tta_views = 3
+    tta = evaluate(cfg, FakeDataset(3, seed=1))
+    assert tta["config"]["tta_views"] == 3
+    for m in ("fused", "lidar_only", "camera_only"):
+        assert tta[m]["mpjpe_single_view"] == pytest.approx(table[m]["mpjpe"], abs=0.01)
+        assert tta[m]["mpjpe"] != table[m]["mpjpe"]
+    assert tta["dlt"] == table["dlt"]
 
 
 def test_params_file_reading_and_validation(tmp_path):
@@ -71,6 +80,9 @@ def test_params_file_reading_and_validation(tmp_path):
         load_stage_config(p)
     with pytest.raises(ValueError, match="params file not found"):
         load_stage_config(tmp_path / "nope.yaml")
+    p.write_text("pose:\n  tta_views: 0\n")
+    with pytest.raises(ValueError, match="tta_views"):
+        load_stage_config(p)
     p.write_text("seed: 1\n")
     assert load_stage_config(p).model == "fast"
 
@@ -114,7 +126,7 @@ def test_shared_encoding_predictions_equal_separate_ones():
 
     from pipeline.pose.estimator import PoseEstimator
     from pipeline.pose.nets import PoseModelConfig
-    from pipeline.pose.stage import predict, predict_many
+    from pipeline.pose.predict import predict, predict_many
     from pipeline.pose.samples import synthetic_sample
     from pipeline.pose.volume import CubeConfig
     samples = [synthetic_sample(9, i, n_points=60) for i in range(3)]

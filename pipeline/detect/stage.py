@@ -48,8 +48,10 @@ def _sim_dataset(path):
 
 def run_train(cfg: DetectorConfig, train_dir, out_dir, *, dataset_factory: Callable = _sim_dataset,
               progress: bool = True) -> Path:
-    dataset = dataset_factory(train_dir)
-    return train_detector(dataset, cfg, out_dir, progress=progress)
+    """Train on one split directory or a list of them (concatenated: several sequences)."""
+    dirs = [train_dir] if isinstance(train_dir, (str, Path)) else list(train_dir)
+    datasets = [dataset_factory(d) for d in dirs]
+    return train_detector(datasets[0] if len(datasets) == 1 else datasets, cfg, out_dir, progress=progress)
 
 
 def _thin(recall, precision, max_points: int = 200):
@@ -127,7 +129,8 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     train = sub.add_parser("train", help="train PointPillars on the simulated train split")
     train.add_argument("--params", default="params.yaml")
-    train.add_argument("--train", default="data/sim/train")
+    train.add_argument("--train", nargs="+", default=["data/sim/train"],
+                       help="one or more split directories (several are concatenated)")
     train.add_argument("--out", default="data/detect")
     evaluate = sub.add_parser("eval", help="evaluate both methods on the simulated test split")
     evaluate.add_argument("--params", default="params.yaml")

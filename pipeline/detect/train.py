@@ -46,12 +46,24 @@ def frame_arrays(frame, name: str = "frame"):
     return points, intensity, boxes.reshape(-1, 7)
 
 
+def _is_dataset(obj) -> bool:
+    return hasattr(obj, "frame") and hasattr(obj, "__len__")
+
+
 class FrameSource:
-    """Random access over a SimDataset-like object (len + frame(i, labels=True)), a sequence, or a
+    """Random access over a SimDataset-like object (len + frame(i, labels=True)), a list of them
+    (concatenated in order: training on several simulated sequences), a sequence of frames, or a
     one-shot iterable (materialised once, since every epoch must see the same frames)."""
 
     def __init__(self, frames):
-        if hasattr(frames, "frame") and hasattr(frames, "__len__"):
+        if isinstance(frames, (list, tuple)) and frames and all(_is_dataset(d) for d in frames):
+            starts = np.cumsum([0] + [len(d) for d in frames])
+
+            def get(i):
+                k = int(np.searchsorted(starts, i, side="right")) - 1
+                return frames[k].frame(int(i - starts[k]), labels=True)
+            self._get, self._len = get, int(starts[-1])
+        elif _is_dataset(frames):
             self._get = lambda i: frames.frame(i, labels=True)
             self._len = len(frames)
         elif hasattr(frames, "__getitem__") and hasattr(frames, "__len__"):
@@ -166,10 +178,12 @@ def train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool = True,
         history = list(state["history"])
         start_epoch = int(state["epoch"]) + 1
 
-    # bank of person crops for copy-paste, from the first frames (fixed, so resumes see the same)
+    # bank of person crops for copy-paste from 32 frames spread over the whole source (all the
+    # sequences of a concatenated one); fixed, so resumes see the same bank
     bank = []
     if cfg.aug_copy_paste > 0:
-        bank_frames = [source.arrays(i) for i in range(min(len(source), 32))]
+        picks = np.unique(np.linspace(0, len(source) - 1, min(len(source), 32)).round().astype(int))
+        bank_frames = [source.arrays(int(i)) for i in picks]
         bank = collect_person_bank(bank_frames, [estimate_ground(p, seed=cfg.seed) for p, _, _ in bank_frames])
 
     for epoch in range(start_epoch, cfg.epochs):

@@ -23,11 +23,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from pipeline.baselines.dlt import triangulate_joints
 from pipeline.crops import cube_center, person_crops
-from pipeline.pose.samples import PersonSample, encode_sample
+from pipeline.pose.predict import predict
+from pipeline.pose.samples import PersonSample
 from sim.geometry import Camera
 from sim.skeleton import BONES15, JOINTS15
 
@@ -93,26 +93,19 @@ def person_samples(points, cameras: list[Camera], det2d, boxes=None, person_poin
 
 
 def estimate_poses(estimator, points, cameras: list[Camera], det2d, boxes=None, person_points=None,
-                   person_ids=None, enlarge: float = 0.2, batch_size: int = 16) -> list[PersonPose]:
+                   person_ids=None, enlarge: float = 0.2, batch_size: int = 16,
+                   tta_views: int = 1) -> list[PersonPose]:
     """3D poses for every person of one frame (see module docstring for the inputs' roles).
 
     points (N, 3) scene cloud or None; det2d (P, V, 15, 3) full-resolution [u, v, score] with NaN
-    or score 0 for missing joints/views; boxes (P, 7) or None; person_points: P clouds or None."""
+    or score 0 for missing joints/views; boxes (P, 7) or None; person_points: P clouds or None;
+    tta_views: test-time views averaged per person (pipeline.pose.predict; 1 = one pass)."""
     samples, notes = person_samples(points, cameras, det2d, boxes, person_points, person_ids, enlarge)
-    est = estimator.eval()
-    G = est.cube_cfg.grid
+    G = estimator.cube_cfg.grid
     out: list[PersonPose] = []
     todo = [i for i, s in enumerate(samples) if s is not None]
-    results = {}
-    with torch.no_grad():
-        for b in range(0, len(todo), batch_size):
-            idx = todo[b:b + batch_size]
-            enc = [encode_sample(samples[i], est.cube_cfg, lidar=est.uses_lidar, camera=est.uses_camera,
-                                 num_joints=est.model_cfg.num_joints) for i in idx]
-            t = {k: torch.from_numpy(np.stack([e[k] for e in enc])) for k in ("occupancy", "heatmaps", "center")}
-            j, h = est(t["occupancy"], t["heatmaps"], t["center"])
-            for k, i in enumerate(idx):
-                results[i] = (j[k].numpy().astype(np.float64), h[k].numpy().astype(np.float64))
+    joints, entropy = predict(estimator, [samples[i] for i in todo], batch_size, tta_views)
+    results = {i: (joints[k], entropy[k].astype(np.float64)) for k, i in enumerate(todo)}
     ids = list(range(len(samples))) if person_ids is None else [int(i) for i in person_ids]
     for i, s in enumerate(samples):
         if s is None:
@@ -189,6 +182,9 @@ def main(argv=None):
     ap.add_argument("--calibration", default=None, help="calibration.json (BasketBall; default: found)")
     ap.add_argument("--out", default=None, help="write poses as JSON here (default: stdout)")
     ap.add_argument("--render", default=None, help="write an overlay picture of the poses here")
+    ap.add_argument("--tta-views", type=int, default=1,
+                    help="test-time views averaged per person (rotations about z + sub-voxel shifts; "
+                         "more accurate, n times slower; the long run's metrics use 8)")
     args = ap.parse_args(argv)
     est = load_estimator(args.checkpoint)
     if args.licampose:
@@ -198,7 +194,8 @@ def main(argv=None):
         has_det = (np.nan_to_num(fr.det2d[..., 2]) > 0).any(axis=(1, 2))
         keep = np.flatnonzero(has_det | np.array([len(p) > 0 for p in fr.person_points], bool))
         poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d[keep],
-                               person_points=[fr.person_points[k] for k in keep], person_ids=fr.person_ids[keep])
+                               person_points=[fr.person_points[k] for k in keep], person_ids=fr.person_ids[keep],
+                               tta_views=args.tta_views)
         cams, images, det = fr.cameras, fr.image_paths, fr.det2d[keep]
         labels = None if fr.joints15 is None else fr.joints15[keep]
     else:
@@ -206,7 +203,8 @@ def main(argv=None):
 
         ds = SimDataset(args.sim)
         fr = ds.frame(args.frame, labels=True)
-        poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d, boxes=fr.boxes, person_ids=fr.person_ids)
+        poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d, boxes=fr.boxes, person_ids=fr.person_ids,
+                               tta_views=args.tta_views)
         cams, det, labels = fr.cameras, fr.det2d, fr.joints15
         try:
             imgs = fr.images()

@@ -25,6 +25,7 @@ import torch
 from pipeline.baselines.dlt import triangulate_joints
 from pipeline.metrics import pose_report
 from pipeline.pose.nets import MODALITIES, PoseModelConfig
+from pipeline.pose.predict import predict_many
 from pipeline.pose.samples import PersonSample, samples_from_frame
 from pipeline.pose.train import AugmentConfig, TrainConfig, fit_many, load_estimator
 from pipeline.pose.volume import CubeConfig
@@ -55,6 +56,8 @@ class PoseStageConfig:
     detector_checkpoint: str = ""
     detector_match_m: float = 0.5
     crop_enlarge: float = 0.2                # m, box enlargement when cropping points
+    # evaluate: test-time views per person averaged (pipeline.pose.predict; 1 = plain prediction)
+    tta_views: int = 1
     torch_threads: int = 0                   # 0 = torch default
 
     def __post_init__(self):
@@ -73,6 +76,8 @@ class PoseStageConfig:
             raise ValueError(f"train_data: must be a dataset path or a non-empty list of paths, got {self.train_data!r}")
         if not self.detector_match_m > 0:
             raise ValueError(f"detector_match_m: must be > 0, got {self.detector_match_m}")
+        if not isinstance(self.tta_views, int) or self.tta_views < 1:
+            raise ValueError(f"tta_views: must be an integer >= 1, got {self.tta_views!r}")
         if self.box_jitter < 0 or self.crop_enlarge < 0:
             raise ValueError("box_jitter/crop_enlarge: must be >= 0")
 
@@ -211,35 +216,6 @@ def pretrain(cfg: PoseStageConfig, ds=None) -> dict[str, list[float]]:
     return {v: hist for v, (_, hist) in out.items()}
 
 
-def predict(estimator, samples: list[PersonSample], batch_size: int = 16):
-    """(joints (N,15,3), entropy (N,15)) for samples, no augmentation."""
-    return predict_many({"model": estimator}, samples, batch_size)["model"]
-
-
-def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int = 16) -> dict:
-    """Like `predict` for several estimators sharing one cube config: each batch is encoded once
-    (with the inputs any of them needs). Returns {name: (joints, entropy)}."""
-    from pipeline.pose.samples import encode_sample
-
-    ests = list(estimators.values())
-    cube = ests[0].cube_cfg
-    if any(e.cube_cfg != cube for e in ests):
-        raise ValueError("estimators: all must use the same cube config to share encodings")
-    lidar = any(e.uses_lidar for e in ests)
-    camera = any(e.uses_camera for e in ests)
-    out = {k: ([], []) for k in estimators}
-    with torch.no_grad():
-        for b in range(0, len(samples), batch_size):
-            enc = [encode_sample(s, cube, lidar=lidar, camera=camera, num_joints=ests[0].model_cfg.num_joints)
-                   for s in samples[b:b + batch_size]]
-            t = {k: torch.from_numpy(np.stack([e[k] for e in enc])) for k in ("occupancy", "heatmaps", "center")}
-            for name, est in estimators.items():
-                j, h = est.eval()(t["occupancy"], t["heatmaps"], t["center"])
-                out[name][0].append(j.numpy())
-                out[name][1].append(h.numpy())
-    return {k: (np.concatenate(j).astype(np.float64), np.concatenate(h)) for k, (j, h) in out.items()}
-
-
 def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
     """Evaluate every trained variant and the DLT baseline on the test split; write the files."""
     if cfg.torch_threads:
@@ -262,11 +238,14 @@ def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
     gt = np.stack([s.joints15 for s in samples])
     results, per_joint = {}, []
     estimators = {v: load_estimator(Path(cfg.out_dir) / f"{v}.pt") for v in cfg.variants}
-    predictions = predict_many(estimators, samples)
+    predictions = predict_many(estimators, samples, tta_views=cfg.tta_views)
+    single = predict_many(estimators, samples) if cfg.tta_views > 1 else predictions
     for variant in cfg.variants:
         pred, ent = predictions[variant]
         rep = pose_report(pred, gt)
         rep["mean_entropy"] = float(ent.mean())
+        if cfg.tta_views > 1:  # the one-view figure too, so the effect of TTA stays visible
+            rep["mpjpe_single_view"] = pose_report(single[variant][0], gt)["mpjpe"]
         results[variant] = rep
     dlt = np.stack([triangulate_joints(s.cameras, s.det2d) for s in samples])
     results["dlt"] = pose_report(dlt, gt)
@@ -279,6 +258,7 @@ def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
         table[method] = {k: round(v, 2) if isinstance(v, float) else v
                          for k, v in rep.items() if k != "per_joint"}
     table["config"] = {"model": cfg.model, "grid": cfg.cube.grid, "epochs": cfg.train.epochs,
+                       "tta_views": cfg.tta_views,
                        "test_persons": len(samples), "crops": crops}
     for path in (cfg.metrics, cfg.per_joint_csv):
         Path(path).parent.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,11 @@
+# @package _global_
+# The long detection run (issue 3's AP70 target): PointPillars trained on the ten sequences of the
+# long pose run (seeds 0-9 x 60 frames = 600 frames, 100 avatars; the same data/sim_long shards,
+# so the two long runs share their simulation), evaluated on the default study's basketball test
+# split (data/sim/test: unseen seed and avatars). Use: scripts/detect_long.sh (after ./run.sh repro).
+defaults:
+  - pose_long
+
+detect:
+  epochs: 12            # x 150 steps (600 frames, batch 4) = 2x the steps of the 60-epoch
+                        # default-data run; one-cycle LR over the whole run

@@ -1,0 +1,95 @@
+"""Batched prediction for PersonSamples, optionally with test-time augmentation (TTA).
+
+    from pipeline.pose.predict import predict, predict_many
+    joints, entropy = predict(estimator, samples, tta_views=8)
+
+TTA: the network sees each person `tta_views` times, each time in a different pose of the cube
+relative to the world: rotated about the vertical axis through the cube centre by k * 360 / n
+degrees (the rotation the training augmentation draws from) and shifted by a sub-voxel offset
+(k-th point of the Halton sequence in bases 2, 3, 5, in voxels). The predictions are mapped back
+to the world and averaged. Why it helps: the LiDAR occupancy snaps each point to its nearest node
+and the heatmaps are read at the nodes, so one view of the person carries a quantisation error of
+up to half a voxel (31 mm at 32^3) that differs from view to view; the mean of views with
+different node placements cancels much of it (measured in docs/pose.md, "Test-time
+augmentation"). View 0 is the untransformed cube, so tta_views=1 is plain prediction. Entropy is
+the mean over the views. The cost is tta_views forward passes.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from pipeline.pose.samples import PersonSample, encode_sample
+from pipeline.pose.train import rotate_sample_z
+from sim.geometry import rotation_z
+
+
+def _halton(index: int, base: int) -> float:
+    f, r = 1.0, 0.0
+    while index > 0:
+        f /= base
+        r += f * (index % base)
+        index //= base
+    return r
+
+
+def tta_transforms(n: int) -> list[tuple[float, np.ndarray]]:
+    """(angle radians, shift in voxels (3,)) for each of the n test-time views; view 0 is (0, 0)."""
+    if int(n) < 1:
+        raise ValueError(f"tta_views: must be >= 1, got {n}")
+    return [(2 * np.pi * k / n, np.array([_halton(k, 2), _halton(k, 3), _halton(k, 5)]))
+            for k in range(int(n))]
+
+
+def _view(sample: PersonSample, angle: float, shift: np.ndarray) -> PersonSample:
+    """The sample with its cube shifted by `shift` metres, then the world rotated by `angle` about
+    the vertical through the original centre (so view predictions map back with one rotation)."""
+    if angle == 0.0 and not shift.any():
+        return sample
+    moved = dataclasses.replace(sample, center=np.asarray(sample.center, np.float64) + shift)
+    return rotate_sample_z(moved, angle, pivot=sample.center)
+
+
+def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int = 16,
+                 tta_views: int = 1) -> dict:
+    """{name: (joints (N, K, 3) world metres, entropy (N, K))} for several estimators sharing one
+    cube config: each batch (and TTA view) is encoded once, with the inputs any of them needs."""
+    ests = list(estimators.values())
+    cube = ests[0].cube_cfg
+    if any(e.cube_cfg != cube for e in ests):
+        raise ValueError("estimators: all must use the same cube config to share encodings")
+    lidar = any(e.uses_lidar for e in ests)
+    camera = any(e.uses_camera for e in ests)
+    K = ests[0].model_cfg.num_joints
+    views = tta_transforms(tta_views)
+    out = {k: ([], []) for k in estimators}
+    with torch.no_grad():
+        for b in range(0, len(samples), batch_size):
+            batch = samples[b:b + batch_size]
+            sums = {k: (np.zeros((len(batch), K, 3)), np.zeros((len(batch), K))) for k in estimators}
+            for angle, shift in views:
+                enc = [encode_sample(_view(s, angle, shift * cube.spacing), cube, lidar=lidar,
+                                     camera=camera, num_joints=K) for s in batch]
+                t = {k: torch.from_numpy(np.stack([e[k] for e in enc]))
+                     for k in ("occupancy", "heatmaps", "center")}
+                pivots = np.stack([np.asarray(s.center, np.float64) for s in batch])[:, None, :]
+                Rz = rotation_z(angle)
+                for name, est in estimators.items():
+                    j, h = est.eval()(t["occupancy"], t["heatmaps"], t["center"])
+                    # inverse of rotate_sample_z's (X - c) @ Rz.T + c
+                    back = (j.numpy().astype(np.float64) - pivots) @ Rz + pivots
+                    sums[name][0][:] += back
+                    sums[name][1][:] += h.numpy()
+            for name in estimators:
+                out[name][0].append(sums[name][0] / len(views))
+                out[name][1].append((sums[name][1] / len(views)).astype(np.float32))
+    if not samples:
+        return {k: (np.zeros((0, K, 3)), np.zeros((0, K), np.float32)) for k in estimators}
+    return {k: (np.concatenate(j), np.concatenate(h)) for k, (j, h) in out.items()}
+
+
+def predict(estimator, samples: list[PersonSample], batch_size: int = 16, tta_views: int = 1):
+    """(joints (N, K, 3), entropy (N, K)) for one estimator (see predict_many)."""
+    return predict_many({"model": estimator}, samples, batch_size, tta_views)["model"]

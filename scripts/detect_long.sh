@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The long detection run (docs/detection.md, "Long run"): Hydra experiment `detect_long` trains
+# PointPillars on the ten long-run sequences (data/sim_long, shared with scripts/pose_long.sh) and
+# evaluates it on the default study's basketball test split. Run after ./run.sh repro. Extra
+# arguments are Hydra overrides, e.g. detect.epochs=40. Resumable: rerunning continues after the
+# last finished epoch (data/detect_long/checkpoints) and skips finished shards.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=.venv/bin/python
+P=data/params_detect_long.yaml
+[ -d data/sim/test ] || { echo "detect_long: data/sim/test not found: run ./run.sh repro first" >&2; exit 2; }
+$PY -m sim.params --out "$P" +experiment=detect_long "$@"
+$PY -m sim.stage --params "$P" --out-root data/sim_long
+# every split of the experiment but its test split is training data
+mapfile -t TRAIN < <($PY -c '
+import sys, yaml
+for name in yaml.safe_load(open(sys.argv[1]))["splits"]:
+    if name != "test":
+        print(f"data/sim_long/{name}")
+' "$P")
+start=$(date +%s)
+$PY -m pipeline.detect.stage train --params "$P" --train "${TRAIN[@]}" --out data/detect_long
+echo "detect_long: training took $(( $(date +%s) - start )) s"
+$PY -m pipeline.detect.stage eval --params "$P" --test data/sim/test \
+  --checkpoint data/detect_long/pointpillars.pt \
+  --metrics metrics/detect_long.json --pr metrics/detect_long_pr.csv

@@ -1,0 +1,80 @@
+"""Test-time augmentation (pipeline.pose.predict): the views' geometry and the mapping back."""
+import numpy as np
+import pytest
+import torch
+
+from pipeline.pose.nets import PoseModelConfig
+from pipeline.pose.predict import predict, predict_many, tta_transforms
+from pipeline.pose.samples import PersonSample, synthetic_cameras, synthetic_sample
+from pipeline.pose.volume import CubeConfig
+
+
+class OccupancyCentroid(torch.nn.Module):
+    """An estimator with exactly known behaviour: every joint is the mean position of the occupied
+    nodes (world metres). A point at P then comes back within half a voxel of P in every view, so
+    a wrong inverse rotation or shift in the TTA shows up as an error of decimetres."""
+
+    def __init__(self, cube: CubeConfig):
+        super().__init__()
+        from pipeline.pose.volume import cube_offsets
+        self.cube_cfg, self.model_cfg = cube, PoseModelConfig(width=4, modality="lidar_only")
+        self.uses_lidar, self.uses_camera = True, False
+        self.offsets = torch.from_numpy(cube_offsets(cube).reshape(-1, 3).astype(np.float32))
+
+    def forward(self, occupancy, heatmaps, center):
+        w = occupancy.reshape(len(occupancy), -1)
+        mean = (w @ self.offsets) / w.sum(1, keepdim=True)
+        joints = (mean + center)[:, None, :].expand(-1, self.model_cfg.num_joints, 3)
+        return joints, torch.zeros(len(occupancy), self.model_cfg.num_joints)
+
+
+def test_tta_views_are_spread_and_view_zero_is_the_plain_cube():
+    views = tta_transforms(8)
+    assert views[0][0] == 0 and not views[0][1].any()
+    assert np.allclose(np.diff([a for a, _ in views]), np.pi / 4)
+    shifts = np.stack([s for _, s in views])
+    assert (shifts >= 0).all() and (shifts < 1).all() and len(np.unique(shifts, axis=0)) == 8
+    with pytest.raises(ValueError, match="tta_views"):
+        tta_transforms(0)
+
+
+def test_tta_maps_every_view_back_to_the_world():
+    cube = CubeConfig(grid=16)                       # spacing 0.133 m
+    est = OccupancyCentroid(cube)
+    P = np.array([[1.0 + 0.55, -2.0 + 0.3, 1.0 - 0.4]])
+    sample = PersonSample(points=P, center=np.array([1.0, -2.0, 1.0]),
+                          cameras=synthetic_cameras([1.0, -2.0, 1.0], n_views=2),
+                          det2d=np.full((2, 15, 3), np.nan))
+    half_diag = np.sqrt(3) / 2 * cube.spacing
+    for n in (1, 3, 8):
+        j, _ = predict(est, [sample], tta_views=n)
+        assert np.linalg.norm(j[0, 0] - P[0]) <= half_diag + 1e-6, n
+    # the views differ (else averaging could not help), and their mean is nearer than the worst one
+    singles = []
+    from pipeline.pose.predict import _view
+    for angle, shift in tta_transforms(8):
+        v = _view(sample, angle, shift * cube.spacing)
+        jv, _ = predict(est, [v])
+        c, s = np.cos(angle), np.sin(angle)
+        singles.append((jv[0, 0] - sample.center) @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) + sample.center)
+    errs = np.linalg.norm(np.stack(singles) - P[0], axis=1)
+    assert errs.std() > 0.005
+    j8, _ = predict(est, [sample], tta_views=8)
+    assert np.allclose(j8[0, 0], np.mean(singles, 0), atol=1e-5)
+    assert np.linalg.norm(j8[0, 0] - P[0]) < errs.max()
+
+
+def test_tta_with_a_real_network_keeps_shapes_and_one_view_equals_plain_prediction():
+    from pipeline.pose.estimator import PoseEstimator
+    torch.manual_seed(0)
+    est = PoseEstimator(PoseModelConfig(width=4), CubeConfig(grid=8)).eval()
+    torch.nn.init.normal_(est.net.out.weight)
+    samples = [synthetic_sample(3, i, n_points=50) for i in range(3)]
+    plain = predict_many({"a": est}, samples, batch_size=2)["a"]
+    j4, h4 = predict(est, samples, tta_views=4)
+    assert j4.shape == (3, 15, 3) and h4.shape == (3, 15) and np.isfinite(j4).all()
+    assert not np.allclose(j4, plain[0])
+    j1, h1 = predict(est, samples, batch_size=2, tta_views=1)
+    assert np.array_equal(j1, plain[0]) and np.array_equal(h1, plain[1])
+    empty = predict(est, [], tta_views=4)
+    assert empty[0].shape == (0, 15, 3)
