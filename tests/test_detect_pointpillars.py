@@ -133,7 +133,10 @@ def test_checkpoints_every_epoch_and_exact_resume(tmp_path):
         assert torch.equal(a[key], b[key]), key
     # resuming with an incompatible config is a clear error
     with pytest.raises(ValueError, match="lr"):
-        train_detector(data, small_cfg(epochs=4, lr=1e-3), tmp_path / "b", progress=False)
+        train_detector(data, small_cfg(epochs=3, lr=1e-3), tmp_path / "b", progress=False)
+    # so is another number of epochs: the one-cycle schedule spans the whole run
+    with pytest.raises(ValueError, match="epochs: checkpoint .* was trained with 3"):
+        train_detector(data, small_cfg(epochs=4), tmp_path / "b", progress=False)
 
 
 def test_training_frames_may_be_plain_dicts(tmp_path):

@@ -7,5 +7,5 @@ defaults:
   - pose_long
 
 detect:
-  epochs: 12            # x 150 steps (600 frames, batch 4) = 2x the steps of the 60-epoch
-                        # default-data run; one-cycle LR over the whole run
+  epochs: 40            # x 150 steps (600 frames, batch 4): 6,000 steps, 13x the default study's
+                        # 30 epochs x 15; one-cycle LR over the whole run

@@ -138,7 +138,7 @@ def save_atomic(obj: dict[str, Any], path: Path) -> None:
 
 def _check_resumable(state, cfg: DetectorConfig, path: Path):
     saved = state.get("config", {})
-    for key in MODEL_SHAPE_KEYS + ("seed", "batch_size", "lr"):
+    for key in MODEL_SHAPE_KEYS + ("seed", "batch_size", "lr", "epochs"):  # epochs: the LR schedule
         old, new = saved.get(key), cfg.to_dict()[key]
         if old != new:
             raise ValueError(f"{key}: checkpoint {path} was trained with {old!r}, config says {new!r}; "
