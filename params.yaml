@@ -230,6 +230,21 @@ detect:
     max_footprint: 1.5
     max_bottom: 0.6
     box_margin: 0.05
+  refiner:
+    enabled: true
+    epochs: 80
+    batch_size: 64
+    lr: 0.002
+    width: 64
+    num_points: 256
+    crop_margin: 0.25
+    min_points: 5
+    refine_height: true
+    center_sigma: 0.06
+    yaw_sigma: 0.3
+    yaw_uniform: 0.2
+    size_sigma: 0.12
+    point_dropout: 0.4
 pose:
   model: fast
   width: 16

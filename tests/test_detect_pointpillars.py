@@ -117,7 +117,7 @@ def test_checkpoints_every_epoch_and_exact_resume(tmp_path):
     data = SyntheticDataset(2, 3, **FRAME)
     straight = train_detector(data, cfg, tmp_path / "a", progress=False)
     ckpts = sorted(p.name for p in (tmp_path / "a" / "checkpoints").iterdir())
-    assert ckpts == ["epoch_000.pt", "epoch_001.pt", "epoch_002.pt", "last.pt"]
+    assert ckpts == ["epoch_000.pt", "epoch_001.pt", "epoch_002.pt", "last.pt", "refiner_last.pt"]
 
     def stop(epoch, step):
         if epoch == 1 and step == 1:

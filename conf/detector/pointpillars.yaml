@@ -40,3 +40,18 @@ cluster:
   max_footprint: 1.5
   max_bottom: 0.6
   box_margin: 0.05
+refiner:                    # second-stage PointNet box refinement (pipeline/detect/refine_net.py)
+  enabled: true
+  epochs: 80
+  batch_size: 64
+  lr: 0.002
+  width: 64
+  num_points: 256
+  crop_margin: 0.25
+  min_points: 5
+  refine_height: true
+  center_sigma: 0.06        # training proposals: ground truth + detector-like errors
+  yaw_sigma: 0.3
+  yaw_uniform: 0.2
+  size_sigma: 0.12
+  point_dropout: 0.4

@@ -9,3 +9,5 @@ defaults:
 detect:
   epochs: 40            # x 150 steps (600 frames, batch 4): 6,000 steps, 13x the default study's
                         # 30 epochs x 15; one-cycle LR over the whole run
+  refiner:
+    epochs: 20          # x 94 steps (6,000 persons, batch 64)

@@ -43,6 +43,41 @@ class ClusterConfig:
 
 
 @dataclass
+class RefinerConfig:
+    """The second-stage box refiner (pipeline.detect.refine_net); composed under detect.refiner."""
+    enabled: bool = True            # train it in detect_train and apply it after PointPillars
+    epochs: int = 80               # x persons / batch_size steps (600 persons: 9 per epoch)
+    batch_size: int = 64
+    lr: float = 2e-3
+    width: int = 64                 # PointNet channels: width, 2 width, 4 width
+    num_points: int = 256
+    crop_margin: float = 0.25       # m around the proposal's footprint
+    min_points: int = 5             # fewer points: the box is kept as it is
+    refine_height: bool = True      # z and h from the network (false: the point-based ones)
+    # training proposals: ground truth perturbed like the detector's errors (docs/detection.md)
+    center_sigma: float = 0.06      # m
+    yaw_sigma: float = 0.3          # rad
+    yaw_uniform: float = 0.2        # fraction of proposals with a uniform yaw error in +-90 deg
+    size_sigma: float = 0.12        # log-normal sigma on l and w
+    point_dropout: float = 0.4      # max fraction of a person's points dropped
+
+    def validate(self) -> "RefinerConfig":
+        for name in ("epochs", "batch_size", "width", "num_points", "min_points"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"detect.refiner.{name}: must be >= 1, got {getattr(self, name)}")
+        for name in ("lr", "crop_margin"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"detect.refiner.{name}: must be > 0, got {getattr(self, name)}")
+        for name in ("center_sigma", "yaw_sigma", "size_sigma"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"detect.refiner.{name}: must be >= 0, got {getattr(self, name)}")
+        for name in ("yaw_uniform", "point_dropout"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(f"detect.refiner.{name}: must be in [0, 1), got {getattr(self, name)}")
+        return self
+
+
+@dataclass
 class DetectorConfig:
     """PointPillars (centre-based head) for the person class, its training and post-processing.
 
@@ -83,10 +118,13 @@ class DetectorConfig:
     aug_point_dropout: float = 0.1      # max fraction of points dropped
     aug_copy_paste: int = 4             # people pasted per frame from a bank of training crops
     cluster: ClusterConfig = field(default_factory=ClusterConfig)
+    refiner: RefinerConfig = field(default_factory=RefinerConfig)   # second stage (PointPillars)
 
     def __post_init__(self):
         if isinstance(self.cluster, dict):
             self.cluster = ClusterConfig(**self.cluster)
+        if isinstance(self.refiner, dict):
+            self.refiner = RefinerConfig(**self.refiner)
         for name in ("x_range", "y_range", "z_range", "aug_scale"):
             setattr(self, name, tuple(float(v) for v in getattr(self, name)))
         self.backbone_channels = tuple(int(v) for v in self.backbone_channels)
@@ -139,6 +177,7 @@ class DetectorConfig:
         if self.heatmap_sigma <= 0:
             raise ValueError(f"detect.heatmap_sigma: must be > 0, got {self.heatmap_sigma}")
         self.cluster.validate()
+        self.refiner.validate()
         return self
 
     def to_dict(self) -> dict[str, Any]:
@@ -156,9 +195,13 @@ class DetectorConfig:
         unknown = sorted(set(values) - known)
         if unknown:
             raise ValueError(f"detect.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})")
-        cluster = values.pop("cluster", None) or {}
-        cluster_known = {f.name for f in fields(ClusterConfig)}
-        bad = sorted(set(cluster) - cluster_known)
-        if bad:
-            raise ValueError(f"detect.cluster.{bad[0]}: unknown key")
-        return cls(**values, cluster=ClusterConfig(**cluster)).validate()
+        nested = {}
+        for key, kind in (("cluster", ClusterConfig), ("refiner", RefinerConfig)):
+            section = values.pop(key, None) or {}
+            if not isinstance(section, dict):
+                raise ValueError(f"detect.{key}: must be a mapping of {kind.__name__} fields")
+            bad = sorted(set(section) - {f.name for f in fields(kind)})
+            if bad:
+                raise ValueError(f"detect.{key}.{bad[0]}: unknown key")
+            nested[key] = kind(**section)
+        return cls(**values, **nested).validate()

@@ -5,7 +5,8 @@ shared linear + BN + ReLU -> max per pillar (scatter_reduce) -> scatter to a BEV
 2-stage 2D backbone (strides 2 and 4, upsampled and concatenated at stride 2) -> heads:
 a person-centre heatmap and per-cell box regression (sub-cell offset, centre height above ground,
 log l/w/h, sin/cos of 2*yaw) -> peak picking -> rotated-BEV NMS -> point-based box refinement
-(refine.py).
+(refine.py: centre, bottom and top) -> the second-stage PointNet (refine_net.py: the whole box)
+when the checkpoint holds one.
 
 Translation invariance (a choice, see docs/detection.md): the per-point features are the height
 above the estimated ground and offsets to the pillar's centre and point mean, never absolute x/y,
@@ -23,6 +24,7 @@ from torch.nn import functional as F
 
 from .boxes import rotated_nms
 from .refine import refine_boxes
+from .refine_net import BoxRefinerNet, refine_with_net
 from .config import DetectorConfig
 from .ground import GroundPlane, estimate_ground, sanitize_points
 
@@ -200,12 +202,14 @@ def decode(heatmap: torch.Tensor, regression: torch.Tensor, cfg: DetectorConfig,
 class PointPillarsDetector:
     """Inference wrapper: `detector(points, intensity=None) -> Detections` (world-frame boxes)."""
 
-    def __init__(self, model: PointPillarsNet, cfg: DetectorConfig, device="cpu", fuse: bool = True):
+    def __init__(self, model: PointPillarsNet, cfg: DetectorConfig, device="cpu", fuse: bool = True,
+                 refiner: BoxRefinerNet | None = None):
         self.model = model.to(device).eval()
         if fuse:
             self.model = fuse_batchnorm(self.model)
         self.cfg = cfg
         self.device = device
+        self.refiner = None if refiner is None else refiner.eval()
 
     @torch.no_grad()
     def __call__(self, points, intensity=None, ground: GroundPlane | None = None) -> Detections:
@@ -221,6 +225,11 @@ class PointPillarsDetector:
         found = decode(heatmap, regression, self.cfg, [cloud.ground])[0]
         if self.cfg.refine_boxes and len(found):
             found = refine_boxes(found, cloud, self.cfg.ground_cut, self.cfg.refine_margin)
+        if self.refiner is not None and len(found):
+            body = cloud.height >= self.cfg.ground_cut
+            found = Detections(refine_with_net(self.refiner, self.cfg.refiner, found.boxes,
+                                               cloud.xyz[body], cloud.height[body], cloud.ground.z_at),
+                               found.scores)
         return found
 
 
@@ -276,7 +285,15 @@ def load_detector(path, device="cpu", **overrides) -> PointPillarsDetector:
     cfg = DetectorConfig.from_dict(values)
     model = PointPillarsNet(cfg)
     model.load_state_dict(state["model"])
-    return PointPillarsDetector(model, cfg, device)
+    refiner = None
+    if state.get("refiner") is not None and cfg.refiner.enabled:
+        refiner = BoxRefinerNet(cfg.refiner)
+        try:
+            refiner.load_state_dict(state["refiner"])
+        except RuntimeError:
+            raise ValueError(f"{path}: the saved box refiner does not match detect.refiner "
+                             f"(width {cfg.refiner.width}); do not override its shape at load time") from None
+    return PointPillarsDetector(model, cfg, device, refiner=refiner)
 
 
 def grid_cell_size(cfg: DetectorConfig) -> float:

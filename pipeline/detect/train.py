@@ -7,6 +7,7 @@ the checkpoint of epoch e-1 continues exactly as the uninterrupted run would hav
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Any, Callable
 
@@ -23,6 +24,7 @@ from .config import DetectorConfig
 from .ground import estimate_ground, sanitize_points
 from .pointpillars import (MODEL_SHAPE_KEYS, PointPillarsNet, build_model, grid_cell_size,
                            heatmap_shape, point_features, prepare_cloud)
+from .refine_net import BoxRefinerNet, collect_persons, refinement_check, train_refiner
 
 CHECKPOINT_DIR = "checkpoints"
 FINAL_NAME = "pointpillars.pt"
@@ -226,6 +228,31 @@ def train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool = True,
                  "history": history}
         save_atomic(state, ckpt_dir / f"epoch_{epoch:03d}.pt")
         save_atomic(state, last)
+    final_state = {"model": model.state_dict(), "config": cfg.to_dict(), "history": history}
+    if cfg.refiner.enabled:    # the second stage, on every labelled person of the training frames
+        persons = collect_persons(_body_points(source.arrays(i), cfg) for i in range(len(source)))
+        weights = train_refiner(persons, cfg.refiner, cfg.seed, ckpt_dir, save=save_atomic,
+                                load=lambda p: torch.load(p, map_location="cpu", weights_only=True),
+                                progress=progress)
+        net = BoxRefinerNet(cfg.refiner)
+        net.load_state_dict(weights)
+        check = refinement_check(net, persons, cfg.refiner, cfg.seed)
+        final_state["refiner_check"] = check
+        if check["refined_iou"] > check["proposal_iou"]:
+            final_state["refiner"] = weights
+        else:
+            warnings.warn(f"detect.refiner: not kept, it does not improve perturbed training boxes "
+                          f"(3D IoU {check['proposal_iou']} -> {check['refined_iou']} on "
+                          f"{check['persons']} persons; more training persons needed)", RuntimeWarning,
+                          stacklevel=2)
     final = out_dir / FINAL_NAME
-    save_atomic({"model": model.state_dict(), "config": cfg.to_dict(), "history": history}, final)
+    save_atomic(final_state, final)
     return final
+
+
+def _body_points(arrays, cfg: DetectorConfig):
+    """(body xyz, heights above ground, boxes) of one training frame, prepared as at inference."""
+    points, intensity, boxes = arrays
+    cloud = prepare_cloud(points, intensity, cfg)
+    body = cloud.height >= cfg.ground_cut
+    return cloud.xyz[body], cloud.height[body], boxes, cloud.ground

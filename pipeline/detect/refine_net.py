@@ -1,0 +1,243 @@
+"""Second stage of the detector: a small PointNet that re-estimates each box from the points
+around it (centre, length, width, height, yaw).
+
+Why: AP70 is limited by the footprint, not by finding people (docs/detection.md: on the train
+split, oracle AP70 3D goes 18 -> 71 with the true l, w and yaw; PointPillars' yaw is off by 17.5
+degrees on average, read from a 0.32 m heatmap cell). Two-stage detectors refine on the points of
+each proposal; this is that stage at its smallest.
+
+Input: the body points (above `ground_cut`) within the proposal's footprint grown by
+`crop_margin`, in the proposal's frame: u along its yaw, v across, height above the ground minus
+0.9 m; `num_points` of them (a random subset in training, evenly spaced at inference; repeated when
+fewer). Output: du, dv (the centre offset in the proposal frame), log l, log w, sin / cos of
+2 x (yaw - proposal yaw) (so the yaw correction lives in (-90, 90] degrees like the box symmetry),
+the box centre's height above the ground minus 0.9 m and log h; `refine_height: false` keeps the
+point-based z and h of refine.py instead.
+Training proposals are ground-truth boxes perturbed like the detector's measured errors (centre,
+yaw with a fraction drawn uniformly in +-90 deg, l / w log-normal), with a random rotation about
+the person and point dropout, so the stage is trained on every labelled person of the training
+frames independently of PointPillars (and can be retrained alone).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+from tqdm import tqdm
+
+from sim.rng import rng_for
+
+from .config import RefinerConfig
+
+NUM_OUT = 8          # du, dv, log l, log w, sin 2dyaw, cos 2dyaw, centre z above ground - 0.9, log h
+HEIGHT_OFFSET = 0.9  # m subtracted from heights above ground: inputs centred on a standing person
+REACH = 1.0          # m; training keeps the points within this BEV distance of each person
+
+
+class BoxRefinerNet(nn.Module):
+    """PointNet: shared per-point MLP (3 -> w -> 2w -> 4w), max-pool, MLP head -> NUM_OUT."""
+
+    def __init__(self, cfg: RefinerConfig):
+        super().__init__()
+        w = cfg.width
+        self.points = nn.Sequential(
+            nn.Conv1d(3, w, 1), nn.BatchNorm1d(w), nn.ReLU(inplace=True),
+            nn.Conv1d(w, 2 * w, 1), nn.BatchNorm1d(2 * w), nn.ReLU(inplace=True),
+            nn.Conv1d(2 * w, 4 * w, 1), nn.BatchNorm1d(4 * w), nn.ReLU(inplace=True))
+        self.head = nn.Sequential(nn.Linear(4 * w, 2 * w), nn.ReLU(inplace=True), nn.Linear(2 * w, NUM_OUT))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:          # x (B, N, 3)
+        return self.head(self.points(x.transpose(1, 2)).max(dim=2).values)
+
+
+def build_refiner(cfg: RefinerConfig, seed: int) -> BoxRefinerNet:
+    torch.manual_seed(seed)
+    return BoxRefinerNet(cfg.validate())
+
+
+# ------------------------------------------------------------------------------ the one geometry
+def proposal_frame_points(xyz: np.ndarray, height: np.ndarray, box, margin: float) -> np.ndarray:
+    """Points (n, 3) [u, v, height - HEIGHT_OFFSET] inside `box`'s footprint grown by `margin`,
+    in the box's frame (u along its yaw). xyz (N, 3) world, height (N,) above ground."""
+    d0, d1 = xyz[:, 0] - box[0], xyz[:, 1] - box[1]
+    c, s = math.cos(box[6]), math.sin(box[6])
+    u, v = c * d0 + s * d1, -s * d0 + c * d1
+    keep = (np.abs(u) <= box[3] / 2 + margin) & (np.abs(v) <= box[4] / 2 + margin)
+    return np.stack([u[keep], v[keep], height[keep] - HEIGHT_OFFSET], axis=1).astype(np.float32)
+
+
+def sample_points(points: np.ndarray, n: int, rng: np.random.Generator | None = None) -> np.ndarray:
+    """Exactly n rows: a random subset (rng given) or evenly spaced ones; repeated when fewer."""
+    if rng is not None:
+        return points[rng.choice(len(points), n, replace=len(points) < n)]
+    idx = np.linspace(0, len(points) - 1, n).round().astype(int) if len(points) >= n else np.resize(
+        np.arange(len(points)), n)
+    return points[idx]
+
+
+def refinement_target(truth, proposal, ground_z: float) -> np.ndarray:
+    """What the network regresses for `proposal` given the true box and the ground height there."""
+    c, s = math.cos(proposal[6]), math.sin(proposal[6])
+    d0, d1 = truth[0] - proposal[0], truth[1] - proposal[1]
+    dyaw = 2.0 * (truth[6] - proposal[6])
+    return np.array([c * d0 + s * d1, -s * d0 + c * d1, math.log(max(truth[3], 1e-3)),
+                     math.log(max(truth[4], 1e-3)), math.sin(dyaw), math.cos(dyaw),
+                     truth[2] - ground_z - HEIGHT_OFFSET, math.log(max(truth[5], 1e-3))], np.float32)
+
+
+def apply_refinement(proposal, out, ground_z: float, height: bool = True) -> np.ndarray:
+    """The refined box: `refinement_target`'s inverse (z and h kept unless `height`)."""
+    c, s = math.cos(proposal[6]), math.sin(proposal[6])
+    box = np.array(proposal, dtype=np.float64)
+    box[0] += c * out[0] - s * out[1]
+    box[1] += s * out[0] + c * out[1]
+    box[3], box[4] = math.exp(min(out[2], 1.0)), math.exp(min(out[3], 1.0))
+    box[6] = proposal[6] + 0.5 * math.atan2(out[4], out[5])
+    if height:
+        box[2], box[5] = ground_z + HEIGHT_OFFSET + out[6], math.exp(min(out[7], 1.5))
+    return box
+
+
+# -------------------------------------------------------------------------------------- inference
+@torch.no_grad()
+def refine_with_net(net: BoxRefinerNet, cfg: RefinerConfig, boxes: np.ndarray, xyz: np.ndarray,
+                    height: np.ndarray, ground_z) -> np.ndarray:
+    """Refined copies of `boxes` (K, 7) from the body points (xyz, height above ground) of the
+    cloud; `ground_z(x, y)` gives the ground height under a box. Boxes with fewer than
+    cfg.min_points points are returned unchanged."""
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
+    if len(boxes) == 0:
+        return boxes.copy()
+    order = np.argsort(xyz[:, 0], kind="stable")           # x-sorted: each box reads a slice
+    xs, hs, x_sorted = xyz[order], height[order], xyz[order, 0]
+    inputs, which = [], []
+    for k, box in enumerate(boxes):
+        reach = 0.5 * math.hypot(box[3], box[4]) + cfg.crop_margin
+        lo, hi = np.searchsorted(x_sorted, [box[0] - reach, box[0] + reach])
+        pts = proposal_frame_points(xs[lo:hi], hs[lo:hi], box, cfg.crop_margin)
+        if len(pts) >= cfg.min_points:
+            inputs.append(sample_points(pts, cfg.num_points))
+            which.append(k)
+    out = boxes.copy()
+    if which:
+        pred = net.eval()(torch.from_numpy(np.stack(inputs))).double().numpy()
+        for k, p in zip(which, pred):
+            out[k] = apply_refinement(boxes[k], p, float(ground_z(boxes[k, 0], boxes[k, 1])), cfg.refine_height)
+    return out
+
+
+# --------------------------------------------------------------------------------------- training
+def perturb_box(box, cfg: RefinerConfig, rng: np.random.Generator) -> np.ndarray:
+    """A training proposal: the true box with detector-like errors."""
+    p = np.array(box, dtype=np.float64)
+    p[:2] += rng.normal(0.0, cfg.center_sigma, 2)
+    p[6] += (rng.uniform(-np.pi / 2, np.pi / 2) if rng.random() < cfg.yaw_uniform
+             else rng.normal(0.0, cfg.yaw_sigma))
+    p[3:5] *= np.exp(rng.normal(0.0, cfg.size_sigma, 2))
+    return p
+
+
+def collect_persons(clouds_and_boxes) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
+    """(xy relative to the box centre (n, 2), heights (n,), box, ground z under it) per labelled
+    person, from (body xyz, body heights, boxes, ground plane) per frame: the points within
+    REACH of each person."""
+    persons = []
+    for xyz, height, boxes, ground in clouds_and_boxes:
+        for box in np.asarray(boxes, dtype=np.float64).reshape(-1, 7):
+            near = (np.abs(xyz[:, 0] - box[0]) < REACH) & (np.abs(xyz[:, 1] - box[1]) < REACH)
+            persons.append(((xyz[near, :2] - box[:2]).astype(np.float32), height[near].astype(np.float32),
+                            box.copy(), float(ground.z_at(box[0], box[1]))))
+    return persons
+
+
+def training_batch(persons, indices, cfg: RefinerConfig, rng: np.random.Generator):
+    """(inputs (B, N, 3), targets (B, NUM_OUT)) for the persons at `indices`, each rotated about its
+    centre by a random angle, thinned by random dropout and given a perturbed proposal."""
+    xs, ts = [], []
+    for i in indices:
+        rel, height, box, ground_z = persons[int(i)]
+        angle = rng.uniform(-np.pi, np.pi)
+        c, s = math.cos(angle), math.sin(angle)
+        rot = np.empty((len(rel), 3), np.float64)
+        rot[:, 0], rot[:, 1] = c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]
+        rot[:, 2] = 0.0
+        keep = rng.random(len(rel)) >= rng.uniform(0.0, cfg.point_dropout)
+        truth = box.copy()
+        truth[:2], truth[6] = 0.0, box[6] + angle               # person at the origin
+        proposal = perturb_box(truth, cfg, rng)
+        pts = proposal_frame_points(rot[keep], height[keep], proposal, cfg.crop_margin)
+        if len(pts) == 0:
+            pts = np.zeros((1, 3), np.float32)
+        xs.append(sample_points(pts, cfg.num_points, rng))
+        ts.append(refinement_target(truth, proposal, ground_z))
+    return torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ts))
+
+
+def refiner_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    return nn.functional.smooth_l1_loss(pred, target, beta=0.05)
+
+
+def train_refiner(persons, cfg: RefinerConfig, seed: int, ckpt_dir: Path, *, save, load,
+                  progress: bool = True) -> dict:
+    """Train on `persons` (collect_persons); checkpoint after every epoch to
+    ckpt_dir/refiner_last.pt (save/load: the detector's atomic writer and weights-only reader) and
+    resume from it. Returns the final state dict."""
+    if not persons:
+        raise ValueError("detect.refiner: the training frames hold no labelled person")
+    net = build_refiner(cfg, seed)
+    optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    steps = max(1, len(persons) // cfg.batch_size)
+    scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=cfg.lr, total_steps=cfg.epochs * steps)
+    last, start = Path(ckpt_dir) / "refiner_last.pt", 0
+    if last.exists():
+        state = load(last)
+        if state.get("config") != asdict(cfg):
+            raise ValueError(f"detect.refiner: checkpoint {last} was trained with other settings "
+                             f"{state.get('config')}; delete it to start over")
+        net.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        start = int(state["epoch"]) + 1
+    for epoch in range(start, cfg.epochs):
+        net.train()
+        order = rng_for(seed, "refiner_shuffle", epoch).permutation(len(persons))
+        bar = tqdm(range(steps), desc=f"refiner epoch {epoch + 1}/{cfg.epochs}", disable=not progress, leave=False)
+        for step in bar:
+            rng = rng_for(seed, "refiner_batch", epoch, step)
+            x, t = training_batch(persons, order[step * cfg.batch_size:(step + 1) * cfg.batch_size], cfg, rng)
+            loss = refiner_loss(net(x), t)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            scheduler.step()
+            bar.set_postfix(loss=f"{float(loss.detach()):.4f}")
+        save({"model": net.state_dict(), "optimizer": optimizer.state_dict(),
+              "scheduler": scheduler.state_dict(), "epoch": epoch, "config": asdict(cfg)}, last)
+    return net.state_dict()
+
+
+def refinement_check(net: BoxRefinerNet, persons, cfg: RefinerConfig, seed: int, n: int = 256) -> dict:
+    """Mean 3D IoU with the truth of perturbed proposals of (up to n) persons before and after
+    the network: the detector keeps the stage only when it helps (too few training persons can
+    make it hurt)."""
+    from .boxes import iou_matrix
+
+    rng = rng_for(seed, "refiner_check")
+    picks = rng.permutation(len(persons))[:n]
+    before, after = [], []
+    for i in picks:
+        rel, height, box, ground_z = persons[int(i)]
+        truth = box.copy()
+        truth[:2] = 0.0
+        proposal = perturb_box(truth, cfg, rng)
+        xyz = np.zeros((len(rel), 3), np.float32)
+        xyz[:, :2] = rel
+        refined = refine_with_net(net, cfg, proposal[None], xyz, height, lambda x, y: ground_z)[0]
+        before.append(iou_matrix(proposal[None], truth[None], "3d")[0, 0])
+        after.append(iou_matrix(refined[None], truth[None], "3d")[0, 0])
+    return {"proposal_iou": round(float(np.mean(before)), 4), "refined_iou": round(float(np.mean(after)), 4),
+            "persons": len(picks)}

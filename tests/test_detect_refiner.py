@@ -1,0 +1,113 @@
+"""The second-stage box refiner (pipeline.detect.refine_net): its geometry, its training on
+labelled persons, its safety check and its place in the detector."""
+import math
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.detect import DetectorConfig, load_detector
+from pipeline.detect.boxes import iou_matrix
+from pipeline.detect.config import RefinerConfig
+from pipeline.detect.refine_net import (apply_refinement, collect_persons, perturb_box, proposal_frame_points,
+                                        refinement_check, refinement_target, sample_points, train_refiner)
+from pipeline.detect.synthetic import SyntheticDataset
+from pipeline.detect.train import _body_points, save_atomic, train_detector
+
+pytestmark = pytest.mark.usefixtures("one_thread")  # tests/conftest.py
+FRAME = dict(court=(8, 5), num_points=12000, num_people=4)
+
+
+def _load(p):
+    return torch.load(p, map_location="cpu", weights_only=True)
+
+
+def test_target_and_refinement_are_inverse_and_yaw_is_modulo_pi():
+    rng = np.random.default_rng(0)
+    cfg = RefinerConfig()
+    for _ in range(20):
+        truth = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), 0.9, 0.6, 0.4, 1.7, rng.uniform(-3, 3)])
+        proposal = perturb_box(truth, cfg, rng)
+        out = apply_refinement(proposal, refinement_target(truth, proposal, 0.05), 0.05)
+        np.testing.assert_allclose(out[:6], truth[:6], atol=1e-5)
+        assert abs((out[6] - truth[6] + math.pi / 2) % math.pi - math.pi / 2) < 1e-5
+    # z / h kept when the network's height is not used
+    kept = apply_refinement(proposal, refinement_target(truth, proposal, 0.0), 0.0, height=False)
+    assert kept[2] == proposal[2] and kept[5] == proposal[5]
+
+
+def test_points_are_read_in_the_proposal_frame():
+    box = np.array([2.0, 1.0, 0.9, 0.6, 0.4, 1.8, math.pi / 2])     # facing +y
+    xyz = np.array([[2.0, 1.2, 1.0], [1.9, 1.0, 0.5], [2.0, 3.0, 1.0]])  # ahead, to the right, far
+    height = np.array([1.0, 0.5, 1.0])
+    pts = proposal_frame_points(xyz, height, box, margin=0.1)
+    np.testing.assert_allclose(pts, [[0.2, 0.0, 0.1], [0.0, 0.1, -0.4]], atol=1e-6)
+    assert sample_points(pts, 5).shape == (5, 3) and sample_points(pts, 1).shape == (1, 3)
+    assert len(np.unique(sample_points(pts, 2), axis=0)) == 2
+
+
+def _persons(dataset, cfg):
+    return collect_persons(_body_points((f.points, None, f.boxes), cfg)
+                           for f in (dataset.frame(i) for i in range(len(dataset))))
+
+
+def test_trained_refiner_improves_boxes_of_unseen_people_and_the_detector_applies_it(tmp_path):
+    rcfg = RefinerConfig(epochs=40, batch_size=32, width=32, num_points=128)
+    cfg = DetectorConfig(x_range=(-4.8, 4.8), y_range=(-3.2, 3.2), epochs=1, batch_size=4,
+                         aug_copy_paste=0, score_threshold=0.05, refiner=rcfg).validate()
+    train = SyntheticDataset(5, 48, **FRAME)
+    path = train_detector(train, cfg, tmp_path, progress=False)
+    state = _load(path)
+    assert "refiner" in state and state["refiner_check"]["persons"] == 192
+    det = load_detector(path)
+    assert det.refiner is not None
+    # on people of other frames, perturbed like detections, the refined boxes fit better
+    check = refinement_check(det.refiner, _persons(SyntheticDataset(6, 6, **FRAME), cfg), rcfg, seed=1)
+    assert check["refined_iou"] > check["proposal_iou"] + 0.02, check
+    # the detector's boxes change, its scores and count do not; it can be switched off at load time
+    plain = load_detector(path, refiner={"enabled": False})
+    assert plain.refiner is None
+    frame = SyntheticDataset(6, 1, **FRAME).frame(0)
+    a, b = det(frame.points), plain(frame.points)
+    assert len(a) == len(b) and np.array_equal(a.scores, b.scores)
+    if len(a):
+        assert not np.allclose(a.boxes, b.boxes)
+    with pytest.raises(ValueError, match="box refiner does not match"):
+        load_detector(path, refiner={"width": 8})
+    # per-epoch checkpoint; a finished run resumes at its end; other settings are refused
+    assert _load(tmp_path / "checkpoints" / "refiner_last.pt")["epoch"] == rcfg.epochs - 1
+    again = train_refiner(_persons(train, cfg), rcfg, cfg.seed, tmp_path / "checkpoints", save=save_atomic,
+                          load=_load, progress=False)
+    assert all(torch.equal(state["refiner"][k], again[k]) for k in again)
+    with pytest.raises(ValueError, match="detect.refiner: checkpoint"):
+        train_refiner(_persons(train, cfg), RefinerConfig(epochs=41, batch_size=32, width=32, num_points=128),
+                      cfg.seed, tmp_path / "checkpoints", save=save_atomic, load=_load, progress=False)
+
+
+def test_a_useless_refiner_is_not_kept_and_a_disabled_one_not_trained(tmp_path):
+    # too few persons: the refiner does not help the training boxes and is dropped, with a warning
+    tiny = DetectorConfig(x_range=(-4.8, 4.8), y_range=(-3.2, 3.2), epochs=1, batch_size=2, aug_copy_paste=0,
+                          refiner=RefinerConfig(epochs=1, width=8, num_points=32)).validate()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        path = train_detector(SyntheticDataset(5, 1, **FRAME), tiny, tmp_path / "b", progress=False)
+    state = _load(path)
+    assert state["refiner_check"]["refined_iou"] <= state["refiner_check"]["proposal_iou"]
+    assert "refiner" not in state
+    assert any("detect.refiner: not kept" in str(w.message) for w in caught)
+    assert load_detector(path).refiner is None
+    off = DetectorConfig(x_range=(-4.8, 4.8), y_range=(-3.2, 3.2), epochs=1, batch_size=2, aug_copy_paste=0,
+                         refiner=RefinerConfig(enabled=False)).validate()
+    path = train_detector(SyntheticDataset(5, 1, **FRAME), off, tmp_path / "c", progress=False)
+    assert "refiner" not in _load(path) and not (tmp_path / "c" / "checkpoints" / "refiner_last.pt").exists()
+
+
+def test_refiner_settings_are_validated():
+    with pytest.raises(ValueError, match="detect.refiner.num_points"):
+        DetectorConfig.from_dict({"refiner": {"num_points": 0}})
+    with pytest.raises(ValueError, match="detect.refiner.yaw_uniform"):
+        DetectorConfig.from_dict({"refiner": {"yaw_uniform": 1.5}})
+    with pytest.raises(ValueError, match="detect.refiner: must be a mapping"):
+        DetectorConfig.from_dict({"refiner": 3})
+    assert iou_matrix(np.zeros((0, 7)), np.zeros((0, 7))).shape == (0, 0)
