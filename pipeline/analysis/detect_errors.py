@@ -7,7 +7,9 @@ Runs the detector on every frame of a labelled dataset, matches detections to gr
 - AP as is, then AP with some box fields of each matched detection replaced by the ground truth's
   ("oracle" rows: yaw; l, w; l, w, yaw; x, y; z, h): the AP a perfect estimate of those fields
   would reach, i.e. which part of the box limits AP70;
-- mean absolute and signed errors of the matched boxes (score >= --score), yaw modulo pi.
+- mean absolute and signed errors of the matched boxes (score >= --score), yaw modulo pi;
+- when the checkpoint holds the second-stage box refiner: AP without it and with 1-3 passes
+  (`detect.refiner.passes`), the measurement behind its settings.
 Use the train split for decisions (tuning on the test split would leak); docs/detection.md.
 """
 from __future__ import annotations
@@ -80,8 +82,16 @@ def main(argv=None) -> None:
     from sim.dataset import SimDataset
 
     torch.set_num_threads(args.threads)
-    frames = detect_all(SimDataset(args.data), load_detector(args.checkpoint, score_threshold=0.05))
+    dataset = SimDataset(args.data)
+    detector = load_detector(args.checkpoint, score_threshold=0.05)
+    frames = detect_all(dataset, detector)
     print(f"as is: {oracle_ap(frames)}")
+    if detector.refiner is not None:
+        off = load_detector(args.checkpoint, score_threshold=0.05, refiner={"enabled": False})
+        print(f"without the box refiner: {oracle_ap(detect_all(dataset, off))}")
+        for passes in (1, 2, 3):
+            again = load_detector(args.checkpoint, score_threshold=0.05, refiner={"passes": passes})
+            print(f"box refiner, {passes} pass(es): {oracle_ap(detect_all(dataset, again))}")
     for name, fields in ORACLES.items():
         print(f"oracle {name}: {oracle_ap(frames, fields)}")
     print(f"errors: {box_errors(frames, args.score)}")
