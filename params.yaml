@@ -240,6 +240,7 @@ detect:
     crop_margin: 0.25
     min_points: 5
     refine_height: true
+    passes: 2
     center_sigma: 0.06
     yaw_sigma: 0.3
     yaw_uniform: 0.2

@@ -75,6 +75,19 @@ def test_trained_refiner_improves_boxes_of_unseen_people_and_the_detector_applie
         assert not np.allclose(a.boxes, b.boxes)
     with pytest.raises(ValueError, match="box refiner does not match"):
         load_detector(path, refiner={"width": 8})
+    # nested overrides merge with the saved settings; each pass refines the previous boxes
+    one = load_detector(path, refiner={"passes": 1})
+    assert one.cfg.refiner.passes == 1 and one.cfg.refiner.width == 32 and det.cfg.refiner.passes == 2
+    c = one(frame.points)
+    if len(a):
+        assert not np.allclose(a.boxes, c.boxes)
+        from pipeline.detect.pointpillars import prepare_cloud
+        from pipeline.detect.refine_net import refine_with_net
+        cloud = prepare_cloud(frame.points, None, det.cfg)
+        body = cloud.height >= det.cfg.ground_cut
+        twice = refine_with_net(det.refiner, det.cfg.refiner, c.boxes, cloud.xyz[body], cloud.height[body],
+                                cloud.ground.z_at)
+        np.testing.assert_allclose(twice, a.boxes, atol=1e-9)
     # per-epoch checkpoint; a finished run resumes at its end; other settings are refused
     assert _load(tmp_path / "checkpoints" / "refiner_last.pt")["epoch"] == rcfg.epochs - 1
     again = train_refiner(_persons(train, cfg), rcfg, cfg.seed, tmp_path / "checkpoints", save=save_atomic,

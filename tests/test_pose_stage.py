@@ -143,7 +143,7 @@ def test_shared_encoding_predictions_equal_separate_ones():
 
 
 def test_match_boxes_is_one_to_one_and_gated():
-    from pipeline.pose.stage import match_boxes
+    from pipeline.detect.track import match_boxes
 
     gt = np.array([[0, 0, 1, .5, .5, 1.8, 0], [2, 0, 1, .5, .5, 1.8, 0]], float)
     det = np.array([[2.1, 0, 1, .5, .5, 1.8, 0],      # -> gt 1

@@ -50,6 +50,7 @@ refiner:                    # second-stage PointNet box refinement (pipeline/det
   crop_margin: 0.25
   min_points: 5
   refine_height: true
+  passes: 2                 # inference passes, each refining the last (docs/detection.md)
   center_sigma: 0.06        # training proposals: ground truth + detector-like errors
   yaw_sigma: 0.3
   yaw_uniform: 0.2

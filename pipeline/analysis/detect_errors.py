@@ -3,7 +3,7 @@
     python -m pipeline.analysis.detect_errors --data data/sim/train --checkpoint data/detect/pointpillars.pt
 
 Runs the detector on every frame of a labelled dataset, matches detections to ground-truth boxes
-(bird's-eye centre distance, `pipeline.pose.stage.match_boxes`) and prints
+(bird's-eye centre distance, `pipeline.detect.track.match_boxes`) and prints
 - AP as is, then AP with some box fields of each matched detection replaced by the ground truth's
   ("oracle" rows: yaw; l, w; l, w, yaw; x, y; z, h): the AP a perfect estimate of those fields
   would reach, i.e. which part of the box limits AP70;
@@ -19,7 +19,7 @@ import argparse
 import numpy as np
 
 from pipeline.detect.evaluate import evaluate_detections
-from pipeline.pose.stage import match_boxes
+from pipeline.detect.track import match_boxes
 
 ORACLES = {"yaw": [6], "l,w": [3, 4], "l,w,yaw": [3, 4, 6], "x,y": [0, 1], "z,h": [2, 5]}
 

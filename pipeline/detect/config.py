@@ -54,6 +54,7 @@ class RefinerConfig:
     crop_margin: float = 0.25       # m around the proposal's footprint
     min_points: int = 5             # fewer points: the box is kept as it is
     refine_height: bool = True      # z and h from the network (false: the point-based ones)
+    passes: int = 2                 # inference: each pass refines the previous one's boxes
     # training proposals: ground truth perturbed like the detector's errors (docs/detection.md)
     center_sigma: float = 0.06      # m
     yaw_sigma: float = 0.3          # rad
@@ -62,7 +63,7 @@ class RefinerConfig:
     point_dropout: float = 0.4      # max fraction of a person's points dropped
 
     def validate(self) -> "RefinerConfig":
-        for name in ("epochs", "batch_size", "width", "num_points", "min_points"):
+        for name in ("epochs", "batch_size", "width", "num_points", "min_points", "passes"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"detect.refiner.{name}: must be >= 1, got {getattr(self, name)}")
         for name in ("lr", "crop_margin"):

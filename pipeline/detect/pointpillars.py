@@ -227,9 +227,11 @@ class PointPillarsDetector:
             found = refine_boxes(found, cloud, self.cfg.ground_cut, self.cfg.refine_margin)
         if self.refiner is not None and len(found):
             body = cloud.height >= self.cfg.ground_cut
-            found = Detections(refine_with_net(self.refiner, self.cfg.refiner, found.boxes,
-                                               cloud.xyz[body], cloud.height[body], cloud.ground.z_at),
-                               found.scores)
+            boxes = found.boxes
+            for _ in range(self.cfg.refiner.passes):
+                boxes = refine_with_net(self.refiner, self.cfg.refiner, boxes, cloud.xyz[body],
+                                        cloud.height[body], cloud.ground.z_at)
+            found = Detections(boxes, found.scores)
         return found
 
 
@@ -281,7 +283,8 @@ def load_detector(path, device="cpu", **overrides) -> PointPillarsDetector:
     for key in overrides:
         if key in MODEL_SHAPE_KEYS:
             raise ValueError(f"{key}: changes the network's shape; cannot override at load time")
-    values.update(overrides)
+    for key, value in overrides.items():     # nested sections (refiner, cluster) are merged
+        values[key] = {**values[key], **value} if isinstance(value, dict) and isinstance(values.get(key), dict) else value
     cfg = DetectorConfig.from_dict(values)
     model = PointPillarsNet(cfg)
     model.load_state_dict(state["model"])

@@ -9,6 +9,23 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 
+def gated_assignment(cost: np.ndarray, gate: float) -> list[tuple[int, int]]:
+    """One-to-one (row, column) pairs minimising the total cost (Hungarian), pairs whose cost
+    exceeds `gate` dropped (they are never preferred over leaving both unmatched)."""
+    cost = np.asarray(cost, dtype=np.float64)
+    if cost.size == 0:
+        return []
+    rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, 1e6))
+    return [(int(r), int(c)) for r, c in zip(rows, cols) if cost[r, c] <= gate]
+
+
+def match_boxes(det_boxes: np.ndarray, gt_boxes: np.ndarray, max_dist: float) -> list[tuple[int, int]]:
+    """One-to-one (detection, ground truth) pairs by bird's-eye centre distance <= `max_dist` m."""
+    det_boxes, gt_boxes = np.asarray(det_boxes).reshape(-1, 7), np.asarray(gt_boxes).reshape(-1, 7)
+    dist = np.linalg.norm(det_boxes[:, None, :2] - gt_boxes[None, :, :2], axis=-1)
+    return gated_assignment(dist, max_dist)
+
+
 @dataclass
 class TrackerConfig:
     gate: float = 1.0             # m; a detection farther than this from a prediction is not matched
@@ -57,8 +74,7 @@ class Tracker:
         matches: list[tuple[int, int]] = []
         if len(self.tracks) and len(boxes):
             cost = np.linalg.norm(predicted[:, None, :] - boxes[None, :, :2], axis=2)
-            rows, cols = linear_sum_assignment(np.where(cost <= self.cfg.gate, cost, 1e6))
-            matches = [(r, c) for r, c in zip(rows, cols) if cost[r, c] <= self.cfg.gate]
+            matches = gated_assignment(cost, self.cfg.gate)
         matched_tracks = {r for r, _ in matches}
         matched_dets = {c for _, c in matches}
         out_boxes, out_ids = [], []
@@ -152,13 +168,10 @@ def tracking_metrics(gt_frames, pred_frames, threshold: float = 0.5) -> Tracking
         free_g = [i for i in range(len(g_ids)) if i not in matched_g]
         free_p = [i for i in range(len(p_ids)) if i not in matched_p]
         if free_g and free_p:
-            sub = dist[np.ix_(free_g, free_p)]
-            rows, cols = linear_sum_assignment(np.where(sub <= threshold, sub, 1e6))
-            for r, c in zip(rows, cols):
-                if sub[r, c] <= threshold:
-                    gi, pi = free_g[r], free_p[c]
-                    matched_g.add(gi), matched_p.add(pi)
-                    frame_match[g_ids[gi]] = p_ids[pi]
+            for r, c in gated_assignment(dist[np.ix_(free_g, free_p)], threshold):
+                gi, pi = free_g[r], free_p[c]
+                matched_g.add(gi), matched_p.add(pi)
+                frame_match[g_ids[gi]] = p_ids[pi]
         for gid, pid in frame_match.items():
             if gid in last_match and last_match[gid] != pid:
                 idsw += 1

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from pipeline.baselines.dlt import triangulate_joints
+from pipeline.detect.track import match_boxes
 from pipeline.metrics import pose_report
 from pipeline.pose.nets import MODALITIES, PoseModelConfig
 from pipeline.pose.predict import predict_many
@@ -155,19 +156,6 @@ def _seeded_subset(samples: list, max_persons: int, seed: int, purpose: str) -> 
         return samples
     keep = np.sort(rng_for(seed, purpose + "_subset").choice(len(samples), max_persons, replace=False))
     return [samples[k] for k in keep]
-
-
-def match_boxes(det_boxes: np.ndarray, gt_boxes: np.ndarray, max_dist: float) -> list[tuple[int, int]]:
-    """One-to-one (detection, ground truth) pairs minimising bird's-eye centre distance
-    (Hungarian), pairs farther apart than `max_dist` (m) dropped."""
-    from scipy.optimize import linear_sum_assignment
-
-    det_boxes, gt_boxes = np.asarray(det_boxes).reshape(-1, 7), np.asarray(gt_boxes).reshape(-1, 7)
-    if len(det_boxes) == 0 or len(gt_boxes) == 0:
-        return []
-    dist = np.linalg.norm(det_boxes[:, None, :2] - gt_boxes[None, :, :2], axis=-1)
-    rows, cols = linear_sum_assignment(np.where(dist <= max_dist, dist, 1e6))
-    return [(int(r), int(c)) for r, c in zip(rows, cols) if dist[r, c] <= max_dist]
 
 
 def detected_samples(ds, detector, max_persons: int, seed: int, enlarge: float, max_dist: float,
