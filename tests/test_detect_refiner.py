@@ -54,12 +54,15 @@ def _persons(dataset, cfg):
 
 def test_trained_refiner_improves_boxes_of_unseen_people_and_the_detector_applies_it(tmp_path):
     rcfg = RefinerConfig(epochs=40, batch_size=32, width=32, num_points=128)
-    cfg = DetectorConfig(x_range=(-4.8, 4.8), y_range=(-3.2, 3.2), epochs=1, batch_size=4,
-                         aug_copy_paste=0, score_threshold=0.05, refiner=rcfg).validate()
+    cfg = DetectorConfig(x_range=(-4.8, 4.8), y_range=(-3.2, 3.2), epochs=5, batch_size=4, lr=5e-3,
+                         aug_copy_paste=0, aug_rotation=0.3, aug_point_dropout=0.0, score_threshold=0.05,
+                         refiner=rcfg).validate()
     train = SyntheticDataset(5, 48, **FRAME)
     path = train_detector(train, cfg, tmp_path, progress=False)
     state = _load(path)
-    assert "refiner" in state and state["refiner_check"]["persons"] == 192
+    check = state["refiner_check"]
+    assert "refiner" in state and check["persons"] == 192 and check["frames"] == 32, check
+    assert check["ap70_with"] > check["ap70_without"] and check["ap50_with"] >= check["ap50_without"] - 1
     det = load_detector(path)
     assert det.refiner is not None
     # on people of other frames, perturbed like detections, the refined boxes fit better

@@ -237,17 +237,52 @@ def train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool = True,
         net = BoxRefinerNet(cfg.refiner)
         net.load_state_dict(weights)
         check = refinement_check(net, persons, cfg.refiner, cfg.seed)
+        check.update(_detector_check(model, net, source, cfg))
         final_state["refiner_check"] = check
-        if check["refined_iou"] > check["proposal_iou"]:
+        # kept only when it helps both perturbed training boxes and the detector's own boxes on
+        # the training frames (AP70 up, AP50 not down by more than a point): too few persons, or
+        # people crowded closer than the training crops show, can make it hurt
+        helps = (check["refined_iou"] > check["proposal_iou"] and check["ap70_with"] > check["ap70_without"]
+                 and check["ap50_with"] >= check["ap50_without"] - 1.0)
+        if helps:
             final_state["refiner"] = weights
         else:
-            warnings.warn(f"detect.refiner: not kept, it does not improve perturbed training boxes "
-                          f"(3D IoU {check['proposal_iou']} -> {check['refined_iou']} on "
-                          f"{check['persons']} persons; more training persons needed)", RuntimeWarning,
+            warnings.warn(f"detect.refiner: not kept, it does not improve the training boxes (3D IoU of "
+                          f"perturbed boxes {check['proposal_iou']} -> {check['refined_iou']}, detector AP50 "
+                          f"{check['ap50_without']} -> {check['ap50_with']}, AP70 {check['ap70_without']} -> "
+                          f"{check['ap70_with']} on {check['frames']} training frames)", RuntimeWarning,
                           stacklevel=2)
     final = out_dir / FINAL_NAME
     save_atomic(final_state, final)
     return final
+
+
+def _detector_check(model: PointPillarsNet, refiner: BoxRefinerNet, source: FrameSource,
+                    cfg: DetectorConfig, max_frames: int = 32) -> dict:
+    """AP50 / AP70 3D (%) of the detector without and with the refiner on up to `max_frames`
+    training frames spread over the source (all detections down to score 0.05, as in evaluation)."""
+    from .evaluate import evaluate_detections
+    from .pointpillars import PointPillarsDetector
+
+    low = DetectorConfig.from_dict({**cfg.to_dict(), "score_threshold": 0.05})
+    model.eval()
+    without = PointPillarsDetector(model, low)
+    with_net = PointPillarsDetector(model, low, refiner=refiner)
+    picks = np.unique(np.linspace(0, len(source) - 1, min(len(source), max_frames)).round().astype(int))
+    found = {"without": [], "with": []}
+    truth = []
+    for i in picks:
+        points, intensity, boxes = source.arrays(int(i))
+        truth.append(boxes)
+        for key, det in (("without", without), ("with", with_net)):
+            d = det(points, intensity)
+            found[key].append((d.boxes, d.scores))
+    out = {"frames": len(picks)}
+    for key, dets in found.items():
+        aps = evaluate_detections(dets, truth)
+        out[f"ap50_{key}"] = round(aps["AP50_3d"].ap, 2)
+        out[f"ap70_{key}"] = round(aps["AP70_3d"].ap, 2)
+    return out
 
 
 def _body_points(arrays, cfg: DetectorConfig):
