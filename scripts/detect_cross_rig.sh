@@ -3,13 +3,10 @@
 # on the panoptic rig, then evaluates it on the default study's basketball test split (with the
 # basketball x/y range of params.yaml) and on the panoptic test split. Run after ./run.sh repro.
 # Extra arguments are Hydra overrides for the panoptic side, e.g. detect.epochs=60.
-set -euo pipefail
-cd "$(dirname "$0")/.."
-PY=.venv/bin/python
+source "$(dirname "$0")/experiment.sh"
 P=data/params_detect_cross_rig.yaml
-[ -d data/sim/test ] || { echo "detect_cross_rig: data/sim/test not found: run ./run.sh repro first" >&2; exit 2; }
-$PY -m sim.params --out "$P" +experiment=detect_cross_rig "$@"
-$PY -m sim.stage --params "$P" --out-root data/sim_panoptic
+require data/sim/test detect_cross_rig
+compose_and_simulate detect_cross_rig "$P" data/sim_panoptic "$@"
 $PY -m pipeline.detect.stage train --params "$P" --train data/sim_panoptic/train --out data/detect_cross_rig
 $PY -m pipeline.detect.stage eval --params params.yaml --test data/sim/test \
   --checkpoint data/detect_cross_rig/pointpillars.pt \

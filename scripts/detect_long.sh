@@ -4,13 +4,10 @@
 # evaluates it on the default study's basketball test split. Run after ./run.sh repro. Extra
 # arguments are Hydra overrides, e.g. detect.epochs=40. Resumable: rerunning continues after the
 # last finished epoch (data/detect_long/checkpoints) and skips finished shards.
-set -euo pipefail
-cd "$(dirname "$0")/.."
-PY=.venv/bin/python
+source "$(dirname "$0")/experiment.sh"
 P=data/params_detect_long.yaml
-[ -d data/sim/test ] || { echo "detect_long: data/sim/test not found: run ./run.sh repro first" >&2; exit 2; }
-$PY -m sim.params --out "$P" +experiment=detect_long "$@"
-$PY -m sim.stage --params "$P" --out-root data/sim_long
+require data/sim/test detect_long
+compose_and_simulate detect_long "$P" data/sim_long "$@"
 # every split of the experiment but its test split is training data
 mapfile -t TRAIN < <($PY -c '
 import sys, yaml

@@ -4,14 +4,10 @@
 # data/detect/pointpillars.pt). Extra arguments are Hydra overrides, e.g. pose.train.epochs=12;
 # with pose.metrics=metrics/X.json the ground-truth-box evaluation writes metrics/X_gt_boxes.json.
 # Resumable: rerunning continues from the last finished epoch (and skips finished shards).
-set -euo pipefail
-cd "$(dirname "$0")/.."
-PY=.venv/bin/python
+source "$(dirname "$0")/experiment.sh"
 P=data/params_pose_long.yaml
-[ -f data/detect/pointpillars.pt ] || {
-  echo "pose_long: data/detect/pointpillars.pt not found: run ./run.sh repro first" >&2; exit 2; }
-$PY -m sim.params --out "$P" +experiment=pose_long "$@"
-$PY -m sim.stage --params "$P" --out-root data/sim_long
+require data/detect/pointpillars.pt pose_long
+compose_and_simulate pose_long "$P" data/sim_long "$@"
 start=$(date +%s)
 $PY -m pipeline.pose.stage pretrain --params "$P"
 echo "pose_long: pretrain took $(( $(date +%s) - start )) s"

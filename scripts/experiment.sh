@@ -1,0 +1,21 @@
+# Shared by the documented longer runs (pose_long.sh, detect_long.sh, detect_cross_rig.sh);
+# sourced, not run. Moves to the repository root and defines:
+#   require PATH NAME             stop with one line unless PATH exists (made by ./run.sh repro)
+#   compose_and_simulate EXPERIMENT PARAMS SIM_ROOT [overrides...]
+#                                 compose +experiment=EXPERIMENT with the user's Hydra overrides
+#                                 into PARAMS and simulate its splits under SIM_ROOT (finished
+#                                 shards are skipped, so reruns resume)
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+PY=.venv/bin/python
+
+require() {
+  [ -e "$1" ] || { echo "$2: $1 not found: run ./run.sh repro first" >&2; exit 2; }
+}
+
+compose_and_simulate() {
+  local experiment=$1 params=$2 sim_root=$3
+  shift 3
+  $PY -m sim.params --out "$params" +experiment="$experiment" "$@"
+  $PY -m sim.stage --params "$params" --out-root "$sim_root"
+}
