@@ -211,7 +211,7 @@ detect:
   lr: 0.002
   weight_decay: 0.0001
   heatmap_sigma: 1.0
-  num_threads: 0
+  num_threads: 2
   aug_rotation: 3.14159265
   aug_flip: true
   aug_scale:
@@ -241,6 +241,7 @@ detect:
     min_points: 5
     refine_height: true
     passes: 2
+    views: 2
     center_sigma: 0.06
     yaw_sigma: 0.3
     yaw_uniform: 0.2
@@ -291,7 +292,7 @@ pose:
   tta_views: 8
   detector_checkpoint: data/detect/pointpillars.pt
   detector_match_m: 0.5
-  torch_threads: 0
+  torch_threads: 2
 seed: 0
 frames: 20
 fps: 10.0

@@ -70,4 +70,4 @@ pose:
   # evaluation crops: the detect_train stage's PointPillars ("" = ground-truth boxes + box_jitter)
   detector_checkpoint: data/detect/pointpillars.pt
   detector_match_m: 0.5
-  torch_threads: 0
+  torch_threads: 2                 # pinned: training results differ between thread counts

@@ -10,8 +10,11 @@ import torch
 from pipeline.detect import DetectorConfig, load_detector
 from pipeline.detect.boxes import iou_matrix
 from pipeline.detect.config import RefinerConfig
-from pipeline.detect.refine_net import (apply_refinement, collect_persons, perturb_box, proposal_frame_points,
-                                        refinement_check, refinement_target, sample_points, train_refiner)
+from pipeline.detect.refine_net import (BoxRefinerNet, apply_refinement, collect_persons, perturb_box,
+                                        proposal_frame_points, refine_with_net, refinement_check, refinement_target,
+                                        sample_points, train_refiner)
+from pipeline.detect.pointpillars import fuse_batchnorm
+from pipeline.detect.refine import SortedPoints
 from pipeline.detect.synthetic import SyntheticDataset
 from pipeline.detect.train import _body_points, save_atomic, train_detector
 
@@ -45,6 +48,40 @@ def test_points_are_read_in_the_proposal_frame():
     np.testing.assert_allclose(pts, [[0.2, 0.0, 0.1], [0.0, 0.1, -0.4]], atol=1e-6)
     assert sample_points(pts, 5).shape == (5, 3) and sample_points(pts, 1).shape == (1, 3)
     assert len(np.unique(sample_points(pts, 2), axis=0)) == 2
+
+
+def test_two_views_make_the_refined_box_independent_of_how_the_proposal_is_written():
+    # a box is the same under yaw + 180 deg; reading it both ways and averaging gives one answer
+    torch.manual_seed(0)
+    rng = np.random.default_rng(3)
+    xyz = np.c_[rng.normal(2.0, 0.2, 300), rng.normal(1.0, 0.15, 300), rng.uniform(0.2, 1.7, 300)]
+    points = SortedPoints.of(xyz, xyz[:, 2].copy())
+    box = np.array([2.05, 0.95, 0.9, 0.5, 0.4, 1.7, 0.3])
+    turned = box.copy()
+    turned[6] += math.pi
+    results = {}
+    for views in (1, 2):
+        cfg = RefinerConfig(width=8, num_points=64, views=views)
+        net = BoxRefinerNet(cfg).eval()
+        torch.manual_seed(0)
+        for p in net.parameters():
+            p.data.normal_(0.0, 0.3)
+        a, b = (refine_with_net(net, cfg, x[None], points, lambda x, y: 0.0)[0] for x in (box, turned))
+        results[views] = (a, b)
+        assert not np.allclose(a, box)
+    a, b = results[2]
+    np.testing.assert_allclose(a[:6], b[:6], atol=1e-6)
+    assert abs((a[6] - b[6] + math.pi / 2) % math.pi - math.pi / 2) < 1e-6
+    a, b = results[1]
+    assert not np.allclose(a[:6], b[:6], atol=1e-3)      # one view depends on the writing
+    # the detector runs the refiner with its BatchNorms folded into the convolutions
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.running_mean.uniform_(-0.5, 0.5)
+            m.running_var.uniform_(0.5, 2.0)
+    x = torch.randn(4, 64, 3)
+    with torch.no_grad():
+        torch.testing.assert_close(fuse_batchnorm(net)(x), net(x), atol=1e-4, rtol=1e-4)
 
 
 def _persons(dataset, cfg):
@@ -85,17 +122,20 @@ def test_trained_refiner_improves_boxes_of_unseen_people_and_the_detector_applie
     if len(a):
         assert not np.allclose(a.boxes, c.boxes)
         from pipeline.detect.pointpillars import prepare_cloud
-        from pipeline.detect.refine_net import refine_with_net
         cloud = prepare_cloud(frame.points, None, det.cfg)
         body = cloud.height >= det.cfg.ground_cut
-        twice = refine_with_net(det.refiner, det.cfg.refiner, c.boxes, cloud.xyz[body], cloud.height[body],
-                                cloud.ground.z_at)
+        twice = refine_with_net(det.refiner, det.cfg.refiner, c.boxes,
+                                SortedPoints.of(cloud.xyz[body], cloud.height[body]), cloud.ground.z_at)
         np.testing.assert_allclose(twice, a.boxes, atol=1e-9)
     # per-epoch checkpoint; a finished run resumes at its end; other settings are refused
     assert _load(tmp_path / "checkpoints" / "refiner_last.pt")["epoch"] == rcfg.epochs - 1
     again = train_refiner(_persons(train, cfg), rcfg, cfg.seed, tmp_path / "checkpoints", save=save_atomic,
                           load=_load, progress=False)
     assert all(torch.equal(state["refiner"][k], again[k]) for k in again)
+    # inference-only settings do not block resuming
+    train_refiner(_persons(train, cfg), RefinerConfig(epochs=40, batch_size=32, width=32, num_points=128, passes=1,
+                                                      views=1), cfg.seed, tmp_path / "checkpoints", save=save_atomic,
+                  load=_load, progress=False)
     with pytest.raises(ValueError, match="detect.refiner: checkpoint"):
         train_refiner(_persons(train, cfg), RefinerConfig(epochs=41, batch_size=32, width=32, num_points=128),
                       cfg.seed, tmp_path / "checkpoints", save=save_atomic, load=_load, progress=False)
@@ -124,6 +164,8 @@ def test_refiner_settings_are_validated():
         DetectorConfig.from_dict({"refiner": {"num_points": 0}})
     with pytest.raises(ValueError, match="detect.refiner.yaw_uniform"):
         DetectorConfig.from_dict({"refiner": {"yaw_uniform": 1.5}})
+    with pytest.raises(ValueError, match="detect.refiner.views"):
+        DetectorConfig.from_dict({"refiner": {"views": 4}})
     with pytest.raises(ValueError, match="detect.refiner: must be a mapping"):
         DetectorConfig.from_dict({"refiner": 3})
     assert iou_matrix(np.zeros((0, 7)), np.zeros((0, 7))).shape == (0, 0)

@@ -116,6 +116,8 @@ def test_training_on_several_splits_concatenates_them(tmp_path):
         want = ds.frame(j, labels=True)
         points, _, boxes = source.arrays(i)
         assert np.array_equal(points, want.points) and np.array_equal(boxes, want.boxes)
+    # the copy-paste bank and the refiner's check read frames spread over every sequence
+    assert source.spread(3) == [0, 2, 4] and source.spread(32) == [0, 1, 2, 3, 4]
     factory = {"s1": a, "s2": b}.__getitem__
     cfg = DetectorConfig.from_dict({**DETECT, "epochs": 1})
     ckpt = run_train(cfg, ["s1", "s2"], tmp_path / "detect", dataset_factory=factory, progress=False)

@@ -23,7 +23,7 @@ batch_size: 4
 lr: 0.002
 weight_decay: 0.0001
 heatmap_sigma: 1.0
-num_threads: 0
+num_threads: 2                # torch threads in training, pinned: results differ between thread counts
 aug_rotation: 3.14159265
 aug_flip: true
 aug_scale: [0.95, 1.05]
@@ -51,6 +51,7 @@ refiner:                    # second-stage PointNet box refinement (pipeline/det
   min_points: 5
   refine_height: true
   passes: 2                 # inference passes, each refining the last (docs/detection.md)
+  views: 2                  # inference: each box also read turned by 180 deg, the two averaged
   center_sigma: 0.06        # training proposals: ground truth + detector-like errors
   yaw_sigma: 0.3
   yaw_uniform: 0.2

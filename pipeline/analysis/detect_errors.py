@@ -8,8 +8,9 @@ Runs the detector on every frame of a labelled dataset, matches detections to gr
   ("oracle" rows: yaw; l, w; l, w, yaw; x, y; z, h): the AP a perfect estimate of those fields
   would reach, i.e. which part of the box limits AP70;
 - mean absolute and signed errors of the matched boxes (score >= --score), yaw modulo pi;
-- when the checkpoint holds the second-stage box refiner: AP without it and with 1-3 passes
-  (`detect.refiner.passes`), the measurement behind its settings.
+- when the checkpoint holds the second-stage box refiner: AP without it and with 1 or 2 views
+  and 1-3 passes (`detect.refiner.views`, `detect.refiner.passes`), the measurement behind its
+  settings.
 Use the train split for decisions (tuning on the test split would leak); docs/detection.md.
 """
 from __future__ import annotations
@@ -89,9 +90,11 @@ def main(argv=None) -> None:
     if detector.refiner is not None:
         off = load_detector(args.checkpoint, score_threshold=0.05, refiner={"enabled": False})
         print(f"without the box refiner: {oracle_ap(detect_all(dataset, off))}")
-        for passes in (1, 2, 3):
-            again = load_detector(args.checkpoint, score_threshold=0.05, refiner={"passes": passes})
-            print(f"box refiner, {passes} pass(es): {oracle_ap(detect_all(dataset, again))}")
+        for views in (1, 2):
+            for passes in (1, 2, 3):
+                again = load_detector(args.checkpoint, score_threshold=0.05,
+                                      refiner={"passes": passes, "views": views})
+                print(f"box refiner, {views} view(s), {passes} pass(es): {oracle_ap(detect_all(dataset, again))}")
     for name, fields in ORACLES.items():
         print(f"oracle {name}: {oracle_ap(frames, fields)}")
     print(f"errors: {box_errors(frames, args.score)}")

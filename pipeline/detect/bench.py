@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pipeline.threads import torch_threads
+
 from .config import DetectorConfig
 from .synthetic import synthetic_frame
 
@@ -62,43 +64,42 @@ DEFAULT_CHECKPOINT = Path("data/detect/pointpillars.pt")
 
 
 def run(threads: int = 1, repeats: int = 9, checkpoint=DEFAULT_CHECKPOINT) -> dict[str, float]:
+    with torch_threads(threads):
+        return _run(repeats, checkpoint)
+
+
+def _run(repeats: int, checkpoint) -> dict[str, float]:
     from . import ClusterDetector
     from .pointpillars import PointPillarsDetector, build_model, load_detector
 
-    previous = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
-        frame = synthetic_frame(0, 0, num_people=10, court=(28.0, 15.0), num_points=120_000)
-        trained = checkpoint is not None and Path(checkpoint).is_file()
-        if trained:
-            pointpillars = load_detector(checkpoint)
-        else:
-            cfg = DetectorConfig(score_threshold=0.0, max_detections=16).validate()
-            pointpillars = PointPillarsDetector(build_model(cfg), cfg)
-        cluster = ClusterDetector(DetectorConfig().validate())
-        pp_median, pp_min, pp_cpu = _times_ms(lambda: pointpillars(frame.points, frame.point_intensity), repeats)
-        cl_median, cl_min, cl_cpu = _times_ms(lambda: cluster(frame.points, frame.point_intensity), repeats)
-        figures = {
-            "detect_points": float(len(frame.points)),
-            "detect_latency_ms": pp_median,
-            "detect_latency_min_ms": pp_min,
-            "detect_latency_cpu_ms": pp_cpu,
-            "detect_cluster_latency_ms": cl_median,
-            "detect_cluster_latency_min_ms": cl_min,
-            "detect_cluster_latency_cpu_ms": cl_cpu,
-            "detect_threads": float(threads),
-            "detect_trained_checkpoint": float(trained),
-        }
-        boxes = np.concatenate([synthetic_frame(0, i, num_people=10, court=(28.0, 15.0),
-                                                num_points=20_000).boxes for i in range(10)])
-        figures.update(anchor_match_study(boxes, pointpillars.cfg))
-        nx, ny = pointpillars.cfg.grid_shape
-        figures["detect_bev_cells"] = float(nx * ny)
-        figures["detect_params"] = float(sum(p.numel() for p in pointpillars.model.parameters()))
-        return figures
-    finally:
-        torch.set_num_threads(previous)
-
+    frame = synthetic_frame(0, 0, num_people=10, court=(28.0, 15.0), num_points=120_000)
+    trained = checkpoint is not None and Path(checkpoint).is_file()
+    if trained:
+        pointpillars = load_detector(checkpoint)
+    else:
+        cfg = DetectorConfig(score_threshold=0.0, max_detections=16).validate()
+        pointpillars = PointPillarsDetector(build_model(cfg), cfg)
+    cluster = ClusterDetector(DetectorConfig().validate())
+    pp_median, pp_min, pp_cpu = _times_ms(lambda: pointpillars(frame.points, frame.point_intensity), repeats)
+    cl_median, cl_min, cl_cpu = _times_ms(lambda: cluster(frame.points, frame.point_intensity), repeats)
+    figures = {
+        "detect_points": float(len(frame.points)),
+        "detect_latency_ms": pp_median,
+        "detect_latency_min_ms": pp_min,
+        "detect_latency_cpu_ms": pp_cpu,
+        "detect_cluster_latency_ms": cl_median,
+        "detect_cluster_latency_min_ms": cl_min,
+        "detect_cluster_latency_cpu_ms": cl_cpu,
+        "detect_threads": float(torch.get_num_threads()),
+        "detect_trained_checkpoint": float(trained),
+    }
+    boxes = np.concatenate([synthetic_frame(0, i, num_people=10, court=(28.0, 15.0),
+                                            num_points=20_000).boxes for i in range(10)])
+    figures.update(anchor_match_study(boxes, pointpillars.cfg))
+    nx, ny = pointpillars.cfg.grid_shape
+    figures["detect_bev_cells"] = float(nx * ny)
+    figures["detect_params"] = float(sum(p.numel() for p in pointpillars.model.parameters()))
+    return figures
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m pipeline.detect.bench")

@@ -55,6 +55,7 @@ class RefinerConfig:
     min_points: int = 5             # fewer points: the box is kept as it is
     refine_height: bool = True      # z and h from the network (false: the point-based ones)
     passes: int = 2                 # inference: each pass refines the previous one's boxes
+    views: int = 2                  # inference: 2 = also read each box turned by 180 deg, average
     # training proposals: ground truth perturbed like the detector's errors (docs/detection.md)
     center_sigma: float = 0.06      # m
     yaw_sigma: float = 0.3          # rad
@@ -75,6 +76,8 @@ class RefinerConfig:
         for name in ("yaw_uniform", "point_dropout"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ValueError(f"detect.refiner.{name}: must be in [0, 1), got {getattr(self, name)}")
+        if self.views not in (1, 2):
+            raise ValueError(f"detect.refiner.views: must be 1 or 2, got {self.views}")
         return self
 
 
@@ -111,7 +114,8 @@ class DetectorConfig:
     lr: float = 2e-3
     weight_decay: float = 1e-4
     heatmap_sigma: float = 1.0          # output cells
-    num_threads: int = 0                # torch threads during training; 0 leaves torch's default
+    num_threads: int = 2                # torch threads during training (pinned: results differ between
+                                        # thread counts); 0 leaves the caller's
     # --- augmentation ---
     aug_rotation: float = 3.14159265    # max |angle| (rad) of the global rotation about z
     aug_flip: bool = True

@@ -4,9 +4,30 @@ The heatmap cell is 0.32 m, so the regressed centre, size and height are coarse;
 each box locate the person better (measured in docs/detection.md)."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from pipeline.crops import points_in_box
+
+
+@dataclass(frozen=True)
+class SortedPoints:
+    """A frame's body points (xyz (N, 3), heights above the ground (N,)) sorted by x once, so that
+    the points near a box are one `searchsorted` slice; shared by both refinements and every
+    refiner pass of a frame (sorting is the costly part at ~60,000 points)."""
+    xyz: np.ndarray
+    height: np.ndarray
+
+    @classmethod
+    def of(cls, xyz: np.ndarray, height: np.ndarray) -> "SortedPoints":
+        order = np.argsort(xyz[:, 0], kind="stable")
+        return cls(xyz[order], height[order])
+
+    def near(self, x: float, reach: float) -> tuple[np.ndarray, np.ndarray]:
+        """(xyz, height) of the points with |x - point x| <= reach."""
+        lo, hi = np.searchsorted(self.xyz[:, 0], [x - reach, x + reach])
+        return self.xyz[lo:hi], self.height[lo:hi]
 
 
 def _dense_top(heights: np.ndarray, support: int = 3, gap: float = 0.1) -> float:
@@ -19,7 +40,8 @@ def _dense_top(heights: np.ndarray, support: int = 3, gap: float = 0.1) -> float
     return float(ordered[dense[0]] if len(dense) else ordered[len(ordered) // 100])
 
 
-def refine_boxes(found, cloud, ground_cut: float, margin: float, min_points: int = 20):
+def refine_boxes(found, cloud, ground_cut: float, margin: float, min_points: int = 20,
+                 points: SortedPoints | None = None):
     """Point-based refinement of each detected box (`found`: Detections from the PreparedCloud
     `cloud`), keeping its yaw and score; returns new Detections.
 
@@ -29,15 +51,14 @@ def refine_boxes(found, cloud, ground_cut: float, margin: float, min_points: int
     sensor, so point extents alone are too small). Heights: bottom on the floor, top at the
     highest supported point under the box (`_dense_top`; points > 0.3 m above the regressed top
     are ignored). Boxes with
-    fewer than `min_points` points keep their regressed values."""
-    body = cloud.height >= ground_cut
-    order = np.argsort(cloud.xyz[body, 0], kind="stable")       # x-sorted: each box reads a slice
-    xyz_all, height_all = cloud.xyz[body][order], cloud.height[body][order]
+    fewer than `min_points` points keep their regressed values. `points`: the cloud's body points
+    (height >= ground_cut) already sorted, when the caller has them."""
+    if points is None:
+        body = cloud.height >= ground_cut
+        points = SortedPoints.of(cloud.xyz[body], cloud.height[body])
     boxes = found.boxes.copy()
     for k, box in enumerate(boxes):
-        reach = 0.5 * np.hypot(box[3], box[4]) + 0.1
-        lo, hi = np.searchsorted(xyz_all[:, 0], [box[0] - reach, box[0] + reach])
-        xyz, height = xyz_all[lo:hi], height_all[lo:hi]
+        xyz, height = points.near(box[0], 0.5 * np.hypot(box[3], box[4]) + 0.1)
         footprint = box.copy()
         footprint[2], footprint[5] = 0.0, 1e9                  # a BEV test only
         inside = points_in_box(xyz, footprint, enlarge=0.1)

@@ -32,6 +32,7 @@ from tqdm import tqdm
 from sim.rng import rng_for
 
 from .config import RefinerConfig
+from .refine import SortedPoints
 
 NUM_OUT = 8          # du, dv, log l, log w, sin 2dyaw, cos 2dyaw, centre z above ground - 0.9, log h
 HEIGHT_OFFSET = 0.9  # m subtracted from heights above ground: inputs centred on a standing person
@@ -103,28 +104,41 @@ def apply_refinement(proposal, out, ground_z: float, height: bool = True) -> np.
 
 
 # -------------------------------------------------------------------------------------- inference
+def average_views(out: np.ndarray, turned: np.ndarray) -> np.ndarray:
+    """One prediction from the network's outputs for a box's frame (`out`) and for the same frame
+    turned by 180 degrees (`turned`: u, v negated, so its centre offset is negated; l, w, the
+    yaw correction modulo 180 degrees, z and h read the same). (..., NUM_OUT) each."""
+    mean = (out + turned) / 2
+    mean[..., :2] = (out[..., :2] - turned[..., :2]) / 2
+    return mean
+
+
 @torch.no_grad()
-def refine_with_net(net: BoxRefinerNet, cfg: RefinerConfig, boxes: np.ndarray, xyz: np.ndarray,
-                    height: np.ndarray, ground_z) -> np.ndarray:
-    """Refined copies of `boxes` (K, 7) from the body points (xyz, height above ground) of the
-    cloud; `ground_z(x, y)` gives the ground height under a box. Boxes with fewer than
-    cfg.min_points points are returned unchanged."""
+def refine_with_net(net: BoxRefinerNet, cfg: RefinerConfig, boxes: np.ndarray, points: SortedPoints,
+                    ground_z) -> np.ndarray:
+    """Refined copies of `boxes` (K, 7) from the frame's body points (`SortedPoints`: xyz and
+    heights above the ground); `ground_z(x, y)` gives the ground height under a box. Boxes with
+    fewer than cfg.min_points points are returned unchanged. With cfg.views == 2 each box is also
+    read in its frame turned by 180 degrees (the same box) and the two predictions are averaged
+    (docs/detection.md: AP70 +6 to +20 points on four validation sequences)."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
     if len(boxes) == 0:
         return boxes.copy()
-    order = np.argsort(xyz[:, 0], kind="stable")           # x-sorted: each box reads a slice
-    xs, hs, x_sorted = xyz[order], height[order], xyz[order, 0]
     inputs, which = [], []
     for k, box in enumerate(boxes):
-        reach = 0.5 * math.hypot(box[3], box[4]) + cfg.crop_margin
-        lo, hi = np.searchsorted(x_sorted, [box[0] - reach, box[0] + reach])
-        pts = proposal_frame_points(xs[lo:hi], hs[lo:hi], box, cfg.crop_margin)
+        xyz, height = points.near(box[0], 0.5 * math.hypot(box[3], box[4]) + cfg.crop_margin)
+        pts = proposal_frame_points(xyz, height, box, cfg.crop_margin)
         if len(pts) >= cfg.min_points:
             inputs.append(sample_points(pts, cfg.num_points))
             which.append(k)
     out = boxes.copy()
     if which:
-        pred = net.eval()(torch.from_numpy(np.stack(inputs))).double().numpy()
+        batch = np.stack(inputs)
+        if cfg.views == 2:
+            batch = np.concatenate([batch, batch * np.array([-1, -1, 1], np.float32)])
+        pred = net.eval()(torch.from_numpy(batch)).double().numpy()
+        if cfg.views == 2:
+            pred = average_views(pred[:len(which)], pred[len(which):])
         for k, p in zip(which, pred):
             out[k] = apply_refinement(boxes[k], p, float(ground_z(boxes[k, 0], boxes[k, 1])), cfg.refine_height)
     return out
@@ -181,6 +195,14 @@ def refiner_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return nn.functional.smooth_l1_loss(pred, target, beta=0.05)
 
 
+def training_settings(settings: dict | None) -> dict | None:
+    """The refiner settings that shape its training (resume compares these; `enabled`, `passes`
+    and `views` only matter at inference)."""
+    if settings is None:
+        return None
+    return {k: v for k, v in settings.items() if k not in ("enabled", "passes", "views")}
+
+
 def train_refiner(persons, cfg: RefinerConfig, seed: int, ckpt_dir: Path, *, save, load,
                   progress: bool = True) -> dict:
     """Train on `persons` (collect_persons); checkpoint after every epoch to
@@ -195,7 +217,7 @@ def train_refiner(persons, cfg: RefinerConfig, seed: int, ckpt_dir: Path, *, sav
     last, start = Path(ckpt_dir) / "refiner_last.pt", 0
     if last.exists():
         state = load(last)
-        if state.get("config") != asdict(cfg):
+        if training_settings(state.get("config")) != training_settings(asdict(cfg)):
             raise ValueError(f"detect.refiner: checkpoint {last} was trained with other settings "
                              f"{state.get('config')}; delete it to start over")
         net.load_state_dict(state["model"])
@@ -236,7 +258,7 @@ def refinement_check(net: BoxRefinerNet, persons, cfg: RefinerConfig, seed: int,
         proposal = perturb_box(truth, cfg, rng)
         xyz = np.zeros((len(rel), 3), np.float32)
         xyz[:, :2] = rel
-        refined = refine_with_net(net, cfg, proposal[None], xyz, height, lambda x, y: ground_z)[0]
+        refined = refine_with_net(net, cfg, proposal[None], SortedPoints.of(xyz, height), lambda x, y: ground_z)[0]
         before.append(iou_matrix(proposal[None], truth[None], "3d")[0, 0])
         after.append(iou_matrix(refined[None], truth[None], "3d")[0, 0])
     return {"proposal_iou": round(float(np.mean(before)), 4), "refined_iou": round(float(np.mean(after)), 4),

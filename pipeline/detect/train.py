@@ -17,6 +17,7 @@ from torch.nn import functional as F
 from tqdm import tqdm
 
 from sim.atomic import atomic_path
+from pipeline.threads import torch_threads
 from sim.rng import rng_for
 
 from .augment import augment_frame, collect_person_bank
@@ -83,6 +84,11 @@ class FrameSource:
 
     def arrays(self, i: int):
         return frame_arrays(self._get(i), name=f"frame {i}")
+
+    def spread(self, n: int) -> list[int]:
+        """Up to n frame indices evenly spread over the whole source (every sequence of a
+        concatenated one), first and last included."""
+        return [int(i) for i in np.unique(np.linspace(0, self._len - 1, min(self._len, n)).round())]
 
 
 # -------------------------------------------------------------------------------------- targets
@@ -155,13 +161,19 @@ def train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool = True,
     optionally point_intensity) for cfg.epochs epochs; returns the path of the final weights
     `out_dir/pointpillars.pt`. Checkpoints: `out_dir/checkpoints/epoch_XXX.pt` and `last.pt`.
     With `resume`, training continues after the last completed epoch found there.
-    `after_step(epoch, step)` is called after every optimiser step (used to test interruptions)."""
+    `after_step(epoch, step)` is called after every optimiser step (used to test interruptions).
+    Runs with cfg.num_threads torch threads (0: the caller's count), restored afterwards."""
     cfg = cfg.validate()
+    with torch_threads(cfg.num_threads):
+        return _train_detector(frames, cfg, out_dir, resume=resume, progress=progress, device=device,
+                               after_step=after_step)
+
+
+def _train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool, progress: bool, device: str,
+                    after_step: Callable[[int, int], None] | None) -> Path:
     out_dir = Path(out_dir)
     ckpt_dir = out_dir / CHECKPOINT_DIR
     source = FrameSource(frames)
-    if cfg.num_threads:
-        torch.set_num_threads(cfg.num_threads)
     model: PointPillarsNet = build_model(cfg).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(source) / cfg.batch_size)
@@ -184,8 +196,7 @@ def train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool = True,
     # sequences of a concatenated one); fixed, so resumes see the same bank
     bank = []
     if cfg.aug_copy_paste > 0:
-        picks = np.unique(np.linspace(0, len(source) - 1, min(len(source), 32)).round().astype(int))
-        bank_frames = [source.arrays(int(i)) for i in picks]
+        bank_frames = [source.arrays(i) for i in source.spread(32)]
         bank = collect_person_bank(bank_frames, [estimate_ground(p, seed=cfg.seed) for p, _, _ in bank_frames])
 
     for epoch in range(start_epoch, cfg.epochs):
@@ -268,11 +279,11 @@ def _detector_check(model: PointPillarsNet, refiner: BoxRefinerNet, source: Fram
     model.eval()
     without = PointPillarsDetector(model, low)
     with_net = PointPillarsDetector(model, low, refiner=refiner)
-    picks = np.unique(np.linspace(0, len(source) - 1, min(len(source), max_frames)).round().astype(int))
+    picks = source.spread(max_frames)
     found = {"without": [], "with": []}
     truth = []
     for i in picks:
-        points, intensity, boxes = source.arrays(int(i))
+        points, intensity, boxes = source.arrays(i)
         truth.append(boxes)
         for key, det in (("without", without), ("with", with_net)):
             d = det(points, intensity)

@@ -24,6 +24,7 @@ from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.samples import encode_sample, synthetic_sample
 from pipeline.pose.train import l1_joint_loss
 from pipeline.pose.volume import CubeConfig
+from pipeline.threads import torch_threads
 
 BENCH_GRID = 32
 BATCH = 4
@@ -54,12 +55,8 @@ def train_samples_per_s(est: PoseEstimator, batch: dict, steps: int) -> float:
 
 def run(threads: int = 2, paper_steps: int = 1, fast_steps: int = 10, grid: int = BENCH_GRID) -> dict[str, float]:
     """All figures (see module docstring); torch's thread count is restored afterwards."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
+    with torch_threads(threads):
         return _run(paper_steps, fast_steps, grid)
-    finally:
-        torch.set_num_threads(old)
 
 
 def _run(paper_steps: int, fast_steps: int, grid: int) -> dict[str, float]:

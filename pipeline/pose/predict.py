@@ -69,12 +69,12 @@ def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int 
         for b in range(0, len(samples), batch_size):
             batch = samples[b:b + batch_size]
             sums = {k: (np.zeros((len(batch), K, 3)), np.zeros((len(batch), K))) for k in estimators}
+            pivots = np.stack([np.asarray(s.center, np.float64) for s in batch])[:, None, :]
             for angle, shift in views:
                 enc = [encode_sample(_view(s, angle, shift * cube.spacing), cube, lidar=lidar,
                                      camera=camera, num_joints=K) for s in batch]
                 t = {k: torch.from_numpy(np.stack([e[k] for e in enc]))
                      for k in ("occupancy", "heatmaps", "center")}
-                pivots = np.stack([np.asarray(s.center, np.float64) for s in batch])[:, None, :]
                 Rz = rotation_z(angle)
                 for name, est in estimators.items():
                     j, h = est.eval()(t["occupancy"], t["heatmaps"], t["center"])

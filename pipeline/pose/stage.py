@@ -20,7 +20,6 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from pipeline.baselines.dlt import triangulate_joints
 from pipeline.detect.track import match_boxes
@@ -30,6 +29,7 @@ from pipeline.pose.predict import predict_many
 from pipeline.pose.samples import PersonSample, samples_from_frame
 from pipeline.pose.train import AugmentConfig, TrainConfig, fit_many, load_estimator
 from pipeline.pose.volume import CubeConfig
+from pipeline.threads import torch_threads
 from sim.atomic import write_text_atomic
 from sim.rng import rng_for
 from sim.skeleton import JOINTS15
@@ -59,7 +59,7 @@ class PoseStageConfig:
     crop_enlarge: float = 0.2                # m, box enlargement when cropping points
     # evaluate: test-time views per person averaged (pipeline.pose.predict; 1 = plain prediction)
     tta_views: int = 1
-    torch_threads: int = 0                   # 0 = torch default
+    torch_threads: int = 0                   # 0 = the caller's count (the default study pins 2)
 
     def __post_init__(self):
         self.validate()
@@ -195,8 +195,11 @@ def training_samples(cfg: PoseStageConfig, ds=None) -> list[PersonSample]:
 
 def pretrain(cfg: PoseStageConfig, ds=None) -> dict[str, list[float]]:
     """Train every variant; returns the loss history per variant."""
-    if cfg.torch_threads:
-        torch.set_num_threads(cfg.torch_threads)
+    with torch_threads(cfg.torch_threads):
+        return _pretrain(cfg, ds)
+
+
+def _pretrain(cfg: PoseStageConfig, ds) -> dict[str, list[float]]:
     samples = training_samples(cfg, ds)
     # all variants in lockstep: each augmented batch is encoded once (encoding dominates on CPU)
     models = {v: (cfg.model_config(v), Path(cfg.out_dir) / f"{v}.pt") for v in cfg.variants}
@@ -206,8 +209,11 @@ def pretrain(cfg: PoseStageConfig, ds=None) -> dict[str, list[float]]:
 
 def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
     """Evaluate every trained variant and the DLT baseline on the test split; write the files."""
-    if cfg.torch_threads:
-        torch.set_num_threads(cfg.torch_threads)
+    with torch_threads(cfg.torch_threads):
+        return _evaluate(cfg, ds)
+
+
+def _evaluate(cfg: PoseStageConfig, ds) -> dict:
     ds = ds if ds is not None else _open_dataset(cfg.test_data)
     crops = {"source": "ground-truth boxes", "box_jitter_m": cfg.box_jitter}
     if cfg.detector_checkpoint:
