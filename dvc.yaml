@@ -21,13 +21,21 @@ stages:
       - output.shard_frames
     outs:
       - data/sim/train
+      - data/sim/train_01
+      - data/sim/train_02
+      - data/sim/train_03
+      - data/sim/train_04
       - data/sim/test
 
   detect_train:
-    cmd: python -m pipeline.detect.stage train --params params.yaml --train data/sim/train --out data/detect
+    cmd: python -m pipeline.detect.stage train --params params.yaml --train data/sim/train data/sim/train_01 data/sim/train_02 data/sim/train_03 data/sim/train_04 --out data/detect
     deps:
       - pipeline/detect
       - data/sim/train
+      - data/sim/train_01
+      - data/sim/train_02
+      - data/sim/train_03
+      - data/sim/train_04
     params:
       - detect
     outs:

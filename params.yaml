@@ -206,7 +206,7 @@ detect:
   refine_boxes: true
   refine_margin: 0.06
   seed: 0
-  epochs: 30
+  epochs: 8
   batch_size: 4
   lr: 0.002
   weight_decay: 0.0001
@@ -232,7 +232,7 @@ detect:
     box_margin: 0.05
   refiner:
     enabled: true
-    epochs: 80
+    epochs: 16
     batch_size: 64
     lr: 0.002
     width: 64
@@ -304,6 +304,22 @@ splits:
   train:
     seed: 0
     frames: 60
+  train_01:
+    seed: 1
+    frames: 60
+    images: false
+  train_02:
+    seed: 2
+    frames: 60
+    images: false
+  train_03:
+    seed: 3
+    frames: 60
+    images: false
+  train_04:
+    seed: 4
+    frames: 60
+    images: false
   test:
     seed: 1000
     frames: 20

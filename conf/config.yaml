@@ -22,14 +22,25 @@ raycast_faces: 4000      # triangles of each body's ray-casting proxy (0 = the f
 
 # What the DVC `simulate` stage writes (data/sim/<split>); the test split uses unseen seeds, so
 # unseen avatars and motion.
+# train_01..04: four more sequences (40 more avatars) for the detector only, without camera images
+# (cheap: LiDAR at ~12 frames/s); body variety is what the box refiner learns from (docs/detection.md:
+# on validation sequences AP70 3D rose from 53/69/74 to 66/67/77 with them, AP50 81 -> 97 on the
+# hardest). The pose stage trains on `train` only.
 splits:
   train: {seed: 0, frames: 60}
+  train_01: {seed: 1, frames: 60, images: false}
+  train_02: {seed: 2, frames: 60, images: false}
+  train_03: {seed: 3, frames: 60, images: false}
+  train_04: {seed: 4, frames: 60, images: false}
   test: {seed: 1000, frames: 20}
 
-# The default study must finish in ~20 minutes on 2 CPU cores: fewer detector epochs than the
-# documented full run (`detect.epochs=60`, docs/detection.md).
+# The default study must finish in ~20 minutes on 2 CPU cores: the detector sees 300 frames
+# (train + train_01..04) for 8 epochs (600 steps) and its box refiner their 3,000 persons for 16
+# epochs (~750 steps); the documented long run: 600 frames x 40 epochs (docs/detection.md).
 detect:
-  epochs: 30
+  epochs: 8
+  refiner:
+    epochs: 16
 
 # Pose pretraining and evaluation (pipeline.pose.stage.PoseStageConfig; the network and cube come
 # from the `model` group). Sized for the ~20-minute CPU budget of the default study.

@@ -7,7 +7,9 @@ source "$(dirname "$0")/experiment.sh"
 P=data/params_detect_cross_rig.yaml
 require data/sim/test detect_cross_rig
 compose_and_simulate detect_cross_rig "$P" data/sim_panoptic "$@"
-$PY -m pipeline.detect.stage train --params "$P" --train data/sim_panoptic/train --out data/detect_cross_rig
+# every split but the test split is training data (train and the LiDAR-only train_01..04)
+mapfile -t TRAIN < <(training_splits "$P" data/sim_panoptic)
+$PY -m pipeline.detect.stage train --params "$P" --train "${TRAIN[@]}" --out data/detect_cross_rig
 $PY -m pipeline.detect.stage eval --params params.yaml --test data/sim/test \
   --checkpoint data/detect_cross_rig/pointpillars.pt \
   --metrics metrics/detect_cross_rig.json --pr metrics/detect_cross_rig_pr.csv

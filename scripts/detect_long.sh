@@ -9,12 +9,7 @@ P=data/params_detect_long.yaml
 require data/sim/test detect_long
 compose_and_simulate detect_long "$P" data/sim_long "$@"
 # every split of the experiment but its test split is training data
-mapfile -t TRAIN < <($PY -c '
-import sys, yaml
-for name in yaml.safe_load(open(sys.argv[1]))["splits"]:
-    if name != "test":
-        print(f"data/sim_long/{name}")
-' "$P")
+mapfile -t TRAIN < <(training_splits "$P" data/sim_long)
 start=$(date +%s)
 $PY -m pipeline.detect.stage train --params "$P" --train "${TRAIN[@]}" --out data/detect_long
 echo "detect_long: training took $(( $(date +%s) - start )) s"

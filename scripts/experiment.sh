@@ -5,6 +5,8 @@
 #                                 compose +experiment=EXPERIMENT with the user's Hydra overrides
 #                                 into PARAMS and simulate its splits under SIM_ROOT (finished
 #                                 shards are skipped, so reruns resume)
+#   training_splits PARAMS SIM_ROOT  print SIM_ROOT/<split> for every split of PARAMS but `test`,
+#                                 sorted by name (a stable training order)
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 PY=.venv/bin/python
@@ -18,4 +20,13 @@ compose_and_simulate() {
   shift 3
   $PY -m sim.params --out "$params" +experiment="$experiment" "$@"
   $PY -m sim.stage --params "$params" --out-root "$sim_root"
+}
+
+training_splits() {
+  $PY -c '
+import sys, yaml
+for name in sorted(yaml.safe_load(open(sys.argv[1]))["splits"]):
+    if name != "test":
+        print(f"{sys.argv[2]}/{name}")
+' "$1" "$2"
 }

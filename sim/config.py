@@ -234,8 +234,10 @@ class OutputConfig:
 
 @dataclass
 class SplitConfig:
+    """One split the DVC `simulate` stage writes (sim/stage.py)."""
     seed: int
     frames: int
+    images: bool = True    # false: no camera images for this split, whatever `render` says
 
 
 def _section_schemas() -> dict[str, type]:

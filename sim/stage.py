@@ -1,7 +1,9 @@
 """DVC stage `simulate`: write every split listed under `splits` in params.yaml.
 
-Plain `dvc repro` does not compose Hydra configs, so this stage reads the committed params.yaml
-(which `python -m sim.params` keeps equal to the composition of conf/)."""
+A split is `{seed, frames}` and optionally `images: false` (LiDAR, labels and simulated 2D only,
+whatever `render` says: the detector's extra training sequences need no camera images, which are
+most of the simulation time). Plain `dvc repro` does not compose Hydra configs, so this stage reads
+the committed params.yaml (which `python -m sim.params` keeps equal to the composition of conf/)."""
 from __future__ import annotations
 
 import argparse
@@ -10,6 +12,17 @@ import sys
 from pathlib import Path
 
 import yaml
+
+
+def split_params(params: dict, name: str, split: dict, out_root) -> dict:
+    """The simulator's settings for one split: `params` with the split's seed, frame count and
+    output directory, and camera images switched off by `images: false` (the split's keys are
+    validated with the rest of the config by sim.config.load_config: SplitConfig)."""
+    cfg = copy.deepcopy(params)
+    cfg.update(seed=split["seed"], frames=split["frames"], out=str(Path(out_root) / name))
+    if split.get("images", True) is False:
+        cfg["render"] = {**(cfg.get("render") or {}), "enabled": False}
+    return cfg
 
 
 def main(argv=None) -> None:
@@ -30,10 +43,8 @@ def main(argv=None) -> None:
         print(f"config error: {args.params}: splits: no splits to simulate", file=sys.stderr)
         sys.exit(2)
     for name, split in splits.items():
-        cfg = copy.deepcopy(params)
-        cfg.update(seed=split["seed"], frames=split["frames"], out=str(Path(args.out_root) / name))
-        try:
-            sim_cfg = load_config(cfg)
+        try:                     # the first call validates every split's keys: nothing is written
+            sim_cfg = load_config(split_params(params, name, split, args.out_root))
         except ConfigError as e:
             print(f"config error: {e}", file=sys.stderr)
             sys.exit(2)

@@ -98,3 +98,33 @@ def test_cli_unknown_override_key_is_one_line(tmp_path):
     assert r.returncode == 2
     lines = [l for l in r.stderr.strip().splitlines() if l.strip()]
     assert len(lines) == 1 and "rig.colour" in lines[0], r.stderr
+
+
+def test_simulate_stage_splits_set_seed_frames_output_and_may_drop_images():
+    import pytest
+    import yaml
+
+    from sim.config import ConfigError, load_config
+    from sim.params import compose_params
+    from sim.stage import split_params
+    params = {"seed": 0, "frames": 20, "out": "x", "render": {"enabled": True, "scale": 1.0}}
+    cfg = split_params(params, "train_01", {"seed": 1, "frames": 60, "images": False}, "data/sim")
+    assert (cfg["seed"], cfg["frames"], cfg["out"]) == (1, 60, "data/sim/train_01")
+    assert cfg["render"] == {"enabled": False, "scale": 1.0} and params["render"]["enabled"] is True
+    assert split_params(params, "train", {"seed": 0, "frames": 60}, "d")["render"]["enabled"] is True
+    full = yaml.safe_load(compose_params([]))
+    assert load_config(split_params(full, "train_01", full["splits"]["train_01"], "d")).render.enabled is False
+    full["splits"]["train"]["image"] = False
+    with pytest.raises(ConfigError, match="splits.train.image: unknown key"):
+        load_config(full)
+
+
+def test_default_study_simulates_lidar_only_detector_sequences():
+    import yaml
+
+    from sim.params import compose_params
+    splits = yaml.safe_load(compose_params([]))["splits"]
+    extra = [k for k in splits if k not in ("train", "test")]
+    assert extra and all(splits[k].get("images") is False for k in extra)
+    seeds = [s["seed"] for s in splits.values()]
+    assert len(set(seeds)) == len(seeds)                  # no sequence repeats another
