@@ -10,10 +10,9 @@ import torch
 from pipeline.detect import DetectorConfig, load_detector
 from pipeline.detect.boxes import iou_matrix
 from pipeline.detect.config import RefinerConfig
-from pipeline.detect.refine_net import (BoxRefinerNet, apply_refinement, collect_persons, perturb_box,
+from pipeline.detect.refine_net import (BoxRefinerNet, PointwiseRefiner, apply_refinement, collect_persons, perturb_box,
                                         proposal_frame_points, refine_with_net, refinement_check, refinement_target,
                                         sample_points, train_refiner)
-from pipeline.detect.pointpillars import fuse_batchnorm
 from pipeline.detect.refine import SortedPoints
 from pipeline.detect.synthetic import SyntheticDataset
 from pipeline.detect.train import _body_points, save_atomic, train_detector
@@ -74,14 +73,14 @@ def test_two_views_make_the_refined_box_independent_of_how_the_proposal_is_writt
     assert abs((a[6] - b[6] + math.pi / 2) % math.pi - math.pi / 2) < 1e-6
     a, b = results[1]
     assert not np.allclose(a[:6], b[:6], atol=1e-3)      # one view depends on the writing
-    # the detector runs the refiner with its BatchNorms folded into the convolutions
+    # the detector runs the refiner's inference form: BatchNorms folded, 1x1 convolutions as Linear
     for m in net.modules():
         if isinstance(m, torch.nn.BatchNorm1d):
             m.running_mean.uniform_(-0.5, 0.5)
             m.running_var.uniform_(0.5, 2.0)
     x = torch.randn(4, 64, 3)
     with torch.no_grad():
-        torch.testing.assert_close(fuse_batchnorm(net)(x), net(x), atol=1e-4, rtol=1e-4)
+        torch.testing.assert_close(PointwiseRefiner(net)(x), net(x), atol=1e-4, rtol=1e-4)
 
 
 def _persons(dataset, cfg):

@@ -24,7 +24,7 @@ from torch.nn import functional as F
 
 from .boxes import rotated_nms
 from .refine import SortedPoints, refine_boxes
-from .refine_net import BoxRefinerNet, refine_with_net
+from .refine_net import BoxRefinerNet, PointwiseRefiner, refine_with_net
 from .config import DetectorConfig
 from .ground import GroundPlane, estimate_ground, sanitize_points
 
@@ -209,7 +209,7 @@ class PointPillarsDetector:
             self.model = fuse_batchnorm(self.model)
         self.cfg = cfg
         self.device = device
-        self.refiner = None if refiner is None else (fuse_batchnorm(refiner) if fuse else refiner.eval())
+        self.refiner = None if refiner is None else (PointwiseRefiner(refiner) if fuse else refiner.eval())
 
     @torch.no_grad()
     def __call__(self, points, intensity=None, ground: GroundPlane | None = None) -> Detections:
@@ -239,8 +239,7 @@ class PointPillarsDetector:
 
 def fuse_batchnorm(model: nn.Module) -> nn.Module:
     """An inference copy with every BatchNorm folded into the preceding conv / linear layer of its
-    nn.Sequential (same outputs up to float rounding; BatchNorm was ~20 % of the CPU forward time
-    of PointPillars and ~15 % of the box refiner's)."""
+    nn.Sequential (same outputs up to float rounding; BatchNorm was ~20 % of the CPU forward time)."""
     import copy
 
     from torch.nn.utils.fusion import fuse_conv_bn_eval, fuse_linear_bn_eval
@@ -253,7 +252,7 @@ def fuse_batchnorm(model: nn.Module) -> nn.Module:
             if isinstance(norm, (nn.BatchNorm1d, nn.BatchNorm2d)):
                 if isinstance(layer, nn.ConvTranspose2d):
                     seq[i] = fuse_conv_bn_eval(layer, norm, transpose=True)
-                elif isinstance(layer, (nn.Conv1d, nn.Conv2d)):
+                elif isinstance(layer, nn.Conv2d):
                     seq[i] = fuse_conv_bn_eval(layer, norm)
                 elif isinstance(layer, nn.Linear):
                     seq[i] = fuse_linear_bn_eval(layer, norm)

@@ -20,6 +20,7 @@ frames independently of PointPillars (and can be retrained alone).
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import asdict
 from pathlib import Path
@@ -53,6 +54,31 @@ class BoxRefinerNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:          # x (B, N, 3)
         return self.head(self.points(x.transpose(1, 2)).max(dim=2).values)
+
+
+class PointwiseRefiner(nn.Module):
+    """The inference form of a trained BoxRefinerNet, the same function: BatchNorms folded into the
+    1x1 convolutions, which become Linear layers on (B, N, C). Why: on CPU a 1x1 Conv1d runs as a
+    convolution, a Linear as one GEMM; measured ~2x faster for the refiner's batches (docs/detection.md)."""
+
+    def __init__(self, net: BoxRefinerNet):
+        super().__init__()
+        from torch.nn.utils.fusion import fuse_conv_bn_eval
+        net = net.eval()
+        layers = []
+        for i in range(0, len(net.points), 3):                # (Conv1d, BatchNorm1d, ReLU) blocks
+            conv = fuse_conv_bn_eval(net.points[i], net.points[i + 1])
+            linear = nn.Linear(conv.in_channels, conv.out_channels)
+            with torch.no_grad():
+                linear.weight.copy_(conv.weight[:, :, 0])
+                linear.bias.copy_(conv.bias)
+            layers += [linear, nn.ReLU(inplace=True)]
+        self.points = nn.Sequential(*layers)
+        self.head = copy.deepcopy(net.head)
+        self.eval()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:          # x (B, N, 3)
+        return self.head(self.points(x).max(dim=1).values)
 
 
 def build_refiner(cfg: RefinerConfig, seed: int) -> BoxRefinerNet:
@@ -114,7 +140,7 @@ def average_views(out: np.ndarray, turned: np.ndarray) -> np.ndarray:
 
 
 @torch.no_grad()
-def refine_with_net(net: BoxRefinerNet, cfg: RefinerConfig, boxes: np.ndarray, points: SortedPoints,
+def refine_with_net(net: BoxRefinerNet | PointwiseRefiner, cfg: RefinerConfig, boxes: np.ndarray, points: SortedPoints,
                     ground_z) -> np.ndarray:
     """Refined copies of `boxes` (K, 7) from the frame's body points (`SortedPoints`: xyz and
     heights above the ground); `ground_z(x, y)` gives the ground height under a box. Boxes with
