@@ -59,7 +59,7 @@ class BoxRefinerNet(nn.Module):
 class PointwiseRefiner(nn.Module):
     """The inference form of a trained BoxRefinerNet, the same function: BatchNorms folded into the
     1x1 convolutions, which become Linear layers on (B, N, C). Why: on CPU a 1x1 Conv1d runs as a
-    convolution, a Linear as one GEMM; measured ~2x faster for the refiner's batches (docs/detection.md)."""
+    convolution, a Linear as one GEMM (docs/detection.md: ~12 ms less per detected frame)."""
 
     def __init__(self, net: BoxRefinerNet):
         super().__init__()
@@ -146,7 +146,7 @@ def refine_with_net(net: BoxRefinerNet | PointwiseRefiner, cfg: RefinerConfig, b
     heights above the ground); `ground_z(x, y)` gives the ground height under a box. Boxes with
     fewer than cfg.min_points points are returned unchanged. With cfg.views == 2 each box is also
     read in its frame turned by 180 degrees (the same box) and the two predictions are averaged
-    (docs/detection.md: AP70 +6 to +20 points on four validation sequences)."""
+    (docs/detection.md: AP70 +9 to +24 points on the validation sequences)."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
     if len(boxes) == 0:
         return boxes.copy()
