@@ -1,10 +1,12 @@
 """Detection speed on one synthetic basketball frame (4 sensors, 10 people, ~120,000 points,
 28 x 15 m court inside the default 36 x 19.2 m range):
 
-    python -m pipeline.detect.bench [--threads 1] [--checkpoint data/detect/pointpillars.pt]
+    python -m pipeline.detect.bench [--threads 2] [--checkpoint data/detect/pointpillars.pt]
 
-prints `name: value` lines. One torch thread by default: on the shared 2-core development machine
-two threads contend with other processes and measured 2-3x slower wall times (docs/detection.md).
+prints `name: value` lines. Two torch threads by default, the target's "2 CPU cores" (session 4 on
+the idle 2-core VM: 62-79 ms at 2 threads, 83-107 at 1); on a machine busy with other work, two
+threads can be slower than one (sessions 1-2 measured 2-3x), so `--threads 1` is the check there
+(docs/detection.md).
 Without a trained checkpoint the PointPillars latency is measured with an untrained network whose score threshold is 0 and max_detections 16, so that 32 heatmap peaks go
 through decoding and rotated NMS, about what a trained model passes for 10 people."""
 from __future__ import annotations
@@ -63,7 +65,7 @@ def anchor_match_study(boxes: np.ndarray, cfg: DetectorConfig, anchor_lw=(0.40, 
 DEFAULT_CHECKPOINT = Path("data/detect/pointpillars.pt")
 
 
-def run(threads: int = 1, repeats: int = 9, checkpoint=DEFAULT_CHECKPOINT) -> dict[str, float]:
+def run(threads: int = 2, repeats: int = 9, checkpoint=DEFAULT_CHECKPOINT) -> dict[str, float]:
     with torch_threads(threads):
         return _run(repeats, checkpoint)
 
@@ -103,7 +105,7 @@ def _run(repeats: int, checkpoint) -> dict[str, float]:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m pipeline.detect.bench")
-    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=9)
     parser.add_argument("--checkpoint", default=str(DEFAULT_CHECKPOINT))
     args = parser.parse_args(argv)

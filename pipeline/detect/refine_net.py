@@ -12,7 +12,8 @@ Input: the body points (above `ground_cut`) within the proposal's footprint grow
 fewer). Output: du, dv (the centre offset in the proposal frame), log l, log w, sin / cos of
 2 x (yaw - proposal yaw) (so the yaw correction lives in (-90, 90] degrees like the box symmetry),
 the box centre's height above the ground minus 0.9 m and log h; `refine_height: false` keeps the
-point-based z and h of refine.py instead.
+point-based z and h of refine.py instead. At inference each box is read `views` times (2: also in
+its frame turned by 180 degrees, the same box; the predictions averaged), `passes` times over.
 Training proposals are ground-truth boxes perturbed like the detector's measured errors (centre,
 yaw with a fraction drawn uniformly in +-90 deg, l / w log-normal), with a random rotation about
 the person and point dropout, so the stage is trained on every labelled person of the training
