@@ -4,7 +4,7 @@
     python -m pipeline.detect.bench [--threads 2] [--checkpoint data/detect/pointpillars.pt]
 
 prints `name: value` lines. Two torch threads by default, the target's "2 CPU cores" (session 4 on
-the idle 2-core VM: 62-79 ms at 2 threads, 83-107 at 1); on a machine busy with other work, two
+the 2-core VM: 58-79 ms at 2 threads, 83-107 at 1); on a machine busy with other work, two
 threads can be slower than one (sessions 1-2 measured 2-3x), so `--threads 1` is the check there
 (docs/detection.md).
 Without a trained checkpoint the PointPillars latency is measured with an untrained network whose score threshold is 0 and max_detections 16, so that 32 heatmap peaks go
@@ -102,6 +102,7 @@ def _run(repeats: int, checkpoint) -> dict[str, float]:
     figures["detect_bev_cells"] = float(nx * ny)
     figures["detect_params"] = float(sum(p.numel() for p in pointpillars.model.parameters()))
     return figures
+
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m pipeline.detect.bench")

@@ -16,8 +16,8 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
-from sim.atomic import atomic_path
 from pipeline.threads import torch_threads
+from sim.atomic import atomic_path
 from sim.rng import rng_for
 
 from .augment import augment_frame, collect_person_bank
