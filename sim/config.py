@@ -15,7 +15,10 @@ from typing import Any
 import numpy as np
 
 
-class ConfigError(ValueError):
+from sim.errors import UserError
+
+
+class ConfigError(UserError):
     """A configuration problem, reported as one line naming the key."""
 
 

@@ -21,11 +21,12 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from sim.errors import UserError
 from sim.geometry import Camera
 from sim.shards import SCHEMA_VERSION, TABLES, shard_name
 
 
-class DatasetError(ValueError):
+class DatasetError(UserError):
     """A missing, corrupt or incompatible dataset file, named in the message."""
 
 
