@@ -28,19 +28,35 @@ def _like(value, ref):
     return np.asarray(value, dtype=ref.dtype if np.issubdtype(ref.dtype, np.floating) else np.float64)
 
 
-def distort_normalized(xy, dist):
-    """Apply OpenCV radial-tangential distortion to normalised image coordinates (..., 2)."""
-    k1, k2, p1, p2, k3 = (dist[i] for i in range(5))
-    x, y = xy[..., 0], xy[..., 1]
+def _is_torch(x) -> bool:
+    return type(x).__module__.startswith("torch")
+
+
+def _distort_xy(x, y, dist):
+    """The OpenCV radial-tangential model on normalised coordinates x, y (any matching shapes);
+    dist (..., 5) whose leading dims broadcast against x's leading dims (trailing axis of x is
+    the point axis)."""
+    k1, k2, p1, p2, k3 = (dist[..., i, None] for i in range(5))
     r2 = x * x + y * y
     radial = 1 + k1 * r2 + k2 * r2 * r2 + k3 * r2 * r2 * r2
     xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
     yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-    if type(xy).__module__.startswith("torch"):
+    return xd, yd
+
+
+def _stack2(a, b):
+    if _is_torch(a):
         import torch
 
-        return torch.stack([xd, yd], dim=-1)
-    return np.stack([xd, yd], axis=-1)
+        return torch.stack([a, b], dim=-1)
+    return np.stack([a, b], axis=-1)
+
+
+def distort_normalized(xy, dist):
+    """Apply OpenCV radial-tangential distortion to normalised image coordinates (..., 2)."""
+    d = _like(dist, xy).reshape(-1)[:5]
+    xd, yd = _distort_xy(xy[..., 0], xy[..., 1], d)
+    return _stack2(xd, yd)
 
 
 def undistort_normalized(xy_d: np.ndarray, dist: np.ndarray, iterations: int = 20) -> np.ndarray:
@@ -54,38 +70,75 @@ def undistort_normalized(xy_d: np.ndarray, dist: np.ndarray, iterations: int = 2
     return xy
 
 
-def project_points(X, K, R, t, dist=None, min_depth: float = 1e-6):
-    """Project world points X (..., 3) to pixels. Returns (uv (..., 2), depth (...)).
+def project_batched(X, K, R, t, dist=None, min_depth: float = 1e-6):
+    """The project's one projection formula, batched over cameras (NumPy or torch, differentiable).
 
-    Points at or behind the camera (depth <= min_depth) get uv = NaN so callers cannot mistake them
-    for image points. Works on NumPy arrays and torch tensors alike (parameters follow X's type).
+    X (..., N, 3) world points; K (..., 3, 3), R (..., 3, 3), t (..., 3) and dist (..., 5) or None
+    are camera parameters whose leading dims `...` broadcast against X's leading dims: e.g. X
+    (B, 1, N, 3) with K (B, V, 3, 3) projects every person's points into every view. Returns
+    uv (..., N, 2) pixels and depth (..., N); points at or behind the camera (depth <= min_depth)
+    get uv = NaN. Camera parameters follow X's type, dtype and device.
     """
     K, R, t = _like(K, X), _like(R, X), _like(t, X)
-    Xc = X @ R.T + t
+    Xc = X @ R.swapaxes(-1, -2) + t[..., None, :]
     depth = Xc[..., 2]
     safe = depth > min_depth
-    if type(X).__module__.startswith("torch"):
+    if _is_torch(X):
         import torch
 
         denom = torch.where(safe, depth, torch.ones_like(depth))
-        xy = Xc[..., :2] / denom[..., None]
     else:
         denom = np.where(safe, depth, 1.0)
-        xy = Xc[..., :2] / denom[..., None]
-    if dist is not None and np.any(np.asarray(dist if not hasattr(dist, "cpu") else dist.cpu())):
-        xy = distort_normalized(xy, _like(dist, X))
-    u = K[0, 0] * xy[..., 0] + K[0, 1] * xy[..., 1] + K[0, 2]
-    v = K[1, 1] * xy[..., 1] + K[1, 2]
-    if type(X).__module__.startswith("torch"):
+    x, y = Xc[..., 0] / denom, Xc[..., 1] / denom
+    if dist is not None:
+        x, y = _distort_xy(x, y, _like(dist, X))
+    u = K[..., 0, 0, None] * x + K[..., 0, 1, None] * y + K[..., 0, 2, None]
+    v = K[..., 1, 1, None] * y + K[..., 1, 2, None]
+    uv = _stack2(u, v)
+    if _is_torch(X):
         import torch
 
-        uv = torch.stack([u, v], dim=-1)
-        nan = torch.full_like(uv, float("nan"))
-        uv = torch.where(safe[..., None], uv, nan)
+        uv = torch.where(safe[..., None], uv, torch.full_like(uv, float("nan")))
     else:
-        uv = np.stack([u, v], axis=-1)
         uv = np.where(safe[..., None], uv, np.nan)
     return uv, depth
+
+
+def project_points(X, K, R, t, dist=None, min_depth: float = 1e-6):
+    """Project world points X (..., 3) through one camera to pixels. Returns (uv (..., 2), depth (...)).
+
+    A thin wrapper of `project_batched` (the one formula). Points at or behind the camera get
+    uv = NaN so callers cannot mistake them for image points. NumPy arrays and torch tensors alike.
+    """
+    shape = tuple(X.shape[:-1])
+    flat = X.reshape(-1, 3)
+    # an all-zero distortion is the identity: skipping it is exact and saves the simulator time
+    if dist is not None and not np.any(np.asarray(dist if not hasattr(dist, "cpu") else dist.cpu())):
+        dist = None
+    uv, depth = project_batched(flat, K, R, t, dist, min_depth)
+    return uv.reshape(shape + (2,)), depth.reshape(shape)
+
+
+def scale_intrinsics(K, factor: float):
+    """K (..., 3, 3) for images resized by `factor` (NumPy or torch). With pixel centres at
+    integers, a pixel u maps to (u + 0.5) * factor - 0.5."""
+    K = K.clone() if _is_torch(K) else np.array(K, dtype=np.float64, copy=True)
+    K[..., 0, 0] *= factor
+    K[..., 1, 1] *= factor
+    K[..., 0, 1] *= factor
+    K[..., 0, 2] = (K[..., 0, 2] + 0.5) * factor - 0.5
+    K[..., 1, 2] = (K[..., 1, 2] + 0.5) * factor - 0.5
+    return K
+
+
+def repose_for_world_rotation(R, t, rotation, pivot):
+    """Extrinsics (R', t') under which a camera sees the world rotated by `rotation` about
+    `pivot` (X' = rotation (X - c) + c) exactly as (R, t) saw the original world, so image
+    coordinates stay valid: R' = R rotation^T, t' = t + R c - R' c. Batched over leading dims
+    (R (..., 3, 3), t (..., 3), rotation (..., 3, 3), pivot (..., 3)); NumPy or torch."""
+    R2 = R @ rotation.swapaxes(-1, -2)
+    t2 = t + (R @ pivot[..., None])[..., 0] - (R2 @ pivot[..., None])[..., 0]
+    return R2, t2
 
 
 @dataclass
@@ -156,22 +209,22 @@ class Camera:
 
         With pixel centres at integers, a pixel u maps to (u + 0.5) * factor - 0.5.
         """
-        K = self.K.copy()
-        K[0, 0] *= factor
-        K[1, 1] *= factor
-        K[0, 1] *= factor
-        K[0, 2] = (K[0, 2] + 0.5) * factor - 0.5
-        K[1, 2] = (K[1, 2] + 0.5) * factor - 0.5
+        K = scale_intrinsics(self.K, factor)
         return Camera(K=K, R=self.R, t=self.t, width=int(round(self.width * factor)),
                       height=int(round(self.height * factor)), dist=self.dist, name=self.name)
+
+    def with_world_rotated(self, rotation, pivot) -> "Camera":
+        """The camera that sees the world rotated by `rotation` (3x3) about `pivot` exactly as
+        this one sees the original (repose_for_world_rotation), so 2D detections stay valid."""
+        R2, t2 = repose_for_world_rotation(self.R, self.t, np.asarray(rotation, np.float64),
+                                           np.asarray(pivot, np.float64).reshape(3))
+        return Camera(K=self.K, R=R2, t=t2, width=self.width, height=self.height, dist=self.dist,
+                      name=self.name)
 
     # --- projection -----------------------------------------------------------------------------
     def project(self, X, distort: bool = True):
         """World points (..., 3) -> (pixels (..., 2), depth (...)). NaN pixels behind the camera."""
         return project_points(X, self.K, self.R, self.t, self.dist if distort else None)
-
-    def world_to_camera(self, X):
-        return X @ _like(self.R, X).T + _like(self.t, X)
 
     def in_image(self, uv, margin: float = 0.0):
         """Boolean mask of pixels inside the image (pixel centres 0..W-1, 0..H-1; NaN -> False)."""
@@ -208,11 +261,6 @@ def invert_pose(T: np.ndarray) -> np.ndarray:
     return pose_matrix(R.T, -R.T @ t)
 
 
-def transform_points(T: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """Apply a 4x4 rigid transform to points (..., 3)."""
-    return X @ T[:3, :3].T + T[:3, 3]
-
-
 def rotation_x(a: float) -> np.ndarray:
     c, s = np.cos(a), np.sin(a)
     return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
@@ -226,12 +274,6 @@ def rotation_y(a: float) -> np.ndarray:
 def rotation_z(a: float) -> np.ndarray:
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-
-
-def yaw_pitch_roll(yaw: float, pitch: float, roll: float) -> np.ndarray:
-    """Sensor->world rotation from yaw (about z), pitch (about y, positive tilts x-forward down
-    for the Livox frame: x forward, y left, z up) and roll (about x), applied roll first."""
-    return rotation_z(yaw) @ rotation_y(pitch) @ rotation_x(roll)
 
 
 def look_at_rotation(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
@@ -263,5 +305,120 @@ def lidar_look_at(eye, target) -> np.ndarray:
     return pose_matrix(np.stack([x, y, z], axis=1), eye)
 
 
-def yaw_of_rotation(R: np.ndarray) -> float:
-    return float(np.arctan2(R[1, 0], R[0, 0]))
+# --- batched torch cameras ----------------------------------------------------------------------
+@dataclass
+class CameraTensors:
+    """A batch of rigs as torch tensors: B samples x V views, padded over views.
+
+    K (B, V, 3, 3), R (B, V, 3, 3), t (B, V, 3), dist (B, V, 5), size (B, V, 2) [width, height]
+    in pixels, valid (B, V) bool (False for padding views, which have K = R = I, t = 0, size 0 and
+    so see nothing). Built by `stack_cameras`; the same OpenCV model as Camera, through
+    `project_batched`.
+    """
+
+    K: Any
+    R: Any
+    t: Any
+    dist: Any
+    size: Any
+    valid: Any
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.K.shape[0])
+
+    @property
+    def num_views(self) -> int:
+        return int(self.K.shape[1])
+
+    def project(self, X, distort: bool = True):
+        """X (B, N, 3) (the same points for every view) or (B, V, N, 3) world points ->
+        uv (B, V, N, 2) pixels (NaN behind the camera), depth (B, V, N). Differentiable."""
+        if X.dim() == 3:
+            X = X[:, None]
+        return project_batched(X, self.K, self.R, self.t, self.dist if distort else None)
+
+    def in_image(self, uv, margin: float = 0.0):
+        """(B, V, N) bool: pixel inside its view's image (as Camera.in_image; NaN -> False;
+        padding views -> False)."""
+        w = self.size[..., 0, None].to(uv.dtype)
+        h = self.size[..., 1, None].to(uv.dtype)
+        u, v = uv[..., 0], uv[..., 1]
+        return ((u >= -0.5 + margin) & (u <= w - 0.5 - margin) & (v >= -0.5 + margin)
+                & (v <= h - 0.5 - margin) & self.valid[..., None])
+
+    def scaled(self, factor: float) -> "CameraTensors":
+        """As Camera.scaled for every view (e.g. heatmap resolution)."""
+        import torch
+
+        size = torch.round(self.size.to(torch.float64) * factor).to(self.size.dtype)
+        return CameraTensors(scale_intrinsics(self.K, factor), self.R, self.t, self.dist,
+                             torch.where(self.valid[..., None], size, torch.zeros_like(size)),
+                             self.valid)
+
+    def with_world_rotated(self, rotation, pivot) -> "CameraTensors":
+        """Every sample's cameras re-posed for its world rotated by rotation[b] (B, 3, 3) about
+        pivot[b] (B, 3) (see repose_for_world_rotation)."""
+        rot = rotation.to(self.R.dtype)[:, None].expand_as(self.R)
+        c = pivot.to(self.t.dtype)[:, None].expand_as(self.t)
+        R2, t2 = repose_for_world_rotation(self.R, self.t, rot, c)
+        return CameraTensors(self.K, R2, t2, self.dist, self.size, self.valid)
+
+    def to(self, *args, **kwargs) -> "CameraTensors":
+        """Floating tensors follow `.to(...)` (device and/or dtype); size and valid keep theirs
+        except for the device."""
+        import torch
+
+        def f(x):
+            return x.to(*args, **kwargs)
+
+        def dev(x):
+            d = next((a for a in args if isinstance(a, (str, torch.device))), kwargs.get("device"))
+            return x if d is None else x.to(d)
+
+        return CameraTensors(f(self.K), f(self.R), f(self.t), f(self.dist), dev(self.size),
+                             dev(self.valid))
+
+    def __getitem__(self, index) -> "CameraTensors":
+        """Sub-batch (index over samples: slice, int list or bool/long tensor)."""
+        return CameraTensors(self.K[index], self.R[index], self.t[index], self.dist[index],
+                             self.size[index], self.valid[index])
+
+    def camera(self, b: int, v: int) -> Camera:
+        """View v of sample b back as a NumPy Camera (padding views raise IndexError)."""
+        if not bool(self.valid[b, v]):
+            raise IndexError(f"view {v} of sample {b} is padding")
+        w, h = (int(x) for x in self.size[b, v].tolist())
+        return Camera(K=self.K[b, v].detach().cpu().double().numpy(),
+                      R=self.R[b, v].detach().cpu().double().numpy(),
+                      t=self.t[b, v].detach().cpu().double().numpy(), width=w, height=h,
+                      dist=self.dist[b, v].detach().cpu().double().numpy())
+
+
+def stack_cameras(rigs, num_views: int | None = None, dtype=None, device=None) -> CameraTensors:
+    """CameraTensors from a list of B rigs (each a list of Camera, lengths may differ), padded to
+    `num_views` (default: the longest rig) with invalid views. dtype default torch.float64."""
+    import torch
+
+    rigs = [list(r) for r in rigs]
+    V = max([len(r) for r in rigs] + [0]) if num_views is None else int(num_views)
+    if any(len(r) > V for r in rigs):
+        raise ValueError(f"num_views: {V} is fewer than a rig's {max(len(r) for r in rigs)} cameras")
+    B = len(rigs)
+    K = np.tile(np.eye(3), (B, V, 1, 1))
+    R = K.copy()
+    t = np.zeros((B, V, 3))
+    dist = np.zeros((B, V, 5))
+    size = np.zeros((B, V, 2), np.int64)
+    valid = np.zeros((B, V), bool)
+    for b, rig in enumerate(rigs):
+        for v, cam in enumerate(rig):
+            K[b, v], R[b, v], t[b, v], dist[b, v] = cam.K, cam.R, cam.t, cam.dist[:5]
+            size[b, v] = cam.width, cam.height
+            valid[b, v] = True
+    dtype = dtype or torch.float64
+
+    def tt(a, dt=dtype):
+        return torch.as_tensor(a, dtype=dt, device=device)
+
+    return CameraTensors(tt(K), tt(R), tt(t), tt(dist), tt(size, torch.int64), tt(valid, torch.bool))

@@ -72,3 +72,78 @@ def test_lidar_look_at_axes():
     np.testing.assert_allclose(T[:3, 2], [0, 0, 1], atol=1e-12)  # z up
     with pytest.raises(ValueError):
         look_at_rotation([1, 1, 1], [1, 1, 1])
+
+
+# --- the batched torch camera model -------------------------------------------------------------
+def _rigs():
+    """Two rigs of different sizes with strong distortion (basketball-like lens)."""
+    from pipeline.pose.samples import synthetic_cameras
+
+    dist = [-0.10, 0.094, 0.001, -0.002, -0.017]
+    a = synthetic_cameras([0.5, -1.0, 1.0], n_views=4, rng=np.random.default_rng(3))
+    b = synthetic_cameras([-2.0, 1.0, 1.0], n_views=2, rng=np.random.default_rng(4), width=320, height=200)
+    for c in a + b:
+        c.dist = np.asarray(dist, dtype=np.float64)
+    return [a, b]
+
+
+def test_batched_projection_matches_numpy_per_camera():
+    from sim.geometry import stack_cameras
+
+    rigs = _rigs()
+    cams = stack_cameras(rigs)
+    assert cams.K.shape == (2, 4, 3, 3) and cams.valid.tolist() == [[True] * 4, [True, True, False, False]]
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1.5, 1.5, (2, 50, 3)) + np.array([[0.5, -1.0, 1.0], [-2.0, 1.0, 1.0]])[:, None]
+    X[0, 0] = rigs[0][0].center + 0.0  # a point at a camera centre: NaN there
+    uv, depth = cams.project(torch.tensor(X))
+    for b, rig in enumerate(rigs):
+        for v, cam in enumerate(rig):
+            ref, d = cam.project(X[b])
+            np.testing.assert_allclose(uv[b, v].numpy(), ref, atol=1e-6, equal_nan=True)
+            np.testing.assert_allclose(depth[b, v].numpy(), d, atol=1e-9)
+            inside = cams.in_image(uv)[b, v].numpy()
+            np.testing.assert_array_equal(inside, cam.in_image(ref))
+    assert np.isnan(uv[0, 0, 0].numpy()).all()
+    assert not cams.in_image(uv)[1, 2:].any()  # padding views see nothing
+    # the scaled batch is Camera.scaled view by view (heatmap resolution)
+    small = cams.scaled(0.25)
+    uv_s, _ = small.project(torch.tensor(X))
+    for b, rig in enumerate(rigs):
+        for v, cam in enumerate(rig):
+            s = cam.scaled(0.25)
+            assert small.size[b, v].tolist() == [s.width, s.height]
+            np.testing.assert_allclose(uv_s[b, v].numpy(), s.project(X[b])[0], atol=1e-6, equal_nan=True)
+    assert small.size[1, 2:].abs().sum() == 0
+
+
+def test_batched_projection_gradcheck():
+    from sim.geometry import stack_cameras
+
+    cams = stack_cameras([_rigs()[0][:2]])
+    X = torch.tensor([[[0.3, -0.8, 1.2], [1.0, -1.5, 0.4]]], dtype=torch.float64, requires_grad=True)
+    dist = cams.dist.clone().requires_grad_(True)
+    K = cams.K.clone().requires_grad_(True)
+
+    def f(X, K, dist):
+        from sim.geometry import project_batched
+
+        return project_batched(X[:, None], K, cams.R, cams.t, dist)[0]
+
+    assert torch.autograd.gradcheck(f, (X, K, dist))
+
+
+def test_world_rotation_repose_keeps_pixels():
+    from sim.geometry import rotation_z, stack_cameras
+
+    rig = _rigs()[0]
+    X = np.array([[0.2, -0.9, 1.4], [0.9, -1.2, 0.3]])
+    c, Rz = np.array([0.5, -1.0, 1.0]), rotation_z(0.7)
+    Xr = (X - c) @ Rz.T + c
+    cams = stack_cameras([rig]).with_world_rotated(torch.tensor(Rz)[None], torch.tensor(c)[None])
+    uv, _ = cams.project(torch.tensor(Xr)[None])
+    for v, cam in enumerate(rig):
+        np.testing.assert_allclose(uv[0, v].numpy(), cam.project(X)[0], atol=1e-6)
+        np.testing.assert_allclose(cam.with_world_rotated(Rz, c).project(Xr)[0], cam.project(X)[0], atol=1e-6)
+    back = cams.camera(0, 1)
+    np.testing.assert_allclose(back.project(Xr)[0], rig[1].project(X)[0], atol=1e-6)
