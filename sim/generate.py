@@ -32,13 +32,20 @@ def _png(array: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def config_fingerprint(cfg: SimConfig) -> str:
-    """Hash of everything that changes the data (not workers, progress bars or the output path)."""
+def data_config(cfg: SimConfig) -> dict:
+    """The settings that change the data: all but workers, progress bars, the output path and the
+    DVC splits. meta.json records these, so a dataset's files do not depend on where or with how
+    many workers it was written."""
     plain = to_plain(cfg)
     plain.pop("out", None)
     plain.pop("splits", None)
     plain["output"] = {k: v for k, v in plain["output"].items() if k not in ("workers", "progress")}
-    return hashlib.sha256(json.dumps(plain, sort_keys=True).encode()).hexdigest()[:16]
+    return plain
+
+
+def config_fingerprint(cfg: SimConfig) -> str:
+    """Hash of everything that changes the data (not workers, progress bars or the output path)."""
+    return hashlib.sha256(json.dumps(data_config(cfg), sort_keys=True).encode()).hexdigest()[:16]
 
 
 @dataclass
@@ -87,7 +94,7 @@ class FrameSimulator:
 
             self.renderer = Renderer(cfg.render)
         self._static_uploaded = False
-        self._proxy = None  # built from the first frame (all avatars share one topology)
+        self._proxy = None  # built from frame 0's first body (all avatars share one topology)
 
     def simulate(self, i: int) -> FrameRecord:
         cfg = self.cfg
@@ -97,7 +104,11 @@ class FrameSimulator:
             if self._proxy is None:
                 from sim.proxy import RaycastProxy
 
-                self._proxy = RaycastProxy(sf.vertices[0], sf.faces, sf.vertex_part, cfg.raycast_faces)
+                # Always from person 0 of frame 0, whichever frame this process simulates first: the
+                # decimation depends on the pose it starts from, and a proxy built from another frame
+                # gave resumed and multi-worker runs different points (issue 13).
+                sf0 = sf if i == 0 else self.scene.frame(0)
+                self._proxy = RaycastProxy(sf0.vertices[0], sf0.faces, sf0.vertex_part, cfg.raycast_faces)
             cast_vertices, cast_faces = self._proxy.vertices(sf.vertices), self._proxy.faces
             face_part = self._proxy.face_part
         else:
@@ -265,7 +276,7 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
                 "num_frames": cfg.frames, "shard_frames": cfg.output.shard_frames, "fps": cfg.fps,
                 "seed": cfg.seed, "images": bool(cfg.render.enabled), "rig": rig.to_dict(),
                 "joints15": list(JOINTS15),
-                "config": to_plain(cfg)}
+                "config": data_config(cfg)}
         # no timestamps: the same config and seed give byte-identical files (and DVC hashes)
         shards.write_json_atomic(meta_path, meta)
     if not todo:
