@@ -11,13 +11,18 @@ from __future__ import annotations
 
 import argparse
 
+from sim.errors import UserError, cli_entry
 
+
+@cli_entry
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--skip-detect", action="store_true")
     ap.add_argument("--skip-pose", action="store_true")
     ap.add_argument("--grid", type=int, default=32, help="pose cube grid for the speed comparison")
     args = ap.parse_args(argv)
+    if args.grid < 4:
+        raise UserError(f"--grid: must be >= 4, got {args.grid}")
     figures = {}
     if not args.skip_detect:
         from pipeline.detect import bench as detect_bench

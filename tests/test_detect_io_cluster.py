@@ -122,7 +122,8 @@ def test_cli_prints_and_writes_json(tmp_path, capsys):
     assert "3 people" in out
     data = json.loads((tmp_path / "out.json").read_text())
     assert len(data["boxes"]) == 3 and len(data["scores"]) == 3
-    assert cli_main([str(tmp_path / "nope.ply")]) == 2
-    assert "no such file" in capsys.readouterr().err
-    assert cli_main([str(tmp_path / "scene.pcd"), "--method", "pointpillars"]) == 2
-    assert "checkpoint" in capsys.readouterr().err
+    for argv, message in (([str(tmp_path / "nope.ply")], "no such file"),
+                          ([str(tmp_path / "scene.pcd"), "--method", "pointpillars"], "checkpoint")):
+        with pytest.raises(SystemExit) as exit_info:
+            cli_main(argv)
+        assert exit_info.value.code == 2 and message in capsys.readouterr().err

@@ -76,9 +76,10 @@ def test_train_then_eval_writes_metrics_and_pr_curves(tmp_path):
 def test_cli_errors_are_one_line(tmp_path, capsys):
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({"detect": DETECT}))
-    rc = main(["eval", "--params", str(params), "--test", str(tmp_path / "missing"),
-               "--checkpoint", str(tmp_path / "none.pt")])
-    assert rc == 2
+    with pytest.raises(SystemExit) as exit_info:
+        main(["eval", "--params", str(params), "--test", str(tmp_path / "missing"),
+              "--checkpoint", str(tmp_path / "none.pt")])
+    assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and len(err.splitlines()) == 1
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from pipeline.detect.evaluate import evaluate_detections
 from pipeline.detect.track import match_boxes
+from sim.errors import UserError, cli_entry
 
 ORACLES = {"yaw": [6], "l,w": [3, 4], "l,w,yaw": [3, 4, 6], "x,y": [0, 1], "z,h": [2, 5]}
 
@@ -69,6 +70,7 @@ def box_errors(frames, min_score: float = 0.3, match_m: float = 0.5) -> dict[str
     return out
 
 
+@cli_entry
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="python -m pipeline.analysis.detect_errors", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -82,9 +84,11 @@ def main(argv=None) -> None:
     from pipeline.detect import load_detector
     from sim.dataset import SimDataset
 
+    if args.threads < 1:
+        raise UserError(f"--threads: must be >= 1, got {args.threads}")
     torch.set_num_threads(args.threads)
+    detector = load_detector(args.checkpoint, score_threshold=0.05)   # before reading any data
     dataset = SimDataset(args.data)
-    detector = load_detector(args.checkpoint, score_threshold=0.05)
     frames = detect_all(dataset, detector)
     print(f"as is: {oracle_ap(frames)}")
     if detector.refiner is not None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 from .boxes import iou_matrix, rotated_nms
 from .cluster import detect_clusters
 from .config import ClusterConfig, DetectorConfig
+from sim.config import ConfigError
 from .evaluate import APResult, average_precision, evaluate_detections
 from .ground import GroundPlane, estimate_ground, sanitize_points
 from pipeline.io.clouds import read_cloud
@@ -34,9 +35,9 @@ def make_detector(method: str, cfg: DetectorConfig | None = None, checkpoint=Non
         return ClusterDetector(cfg)
     if method == "pointpillars":
         if checkpoint is None:
-            raise ValueError("checkpoint: the pointpillars method needs a trained checkpoint (.pt)")
+            raise ConfigError("checkpoint: the pointpillars method needs a trained checkpoint (.pt)")
         return load_detector(checkpoint, **overrides)
-    raise ValueError(f"method: must be 'cluster' or 'pointpillars', got {method!r}")
+    raise ConfigError(f"method: must be 'cluster' or 'pointpillars', got {method!r}")
 
 
 __all__ = ["APResult", "ClusterConfig", "ClusterDetector", "Detections", "DetectorConfig", "GroundPlane",

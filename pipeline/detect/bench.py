@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from pipeline.threads import torch_threads
+from sim.errors import UserError, cli_entry
 
 from .config import DetectorConfig
 from .synthetic import synthetic_frame
@@ -104,12 +105,20 @@ def _run(repeats: int, checkpoint) -> dict[str, float]:
     return figures
 
 
+@cli_entry
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m pipeline.detect.bench")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=9)
-    parser.add_argument("--checkpoint", default=str(DEFAULT_CHECKPOINT))
+    parser.add_argument("--checkpoint", default=None,
+                        help=f"trained weights (default: {DEFAULT_CHECKPOINT} when it exists, else an untrained net)")
     args = parser.parse_args(argv)
+    if args.threads < 1 or args.repeats < 1:
+        raise UserError("--threads/--repeats: must be >= 1")
+    if args.checkpoint is None:
+        args.checkpoint = DEFAULT_CHECKPOINT
+    elif not Path(args.checkpoint).is_file():   # asked for by name: never silently untrained
+        raise UserError(f"--checkpoint {args.checkpoint}: no such file")
     for name, value in run(args.threads, args.repeats, args.checkpoint).items():
         print(f"{name}: {value:.2f}" if not float(value).is_integer() else f"{name}: {int(value)}")
 

@@ -1,10 +1,13 @@
 """Settings of the detection stage: the learned PointPillars detector, its training, and the
 clustering baseline. Plain dataclasses (the lead composes them into the Hydra structured config);
-every field has a default and `validate()` raises ValueError("<key>: <reason>")."""
+every field has a default and `validate()` raises sim.config.ConfigError("<key>: <reason>"), a
+ValueError."""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
+
+from sim.config import ConfigError
 
 METHODS = ("pointpillars", "cluster")
 
@@ -28,17 +31,17 @@ class ClusterConfig:
         for name in ("ground_threshold", "cluster_radius", "body_min_height", "min_height", "max_height",
                      "min_footprint", "max_footprint"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"detect.cluster.{name}: must be > 0, got {getattr(self, name)}")
+                raise ConfigError(f"detect.cluster.{name}: must be > 0, got {getattr(self, name)}")
         if self.min_points < 1:
-            raise ValueError(f"detect.cluster.min_points: must be >= 1, got {self.min_points}")
+            raise ConfigError(f"detect.cluster.min_points: must be >= 1, got {self.min_points}")
         if self.body_min_height >= self.min_height:
-            raise ValueError("detect.cluster.body_min_height: must be < min_height")
+            raise ConfigError("detect.cluster.body_min_height: must be < min_height")
         if self.min_height >= self.max_height:
-            raise ValueError("detect.cluster.min_height: must be < max_height")
+            raise ConfigError("detect.cluster.min_height: must be < max_height")
         if self.min_footprint >= self.max_footprint:
-            raise ValueError("detect.cluster.min_footprint: must be < max_footprint")
+            raise ConfigError("detect.cluster.min_footprint: must be < max_footprint")
         if self.box_margin < 0:
-            raise ValueError(f"detect.cluster.box_margin: must be >= 0, got {self.box_margin}")
+            raise ConfigError(f"detect.cluster.box_margin: must be >= 0, got {self.box_margin}")
         return self
 
 
@@ -66,18 +69,18 @@ class RefinerConfig:
     def validate(self) -> "RefinerConfig":
         for name in ("epochs", "batch_size", "width", "num_points", "min_points", "passes"):
             if int(getattr(self, name)) < 1:
-                raise ValueError(f"detect.refiner.{name}: must be >= 1, got {getattr(self, name)}")
+                raise ConfigError(f"detect.refiner.{name}: must be >= 1, got {getattr(self, name)}")
         for name in ("lr", "crop_margin"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"detect.refiner.{name}: must be > 0, got {getattr(self, name)}")
+                raise ConfigError(f"detect.refiner.{name}: must be > 0, got {getattr(self, name)}")
         for name in ("center_sigma", "yaw_sigma", "size_sigma"):
             if getattr(self, name) < 0:
-                raise ValueError(f"detect.refiner.{name}: must be >= 0, got {getattr(self, name)}")
+                raise ConfigError(f"detect.refiner.{name}: must be >= 0, got {getattr(self, name)}")
         for name in ("yaw_uniform", "point_dropout"):
             if not 0.0 <= getattr(self, name) < 1.0:
-                raise ValueError(f"detect.refiner.{name}: must be in [0, 1), got {getattr(self, name)}")
+                raise ConfigError(f"detect.refiner.{name}: must be in [0, 1), got {getattr(self, name)}")
         if self.views not in (1, 2):
-            raise ValueError(f"detect.refiner.views: must be 1 or 2, got {self.views}")
+            raise ConfigError(f"detect.refiner.views: must be 1 or 2, got {self.views}")
         return self
 
 
@@ -149,38 +152,38 @@ class DetectorConfig:
 
     def validate(self) -> "DetectorConfig":
         if self.method not in METHODS:
-            raise ValueError(f"detect.method: must be one of {METHODS}, got {self.method!r}")
+            raise ConfigError(f"detect.method: must be one of {METHODS}, got {self.method!r}")
         for name in ("x_range", "y_range", "z_range", "aug_scale"):
             lo_hi = getattr(self, name)
             if len(lo_hi) != 2 or not lo_hi[0] < lo_hi[1]:
-                raise ValueError(f"detect.{name}: must be [low, high] with low < high, got {lo_hi}")
+                raise ConfigError(f"detect.{name}: must be [low, high] with low < high, got {lo_hi}")
         if not 0.02 <= self.pillar_size <= 1.0:
-            raise ValueError(f"detect.pillar_size: must be in [0.02, 1.0] m, got {self.pillar_size}")
+            raise ConfigError(f"detect.pillar_size: must be in [0.02, 1.0] m, got {self.pillar_size}")
         if not self.z_range[0] <= self.ground_cut < self.z_range[1]:
-            raise ValueError(f"detect.ground_cut: must lie within z_range {self.z_range}, got {self.ground_cut}")
+            raise ConfigError(f"detect.ground_cut: must lie within z_range {self.z_range}, got {self.ground_cut}")
         nx, ny = self.grid_shape
         if nx * ny > 4_000_000:
-            raise ValueError(f"detect.x_range/y_range: {nx}x{ny} pillars is too large a grid")
+            raise ConfigError(f"detect.x_range/y_range: {nx}x{ny} pillars is too large a grid")
         for name in ("pfn_channels", "head_channels", "epochs", "batch_size", "max_detections",
                      "ground_ransac_iters"):
             if int(getattr(self, name)) < 1:
-                raise ValueError(f"detect.{name}: must be >= 1, got {getattr(self, name)}")
+                raise ConfigError(f"detect.{name}: must be >= 1, got {getattr(self, name)}")
         if len(self.backbone_channels) != 2 or min(self.backbone_channels) < 1:
-            raise ValueError(f"detect.backbone_channels: two positive ints, got {self.backbone_channels}")
+            raise ConfigError(f"detect.backbone_channels: two positive ints, got {self.backbone_channels}")
         if not 0.0 <= self.score_threshold < 1.0:
-            raise ValueError(f"detect.score_threshold: must be in [0, 1), got {self.score_threshold}")
+            raise ConfigError(f"detect.score_threshold: must be in [0, 1), got {self.score_threshold}")
         if not 0.0 <= self.nms_iou <= 1.0:
-            raise ValueError(f"detect.nms_iou: must be in [0, 1], got {self.nms_iou}")
+            raise ConfigError(f"detect.nms_iou: must be in [0, 1], got {self.nms_iou}")
         if not self.lr > 0:
-            raise ValueError(f"detect.lr: must be > 0, got {self.lr}")
+            raise ConfigError(f"detect.lr: must be > 0, got {self.lr}")
         if not 0.0 <= self.aug_point_dropout < 1.0:
-            raise ValueError(f"detect.aug_point_dropout: must be in [0, 1), got {self.aug_point_dropout}")
+            raise ConfigError(f"detect.aug_point_dropout: must be in [0, 1), got {self.aug_point_dropout}")
         if self.aug_copy_paste < 0:
-            raise ValueError(f"detect.aug_copy_paste: must be >= 0, got {self.aug_copy_paste}")
+            raise ConfigError(f"detect.aug_copy_paste: must be >= 0, got {self.aug_copy_paste}")
         if self.refine_margin < 0:
-            raise ValueError(f"detect.refine_margin: must be >= 0, got {self.refine_margin}")
+            raise ConfigError(f"detect.refine_margin: must be >= 0, got {self.refine_margin}")
         if self.heatmap_sigma <= 0:
-            raise ValueError(f"detect.heatmap_sigma: must be > 0, got {self.heatmap_sigma}")
+            raise ConfigError(f"detect.heatmap_sigma: must be > 0, got {self.heatmap_sigma}")
         self.cluster.validate()
         self.refiner.validate()
         return self
@@ -199,14 +202,14 @@ class DetectorConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
-            raise ValueError(f"detect.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})")
+            raise ConfigError(f"detect.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})")
         nested = {}
         for key, kind in (("cluster", ClusterConfig), ("refiner", RefinerConfig)):
             section = values.pop(key, None) or {}
             if not isinstance(section, dict):
-                raise ValueError(f"detect.{key}: must be a mapping of {kind.__name__} fields")
+                raise ConfigError(f"detect.{key}: must be a mapping of {kind.__name__} fields")
             bad = sorted(set(section) - {f.name for f in fields(kind)})
             if bad:
-                raise ValueError(f"detect.{key}.{bad[0]}: unknown key")
+                raise ConfigError(f"detect.{key}.{bad[0]}: unknown key")
             nested[key] = kind(**section)
         return cls(**values, **nested).validate()

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.errors import UserError
 from sim.rng import rng_for
 
 
@@ -35,16 +36,16 @@ def sanitize_points(points, intensity=None, *, name: str = "points"):
     NaN for missing returns."""
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] < 3:
-        raise ValueError(f"{name}: expected an (N, 3+) array, got shape {points.shape}")
+        raise UserError(f"{name}: expected an (N, 3+) array, got shape {points.shape}")
     if not np.issubdtype(points.dtype, np.number):
-        raise ValueError(f"{name}: expected numeric coordinates, got dtype {points.dtype}")
+        raise UserError(f"{name}: expected numeric coordinates, got dtype {points.dtype}")
     xyz = points[:, :3].astype(np.float32, copy=False)
     if intensity is None and points.shape[1] >= 4:
         intensity = points[:, 3]
     if intensity is not None:
         intensity = np.asarray(intensity, dtype=np.float32).reshape(-1)
         if len(intensity) != len(xyz):
-            raise ValueError(f"{name}: {len(intensity)} intensities for {len(xyz)} points")
+            raise UserError(f"{name}: {len(intensity)} intensities for {len(xyz)} points")
     finite = np.isfinite(xyz).all(axis=1)
     if intensity is not None:
         intensity = np.where(np.isfinite(intensity), intensity, 0.0).astype(np.float32)

@@ -27,6 +27,8 @@ from .refine import SortedPoints, refine_boxes
 from .refine_net import BoxRefinerNet, PointwiseRefiner, refine_with_net
 from .config import DetectorConfig
 from .ground import GroundPlane, estimate_ground, sanitize_points
+from sim.config import ConfigError
+from sim.errors import UserError, one_line
 
 NUM_REG = 8          # dx, dy, z above ground, log l, log w, log h, sin 2yaw, cos 2yaw
 
@@ -274,9 +276,11 @@ MODEL_SHAPE_KEYS = ("pillar_size", "ground_cut", "use_intensity", "pfn_channels"
 def load_detector(path, device="cpu", **overrides) -> PointPillarsDetector:
     """Load weights written by `train_detector`. `overrides` may change inference settings (the
     x/y range, score threshold, NMS); fields that change the network's shape cannot be overridden."""
-    state = torch.load(path, map_location=device, weights_only=True)
-    if not isinstance(state, dict) or "model" not in state or "config" not in state:
-        raise ValueError(f"{path}: not a detector checkpoint (needs 'model' and 'config')")
+    from pipeline.checkpoints import load_checkpoint_file
+
+    state = load_checkpoint_file(path, "detector", required=("model", "config"), map_location=device)
+    if not isinstance(state["config"], dict):
+        raise UserError(f"{path}: not a detector checkpoint ('config' is not a mapping)")
     known = {f.name for f in fields(DetectorConfig)}
     stale = sorted(set(state["config"]) - known)
     if stale:       # settings of an older version of this package: ignored, not fatal
@@ -284,19 +288,27 @@ def load_detector(path, device="cpu", **overrides) -> PointPillarsDetector:
     values = {k: v for k, v in state["config"].items() if k in known}
     for key in overrides:
         if key in MODEL_SHAPE_KEYS:
-            raise ValueError(f"{key}: changes the network's shape; cannot override at load time")
+            raise ConfigError(f"{key}: changes the network's shape; cannot override at load time")
+    try:
+        DetectorConfig.from_dict(values)
+    except (UserError, TypeError) as err:
+        raise UserError(f"{path}: the saved detector settings are invalid ({one_line(err)})") from None
     for key, value in overrides.items():     # nested sections (refiner, cluster) are merged
         values[key] = {**values[key], **value} if isinstance(value, dict) and isinstance(values.get(key), dict) else value
     cfg = DetectorConfig.from_dict(values)
     model = PointPillarsNet(cfg)
-    model.load_state_dict(state["model"])
+    try:
+        model.load_state_dict(state["model"])
+    except (RuntimeError, TypeError, AttributeError) as err:
+        raise UserError(f"{path}: the saved weights do not fit the saved settings "
+                        f"({one_line(err)[:160]})") from None
     refiner = None
     if state.get("refiner") is not None and cfg.refiner.enabled:
         refiner = BoxRefinerNet(cfg.refiner)
         try:
             refiner.load_state_dict(state["refiner"])
         except RuntimeError:
-            raise ValueError(f"{path}: the saved box refiner does not match detect.refiner "
+            raise UserError(f"{path}: the saved box refiner does not match detect.refiner "
                              f"(width {cfg.refiner.width}); do not override its shape at load time") from None
     return PointPillarsDetector(model, cfg, device, refiner=refiner)
 

@@ -31,6 +31,7 @@ import torch
 import torch.nn as nn
 from tqdm import tqdm
 
+from sim.errors import UserError
 from sim.rng import rng_for
 
 from .config import RefinerConfig
@@ -236,7 +237,7 @@ def train_refiner(persons, cfg: RefinerConfig, seed: int, ckpt_dir: Path, *, sav
     ckpt_dir/refiner_last.pt (save/load: the detector's atomic writer and weights-only reader) and
     resume from it. Returns the final state dict."""
     if not persons:
-        raise ValueError("detect.refiner: the training frames hold no labelled person")
+        raise UserError("detect.refiner: the training frames hold no labelled person")
     net = build_refiner(cfg, seed)
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     steps = max(1, len(persons) // cfg.batch_size)
@@ -245,7 +246,7 @@ def train_refiner(persons, cfg: RefinerConfig, seed: int, ckpt_dir: Path, *, sav
     if last.exists():
         state = load(last)
         if training_settings(state.get("config")) != training_settings(asdict(cfg)):
-            raise ValueError(f"detect.refiner: checkpoint {last} was trained with other settings "
+            raise UserError(f"detect.refiner: checkpoint {last} was trained with other settings "
                              f"{state.get('config')}; delete it to start over")
         net.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])

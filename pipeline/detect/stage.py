@@ -18,7 +18,11 @@ from typing import Callable
 import numpy as np
 import yaml
 
+from pipeline.cli import check_output_path
 from sim.atomic import atomic_path, write_text_atomic
+from sim.config import ConfigError
+from sim.dataset import DatasetError
+from sim.errors import UserError, cli_entry, one_line
 
 from .config import DetectorConfig
 from .evaluate import evaluate_detections
@@ -30,12 +34,17 @@ def load_params(path) -> DetectorConfig:
     path = Path(path)
     try:
         params = yaml.safe_load(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as err:
-        raise ValueError(f"{path}: cannot read parameters ({str(err).splitlines()[0]})") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise ConfigError(f"{path}: cannot read parameters ({str(err).splitlines()[0]})") from None
+    if not isinstance(params, dict):
+        raise ConfigError(f"{path}: must be a YAML mapping of sections, got {type(params).__name__}")
     section = params.get("detect") or {}
     if not isinstance(section, dict):
-        raise ValueError(f"{path}: detect: must be a mapping of DetectorConfig fields")
-    return DetectorConfig.from_dict(section)
+        raise ConfigError(f"{path}: detect: must be a mapping of DetectorConfig fields")
+    try:
+        return DetectorConfig.from_dict(section)
+    except TypeError as err:      # a value of the wrong kind, e.g. a string for a range
+        raise ConfigError(f"{path}: detect: {one_line(err)}") from None
 
 
 AP_SCORE_THRESHOLD = 0.05
@@ -77,19 +86,19 @@ def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *
              dataset_factory: Callable = _sim_dataset, methods=("pointpillars", "cluster")) -> dict:
     """Evaluate each method on every frame of the test split; writes the metrics JSON and the PR CSV."""
     from . import make_detector
-    dataset = dataset_factory(test_dir)
-    if len(dataset) == 0:
-        raise ValueError(f"{test_dir}: the test split is empty")
-    detectors = {}
+    detectors = {}       # first: a missing or unreadable checkpoint fails before any data is read
     for method in methods:
         if method == "pointpillars":
             if not Path(checkpoint).is_file():
-                raise ValueError(f"{checkpoint}: no trained detector (run the detect_train stage)")
+                raise UserError(f"{checkpoint}: no trained detector (run the detect_train stage)")
             # AP ranks all detections: keep low-scored ones (tracking applies cfg.score_threshold)
             detectors[method] = make_detector(method, checkpoint=checkpoint, x_range=cfg.x_range,
                                               y_range=cfg.y_range, score_threshold=AP_SCORE_THRESHOLD)
         else:
             detectors[method] = make_detector(method, cfg)
+    dataset = dataset_factory(test_dir)
+    if len(dataset) == 0:
+        raise DatasetError(f"{test_dir}: the test split is empty")
     results, ground_truth, gt_tracks, times = {m: [] for m in detectors}, [], [], []
     seconds = {m: 0.0 for m in detectors}
     for i in range(len(dataset)):
@@ -124,6 +133,7 @@ def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *
     return metrics
 
 
+@cli_entry
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m pipeline.detect.stage", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -139,17 +149,17 @@ def main(argv=None) -> int:
     evaluate.add_argument("--metrics", default="metrics/detect.json")
     evaluate.add_argument("--pr", default="metrics/detect_pr.csv")
     args = parser.parse_args(argv)
-    try:
-        cfg = load_params(args.params)
-        if args.command == "train":
-            path = run_train(cfg, args.train, args.out)
-            print(f"detect train: wrote {path}")
-        else:
-            metrics = run_eval(cfg, args.test, args.checkpoint, args.metrics, args.pr)
-            print(json.dumps(metrics, indent=2))
-    except ValueError as err:          # includes sim.dataset.DatasetError
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    cfg = load_params(args.params)
+    if args.command == "train":
+        if Path(args.out).exists() and not Path(args.out).is_dir():
+            raise UserError(f"--out {args.out}: is a file, expected a folder")
+        path = run_train(cfg, args.train, args.out)
+        print(f"detect train: wrote {path}")
+    else:
+        check_output_path(args.metrics, "--metrics")
+        check_output_path(args.pr, "--pr")
+        metrics = run_eval(cfg, args.test, args.checkpoint, args.metrics, args.pr)
+        print(json.dumps(metrics, indent=2))
     return 0
 
 

@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from pipeline.threads import torch_threads
 from sim.atomic import atomic_path
+from sim.errors import UserError
 from sim.rng import rng_for
 
 from .augment import augment_frame, collect_person_bank
@@ -38,14 +39,14 @@ def frame_arrays(frame, name: str = "frame"):
     get = frame.get if isinstance(frame, dict) else (lambda k, d=None: getattr(frame, k, d))
     points, boxes = get("points"), get("boxes")
     if points is None or boxes is None:
-        raise ValueError(f"{name}: a training frame needs 'points' and 'boxes'")
+        raise UserError(f"{name}: a training frame needs 'points' and 'boxes'")
     intensity = get("point_intensity", get("intensity"))
     points, intensity = sanitize_points(points, intensity, name=f"{name}.points")
     if intensity is None:
         intensity = np.zeros(len(points), dtype=np.float32)
     boxes = np.asarray(boxes, dtype=np.float64)
     if boxes.size and (boxes.ndim != 2 or boxes.shape[1] != 7):
-        raise ValueError(f"{name}.boxes: expected (P, 7), got shape {boxes.shape}")
+        raise UserError(f"{name}.boxes: expected (P, 7), got shape {boxes.shape}")
     return points, intensity, boxes.reshape(-1, 7)
 
 
@@ -77,7 +78,7 @@ class FrameSource:
             self._get = items.__getitem__
             self._len = len(items)
         if self._len == 0:
-            raise ValueError("frames: the training set is empty")
+            raise UserError("frames: the training set is empty")
 
     def __len__(self):
         return self._len
@@ -149,7 +150,7 @@ def _check_resumable(state, cfg: DetectorConfig, path: Path):
     for key in MODEL_SHAPE_KEYS + ("seed", "batch_size", "lr", "epochs"):  # epochs: the LR schedule
         old, new = saved.get(key), cfg.to_dict()[key]
         if old != new:
-            raise ValueError(f"{key}: checkpoint {path} was trained with {old!r}, config says {new!r}; "
+            raise UserError(f"{key}: checkpoint {path} was trained with {old!r}, config says {new!r}; "
                              f"use another out_dir or delete the checkpoints to start over")
 
 

@@ -1,0 +1,42 @@
+"""Reading checkpoint files written by this project (detector and pose estimator): one place that
+turns a missing, empty, truncated or foreign file into a one-line sim.errors.UserError naming it.
+
+torch.load always runs with weights_only=True: a checkpoint holding pickled code is refused."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from sim.errors import UserError
+
+
+def load_checkpoint_file(path, kind: str, required=(), map_location="cpu") -> dict:
+    """The dict stored in `path`; `kind` ("detector", "pose") names what was expected in errors
+    and `required` lists keys such a checkpoint must hold."""
+    import pickle
+    import zipfile
+
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: {kind} checkpoint not found" + (" (it is a folder)" if path.is_dir() else ""))
+    size = path.stat().st_size
+    if size == 0:
+        raise UserError(f"{path}: empty file, not a {kind} checkpoint")
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as err:          # weights_only refused a payload or the bytes
+        reason = str(err).splitlines()[0] if str(err) else "not a torch file"
+        raise UserError(f"{path}: not a {kind} checkpoint (refused by torch.load(weights_only=True): "
+                        f"{reason[:160]})") from None
+    except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile, KeyError, AttributeError) as err:
+        first = (str(err).splitlines() or [type(err).__name__])[0]
+        raise UserError(f"{path}: not a readable {kind} checkpoint ({size} bytes; truncated or "
+                        f"another format: {first[:160]})") from None
+    if not isinstance(state, dict):
+        raise UserError(f"{path}: not a {kind} checkpoint (holds a {type(state).__name__}, not a dict)")
+    missing = [k for k in required if k not in state]
+    if missing:
+        raise UserError(f"{path}: not a {kind} checkpoint (lacks {', '.join(repr(k) for k in missing)}; "
+                        f"holds {', '.join(repr(k) for k in sorted(map(str, state)))})")
+    return state
