@@ -95,3 +95,126 @@ def test_bad_det2d_shape_and_config_raise():
         CubeConfig(grid=1)
     with pytest.raises(ValueError, match="edge"):
         CubeConfig(edge=0)
+
+
+# --- the batched torch encoding against the former per-sample NumPy encoding --------------------
+def _reference_heatmap_volume(cameras, det2d, center, cfg):
+    """The per-sample NumPy + grid_sample implementation this project used before the batched
+    torch encoding (kept here, verbatim in substance, as the definition the batch must match)."""
+    import torch
+    import torch.nn.functional as F
+
+    det2d = np.asarray(det2d, dtype=np.float64)
+    J, G = det2d.shape[1], cfg.grid
+    ok = np.isfinite(det2d).all(-1) & (np.nan_to_num(det2d[..., 2]) > 0)
+    for v, cam in enumerate(cameras):
+        ok[v] &= cam.in_image(np.nan_to_num(det2d[v, :, :2], nan=-1e9))
+    nodes = cube_nodes(center, cfg).reshape(-1, 3).astype(np.float32)
+    total = torch.zeros((J, nodes.shape[0]))
+    weights, insides = [], []
+    margin = int(np.ceil(3 * cfg.sigma)) + 1
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * cfg.edge / 2
+    for v, cam in enumerate(cameras):
+        if not ok[v].any():
+            continue
+        cam_s = cam.scaled(cfg.heatmap_scale)
+        uv, _ = cam_s.project(nodes)
+        inside = cam_s.in_image(uv)
+        if not inside.any():
+            continue
+        cuv, _ = cam_s.project(corners + np.asarray(center).reshape(3))
+        if not np.isfinite(cuv).all():
+            u0, u1, v0, v1 = 0, cam_s.width, 0, cam_s.height
+        else:
+            u0 = int(np.clip(np.floor(cuv[:, 0].min()) - margin, 0, cam_s.width))
+            u1 = int(np.clip(np.ceil(cuv[:, 0].max()) + margin + 1, 0, cam_s.width))
+            v0 = int(np.clip(np.floor(cuv[:, 1].min()) - margin, 0, cam_s.height))
+            v1 = int(np.clip(np.ceil(cuv[:, 1].max()) + margin + 1, 0, cam_s.height))
+        if u1 - u0 < 2 or v1 - v0 < 2:
+            continue
+        kp = np.nan_to_num((det2d[v, :, :2] + 0.5) * cfg.heatmap_scale - 0.5, nan=-1e9)
+        scores = np.where(ok[v], det2d[v, :, 2], 0.0)
+        us, vs = np.arange(u0, u1, dtype=np.float64), np.arange(v0, v1, dtype=np.float64)
+        gu = np.exp(-((us[None, :] - kp[:, :1]) ** 2) / (2 * cfg.sigma ** 2))
+        gv = np.exp(-((vs[None, :] - kp[:, 1:2]) ** 2) / (2 * cfg.sigma ** 2))
+        hm = torch.from_numpy((scores[:, None, None] * gv[:, :, None] * gu[:, None, :]).astype(np.float32))
+        g = np.stack([2 * (uv[:, 0] - u0) / (u1 - u0 - 1) - 1, 2 * (uv[:, 1] - v0) / (v1 - v0 - 1) - 1], -1)
+        g = np.where(inside[:, None], g, -10.0).astype(np.float32)
+        total += F.grid_sample(hm[None], torch.from_numpy(g)[None, None], mode="bilinear",
+                               padding_mode="zeros", align_corners=True)[0, :, 0]
+        weights.append(ok[v])
+        insides.append(inside)
+    if not weights:
+        return np.zeros((J, G, G, G), dtype=np.float32)
+    count = torch.from_numpy(np.stack(weights).T.astype(np.float32)) @ torch.from_numpy(
+        np.stack(insides).astype(np.float32))
+    total /= count.clamp_(min=1.0)
+    return total.numpy().reshape(J, G, G, G)
+
+
+def _reference_occupancy(points, center, cfg):
+    occ = np.zeros((cfg.grid,) * 3, dtype=np.float32)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(1)]
+    if len(pts) == 0:
+        return occ
+    idx = np.rint((pts - np.asarray(center, dtype=np.float64) + cfg.edge / 2) / cfg.spacing).astype(np.int64)
+    idx = idx[((idx >= 0) & (idx < cfg.grid)).all(1)]
+    occ[idx[:, 0], idx[:, 1], idx[:, 2]] = 1.0
+    return occ
+
+
+def _hard_batch():
+    """Random samples with distortion, rigs of different sizes, a camera that sees part of the
+    cube, one next to it, missing joints and views, and a sample without points."""
+    out = []
+    for i in range(6):
+        s = synthetic_sample(seed=11, index=i, n_views=3 + i % 3)
+        rng = np.random.default_rng(i)
+        for cam in s.cameras:
+            cam.dist = np.array([-0.10, 0.094, 0.001, -0.002, -0.017]) * rng.uniform(0.5, 1.5)
+        det = s.det2d.copy()
+        det[rng.uniform(size=det.shape[:2]) < 0.2] = [np.nan, np.nan, 0.0]
+        det[0, 1] = [-40.0, 10.0, 0.9]                    # outside the image
+        det[..., 2] = np.where(det[..., 2] > 0, rng.uniform(0.2, 1.0, det.shape[:2]), det[..., 2])
+        s.det2d = det
+        if i == 1:   # a narrow camera that sees part of the cube and one right next to it
+            c = s.center
+            s.cameras[0] = Camera.look_at(c + [6.0, 0, 0], c + [0, 0.8, 0], 160, 120, 400.0)
+            s.cameras[1] = Camera.look_at(c + [0.5, 0, 0], c + [3.0, 0, 0], 160, 120, 100.0)
+            for v in (0, 1):
+                uv, _ = s.cameras[v].project(s.joints15)
+                s.det2d[v] = np.concatenate([uv, np.full((15, 1), 0.7)], 1)
+        if i == 2:
+            s.points = s.points[:0]
+            s.det2d[1] = [np.nan, np.nan, 0.0]
+        out.append(s)
+    return out
+
+
+def test_batched_encoding_matches_the_numpy_reference():
+    import torch
+
+    from pipeline.pose.volume import heatmap_volumes, occupancy_volumes
+    from sim.geometry import stack_cameras
+
+    cube = CubeConfig(grid=16, sigma=2.5)
+    samples = _hard_batch()
+    cams = stack_cameras([s.cameras for s in samples])
+    V = cams.num_views
+    det = np.full((len(samples), V, 15, 3), np.nan)
+    for b, s in enumerate(samples):
+        det[b, :len(s.cameras)] = s.det2d
+    centers = torch.tensor(np.stack([s.center for s in samples]))
+    vol = heatmap_volumes(cams, torch.tensor(det), centers, cube).numpy()
+    pts = np.concatenate([s.points for s in samples])
+    bidx = np.concatenate([np.full(len(s.points), b) for b, s in enumerate(samples)])
+    occ = occupancy_volumes(torch.tensor(pts), torch.tensor(bidx), centers, cube).numpy()
+    for b, s in enumerate(samples):
+        ref = _reference_heatmap_volume(s.cameras, s.det2d, s.center, cube)
+        assert ref.max() > 0.1
+        np.testing.assert_allclose(vol[b], ref, atol=2e-5)
+        np.testing.assert_array_equal(occ[b, 0], _reference_occupancy(s.points, s.center, cube))
+        # the one-sample API is the same code
+        np.testing.assert_allclose(heatmap_volume(s.cameras, s.det2d, s.center, cube), vol[b], atol=1e-6)
+    assert occ[2].sum() == 0 and occ[0].sum() > 0

@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 import torch
 
-from pipeline.pose.samples import PersonSample, encode_sample
+from pipeline.pose.samples import PersonSample, encode_batch
 from pipeline.pose.train import rotate_sample_z
 from sim.geometry import rotation_z
 
@@ -71,10 +71,8 @@ def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int 
             sums = {k: (np.zeros((len(batch), K, 3)), np.zeros((len(batch), K))) for k in estimators}
             pivots = np.stack([np.asarray(s.center, np.float64) for s in batch])[:, None, :]
             for angle, shift in views:
-                enc = [encode_sample(_view(s, angle, shift * cube.spacing), cube, lidar=lidar,
-                                     camera=camera, num_joints=K) for s in batch]
-                t = {k: torch.from_numpy(np.stack([e[k] for e in enc]))
-                     for k in ("occupancy", "heatmaps", "center")}
+                t = encode_batch([_view(s, angle, shift * cube.spacing) for s in batch], cube,
+                                 lidar=lidar, camera=camera, num_joints=K)
                 Rz = rotation_z(angle)
                 for name, est in estimators.items():
                     j, h = est.eval()(t["occupancy"], t["heatmaps"], t["center"])

@@ -10,10 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import torch
 
 from pipeline.crops import person_crops
-from pipeline.pose.volume import CubeConfig, heatmap_volume, lidar_occupancy
-from sim.geometry import Camera
+from pipeline.pose.volume import CubeConfig, heatmap_volumes, occupancy_volumes
+from sim.geometry import Camera, stack_cameras
 from sim.rng import rng_for
 from sim.skeleton import BONES15, J15
 
@@ -30,21 +31,58 @@ class PersonSample:
     meta: dict = field(default_factory=dict)
 
 
+def encode_batch(samples, cube: CubeConfig, lidar: bool = True, camera: bool = True,
+                 num_joints: int = 15, num_views: int | None = None, sample_ids=None) -> dict:
+    """Network inputs for a batch of B samples, built at once in torch (pipeline.pose.volume), and
+    what a custom loss needs. Keys:
+
+    occupancy (B, 1, G, G, G) float32, heatmaps (B, K, G, G, G) float32 (zeros for an unused
+    modality, so batches of every variant collate), center (B, 3) float32 cube centres, target
+    (B, K, 3) float32 (NaN rows for missing labels / unlabelled samples), cameras
+    (sim.geometry.CameraTensors, float64, full resolution, views padded to the longest rig),
+    det2d (B, V, K, 3) float32 [u, v, score] full-resolution 2D detections (NaN / score 0 where
+    missing and in padding views), sample_id (B,) int64 (`sample_ids`, default -1), person_id and
+    frame_index (B,) int64."""
+    samples = list(samples)
+    B, G, K = len(samples), int(cube.grid), int(num_joints)
+    cams = stack_cameras([s.cameras for s in samples], num_views=num_views)
+    V = cams.num_views
+    det = np.full((B, V, K, 3), np.nan)
+    det[..., 2] = 0.0
+    for b, s in enumerate(samples):
+        d = np.asarray(s.det2d, dtype=np.float64)
+        if d.ndim != 3 or d.shape[0] != len(s.cameras) or d.shape[1:] != (K, 3):
+            raise ValueError(f"det2d: expected ({len(s.cameras)}, {K}, 3), got {d.shape} "
+                             f"(person {s.person_id}, frame {s.frame_index})")
+        det[b, :len(s.cameras)] = d
+    det_t = torch.from_numpy(det)
+    centers = torch.from_numpy(np.stack([np.asarray(s.center, np.float64).reshape(3) for s in samples]))
+    if lidar:
+        pts = [np.asarray(s.points, dtype=np.float64).reshape(-1, 3) for s in samples]
+        bidx = torch.from_numpy(np.repeat(np.arange(B), [len(p) for p in pts]))
+        occ = occupancy_volumes(torch.from_numpy(np.concatenate(pts)), bidx, centers, cube)
+    else:
+        occ = torch.zeros((B, 1, G, G, G))
+    hm = heatmap_volumes(cams, det_t, centers, cube) if camera else torch.zeros((B, K, G, G, G))
+    target = np.stack([np.full((K, 3), np.nan) if s.joints15 is None
+                       else np.asarray(s.joints15, dtype=np.float64).reshape(K, 3) for s in samples])
+    ids = np.full(B, -1) if sample_ids is None else np.asarray(sample_ids).reshape(B)
+    return {"occupancy": occ, "heatmaps": hm, "center": centers.to(torch.float32),
+            "target": torch.from_numpy(target).to(torch.float32), "cameras": cams,
+            "det2d": det_t.to(torch.float32), "sample_id": torch.as_tensor(ids, dtype=torch.int64),
+            "person_id": torch.tensor([int(s.person_id) for s in samples], dtype=torch.int64),
+            "frame_index": torch.tensor([int(s.frame_index) for s in samples], dtype=torch.int64)}
+
+
+NETWORK_INPUTS = ("occupancy", "heatmaps", "center", "target")
+
+
 def encode_sample(sample: PersonSample, cube: CubeConfig, lidar: bool = True, camera: bool = True,
                   num_joints: int = 15) -> dict[str, np.ndarray]:
-    """Network inputs for one sample: occupancy (1,G,G,G), heatmaps (K,G,G,G), center (3,), and
-    target (K,3) when joints are known (NaN rows for missing joints). Unused modalities are zeros
-    of the right shape so batches always collate."""
-    G = cube.grid
-    occ = (lidar_occupancy(sample.points, sample.center, cube)[None] if lidar
-           else np.zeros((1, G, G, G), np.float32))
-    hm = (heatmap_volume(sample.cameras, sample.det2d, sample.center, cube) if camera
-          else np.zeros((num_joints, G, G, G), np.float32))
-    out = {"occupancy": occ, "heatmaps": hm, "center": np.asarray(sample.center, np.float32)}
-    target = (np.full((num_joints, 3), np.nan) if sample.joints15 is None
-              else np.asarray(sample.joints15, dtype=np.float64))
-    out["target"] = target.astype(np.float32)
-    return out
+    """Network inputs for one sample as NumPy arrays: occupancy (1,G,G,G), heatmaps (K,G,G,G),
+    center (3,), target (K,3) (NaN rows for missing joints); `encode_batch` with B = 1."""
+    enc = encode_batch([sample], cube, lidar=lidar, camera=camera, num_joints=num_joints)
+    return {k: enc[k][0].numpy() for k in NETWORK_INPUTS}
 
 
 # --- adapters from dataset frames -------------------------------------------------------------

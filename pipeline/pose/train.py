@@ -23,10 +23,11 @@ from torch.utils.data import DataLoader, Dataset
 
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig
-from pipeline.pose.samples import PersonSample, encode_sample
+from pipeline.pose.samples import PersonSample, encode_batch
 from pipeline.pose.volume import CubeConfig
-from sim.geometry import Camera, rotation_z
+from sim.geometry import rotation_z
 from sim.atomic import atomic_path
+from sim.errors import UserError, cli_entry, one_line
 from sim.rng import rng_for
 
 
@@ -102,7 +103,7 @@ def rotate_sample_z(sample: PersonSample, angle: float, pivot=None) -> PersonSam
     """Rotate the world about the vertical axis through `pivot` (default: the cube centre).
 
     Points and joints rotate; every camera is re-posed so that it sees the rotated scene exactly
-    as it saw the original one (R' = R Rz^T, t' = t + R c - R Rz^T c), so the 2D detections stay
+    as it saw the original one (sim.geometry.repose_for_world_rotation), so the 2D detections stay
     valid without change."""
     c = np.asarray(sample.center if pivot is None else pivot, dtype=np.float64)
     Rz = rotation_z(angle)
@@ -110,11 +111,7 @@ def rotate_sample_z(sample: PersonSample, angle: float, pivot=None) -> PersonSam
     def rot(X):
         return None if X is None else (np.asarray(X) - c) @ Rz.T + c
 
-    cams = []
-    for cam in sample.cameras:
-        R2 = cam.R @ Rz.T
-        cams.append(Camera(K=cam.K, R=R2, t=cam.t + cam.R @ c - R2 @ c, width=cam.width,
-                           height=cam.height, dist=cam.dist, name=cam.name))
+    cams = [cam.with_world_rotated(Rz, c) for cam in sample.cameras]
     return PersonSample(points=rot(sample.points), center=rot(sample.center), cameras=cams,
                         det2d=sample.det2d, joints15=rot(sample.joints15), person_id=sample.person_id,
                         frame_index=sample.frame_index, meta=dict(sample.meta))
@@ -149,17 +146,15 @@ def augment(sample: PersonSample, cfg: AugmentConfig, rng: np.random.Generator) 
                         person_id=s.person_id, frame_index=s.frame_index, meta=s.meta)
 
 
-class EncodedSamples(Dataset):
-    """Encodes (optionally augmented) PersonSamples into network inputs. `set_epoch` selects the
-    augmentation draw, so every (epoch, index) pair is reproducible."""
+class AugmentedSamples(Dataset):
+    """Item i: (i, sample i augmented by the draw of (seed, epoch, i)); `set_epoch` selects the
+    draw, so every (epoch, index) pair is reproducible. Augmentation works on the small per-sample
+    arrays (points, 2D detections, re-posed cameras); the expensive encoding runs once per batch
+    in torch (`BatchEncoder`)."""
 
-    def __init__(self, samples: Sequence[PersonSample], cube: CubeConfig, model: PoseModelConfig,
-                 aug: AugmentConfig | None = None, seed: int = 0):
-        self.samples, self.cube, self.model, self.aug, self.seed = samples, cube, model, aug, seed
+    def __init__(self, samples: Sequence[PersonSample], aug: AugmentConfig | None = None, seed: int = 0):
+        self.samples, self.aug, self.seed = samples, aug, seed
         self.epoch = 0
-        from pipeline.pose.nets import input_channels
-        lidar_ch, heat_ch = input_channels(model.modality, model.num_joints)
-        self.lidar, self.camera = lidar_ch > 0, heat_ch > 0
 
     def set_epoch(self, epoch: int):
         self.epoch = int(epoch)
@@ -171,9 +166,19 @@ class EncodedSamples(Dataset):
         s = self.samples[i]
         if self.aug is not None:
             s = augment(s, self.aug, rng_for(self.seed, "pose_aug", self.epoch, i))
-        enc = encode_sample(s, self.cube, lidar=self.lidar, camera=self.camera,
-                            num_joints=self.model.num_joints)
-        return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in enc.items()}
+        return int(i), s
+
+
+class BatchEncoder:
+    """DataLoader collate_fn: a list of (sample id, PersonSample) -> `encode_batch`'s dict."""
+
+    def __init__(self, cube: CubeConfig, lidar: bool, camera: bool, num_joints: int = 15):
+        self.cube, self.lidar, self.camera, self.num_joints = cube, lidar, camera, num_joints
+
+    def __call__(self, items):
+        ids = [i for i, _ in items]
+        return encode_batch([s for _, s in items], self.cube, lidar=self.lidar, camera=self.camera,
+                            num_joints=self.num_joints, sample_ids=ids)
 
 
 def l1_joint_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -183,77 +188,130 @@ def l1_joint_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return diff.sum() / ok.sum().clamp(min=1)
 
 
+def supervised_l1(batch: dict, output: dict) -> tuple[torch.Tensor, dict]:
+    """The default training loss: L1 to the ground-truth joints (metres; missing labels masked)."""
+    loss = l1_joint_loss(output["joints"], batch["target"])
+    return loss, {"l1": loss.detach()}
+
+
+def batch_to(batch: dict, device) -> dict:
+    """The batch with every tensor (and the CameraTensors) on `device`."""
+    out = {}
+    for k, v in batch.items():
+        out[k] = v.to(device) if hasattr(v, "to") else v
+    return out
+
+
 # --- checkpoints --------------------------------------------------------------------------------
-def save_checkpoint(path, estimator: PoseEstimator, optimizer, epoch: int, history: list[float]):
+def save_checkpoint(path, estimator: PoseEstimator, optimizer, epoch: int, history: list[float],
+                    logs: list[dict] | None = None):
     with atomic_path(path) as tmp:  # a crash leaves the previous checkpoint intact
         torch.save({"model": estimator.state_dict(), "optimizer": optimizer.state_dict() if optimizer else {},
                     "epoch": int(epoch), "history": [float(h) for h in history],
+                    "logs": [{str(k): float(v) for k, v in d.items()} for d in (logs or [])],
                     "model_cfg": asdict(estimator.model_cfg), "cube_cfg": asdict(estimator.cube_cfg)}, tmp)
 
 
+CHECKPOINT_KEYS = ("model", "model_cfg", "cube_cfg")
+
+
 def load_checkpoint(path) -> dict:
-    try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise ValueError(f"{path}: checkpoint not found") from None
-    except Exception as exc:  # corrupt / foreign file
-        raise ValueError(f"{path}: not a readable pose checkpoint ({exc})") from None
+    """The dict of a pose checkpoint; a missing, empty, truncated or foreign file (e.g. a detector
+    checkpoint) is a one-line UserError naming it."""
+    from pipeline.checkpoints import load_checkpoint_file
+
+    ck = load_checkpoint_file(path, "pose", required=CHECKPOINT_KEYS)
+    for key in ("model_cfg", "cube_cfg"):
+        if not isinstance(ck[key], dict):
+            raise UserError(f"{path}: not a pose checkpoint ('{key}' is not a mapping)")
+    return ck
 
 
-def load_estimator(path, device="cpu") -> PoseEstimator:
-    """A trained PoseEstimator in eval mode from a checkpoint written by `train`."""
+def _config_mismatch(path, saved: dict, expected, section: str):
+    """A UserError naming the first setting where the checkpoint differs from `expected`."""
+    want = asdict(expected)
+    for key in sorted(set(want) | set(saved)):
+        if saved.get(key) != want.get(key):
+            return UserError(f"{path}: checkpoint has {section}.{key} = {saved.get(key)!r}, the config says "
+                             f"{want.get(key)!r} (another grid or variant; retrain or point to the right file)")
+    return None
+
+
+def load_estimator(path, device="cpu", model_cfg: PoseModelConfig | None = None,
+                   cube_cfg: CubeConfig | None = None) -> PoseEstimator:
+    """A trained PoseEstimator in eval mode from a checkpoint written by `train`. With `model_cfg`
+    / `cube_cfg` the checkpoint must have been trained with exactly these settings (a checkpoint
+    of another grid or variant is refused, not silently evaluated)."""
     ck = load_checkpoint(path)
-    for key in ("model", "model_cfg", "cube_cfg"):
-        if key not in ck:
-            raise ValueError(f"{path}: checkpoint lacks '{key}'")
-    est = PoseEstimator(PoseModelConfig(**ck["model_cfg"]), CubeConfig(**ck["cube_cfg"]))
-    est.load_state_dict(ck["model"])
+    for saved, expected, section in ((ck["model_cfg"], model_cfg, "model"), (ck["cube_cfg"], cube_cfg, "cube")):
+        if expected is not None and (err := _config_mismatch(path, saved, expected, section)):
+            raise err
+    try:
+        est = PoseEstimator(PoseModelConfig(**ck["model_cfg"]), CubeConfig(**ck["cube_cfg"]))
+        est.load_state_dict(ck["model"])
+    except (TypeError, ValueError, RuntimeError) as err:
+        raise UserError(f"{path}: the saved weights or settings do not load ({one_line(err)[:200]})") from None
     return est.to(device).eval()
 
 
 # --- training loop ------------------------------------------------------------------------------
-def _collate(items):
-    return {k: torch.stack([it[k] for it in items]) for k in items[0]}
-
-
 def train(samples: Sequence[PersonSample], out_path, model_cfg: PoseModelConfig | None = None,
           cube_cfg: CubeConfig | None = None, train_cfg: TrainConfig | None = None,
           aug_cfg: AugmentConfig | None = None, rank: int = 0, world_size: int = 1,
-          device: str | torch.device = "cpu") -> list[float]:
-    """Train (or resume) and return the mean training loss (m) per epoch; see `fit`."""
-    return fit(samples, out_path, model_cfg, cube_cfg, train_cfg, aug_cfg, rank, world_size, device)[1]
+          device: str | torch.device = "cpu", init=None, loss_fn=None) -> list[float]:
+    """Train (or resume) and return the mean training loss per epoch; see `fit`."""
+    return fit(samples, out_path, model_cfg, cube_cfg, train_cfg, aug_cfg, rank, world_size, device,
+               init=init, loss_fn=loss_fn)[1]
 
 
 def fit(samples: Sequence[PersonSample], out_path, model_cfg: PoseModelConfig | None = None,
         cube_cfg: CubeConfig | None = None, train_cfg: TrainConfig | None = None,
         aug_cfg: AugmentConfig | None = None, rank: int = 0, world_size: int = 1,
-        device: str | torch.device = "cpu") -> tuple[PoseEstimator, list[float]]:
+        device: str | torch.device = "cpu", init=None, loss_fn=None, on_epoch_end=None
+        ) -> tuple[PoseEstimator, list[float]]:
     """Train (or resume training of) a PoseEstimator on `samples`, writing `out_path` after every
     epoch. Under DDP (world_size > 1, process group initialised by the caller) every rank trains on
-    its shard of each epoch's shuffled order; only rank 0 writes. Returns the estimator (this
-    rank's copy) and the mean loss per epoch."""
+    its shard of each epoch's shuffled order; only rank 0 writes. `init`: a checkpoint whose
+    weights start the run (fine-tuning; see fit_many); `loss_fn(batch, output) -> (loss, logs)`
+    replaces the supervised L1. Returns the estimator (this rank's copy) and the mean loss per
+    epoch."""
     model_cfg = model_cfg or PoseModelConfig()
     out = fit_many(samples, {"model": (model_cfg, out_path)}, cube_cfg, train_cfg, aug_cfg, rank,
-                   world_size, device)
+                   world_size, device, on_epoch_end=on_epoch_end,
+                   init=None if init is None else {"model": init}, loss_fn=loss_fn)
     return out["model"]
 
 
 def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelConfig, str | Path]],
              cube_cfg: CubeConfig | None = None, train_cfg: TrainConfig | None = None,
              aug_cfg: AugmentConfig | None = None, rank: int = 0, world_size: int = 1,
-             device: str | torch.device = "cpu", on_epoch_end=None
-             ) -> dict[str, tuple[PoseEstimator, list[float]]]:
+             device: str | torch.device = "cpu", on_epoch_end=None, init: dict | None = None,
+             loss_fn=None) -> dict[str, tuple[PoseEstimator, list[float]]]:
     """Train several models (e.g. the fused, LiDAR-only and camera-only variants) in lockstep on
     the same augmented batches, so each batch is encoded once for all of them. Every model gets
     exactly the weights it would get trained alone by `fit` (same seed, same batches; a model
     ignores the inputs of the modality it does not use), its own optimizer and its own
     checkpoint; resuming continues each model from its own last epoch. `on_epoch_end(epoch,
     {name: estimator})`, if given, is called on rank 0 after each epoch's checkpoints are written
-    (e.g. for a validation curve)."""
+    (e.g. for a validation curve, or to refresh pseudo-labels).
+
+    The open loop: `init` {name: checkpoint path} starts a model from those weights (a fresh
+    optimizer, epoch 0) when its output checkpoint does not exist yet (an existing output is
+    resumed as always); a checkpoint of another grid or variant is refused with one line naming
+    the file. `loss_fn(batch, output) -> (loss, logs)` (default `supervised_l1`) sees the batch of
+    `encode_batch` (inputs, target, cameras, det2d, sample_id, ...; sample_id indexes `samples`)
+    and output {"joints": (B, K, 3), "entropy": (B, K)} (soft-argmax joints in the batch's
+    augmented world, per-joint entropy H = -sum q ln q of the normalised volume, nats); `logs`
+    maps names to scalars, averaged per epoch and stored in the checkpoint ("logs")."""
+    loss_fn = loss_fn or supervised_l1
+    init = dict(init or {})
+    unknown = sorted(set(init) - set(models))
+    if unknown:
+        raise ValueError(f"init: no model named {unknown} (models: {sorted(models)})")
     cube_cfg = cube_cfg or CubeConfig()
     train_cfg, aug_cfg = train_cfg or TrainConfig(), aug_cfg if aug_cfg is not None else AugmentConfig()
     if len(samples) == 0:
-        raise ValueError("samples: the training set is empty")
+        raise UserError("samples: the training set is empty")
     if not models:
         raise ValueError("models: nothing to train")
     state = {}
@@ -262,26 +320,32 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
         torch.manual_seed(train_cfg.seed)
         est = PoseEstimator(model_cfg, cube_cfg).to(device)
         opt = torch.optim.Adam(est.parameters(), lr=train_cfg.lr)
-        start, history = 0, []
+        start, history, logs = 0, [], []
         if out_path.exists():
             ck = load_checkpoint(out_path)
             if ck.get("model_cfg") != asdict(model_cfg) or ck.get("cube_cfg") != asdict(cube_cfg):
-                raise ValueError(f"{out_path}: checkpoint was trained with another model/cube config; "
-                                 "delete it or use a different output path")
+                raise UserError(f"{out_path}: checkpoint was trained with another model/cube config; "
+                                "delete it or use a different output path")
+            if not all(k in ck for k in ("optimizer", "epoch", "history")):
+                raise UserError(f"{out_path}: cannot resume from this checkpoint (lacks optimizer, epoch "
+                                "or history); delete it or use a different output path")
             est.load_state_dict(ck["model"])
             opt.load_state_dict(ck["optimizer"])
             start, history = ck["epoch"] + 1, list(ck["history"])
+            logs = list(ck.get("logs", [{}] * len(history)))
+        elif key in init:
+            est.load_state_dict(load_estimator(init[key], model_cfg=model_cfg, cube_cfg=cube_cfg).state_dict())
+            est.to(device)
         net = est
         if world_size > 1:
             net = torch.nn.parallel.DistributedDataParallel(
                 est, device_ids=None if str(device) == "cpu" else [device])
         state[key] = {"est": est, "net": net, "opt": opt, "start": start, "history": history,
-                      "path": out_path, "cfg": model_cfg}
-    union = PoseModelConfig(num_joints=next(iter(models.values()))[0].num_joints)  # fused: both inputs
-    data = EncodedSamples(samples, cube_cfg, union, aug_cfg, seed=train_cfg.seed)
-    lidar_needed = any(st["est"].uses_lidar for st in state.values())
-    camera_needed = any(st["est"].uses_camera for st in state.values())
-    data.lidar, data.camera = lidar_needed, camera_needed
+                      "path": out_path, "cfg": model_cfg, "logs": logs}
+    data = AugmentedSamples(samples, aug_cfg, seed=train_cfg.seed)
+    encoder = BatchEncoder(cube_cfg, lidar=any(st["est"].uses_lidar for st in state.values()),
+                           camera=any(st["est"].uses_camera for st in state.values()),
+                           num_joints=next(iter(models.values()))[0].num_joints)
     from tqdm import tqdm
 
     first = min(st["start"] for st in state.values())
@@ -295,26 +359,31 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
             raise ValueError(f"samples: {len(order)} samples cannot be split over {world_size} ranks")
         shard = order[rank * per_rank:(rank + 1) * per_rank].tolist()  # equal step counts per rank
         loader = DataLoader(torch.utils.data.Subset(data, shard), batch_size=train_cfg.batch_size,
-                            shuffle=False, collate_fn=_collate, num_workers=train_cfg.num_workers)
+                            shuffle=False, collate_fn=encoder, num_workers=train_cfg.num_workers)
         sums = {k: [0.0, 0] for k in active}
+        log_sums = {k: {} for k in active}
         for st in active.values():
             st["est"].train()
         bar = tqdm(loader, desc=f"pose {names} epoch {epoch + 1}/{train_cfg.epochs}",
                    disable=not train_cfg.progress or rank != 0, leave=False)
         steps = len(loader)
         for step, batch in enumerate(bar):
-            batch = {k: v.to(device) for k, v in batch.items()}
+            batch = batch_to(batch, device)
             lr = train_cfg.lr_at((epoch + step / steps) / train_cfg.epochs)
             for k, st in active.items():
                 for group in st["opt"].param_groups:
                     group["lr"] = lr
-                pred, _ = st["net"](batch["occupancy"], batch["heatmaps"], batch["center"])
-                loss = l1_joint_loss(pred, batch["target"])
+                pred, entropy = st["net"](batch["occupancy"], batch["heatmaps"], batch["center"])
+                loss, logs = loss_fn(batch, {"joints": pred, "entropy": entropy})
                 st["opt"].zero_grad(set_to_none=True)
                 loss.backward()
                 st["opt"].step()
                 sums[k][0] += loss.item() * len(pred)
                 sums[k][1] += len(pred)
+                for name, value in (logs or {}).items():
+                    acc = log_sums[k].setdefault(name, [0.0, 0])
+                    acc[0] += float(value) * len(pred)
+                    acc[1] += len(pred)
             bar.set_postfix({f"{k}_mm": f"{1000 * v[0] / max(v[1], 1):.0f}" for k, v in sums.items()})
         for k, st in active.items():
             total, n = sums[k]
@@ -326,8 +395,9 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
                 for buf in st["est"].buffers():   # BatchNorm statistics: rank 0's, so all ranks agree
                     dist.broadcast(buf, src=0)
             st["history"].append(mean)
+            st["logs"].append({n: v[0] / max(v[1], 1) for n, v in log_sums[k].items()})
             if rank == 0:
-                save_checkpoint(st["path"], st["est"], st["opt"], epoch, st["history"])
+                save_checkpoint(st["path"], st["est"], st["opt"], epoch, st["history"], st["logs"])
         if on_epoch_end is not None and rank == 0:
             on_epoch_end(epoch, {k: st["est"] for k, st in active.items()})
         if world_size > 1:
@@ -335,6 +405,7 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
     return {k: (st["est"], st["history"]) for k, st in state.items()}
 
 
+@cli_entry
 def main(argv=None):
     """torchrun entry point: `torchrun --nproc_per_node N -m pipeline.pose.train --params params.yaml
     --variant fused` trains one variant on data/sim/train with DDP (gloo on CPU, nccl on GPU)."""

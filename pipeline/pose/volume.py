@@ -14,7 +14,13 @@ one view, is excluded from that joint's average instead of pulling it towards ze
 by 2 of 4 cameras keeps full-strength evidence). Nodes with no such view get 0.
 
 Heatmaps are rendered only inside the window onto which the cube projects (plus a margin), which
-gives exactly the values of the full-image heatmap at the sampled points at a fraction of the cost.
+gives exactly the values of the full-image heatmap at the sampled points at a fraction of the cost
+(pixels beyond the image border are 0, as in the full-image map that grid_sample pads with zeros).
+
+Everything is built for a whole batch at once in torch (`heatmap_volumes`, `occupancy_volumes`):
+the B cubes are projected into all V views in one `CameraTensors.project` call, the windows of
+all views are rendered as one padded tensor and sampled by one `grid_sample`. The per-sample
+`heatmap_volume` / `lidar_occupancy` are the same code with B = 1.
 """
 from __future__ import annotations
 
@@ -25,7 +31,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from sim.geometry import Camera
+from sim.geometry import Camera, CameraTensors, stack_cameras
 
 
 @dataclass
@@ -62,6 +68,11 @@ def _offsets(edge: float, grid: int) -> np.ndarray:
     return out
 
 
+@lru_cache(maxsize=8)
+def _offsets_torch(edge: float, grid: int) -> torch.Tensor:
+    return torch.from_numpy(_offsets(edge, grid).reshape(-1, 3).copy())
+
+
 def cube_offsets(cfg: CubeConfig) -> np.ndarray:
     """Node positions relative to the cube centre, (G, G, G, 3), indexed [x, y, z] (read-only)."""
     return _offsets(float(cfg.edge), int(cfg.grid))
@@ -73,99 +84,165 @@ def cube_nodes(center, cfg: CubeConfig) -> np.ndarray:
 
 
 def lidar_occupancy(points: np.ndarray, center, cfg: CubeConfig) -> np.ndarray:
-    """Binary occupancy (G, G, G) float32: 1 at the node nearest to each point inside the cube.
+    """Binary occupancy (G, G, G) float32 for one person (`occupancy_volumes` with B = 1)."""
+    pts = torch.as_tensor(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+    return occupancy_volumes(pts, torch.zeros(len(pts), dtype=torch.int64),
+                             torch.as_tensor(np.asarray(center, np.float64).reshape(1, 3)), cfg)[0, 0].numpy()
 
-    Points outside the cube and non-finite points are ignored; no points gives an empty volume
-    (the network then relies on camera evidence)."""
-    occ = np.zeros((cfg.grid,) * 3, dtype=np.float32)
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    pts = pts[np.isfinite(pts).all(1)]
-    if len(pts) == 0:
-        return occ
-    idx = np.rint((pts - np.asarray(center, dtype=np.float64) + cfg.edge / 2) / cfg.spacing).astype(np.int64)
-    ok = ((idx >= 0) & (idx < cfg.grid)).all(1)
-    idx = idx[ok]
-    occ[idx[:, 0], idx[:, 1], idx[:, 2]] = 1.0
-    return occ
+
+def occupancy_volumes(points: torch.Tensor, batch_index: torch.Tensor, centers: torch.Tensor,
+                      cfg: CubeConfig) -> torch.Tensor:
+    """Binary occupancy (B, 1, G, G, G) float32: 1 at the node nearest to each point inside its
+    sample's cube. points (M, 3) float64 of all samples, batch_index (M,) the sample of each,
+    centers (B, 3). Points outside the cube and non-finite points are ignored; a sample with no
+    points gets an empty volume (the network then relies on camera evidence)."""
+    B, G = int(centers.shape[0]), int(cfg.grid)
+    occ = torch.zeros(B * G ** 3, dtype=torch.float32, device=centers.device)
+    pts = points.to(torch.float64)
+    keep = torch.isfinite(pts).all(1)
+    pts, bi = pts[keep], batch_index[keep]
+    if len(pts):
+        # torch.round rounds half to even, as np.rint did: the same node for a point on a midpoint
+        idx = torch.round((pts - centers.to(torch.float64)[bi] + cfg.edge / 2) / cfg.spacing).to(torch.int64)
+        ok = ((idx >= 0) & (idx < G)).all(1)
+        idx, bi = idx[ok], bi[ok]
+        occ[((bi * G + idx[:, 0]) * G + idx[:, 1]) * G + idx[:, 2]] = 1.0
+    return occ.reshape(B, 1, G, G, G)
 
 
 def valid_keypoints(det2d: np.ndarray, cameras: list[Camera]) -> np.ndarray:
     """(V, J) bool: keypoint finite, score > 0 (and finite) and inside its image."""
-    det2d = np.asarray(det2d, dtype=np.float64)
-    ok = np.isfinite(det2d).all(-1) & (np.nan_to_num(det2d[..., 2]) > 0)
-    for v, cam in enumerate(cameras):
-        ok[v] &= cam.in_image(np.nan_to_num(det2d[v, :, :2], nan=-1e9))
-    return ok
+    det = torch.as_tensor(np.asarray(det2d, dtype=np.float64))[None]
+    return _valid_keypoints(stack_cameras([cameras]), det)[0].numpy()
 
 
-def _window(cam: Camera, center, cfg: CubeConfig, margin: int) -> tuple[int, int, int, int]:
-    """Pixel window [u0, u1) x [v0, v1) of the scaled image that the cube projects onto."""
-    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * cfg.edge / 2
-    uv, depth = cam.project(corners + np.asarray(center).reshape(3))
-    if not np.isfinite(uv).all():  # cube straddles the camera plane: use the whole image
-        return 0, cam.width, 0, cam.height
-    u0 = int(np.clip(np.floor(uv[:, 0].min()) - margin, 0, cam.width))
-    u1 = int(np.clip(np.ceil(uv[:, 0].max()) + margin + 1, 0, cam.width))
-    v0 = int(np.clip(np.floor(uv[:, 1].min()) - margin, 0, cam.height))
-    v1 = int(np.clip(np.ceil(uv[:, 1].max()) + margin + 1, 0, cam.height))
-    return u0, u1, v0, v1
+def _valid_keypoints(cams: CameraTensors, det2d: torch.Tensor) -> torch.Tensor:
+    ok = torch.isfinite(det2d).all(-1) & (torch.nan_to_num(det2d[..., 2]) > 0)
+    return ok & cams.in_image(torch.nan_to_num(det2d[..., :2], nan=-1e9))
+
+
+_CORNERS = torch.tensor([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
+                        dtype=torch.float64)
+
+
+def _windows(cams_s: CameraTensors, centers: torch.Tensor, cfg: CubeConfig, margin: int) -> torch.Tensor:
+    """(B, V, 4) int64 pixel windows [u0, u1) x [v0, v1) of the scaled images onto which each cube
+    projects (plus `margin`), clipped to the image; the whole image where the cube straddles the
+    camera plane."""
+    corners = centers.to(torch.float64)[:, None, :] + _CORNERS * (cfg.edge / 2)
+    uv, _ = cams_s.project(corners)                                       # (B, V, 8, 2)
+    W = cams_s.size[..., 0].to(torch.float64)
+    H = cams_s.size[..., 1].to(torch.float64)
+    finite = torch.isfinite(uv).all(-1).all(-1)
+    uvf = torch.nan_to_num(uv)
+    u0 = torch.minimum(torch.clamp(torch.floor(uvf[..., 0].amin(-1)) - margin, min=0), W)
+    u1 = torch.minimum(torch.clamp(torch.ceil(uvf[..., 0].amax(-1)) + margin + 1, min=0), W)
+    v0 = torch.minimum(torch.clamp(torch.floor(uvf[..., 1].amin(-1)) - margin, min=0), H)
+    v1 = torch.minimum(torch.clamp(torch.ceil(uvf[..., 1].amax(-1)) + margin + 1, min=0), H)
+    zero = torch.zeros_like(W)
+    win = torch.stack([torch.where(finite, u0, zero), torch.where(finite, u1, W),
+                       torch.where(finite, v0, zero), torch.where(finite, v1, H)], -1)
+    return win.to(torch.int64)
 
 
 def render_heatmaps(keypoints: np.ndarray, scores: np.ndarray, window, sigma: float) -> np.ndarray:
     """Gaussian heatmaps (J, v1-v0, u1-u0) over a pixel window, peak = score per joint; joints with
     score 0 give all-zero maps. keypoints (J, 2) in the same (scaled) pixel frame as the window."""
     u0, u1, v0, v1 = window
-    us = np.arange(u0, u1, dtype=np.float64)
-    vs = np.arange(v0, v1, dtype=np.float64)
-    kp = np.nan_to_num(keypoints, nan=-1e9)
-    gu = np.exp(-((us[None, :] - kp[:, :1]) ** 2) / (2 * sigma ** 2))      # (J, W)
-    gv = np.exp(-((vs[None, :] - kp[:, 1:2]) ** 2) / (2 * sigma ** 2))     # (J, H)
-    return (np.asarray(scores)[:, None, None] * gv[:, :, None] * gu[:, None, :]).astype(np.float32)
+    hm = _render(torch.as_tensor(np.asarray(keypoints, np.float64))[None],
+                 torch.as_tensor(np.asarray(scores, np.float64))[None],
+                 torch.tensor([u0]), torch.tensor([v0]), u1 - u0, v1 - v0, sigma,
+                 torch.tensor([u1]), torch.tensor([v1]))
+    return hm[0].numpy()
+
+
+def _render(kp, scores, u0, v0, width: int, height: int, sigma: float, u_end, v_end) -> torch.Tensor:
+    """(M, J, height, width) float32 Gaussian heatmaps of M windows whose top-left pixels are
+    (u0, v0) (M,); columns >= u_end and rows >= v_end (the image border) are 0. kp (M, J, 2) in
+    scaled pixels (NaN allowed: all-zero map), scores (M, J)."""
+    kp = torch.nan_to_num(kp.to(torch.float64), nan=-1e9)
+    us = u0[:, None].to(torch.float64) + torch.arange(width, dtype=torch.float64)      # (M, W)
+    vs = v0[:, None].to(torch.float64) + torch.arange(height, dtype=torch.float64)     # (M, H)
+    gu = torch.exp(-((us[:, None, :] - kp[..., :1]) ** 2) / (2 * sigma ** 2))          # (M, J, W)
+    gv = torch.exp(-((vs[:, None, :] - kp[..., 1:2]) ** 2) / (2 * sigma ** 2))         # (M, J, H)
+    gu = gu * (us < u_end[:, None].to(torch.float64))[:, None, :]
+    gv = gv * (vs < v_end[:, None].to(torch.float64))[:, None, :]
+    gv = gv * scores.to(torch.float64)[..., None]
+    return (gv.to(torch.float32)[..., :, None] * gu.to(torch.float32)[..., None, :])
 
 
 def heatmap_volume(cameras: list[Camera], det2d: np.ndarray, center, cfg: CubeConfig) -> np.ndarray:
-    """Back-projected heatmap volume (J, G, G, G) float32 for one person (see module docstring).
-
-    cameras: full-resolution cameras; det2d (V, J, 3) full-resolution [u, v, score], NaN allowed."""
+    """Back-projected heatmap volume (J, G, G, G) float32 for one person (see module docstring;
+    `heatmap_volumes` with B = 1). cameras: full-resolution cameras; det2d (V, J, 3)
+    full-resolution [u, v, score], NaN allowed."""
     det2d = np.asarray(det2d, dtype=np.float64)
     if det2d.ndim != 3 or det2d.shape[0] != len(cameras) or det2d.shape[2] != 3:
         raise ValueError(f"det2d: expected ({len(cameras)}, J, 3), got {det2d.shape}")
-    J, G = det2d.shape[1], cfg.grid
-    valid = valid_keypoints(det2d, cameras)
+    return heatmap_volumes(stack_cameras([cameras]), torch.as_tensor(det2d)[None],
+                           torch.as_tensor(np.asarray(center, np.float64).reshape(1, 3)), cfg)[0].numpy()
+
+
+# a view whose window exceeds this multiple of the batch's median window side is rendered on its
+# own instead of growing every view's padded window (a cube next to a camera covers its image)
+_WINDOW_OUTLIER = 2.0
+
+
+def heatmap_volumes(cams: CameraTensors, det2d: torch.Tensor, centers: torch.Tensor,
+                    cfg: CubeConfig) -> torch.Tensor:
+    """Back-projected heatmap volumes (B, J, G, G, G) float32 of a batch (see module docstring).
+
+    cams: the full-resolution cameras of the B samples (padded views are ignored); det2d
+    (B, V, J, 3) full-resolution [u, v, score], NaN / score 0 where missing; centers (B, 3)."""
+    if det2d.dim() != 4 or tuple(det2d.shape[:2]) != (cams.batch_size, cams.num_views) or det2d.shape[3] != 3:
+        raise ValueError(f"det2d: expected ({cams.batch_size}, {cams.num_views}, J, 3), "
+                         f"got {tuple(det2d.shape)}")
+    B, V, J = det2d.shape[:3]
+    G = int(cfg.grid)
+    det2d = det2d.to(torch.float64)
+    centers = centers.to(torch.float64)
+    valid = _valid_keypoints(cams, det2d)                                  # (B, V, J)
+    small = cams.scaled(cfg.heatmap_scale)
     # float32 nodes: half the projection cost, and far below the heatmaps' pixel precision
-    nodes = cube_nodes(center, cfg).reshape(-1, 3).astype(np.float32)
-    total = torch.zeros((J, nodes.shape[0]))
-    # weight[v, j] * inside[v, n] says which (view, joint, node) enter the average; the sampled
-    # values are already 0 wherever that weight is 0 (score-0 heatmaps, nodes sent off the grid),
-    # so the sum needs no mask and the counts are one small product at the end (hot path)
-    weights, insides = [], []
+    offsets = _offsets_torch(float(cfg.edge), int(cfg.grid))            # (N, 3) float64
+    nodes = (centers[:, None, :] + offsets).to(torch.float32)            # (B, N, 3)
+    small32 = small.to(torch.float32)
+    uv, _ = small32.project(nodes)                                         # (B, V, N, 2)
+    inside = small32.in_image(uv)                                          # (B, V, N)
     margin = int(np.ceil(3 * cfg.sigma)) + 1
-    for v, cam in enumerate(cameras):
-        if not valid[v].any():
-            continue  # no detection of this person in this view: excluded, not a zero
-        cam_s = cam.scaled(cfg.heatmap_scale)
-        uv, _ = cam_s.project(nodes)
-        inside = cam_s.in_image(uv)
-        if not inside.any():
-            continue
-        u0, u1, v0, v1 = _window(cam_s, center, cfg, margin)
-        if u1 - u0 < 2 or v1 - v0 < 2:
-            continue
-        kp = (det2d[v, :, :2] + 0.5) * cfg.heatmap_scale - 0.5  # full-res -> heatmap pixels
-        scores = np.where(valid[v], det2d[v, :, 2], 0.0)
-        hm = torch.from_numpy(render_heatmaps(kp, scores, (u0, u1, v0, v1), cfg.sigma))
-        # align_corners=True: -1 and +1 are the centres of the window's first and last pixels;
-        # nodes outside the image (or behind the camera) are sent far outside the grid -> 0
-        g = np.stack([2 * (uv[:, 0] - u0) / (u1 - u0 - 1) - 1,
-                      2 * (uv[:, 1] - v0) / (v1 - v0 - 1) - 1], -1)
-        g = np.where(inside[:, None], g, -10.0).astype(np.float32)
-        total += F.grid_sample(hm[None], torch.from_numpy(g)[None, None], mode="bilinear",
-                               padding_mode="zeros", align_corners=True)[0, :, 0]   # (J, N)
-        weights.append(valid[v])
-        insides.append(inside)
-    if not weights:
-        return np.zeros((J, G, G, G), dtype=np.float32)
-    count = torch.from_numpy(np.stack(weights).T.astype(np.float32)) @ torch.from_numpy(
-        np.stack(insides).astype(np.float32))                                     # (J, N)
-    total /= count.clamp_(min=1.0)  # nodes no view counts have total 0 and stay 0
-    return total.numpy().reshape(J, G, G, G)
+    win = _windows(small, centers, cfg, margin)                            # (B, V, 4)
+    ww, wh = win[..., 1] - win[..., 0], win[..., 3] - win[..., 2]
+    # a view enters only with a detection of this person and some node in its image
+    include = valid.any(-1) & inside.any(-1) & (ww >= 2) & (wh >= 2) & cams.valid
+    total = torch.zeros((B, J, G ** 3), dtype=torch.float32)
+    views = include.nonzero()                                              # (M, 2) [b, v]
+    if len(views):
+        bi, vi = views[:, 0], views[:, 1]
+        kp = (det2d[bi, vi, :, :2] + 0.5) * cfg.heatmap_scale - 0.5        # full-res -> heatmap px
+        scores = torch.where(valid[bi, vi], det2d[bi, vi, :, 2], torch.zeros(()))
+        w_m, h_m = ww[bi, vi], wh[bi, vi]
+        cap_w = _WINDOW_OUTLIER * float(w_m.double().median())
+        cap_h = _WINDOW_OUTLIER * float(h_m.double().median())
+        common = (w_m <= cap_w) & (h_m <= cap_h)
+        groups = [common.nonzero()[:, 0]] + [m[None] for m in (~common).nonzero()[:, 0]]
+        for g in groups:
+            if len(g) == 0:
+                continue
+            b, v = bi[g], vi[g]
+            u0, u1, v0, v1 = win[b, v].unbind(-1)
+            Wg, Hg = int(w_m[g].max()), int(h_m[g].max())
+            hm = _render(kp[g], scores[g], u0, v0, Wg, Hg, cfg.sigma,
+                         small.size[b, v, 0], small.size[b, v, 1])        # (M, J, Hg, Wg)
+            # align_corners=True: -1 and +1 are the centres of the window's first and last pixels;
+            # nodes outside the image (or behind the camera) are sent far outside the grid -> 0
+            p = uv[b, v]                                                   # (M, N, 2)
+            grid = torch.stack([2 * (p[..., 0] - u0[:, None].float()) / (Wg - 1) - 1,
+                                2 * (p[..., 1] - v0[:, None].float()) / (Hg - 1) - 1], -1)
+            grid = torch.where(inside[b, v][..., None], grid, torch.full_like(grid, -10.0))
+            sampled = F.grid_sample(hm, grid[:, None], mode="bilinear", padding_mode="zeros",
+                                    align_corners=True)[:, :, 0]           # (M, J, N)
+            total.index_add_(0, b, sampled)
+    # nodes that no view counts have total 0 and stay 0
+    count = torch.einsum("bvj,bvn->bjn", (valid & include[..., None]).to(torch.float32),
+                         inside.to(torch.float32))
+    total /= count.clamp_(min=1.0)
+    return total.reshape(B, J, G, G, G)
