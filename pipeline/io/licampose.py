@@ -19,7 +19,10 @@ K[2,2] = 1) and t = K^-1 P[:, 3] gives a sim.geometry.Camera that reproduces the
 pred_2d_folder/{ped}/{view}/{t:05d}.json; 3D labels joints/{ped}/joints_{t}.txt (Unity y-up,
 reordered to (x, z, y)) when present.
 
-Missing 2D detections are NaN with score 0, as everywhere in the project.
+Missing 2D detections are NaN with score 0, as everywhere in the project. Bad input (a frame the
+folder does not hold, a calibration value that is not a finite number, 2D poses for a view the
+calibration does not cover, a malformed file) raises sim.dataset.DatasetError naming the file;
+nothing is dropped silently.
 """
 from __future__ import annotations
 
@@ -31,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.io.clouds import read_cloud
-
+from sim.dataset import DatasetError
 from sim.geometry import Camera
 
 NUM_JOINTS = 15
@@ -69,10 +72,10 @@ def read_pose_json(path) -> np.ndarray:
     path = Path(path)
     try:
         arr = np.asarray(json.loads(path.read_text()), dtype=np.float64)
-    except (json.JSONDecodeError, ValueError) as e:
-        raise ValueError(f"{path}: not a JSON list of [u, v, score] ({e})") from None
+    except (OSError, UnicodeDecodeError, ValueError, TypeError) as e:   # JSONDecodeError is a ValueError
+        raise DatasetError(f"{path}: not a JSON list of [u, v, score] ({' '.join(str(e).split())[:120]})") from None
     if arr.shape != (NUM_JOINTS, 3):
-        raise ValueError(f"{path}: expected {NUM_JOINTS} [u, v, score] triples, got shape {arr.shape}")
+        raise DatasetError(f"{path}: expected {NUM_JOINTS} [u, v, score] triples, got shape {arr.shape}")
     return arr
 
 
@@ -89,21 +92,44 @@ def cameras_from_calibration(path, width: int = IMAGE_SIZE[0], height: int = IMA
 
     apply_distortion=False (default) is what the undistorted 2D poses need (FORMAT.md)."""
     path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: calibration file not found")
     try:
         calib = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{path}: calibration file not found") from None
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise DatasetError(f"{path}: not a JSON calibration ({' '.join(str(e).split())[:120]})") from None
+    if not isinstance(calib, dict) or not calib:
+        raise DatasetError(f"{path}: expected a JSON object of cameras keyed \"0\", \"1\", ...")
+    bad_keys = [k for k in calib if not str(k).isdigit()]
+    if bad_keys:
+        raise DatasetError(f"{path}: camera key {bad_keys[0]!r} is not a camera number")
     cams = []
     for key in sorted(calib, key=lambda k: int(k)):
         c = calib[key]
+        if not isinstance(c, dict):
+            raise DatasetError(f"{path}: camera {key} is not a JSON object")
         for need in ("R", "T", "fx", "fy", "cx", "cy"):
             if need not in c:
-                raise ValueError(f"{path}: camera {key} lacks '{need}'")
-        K = np.array([[c["fx"], 0, c["cx"]], [0, c["fy"], c["cy"]], [0, 0, 1]], dtype=np.float64)
-        k = np.asarray(c.get("k", [[0], [0], [0]]), dtype=np.float64).reshape(-1)
-        p = np.asarray(c.get("p", [[0], [0]]), dtype=np.float64).reshape(-1)
+                raise DatasetError(f"{path}: camera {key} lacks '{need}'")
+        values = {}
+        for name, shape in (("fx", ()), ("fy", ()), ("cx", ()), ("cy", ()), ("R", (3, 3)), ("T", (3,)),
+                            ("k", (3,)), ("p", (2,))):
+            try:
+                v = np.asarray(c.get(name, np.zeros(shape)), dtype=np.float64)
+                v = v.reshape(shape)
+            except (TypeError, ValueError):
+                raise DatasetError(f"{path}: camera {key} '{name}' must be {'a number' if not shape else f'{int(np.prod(shape))} numbers'}") from None
+            if not np.isfinite(v).all():
+                raise DatasetError(f"{path}: camera {key} '{name}' is not finite ({v.tolist()})")
+            values[name] = v
+        if not (values["fx"] > 0 and values["fy"] > 0):
+            raise DatasetError(f"{path}: camera {key} focal lengths fx, fy must be > 0")
+        if not np.allclose(values["R"] @ values["R"].T, np.eye(3), atol=1e-3) or np.linalg.det(values["R"]) < 0:
+            raise DatasetError(f"{path}: camera {key} 'R' is not a rotation matrix")
+        K = np.array([[values["fx"], 0, values["cx"]], [0, values["fy"], values["cy"]], [0, 0, 1]])
+        k, p = values["k"], values["p"]
         dist = np.array([k[0], k[1], p[0], p[1], k[2]]) if apply_distortion else np.zeros(5)
-        cams.append(Camera(K=K, R=np.asarray(c["R"]), t=np.asarray(c["T"]).reshape(3), width=width,
+        cams.append(Camera(K=K, R=values["R"], t=values["T"], width=width,
                            height=height, dist=dist, name=f"camera_{key}"))
     return cams
 
@@ -136,11 +162,13 @@ def camera_from_clip_matrix(M: np.ndarray, width: int = IMAGE_SIZE[0], height: i
 # --- layouts ------------------------------------------------------------------------------------
 def detect_layout(root) -> str:
     root = Path(root)
+    if not root.is_dir():
+        raise DatasetError(f"{root}: no such folder")
     if (root / "pose_2d_ped").is_dir() or (root / "points_pcd_roi").is_dir():
         return "basketball"
     if (root / "pred_2d_folder").is_dir() or (root / "images" / "camera_1.txt").is_file():
         return "basketball_sync"
-    raise ValueError(f"{root}: not a LiCamPose BasketBall or BasketBallSync folder "
+    raise DatasetError(f"{root}: not a LiCamPose BasketBall or BasketBallSync folder "
                      "(no pose_2d_ped/, points_pcd_roi/, pred_2d_folder/ or images/camera_1.txt)")
 
 
@@ -149,8 +177,22 @@ def _find_calibration(root: Path, name: str) -> Path:
                  root.parent / "datasets/calibrations" / name / "calibration.json"):
         if cand.is_file():
             return cand
-    raise ValueError(f"{root}: calibration.json not found (looked in the folder and "
+    raise DatasetError(f"{root}: calibration.json not found (looked in the folder and "
                      f"../datasets/calibrations/{name}/)")
+
+
+def _check_frame(root: Path, frame: int, present: set[int], what: str):
+    """DatasetError unless `frame` is one of the frames found in the folder."""
+    if frame in present:
+        return
+    if not present:
+        raise DatasetError(f"{root}: no frames found ({what})")
+    raise DatasetError(f"{root}: frame {frame} not found ({len(present)} frames, {min(present)} to "
+                       f"{max(present)}, in {what})")
+
+
+def _frame_numbers(paths, pattern: str) -> set[int]:
+    return {int(m.group(1)) for p in paths if (m := re.fullmatch(pattern, p.name))}
 
 
 def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
@@ -158,6 +200,16 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
     calib = Path(calibration) if calibration else _find_calibration(root, "BasketBall")
     cams = cameras_from_calibration(calib)
     raw = json.loads(calib.read_text())
+    keys = [c.name.removeprefix("camera_") for c in cams]       # the calibration's camera numbers
+    present = (_frame_numbers((root / "points_ped").glob("*.ply"), r"(\d+)_\d+\.ply")
+               | _frame_numbers((root / "pose_2d_ped").glob("camera_*/*.json"), r"(\d+)_\d+\.json")
+               | _frame_numbers((root / "points_pcd_roi").glob("*.pcd"), r"(\d+)\.pcd"))
+    _check_frame(root, frame, present, "points_ped/, pose_2d_ped/, points_pcd_roi/")
+    pose_views = sorted(d.name for d in (root / "pose_2d_ped").glob("camera_*") if d.is_dir())
+    uncalibrated = [v for v in pose_views if v.removeprefix("camera_") not in keys]
+    if uncalibrated:
+        raise DatasetError(f"{root / 'pose_2d_ped' / uncalibrated[0]}: 2D poses for a view that {calib} "
+                           f"does not calibrate (it has cameras {', '.join(keys)})")
     ped_files = sorted((root / "points_ped").glob(f"{frame:06d}_*.ply"))
     pose_ids = {int(m.group(1)) for p in (root / "pose_2d_ped").glob(f"camera_*/{frame:06d}_*.json")
                 if (m := re.search(r"_(\d+)\.json$", p.name))}
@@ -167,8 +219,8 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
         ply = root / "points_ped" / f"{frame:06d}_{pid:03d}.ply"
         person_points.append(read_ply_xyz(ply) if ply.is_file() else np.zeros((0, 3)))
         views = []
-        for v in range(len(cams)):
-            js = root / "pose_2d_ped" / f"camera_{v}" / f"{frame:06d}_{pid:03d}.json"
+        for key in keys:
+            js = root / "pose_2d_ped" / f"camera_{key}" / f"{frame:06d}_{pid:03d}.json"
             views.append(read_pose_json(js) if js.is_file() else _missing_det())
         det.append(np.stack(views))
     pcd = root / "points_pcd_roi" / f"{frame:06d}.pcd"
@@ -176,7 +228,7 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
         points = read_pcd(pcd)[:, :3].astype(np.float64)
     else:
         points = np.concatenate(person_points) if person_points else np.zeros((0, 3))
-    images = [root / "images" / "camera" / f"camera_{v}" / f"{frame:05d}.jpeg" for v in range(len(cams))]
+    images = [root / "images" / "camera" / f"camera_{key}" / f"{frame:05d}.jpeg" for key in keys]
     return LiCamPoseFrame(
         layout="basketball", index=frame, cameras=cams, points=points, person_ids=np.array(ids, dtype=np.int64),
         person_points=person_points,
@@ -189,17 +241,30 @@ def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
     root = Path(root)
     mats = sorted((root / "images").glob("camera_*.txt"), key=lambda p: int(p.stem.split("_")[1]))
     if not mats:
-        raise ValueError(f"{root}/images: no camera_<view>.txt clip matrices")
+        raise DatasetError(f"{root}/images: no camera_<view>.txt clip matrices")
     view_ids = [int(p.stem.split("_")[1]) for p in mats]
     cams = []
     for p, vid in zip(mats, view_ids):
         try:
             M = np.loadtxt(p)
-        except ValueError as e:
-            raise ValueError(f"{p}: not a 4x4 matrix ({e})") from None
+        except (ValueError, UnicodeDecodeError) as e:
+            raise DatasetError(f"{p}: not a 4x4 matrix ({' '.join(str(e).split())[:120]})") from None
         if M.shape != (4, 4):
-            raise ValueError(f"{p}: expected a 4x4 matrix, got shape {M.shape}")
-        cams.append(camera_from_clip_matrix(M, name=f"view_{vid}"))
+            raise DatasetError(f"{p}: expected a 4x4 matrix, got shape {M.shape}")
+        if not np.isfinite(M).all():
+            raise DatasetError(f"{p}: the clip matrix holds NaN or inf")
+        try:
+            cams.append(camera_from_clip_matrix(M, name=f"view_{vid}"))
+        except (ValueError, np.linalg.LinAlgError) as e:
+            raise DatasetError(f"{p}: not a camera clip matrix ({' '.join(str(e).split())[:120]})") from None
+    present = (_frame_numbers((root / "points_ped").glob("*/*.ply"), r"(\d+)\.ply")
+               | _frame_numbers((root / "pred_2d_folder").glob("*/*/*.json"), r"(\d+)\.json"))
+    _check_frame(root, frame, present, "points_ped/<person>/, pred_2d_folder/<person>/<view>/")
+    views_2d = {d.name for d in (root / "pred_2d_folder").glob("*/*") if d.is_dir()}
+    uncalibrated = sorted(views_2d - {str(v) for v in view_ids})
+    if uncalibrated:
+        raise DatasetError(f"{root / 'pred_2d_folder'}: 2D predictions for view {uncalibrated[0]}, which has no "
+                           f"images/camera_{uncalibrated[0]}.txt (views {', '.join(map(str, view_ids))})")
     ped_dirs = {int(d.name) for d in (root / "points_ped").glob("*") if d.is_dir() and d.name.isdigit()}
     ped_dirs |= {int(d.name) for d in (root / "pred_2d_folder").glob("*") if d.is_dir() and d.name.isdigit()}
     ids = sorted(ped_dirs)
@@ -214,9 +279,12 @@ def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
         det.append(np.stack(views))
         jt = root / "joints" / str(pid) / f"joints_{frame}.txt"
         if jt.is_file():
-            j = np.loadtxt(jt, ndmin=2)
+            try:
+                j = np.loadtxt(jt, ndmin=2)
+            except (ValueError, UnicodeDecodeError) as e:
+                raise DatasetError(f"{jt}: not rows of x y z ({' '.join(str(e).split())[:120]})") from None
             if j.shape != (NUM_JOINTS, 3):
-                raise ValueError(f"{jt}: expected 15 rows of x y z, got {j.shape}")
+                raise DatasetError(f"{jt}: expected 15 rows of x y z, got {j.shape}")
             joints.append(j[:, [0, 2, 1]])
         else:
             joints.append(np.full((NUM_JOINTS, 3), np.nan))

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +29,9 @@ from pipeline.baselines.dlt import triangulate_joints
 from pipeline.crops import cube_center, person_crops
 from pipeline.pose.predict import predict
 from pipeline.pose.samples import PersonSample
+from sim.atomic import atomic_path, write_text_atomic
+from sim.dataset import DatasetError
+from sim.errors import UserError, cli_entry
 from sim.geometry import Camera
 from sim.skeleton import BONES15, JOINTS15
 
@@ -124,11 +128,22 @@ def render_overlay(image_paths, cameras: list[Camera], poses: list[PersonPose], 
     from PIL import Image, ImageDraw
 
     colors = [(255, 60, 60), (60, 200, 60), (60, 120, 255), (255, 200, 0), (255, 0, 255), (0, 220, 220)]
-    tiles = []
-    for v, (path, cam) in enumerate(zip(image_paths, cameras)):
-        img = (Image.open(path).convert("RGB") if path is not None
-               else Image.new("RGB", (cam.width, cam.height), (40, 40, 40)))
+    tiles, boxes = [], []
+    for v, (source, cam) in enumerate(zip(image_paths, cameras)):
+        if source is None:
+            img = Image.new("RGB", (cam.width, cam.height), (40, 40, 40))
+        elif isinstance(source, np.ndarray):           # decoded pixels (simulated datasets)
+            img = Image.fromarray(source).convert("RGB")
+        else:
+            img = Image.open(source).convert("RGB")
+        # the image may be stored at a fraction of the calibrated resolution (a simulated dataset's
+        # image_scale): camera pixels map to image pixels as in Camera.scaled (pixel centres at
+        # integers), for the skeletons, the detections and the crop box alike
         sx, sy = img.width / cam.width, img.height / cam.height
+
+        def to_image(u, w, sx=sx, sy=sy):
+            return (u + 0.5) * sx - 0.5, (w + 0.5) * sy - 0.5
+
         draw = ImageDraw.Draw(img)
         lw = max(2, img.width // 400)
         for p, pose in enumerate(poses):
@@ -136,25 +151,24 @@ def render_overlay(image_paths, cameras: list[Camera], poses: list[PersonPose], 
             uv, _ = cam.project(pose.joints)
             for a, b in BONES15:
                 if np.isfinite(uv[[a, b]]).all():
-                    draw.line([(uv[a, 0] * sx, uv[a, 1] * sy), (uv[b, 0] * sx, uv[b, 1] * sy)], fill=col, width=lw)
+                    draw.line([to_image(*uv[a]), to_image(*uv[b])], fill=col, width=lw)
             if det2d is not None:
                 for u, vv, s in np.asarray(det2d)[p, v]:
                     if s > 0 and np.isfinite(u):
                         r = lw + 1
-                        draw.ellipse([u * sx - r, vv * sy - r, u * sx + r, vv * sy + r], outline=(255, 255, 255))
+                        cu, cv = to_image(u, vv)
+                        draw.ellipse([cu - r, cv - r, cu + r, cv + r], outline=(255, 255, 255))
         tiles.append(img)
-    # crop each view to the union of the projected persons (people are small in court views)
-    boxes = []
-    for cam in cameras:
+        # crop the view to the union of the projected persons (people are small in court views)
         uvs = np.concatenate([cam.project(p.joints)[0] for p in poses]) if poses else np.zeros((0, 2))
         uvs = uvs[np.isfinite(uvs).all(1)]
         if len(uvs):
-            lo, hi = uvs.min(0), uvs.max(0)
-            pad = max(60.0, 0.6 * float((hi - lo).max()))
-            boxes.append((max(0, lo[0] - pad), max(0, lo[1] - pad), min(cam.width, hi[0] + pad),
-                          min(cam.height, hi[1] + pad)))
+            lo, hi = np.array(to_image(*uvs.min(0))), np.array(to_image(*uvs.max(0)))
+            pad = max(60.0 * sx, 0.6 * float((hi - lo).max()))
+            box = (max(0, lo[0] - pad), max(0, lo[1] - pad), min(img.width, hi[0] + pad), min(img.height, hi[1] + pad))
+            boxes.append(box if box[2] - box[0] >= 1 and box[3] - box[1] >= 1 else (0, 0, img.width, img.height))
         else:
-            boxes.append((0, 0, cam.width, cam.height))
+            boxes.append((0, 0, img.width, img.height))
     tiles = [t.crop(tuple(int(c) for c in bx)) for t, bx in zip(tiles, boxes)]
     tw = width // 2
     tiles = [t.resize((tw, max(1, int(t.height * tw / t.width)))) for t in tiles]
@@ -164,12 +178,14 @@ def render_overlay(image_paths, cameras: list[Camera], poses: list[PersonPose], 
     canvas = Image.new("RGB", (cols * tw, rows * th), (0, 0, 0))
     for i, t in enumerate(tiles):
         canvas.paste(t, ((i % cols) * tw, (i // cols) * th))
-    Path(out_path).parent.mkdir(parents=True, exist_ok=True)
-    canvas.save(out_path)
-    return out_path
+    with atomic_path(out_path) as tmp:
+        canvas.save(tmp, format=Image.registered_extensions().get(Path(out_path).suffix.lower(), "PNG"))
+    return Path(out_path)
 
 
+@cli_entry
 def main(argv=None):
+    from pipeline.cli import check_output_path
     from pipeline.pose.train import load_estimator
 
     ap = argparse.ArgumentParser(prog="python -m pipeline.pose.infer",
@@ -186,53 +202,62 @@ def main(argv=None):
                     help="test-time views averaged per person (rotations about z + sub-voxel shifts; "
                          "more accurate, n times slower; the long run's metrics use 8)")
     args = ap.parse_args(argv)
+    # every input and output is checked before the network runs
+    if args.tta_views < 1:
+        raise UserError(f"--tta-views: must be >= 1, got {args.tta_views}")
+    for option, path in (("--out", args.out), ("--render", args.render)):
+        if path:
+            check_output_path(path, option)
     est = load_estimator(args.checkpoint)
     if args.licampose:
         from pipeline.io.licampose import load_licampose
 
         fr = load_licampose(args.licampose, args.frame, args.calibration)
-        has_det = (np.nan_to_num(fr.det2d[..., 2]) > 0).any(axis=(1, 2))
-        keep = np.flatnonzero(has_det | np.array([len(p) > 0 for p in fr.person_points], bool))
-        poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d[keep],
-                               person_points=[fr.person_points[k] for k in keep], person_ids=fr.person_ids[keep],
-                               tta_views=args.tta_views)
-        cams, images, det = fr.cameras, fr.image_paths, fr.det2d[keep]
-        labels = None if fr.joints15 is None else fr.joints15[keep]
+        if len(fr.person_ids) == 0:
+            raise DatasetError(f"{args.licampose}: frame {args.frame} holds no persons "
+                               "(no per-person cloud and no 2D pose file for it)")
+        # every person of the frame is estimated (or listed with the reason it cannot be placed)
+        poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d, person_points=fr.person_points,
+                               person_ids=fr.person_ids, tta_views=args.tta_views)
+        cams, images, det, labels = fr.cameras, fr.image_paths, fr.det2d, fr.joints15
+        missing_images = [c.name or str(v) for v, (c, im) in enumerate(zip(cams, images)) if im is None]
     else:
         from sim.dataset import SimDataset
 
         ds = SimDataset(args.sim)
+        if not 0 <= args.frame < len(ds):
+            raise DatasetError(f"--frame {args.frame}: {args.sim} holds frames 0 to {len(ds) - 1}")
         fr = ds.frame(args.frame, labels=True)
         poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d, boxes=fr.boxes, person_ids=fr.person_ids,
                                tta_views=args.tta_views)
         cams, det, labels = fr.cameras, fr.det2d, fr.joints15
-        try:
-            imgs = fr.images()
-            images = []
-            import tempfile
-
-            from PIL import Image
-            tmpdir = Path(tempfile.mkdtemp())
-            for v, im in enumerate(imgs):
-                p = tmpdir / f"view{v}.png"
-                Image.fromarray(im).save(p)
-                images.append(p)
-        except Exception:
-            images = [None] * len(cams)
+        images, missing_images = [None] * len(cams), []
+        if args.render:   # decoded in memory; a corrupt images.parquet is an error naming it
+            if ds.meta.get("images", False):
+                images = fr.images()
+            else:
+                missing_images = [c.name or str(v) for v, c in enumerate(cams)]
     doc = {"frame": args.frame, "checkpoint": str(args.checkpoint), "persons": [p.to_dict() for p in poses]}
+    not_placed = [p.person_id for p in poses if not np.isfinite(p.joints).all()]
+    if not_placed:
+        doc["persons_not_placed"] = not_placed
+        print(f"note: {len(not_placed)} of {len(poses)} persons could not be placed (no points, no box, "
+              f"no joint seen in two views): ids {not_placed}", file=sys.stderr)
     if labels is not None:  # 3D labels exist (simulated data, BasketBallSync joints/): score them
         from pipeline.metrics import pose_report
 
-        labelled = np.isfinite(labels).all(axis=(1, 2))
+        labelled = np.isfinite(labels).all(axis=(1, 2)) & np.isfinite(np.stack([p.joints for p in poses])).all(axis=(1, 2))
         if labelled.any():
             rep = pose_report(np.stack([p.joints for p in poses])[labelled], labels[labelled])
             doc["metrics"] = {k: rep[k] for k in ("mpjpe", "pa_mpjpe", "rr_mpjpe", "count")}
     text = json.dumps(doc, indent=1)
     if args.out:
-        Path(args.out).write_text(text + "\n")
+        write_text_atomic(args.out, text + "\n")
     else:
         print(text)
     if args.render:
+        if missing_images:
+            print(f"note: no image for view(s) {', '.join(missing_images)}: drawn on grey", file=sys.stderr)
         render_overlay(images, cams, poses, args.render, det2d=det)
         print(f"overlay written to {args.render}")
 

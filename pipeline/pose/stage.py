@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.baselines.dlt import triangulate_joints
+from pipeline.cli import check_output_path
 from pipeline.detect.track import match_boxes
 from pipeline.metrics import pose_report
 from pipeline.pose.nets import MODALITIES, PoseModelConfig
@@ -31,6 +32,9 @@ from pipeline.pose.train import AugmentConfig, TrainConfig, fit_many, load_estim
 from pipeline.pose.volume import CubeConfig
 from pipeline.threads import torch_threads
 from sim.atomic import write_text_atomic
+from sim.config import ConfigError
+from sim.dataset import DatasetError
+from sim.errors import cli_entry, one_line
 from sim.rng import rng_for
 from sim.skeleton import JOINTS15
 
@@ -90,23 +94,40 @@ class PoseStageConfig:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "PoseStageConfig":
+        """Build from the `pose` mapping; every problem is a ConfigError naming the key."""
+        if d is not None and not isinstance(d, dict):
+            raise ConfigError(f"pose: must be a mapping of settings, got {type(d).__name__}")
         d = dict(d or {})
         nested = {"cube": CubeConfig, "train": TrainConfig, "augment": AugmentConfig}
         known = {f.name for f in fields(cls)}
         for k in d:
             if k not in known:
-                raise ValueError(f"pose.{k}: unknown key (known: {sorted(known)})")
+                raise ConfigError(f"pose.{k}: unknown key (known: {sorted(known)})")
         kw = {}
         for k, v in d.items():
             if k in nested:
+                if v is not None and not isinstance(v, dict):
+                    raise ConfigError(f"pose.{k}: must be a mapping, got {type(v).__name__}")
                 sub_known = {f.name for f in fields(nested[k])}
                 for sk in (v or {}):
                     if sk not in sub_known:
-                        raise ValueError(f"pose.{k}.{sk}: unknown key (known: {sorted(sub_known)})")
-                kw[k] = nested[k](**(v or {}))
+                        raise ConfigError(f"pose.{k}.{sk}: unknown key (known: {sorted(sub_known)})")
+                try:
+                    kw[k] = nested[k](**(v or {}))
+                except ValueError as err:     # messages start with the field's name
+                    raise ConfigError(f"pose.{k}.{one_line(err)}") from None
+                except TypeError as err:      # a value of the wrong kind (a string for a number)
+                    raise ConfigError(f"pose.{k}: a value of the wrong type ({one_line(err)})") from None
+            elif k == "variants" and not isinstance(v, (list, tuple)):
+                raise ConfigError(f"pose.variants: must be a list of {list(MODALITIES)}, got {v!r}")
             else:
                 kw[k] = list(v) if k == "variants" or (k == "train_data" and isinstance(v, (list, tuple))) else v
-        return cls(**kw)
+        try:
+            return cls(**kw)
+        except ValueError as err:
+            raise ConfigError(f"pose.{one_line(err)}") from None
+        except TypeError as err:
+            raise ConfigError(f"pose: a value of the wrong type ({one_line(err)})") from None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -119,9 +140,17 @@ def load_stage_config(params_path) -> PoseStageConfig:
 
     p = Path(params_path)
     if not p.is_file():
-        raise ValueError(f"{p}: params file not found")
-    data = yaml.safe_load(p.read_text()) or {}
-    return PoseStageConfig.from_dict(data.get("pose"))
+        raise ConfigError(f"{p}: params file not found")
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise ConfigError(f"{p}: cannot read parameters ({one_line(err)[:200]})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: must be a YAML mapping of sections, got {type(data).__name__}")
+    try:
+        return PoseStageConfig.from_dict(data.get("pose"))
+    except ConfigError as err:
+        raise ConfigError(f"{p}: {one_line(err)}") from None
 
 
 def _open_dataset(path):
@@ -146,7 +175,7 @@ def dataset_samples(ds, max_persons: int, seed: int, box_jitter: float, enlarge:
                 if s.joints15 is not None and np.isfinite(s.joints15).any():
                     samples.append(s)
     if not samples:
-        raise ValueError(f"{purpose}: the dataset holds no labelled persons")
+        raise DatasetError(f"{purpose}: the dataset holds no labelled persons")
     return _seeded_subset(samples, max_persons, seed, purpose)
 
 
@@ -183,7 +212,7 @@ def detected_samples(ds, detector, max_persons: int, seed: int, enlarge: float, 
         samples += samples_from_frame(frame, boxes=det.boxes[[d for d, _ in pairs]], enlarge=enlarge,
                                       persons=[g for _, g in pairs])
     if not samples:
-        raise ValueError(f"{purpose}: the detector matched no labelled person in the test split")
+        raise DatasetError(f"{purpose}: the detector matched no labelled person in the test split")
     return _seeded_subset(samples, max_persons, seed, purpose), counts
 
 
@@ -200,6 +229,8 @@ def pretrain(cfg: PoseStageConfig, ds=None) -> dict[str, list[float]]:
 
 
 def _pretrain(cfg: PoseStageConfig, ds) -> dict[str, list[float]]:
+    if Path(cfg.out_dir).exists() and not Path(cfg.out_dir).is_dir():
+        raise ConfigError(f"pose.out_dir: {cfg.out_dir} is a file, expected a folder")
     samples = training_samples(cfg, ds)
     # all variants in lockstep: each augmented batch is encoded once (encoding dominates on CPU)
     models = {v: (cfg.model_config(v), Path(cfg.out_dir) / f"{v}.pt") for v in cfg.variants}
@@ -214,15 +245,22 @@ def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
 
 
 def _evaluate(cfg: PoseStageConfig, ds) -> dict:
-    ds = ds if ds is not None else _open_dataset(cfg.test_data)
-    crops = {"source": "ground-truth boxes", "box_jitter_m": cfg.box_jitter}
+    check_output_path(cfg.metrics, "pose.metrics")
+    check_output_path(cfg.per_joint_csv, "pose.per_joint_csv")
+    # the checkpoints first: a missing one, or one of another grid or variant, fails before any work
+    estimators = {v: load_estimator(Path(cfg.out_dir) / f"{v}.pt", model_cfg=cfg.model_config(v),
+                                    cube_cfg=cfg.cube) for v in cfg.variants}
+    detector = None
     if cfg.detector_checkpoint:
         from pipeline.detect import load_detector
 
         if not Path(cfg.detector_checkpoint).is_file():
-            raise ValueError(f"pose.detector_checkpoint: {cfg.detector_checkpoint} not found "
-                             "(run the detect_train stage, or set it to '' for ground-truth boxes)")
+            raise ConfigError(f"pose.detector_checkpoint: {cfg.detector_checkpoint} not found "
+                              "(run the detect_train stage, or set it to '' for ground-truth boxes)")
         detector = load_detector(cfg.detector_checkpoint)
+    ds = ds if ds is not None else _open_dataset(cfg.test_data)
+    crops = {"source": "ground-truth boxes", "box_jitter_m": cfg.box_jitter}
+    if detector is not None:
         samples, counts = detected_samples(ds, detector, cfg.max_test_persons, cfg.train.seed + 1,
                                            cfg.crop_enlarge, cfg.detector_match_m, "pose_test_crops")
         crops = {"source": f"detector {cfg.detector_checkpoint}", "match_m": cfg.detector_match_m, **counts}
@@ -231,7 +269,6 @@ def _evaluate(cfg: PoseStageConfig, ds) -> dict:
                                   cfg.crop_enlarge, "pose_test_crops")
     gt = np.stack([s.joints15 for s in samples])
     results, per_joint = {}, []
-    estimators = {v: load_estimator(Path(cfg.out_dir) / f"{v}.pt") for v in cfg.variants}
     predictions = predict_many(estimators, samples, tta_views=cfg.tta_views)
     single = predict_many(estimators, samples) if cfg.tta_views > 1 else predictions
     for variant in cfg.variants:
@@ -263,6 +300,7 @@ def _evaluate(cfg: PoseStageConfig, ds) -> dict:
     return table
 
 
+@cli_entry
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m pipeline.pose.stage", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
