@@ -9,12 +9,6 @@ lidar:
   - -30.0
   - 0.0
   - 30.0
-  channels: 32
-  vertical_fov_deg:
-  - -25.0
-  - 15.0
-  horizontal_fov_deg: 360.0
-  horizontal_resolution_deg: 0.2
   seed_offset: 0
   noise:
     enabled: true

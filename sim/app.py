@@ -39,6 +39,13 @@ def main(cfg: DictConfig) -> None:
 def _precheck_overrides(argv: list[str]) -> None:
     """Compose once before Hydra does, so an override Hydra rejects (unknown key, unknown group
     option, bad syntax) is reported as one line instead of Hydra's multi-line report."""
+    from sim.config import ConfigError, check_group_overrides
+
+    try:
+        check_group_overrides(argv)
+    except ConfigError as e:
+        print(f"config error: {e}", file=sys.stderr)
+        sys.exit(2)
     if any(a.startswith("-") for a in argv):  # -m sweeps, --help, --cfg ...: leave to Hydra
         return
     overrides = [a for a in argv if not a.lstrip("+~").startswith(("hydra.", "hydra/"))]

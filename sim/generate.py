@@ -121,7 +121,7 @@ class FrameSimulator:
         # LiDAR: every sensor has its own noise stream, keyed by (seed, sensor, frame); one batched cast
         from sim.lidar import lidar_rng, scan_rig
 
-        rngs = [lidar_rng(cfg.seed, s, i, cfg.lidar.seed_offset) for s in range(len(self.lidars))]
+        rngs = [lidar_rng(cfg.seed, s, i, lidar.seed_offset) for s, lidar in enumerate(self.lidars)]
         pts, lid, inten, ptime, person, part = [], [], [], [], [], []
         if cfg.lidar_sampling == "depth_image":  # the paper's way: rosette samples of a depth image
             from sim.lidar import scan_depth_image
@@ -171,8 +171,11 @@ class FrameSimulator:
 
 def image_scale(cfg: SimConfig) -> float:
     """Stored image size / calibrated size (as sim.render.Renderer.output_camera sizes images)."""
-    if cfg.render.width is not None:
-        return cfg.render.width / cfg.rig.camera.width
+    cameras = build_cameras(cfg.rig)  # one resolution when render.width/height is set (checked)
+    if cfg.render.width is not None and cameras:
+        return cfg.render.width / cameras[0].width
+    if cfg.render.height is not None and cameras:
+        return cfg.render.height / cameras[0].height
     return float(cfg.render.scale)
 
 
@@ -270,7 +273,7 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
     todo = [s for s in range(n_shards) if not shards.shard_complete(out, s)]
     if not meta_path.exists() or todo:
         cameras, lidars = build_cameras(cfg.rig), build_lidars(cfg.rig, cfg.lidar)
-        rig = Rig(cameras=cameras, lidars=[LidarInfo(l.name, l.pose, to_plain(cfg.lidar)) for l in lidars],
+        rig = Rig(cameras=cameras, lidars=[LidarInfo(l.name, l.pose, to_plain(l.model_config)) for l in lidars],
                   image_scale=image_scale(cfg))
         meta = {"schema_version": shards.SCHEMA_VERSION, "fingerprint": fingerprint,
                 "num_frames": cfg.frames, "shard_frames": cfg.output.shard_frames, "fps": cfg.fps,

@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import lru_cache
+from typing import ClassVar
 
 import numpy as np
 
@@ -41,8 +42,6 @@ MID40_RATE_HZ = 100_000.0
 ROSETTE_K = 3.825
 ROSETTE_STEP_RAD = 0.0017
 MID100_YAWS_DEG = (-30.0, 0.0, 30.0)
-
-LIDAR_MODELS = ("mid40", "mid100", "multiline", "random")
 
 
 # --- configuration ----------------------------------------------------------------------------
@@ -81,55 +80,193 @@ class LidarNoiseConfig:
         return self
 
 
-@dataclass
-class LidarConfig:
-    """One LiDAR model. Fields a model does not use are ignored by it."""
+# Sensor models: one config class per model, holding only that model's keys. A model registers
+# itself with `register_lidar_model`; a new model is a new class (here or in its own module that
+# this one imports at the bottom), not an edit of the simulator: the rig builds every LiDAR through
+# `LidarModelConfig.make_pattern`, whatever its model.
+LIDAR_MODELS: dict[str, type] = {}
 
-    model: str = "mid40"                 # mid40 | mid100 | multiline | random
+
+def register_lidar_model(cls):
+    """Class decorator: make `cls` (a LidarModelConfig dataclass) selectable as `model: <name>`."""
+    LIDAR_MODELS[cls.MODEL] = cls
+    return cls
+
+
+@dataclass
+class LidarModelConfig:
+    """Keys every LiDAR model has; subclasses add their own."""
+
+    MODEL: ClassVar[str] = ""
+    model: str = ""
     integration_s: float = 0.1           # frame integration time (0.1 s = 10 Hz frames)
-    rate_hz: float | None = None         # points/s; None = model default (1e5 per Livox unit,
-                                         # channels * columns / integration_s for multiline)
-    fov_deg: float = MID40_FOV_DEG       # rosette: circular FOV (full angle) of one unit
-    rosette_k: float = ROSETTE_K
-    rosette_step_rad: float = ROSETTE_STEP_RAD
-    mid100_yaws_deg: tuple[float, ...] = MID100_YAWS_DEG
-    channels: int = 32                   # multiline
-    vertical_fov_deg: tuple[float, float] = (-25.0, 15.0)   # multiline / random: (lowest, highest)
-    horizontal_fov_deg: float = 360.0    # multiline / random: azimuth window centred on x
-    horizontal_resolution_deg: float = 0.2                  # multiline
     seed_offset: int = 0                 # decorrelates sensors that share a config and index
     noise: LidarNoiseConfig = field(default_factory=LidarNoiseConfig)
 
-    def validate(self) -> "LidarConfig":
-        if self.model not in LIDAR_MODELS:
-            raise ValueError(f"lidar.model: unknown model {self.model!r}; choose one of "
-                             f"{list(LIDAR_MODELS)}")
+    def __post_init__(self):
+        if not self.model:
+            self.model = self.MODEL
+
+    def validate(self) -> "LidarModelConfig":
+        if self.model != self.MODEL:
+            raise ValueError(f"lidar.model: {self.model!r} given to the {self.MODEL} schema")
         if not self.integration_s > 0:
             raise ValueError(f"lidar.integration_s: must be > 0, got {self.integration_s}")
-        if self.rate_hz is not None and not self.rate_hz > 0:
-            raise ValueError(f"lidar.rate_hz: must be > 0 or null, got {self.rate_hz}")
+        self.noise.validate()
+        return self
+
+    def make_pattern(self) -> "ScanPattern":  # pragma: no cover - every model overrides it
+        raise NotImplementedError
+
+    @classmethod
+    def from_mapping(cls, data, path: str = "lidar", base: "LidarModelConfig | None" = None):
+        """Build the config of the model `data` names (a mapping or a bare model name).
+
+        A mapping without `model` overrides `base` (the rig's default LiDAR) key by key; with a
+        `model` it starts from that model's defaults. Keys the model does not have are errors."""
+        from sim.config import ConfigError, build_dataclass, to_plain
+
+        if isinstance(data, LidarModelConfig):
+            return data.validate()
+        if isinstance(data, str):
+            data = {"model": data}
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"{path}: expected a model name or a mapping, got {data!r}")
+        data = dict(data)
+        if "model" not in data and base is not None:
+            merged = to_plain(base)
+            for key, value in data.items():
+                if key == "noise" and isinstance(value, dict):
+                    value = {**merged.get("noise", {}), **value}
+                merged[key] = value
+            data = merged
+        model = data.get("model", "mid40")
+        schema = LIDAR_MODELS.get(model) if isinstance(model, str) else None
+        if schema is None:
+            raise ConfigError(f"{path}.model: unknown model {model!r}; choose one of "
+                              f"{sorted(LIDAR_MODELS)}")
+        return build_dataclass(schema, data, path)
+
+
+def _check_rate(cfg) -> None:
+    if cfg.rate_hz is not None and not cfg.rate_hz > 0:
+        raise ValueError(f"lidar.rate_hz: must be > 0 or null, got {cfg.rate_hz}")
+
+
+def _check_vertical_fov(cfg) -> None:
+    lo, hi = (float(v) for v in cfg.vertical_fov_deg)
+    if not -90 <= lo <= hi <= 90:
+        raise ValueError(f"lidar.vertical_fov_deg: need -90 <= lowest <= highest <= 90, got "
+                         f"{tuple(cfg.vertical_fov_deg)}")
+    if not 0 < cfg.horizontal_fov_deg <= 360:
+        raise ValueError(f"lidar.horizontal_fov_deg: must be in (0, 360], got "
+                         f"{cfg.horizontal_fov_deg}")
+
+
+@register_lidar_model
+@dataclass
+class Mid40Config(LidarModelConfig):
+    """Livox Mid-40: one rosette unit (the paper's equation)."""
+
+    MODEL: ClassVar[str] = "mid40"
+    rate_hz: float | None = None         # points/s of the sensor; None = 100,000 per unit
+    fov_deg: float = MID40_FOV_DEG       # circular FOV (full angle) of one unit
+    rosette_k: float = ROSETTE_K
+    rosette_step_rad: float = ROSETTE_STEP_RAD
+
+    def unit_yaws(self) -> tuple[float, ...]:
+        return (0.0,)
+
+    def validate(self):
+        super().validate()
+        _check_rate(self)
         if not 0 < self.fov_deg < 170:
             raise ValueError(f"lidar.fov_deg: must be in (0, 170) degrees, got {self.fov_deg}")
         if not self.rosette_step_rad > 0:
             raise ValueError(f"lidar.rosette_step_rad: must be > 0, got {self.rosette_step_rad}")
         if not self.rosette_k > 0:
             raise ValueError(f"lidar.rosette_k: must be > 0, got {self.rosette_k}")
+        return self
+
+    def make_pattern(self) -> "ScanPattern":
+        yaws = self.unit_yaws()
+        total = self.rate_hz if self.rate_hz is not None else MID40_RATE_HZ * len(yaws)
+        return RosettePattern(self.fov_deg, total / len(yaws), self.integration_s, self.rosette_k,
+                              self.rosette_step_rad, yaws)
+
+
+@register_lidar_model
+@dataclass
+class Mid100Config(Mid40Config):
+    """Livox Mid-100: three Mid-40 units yawed about z."""
+
+    MODEL: ClassVar[str] = "mid100"
+    mid100_yaws_deg: tuple[float, ...] = MID100_YAWS_DEG
+
+    def unit_yaws(self) -> tuple[float, ...]:
+        return tuple(self.mid100_yaws_deg)
+
+    def validate(self):
+        super().validate()
         if len(self.mid100_yaws_deg) == 0:
             raise ValueError("lidar.mid100_yaws_deg: needs at least one unit")
+        return self
+
+
+@register_lidar_model
+@dataclass
+class MultilineConfig(LidarModelConfig):
+    """Spinning multi-line LiDAR (Velodyne-like); its rate follows from channels x columns."""
+
+    MODEL: ClassVar[str] = "multiline"
+    channels: int = 32
+    vertical_fov_deg: tuple[float, float] = (-25.0, 15.0)   # (lowest, highest)
+    horizontal_fov_deg: float = 360.0                        # azimuth window centred on x
+    horizontal_resolution_deg: float = 0.2
+
+    def validate(self):
+        super().validate()
         if int(self.channels) != self.channels or self.channels < 1:
             raise ValueError(f"lidar.channels: must be a positive integer, got {self.channels}")
-        lo, hi = (float(v) for v in self.vertical_fov_deg)
-        if not -90 <= lo <= hi <= 90:
-            raise ValueError(f"lidar.vertical_fov_deg: need -90 <= lowest <= highest <= 90, got "
-                             f"{tuple(self.vertical_fov_deg)}")
-        if not 0 < self.horizontal_fov_deg <= 360:
-            raise ValueError(f"lidar.horizontal_fov_deg: must be in (0, 360], got "
-                             f"{self.horizontal_fov_deg}")
+        _check_vertical_fov(self)
         if not self.horizontal_resolution_deg > 0:
             raise ValueError(f"lidar.horizontal_resolution_deg: must be > 0, got "
                              f"{self.horizontal_resolution_deg}")
-        self.noise.validate()
         return self
+
+    def make_pattern(self) -> "ScanPattern":
+        return MultilinePattern(self.channels, tuple(self.vertical_fov_deg),
+                                self.horizontal_fov_deg, self.horizontal_resolution_deg,
+                                self.integration_s)
+
+
+@register_lidar_model
+@dataclass
+class RandomLidarConfig(LidarModelConfig):
+    """Uniform random directions over an azimuth x elevation window (the paper's supplementary
+    comparison; the defaults cover a Mid-100's 98.4 x 38.4 deg at its 300,000 points/s)."""
+
+    MODEL: ClassVar[str] = "random"
+    rate_hz: float = 300_000.0
+    vertical_fov_deg: tuple[float, float] = (-19.2, 19.2)
+    horizontal_fov_deg: float = 98.4
+
+    def validate(self):
+        super().validate()
+        _check_rate(self)
+        _check_vertical_fov(self)
+        return self
+
+    def make_pattern(self) -> "ScanPattern":
+        return RandomPattern(self.horizontal_fov_deg, tuple(self.vertical_fov_deg), self.rate_hz,
+                             self.integration_s)
+
+
+def lidar_config(model: str = "mid40", **kwargs) -> LidarModelConfig:
+    """The config of `model` with `kwargs` set (keys of other models are errors), validated."""
+    return LidarModelConfig.from_mapping({"model": model, **kwargs}, "lidar")
 
 
 # --- patterns ---------------------------------------------------------------------------------
@@ -298,20 +435,9 @@ class RandomPattern(ScanPattern):
         return [PatternBlock(np.eye(3), dirs.astype(np.float32), self._times)]
 
 
-def make_pattern(cfg: LidarConfig) -> ScanPattern:
-    """The scan pattern a (validated) LidarConfig describes."""
-    cfg.validate()
-    if cfg.model in ("mid40", "mid100"):
-        yaws = (0.0,) if cfg.model == "mid40" else tuple(cfg.mid100_yaws_deg)
-        total = cfg.rate_hz if cfg.rate_hz is not None else MID40_RATE_HZ * len(yaws)
-        return RosettePattern(cfg.fov_deg, total / len(yaws), cfg.integration_s, cfg.rosette_k,
-                              cfg.rosette_step_rad, yaws)
-    if cfg.model == "multiline":
-        return MultilinePattern(cfg.channels, tuple(cfg.vertical_fov_deg), cfg.horizontal_fov_deg,
-                                cfg.horizontal_resolution_deg, cfg.integration_s)
-    return RandomPattern(cfg.horizontal_fov_deg, tuple(cfg.vertical_fov_deg),
-                         cfg.rate_hz if cfg.rate_hz is not None else MID40_RATE_HZ,
-                         cfg.integration_s)
+def make_pattern(cfg: LidarModelConfig) -> ScanPattern:
+    """The scan pattern a LiDAR model config describes (validated first)."""
+    return cfg.validate().make_pattern()
 
 
 def fov_coverage(dirs: np.ndarray, fov_deg: float = MID40_FOV_DEG, cell_deg: float = 0.5) -> float:
@@ -370,14 +496,17 @@ class Lidar:
         if not np.allclose(R @ R.T, np.eye(3), atol=1e-5) or np.linalg.det(R) < 0:
             raise ValueError("lidar.pose: rotation part is not a proper rotation")
         self.name, self.pose, self.pattern = name, pose, pattern
+        self.seed_offset = 0  # see lidar_rng
         self.noise = (noise or LidarNoiseConfig()).validate()
         self.origin = pose[:3, 3].astype(np.float32)
         self._world_tables: dict[int, np.ndarray] = {}
         self._tables_pose = pose.copy()
 
     @classmethod
-    def from_config(cls, name: str, pose: np.ndarray, cfg: LidarConfig) -> "Lidar":
-        return cls(name, pose, make_pattern(cfg), cfg.noise)
+    def from_config(cls, name: str, pose: np.ndarray, cfg: LidarModelConfig) -> "Lidar":
+        lidar = cls(name, pose, make_pattern(cfg), cfg.noise)
+        lidar.seed_offset = int(cfg.seed_offset)
+        return lidar
 
     def _world_table(self, unit: int) -> np.ndarray:
         """(M, 6) float32 [origin, world dir] copy of a static unit's table, built once."""

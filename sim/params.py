@@ -30,6 +30,13 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default=None, help="file to write (default: the committed params.yaml)")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. +experiment=pose_long")
     args = ap.parse_args(argv)
+    from sim.config import ConfigError, check_group_overrides
+
+    try:
+        check_group_overrides(args.overrides)
+    except ConfigError as e:
+        print(f"config error: {e}", file=sys.stderr)
+        sys.exit(2)
     text = compose_params(args.overrides)
     target = Path(args.out) if args.out else ROOT / "params.yaml"
     if args.check:

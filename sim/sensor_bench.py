@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from sim.geometry import Camera, lidar_look_at
-from sim.lidar import Lidar, LidarConfig, lidar_rng, make_pattern, scan_rig
+from sim.lidar import Lidar, lidar_config, lidar_rng, make_pattern, scan_rig
 from sim.raycast import make_raycaster
 
 BODY_TRIANGLES = 27_420
@@ -79,7 +79,7 @@ def bench_scene(num_bodies: int = 10, seed: int = 0) -> list[tuple[np.ndarray, n
 
 
 def bench_lidars(model: str = "mid100", integration_s: float = 0.1) -> list[Lidar]:
-    cfg = LidarConfig(model=model, integration_s=integration_s)
+    cfg = lidar_config(model=model, integration_s=integration_s)
     pattern = make_pattern(cfg)  # shared: its direction table is built once
     corners = [(-17, -9), (17, -9), (17, 9), (-17, 9)]
     return [Lidar(f"lidar{i}", lidar_look_at([x, y, 3.0], [0.0, 0.0, 1.0]), pattern, cfg.noise)

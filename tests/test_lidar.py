@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from sim.geometry import lidar_look_at, pose_matrix, rotation_z
-from sim.lidar import (Lidar, LidarConfig, LidarNoiseConfig, MultilinePattern, RandomPattern,
-                       RosettePattern, depth_image_hits, fov_coverage, lidar_rng, make_pattern,
+from sim.lidar import (Lidar, LidarModelConfig, LidarNoiseConfig, Mid100Config, MultilinePattern, RandomPattern,
+                       RosettePattern, depth_image_hits, fov_coverage, lidar_config, lidar_rng, make_pattern,
                        rosette_directions, scan_depth_image, scan_rig)
 from sim.raycast import make_raycaster
 
@@ -65,7 +65,7 @@ def test_coverage_grows_with_integration_time():
 
 
 def test_mid100_is_three_yawed_units():
-    p = make_pattern(LidarConfig(model="mid100"))
+    p = make_pattern(lidar_config(model="mid100"))
     dirs, times = p.sample(np.random.default_rng(0))
     assert len(dirs) == 30_000 and len(times) == 30_000
     az = np.degrees(np.arctan2(dirs[:, 1], dirs[:, 0]))
@@ -94,15 +94,37 @@ def test_multiline_and_random_patterns():
 
 
 @pytest.mark.parametrize("kwargs, key", [
-    (dict(fov_deg=-3), "lidar.fov_deg"), (dict(model="hdl64"), "lidar.model"),
-    (dict(integration_s=0), "lidar.integration_s"), (dict(channels=0), "lidar.channels"),
-    (dict(vertical_fov_deg=(10, -10)), "lidar.vertical_fov_deg"),
+    (dict(fov_deg=-3), "lidar.fov_deg"), (dict(model="hdl64"), "lidar.model: unknown model"),
+    (dict(integration_s=0), "lidar.integration_s"),
+    (dict(model="multiline", channels=0), "lidar.channels"),
+    (dict(model="multiline", vertical_fov_deg=(10, -10)), "lidar.vertical_fov_deg"),
+    (dict(model="mid40", channels=32), "lidar.channels: unknown key"),   # not a Mid-40 key
+    (dict(model="random", mid100_yaws_deg=[0.0]), "lidar.mid100_yaws_deg: unknown key"),
     (dict(noise=LidarNoiseConfig(range_sigma_m=-1)), "noise.range_sigma_m"),
     (dict(noise=LidarNoiseConfig(dropout_prob=1.0)), "noise.dropout_prob"),
 ])
 def test_config_validation_names_the_key(kwargs, key):
     with pytest.raises(ValueError, match=key.replace(".", r"\.")):
-        LidarConfig(**kwargs).validate()
+        lidar_config(**kwargs).validate()
+
+
+def test_each_model_schema_holds_only_its_own_keys_and_conf_files_match():
+    import dataclasses
+
+    import yaml
+
+    from sim.lidar import LIDAR_MODELS
+
+    assert set(LIDAR_MODELS) >= {"mid40", "mid100", "multiline", "random"}
+    fields = {m: {f.name for f in dataclasses.fields(cls)} for m, cls in LIDAR_MODELS.items()}
+    assert "channels" not in fields["mid40"] and "fov_deg" not in fields["multiline"]
+    assert "mid100_yaws_deg" in fields["mid100"] and "mid100_yaws_deg" not in fields["mid40"]
+    root = __import__("pathlib").Path(__file__).resolve().parents[1] / "conf" / "lidar"
+    for model, cls in LIDAR_MODELS.items():
+        data = yaml.safe_load((root / f"{model}.yaml").read_text())
+        assert set(data) == fields[model], model          # the conf file lists exactly its keys
+        cfg = LidarModelConfig.from_mapping(data, "lidar")
+        assert type(cfg) is cls and cfg.make_pattern().num_rays > 0
 
 
 def test_exact_scan_hits_the_wall_in_world_frame():
@@ -180,7 +202,7 @@ def test_reflectivity_length_checked():
 
 def test_scan_rig_equals_individual_scans():
     caster = make_raycaster("open3d").build([wall(10.0), wall(-10.0)])
-    cfg = LidarConfig(model="mid100")
+    cfg = lidar_config(model="mid100")
     lidars = [Lidar.from_config("a", np.eye(4), cfg),
               Lidar.from_config("b", pose_matrix(rotation_z(np.pi), [0, 0, 0]), cfg)]
     together = scan_rig(lidars, caster, [lidar_rng(1, i, 3) for i in range(2)])
@@ -218,11 +240,10 @@ def test_depth_image_sampling_agrees_with_direct_casting():
 def test_configs_compose_as_structured_configs():
     from omegaconf import OmegaConf
 
-    base = OmegaConf.structured(LidarConfig)
-    merged = OmegaConf.merge(base, OmegaConf.create(
-        {"model": "mid100", "vertical_fov_deg": [-10, 10], "noise": {"range_sigma_m": 0.03}}))
+    base = OmegaConf.structured(Mid100Config)
+    merged = OmegaConf.merge(base, OmegaConf.create({"noise": {"range_sigma_m": 0.03}}))
     cfg = OmegaConf.to_object(merged)
-    assert isinstance(cfg, LidarConfig) and isinstance(cfg.noise, LidarNoiseConfig)
+    assert isinstance(cfg, Mid100Config) and isinstance(cfg.noise, LidarNoiseConfig)
     assert make_pattern(cfg).num_rays == 30_000 and cfg.noise.range_sigma_m == 0.03
     bad = OmegaConf.to_object(OmegaConf.merge(base, {"noise": {"max_range_m": 0}}))
     with pytest.raises(ValueError, match=r"noise\.max_range_m"):
@@ -246,9 +267,9 @@ def test_scan_rig_equals_individual_scans_for_generated_rays_and_angular_noise()
     # the other branch of world_rays: the shared buffer must give the same rays as separate scans
     caster = make_raycaster("open3d").build([wall(10.0), wall(-10.0)])
     noisy = LidarNoiseConfig(angular_sigma_deg=0.05)
-    lidars = [Lidar.from_config("a", np.eye(4), LidarConfig(model="random", noise=noisy)),
+    lidars = [Lidar.from_config("a", np.eye(4), lidar_config(model="random", noise=noisy)),
               Lidar.from_config("b", pose_matrix(rotation_z(np.pi), [0, 0, 0]),
-                                LidarConfig(model="mid100", noise=noisy))]
+                                lidar_config(model="mid100", noise=noisy))]
     together = scan_rig(lidars, caster, [lidar_rng(2, i, 1) for i in range(2)])
     alone = [lid.scan(caster, lidar_rng(2, i, 1)) for i, lid in enumerate(lidars)]
     for x, y in zip(together, alone):

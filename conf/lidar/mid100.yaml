@@ -1,15 +1,12 @@
 # Livox Mid-100: three Mid-40 rosettes side by side (98.4 x 38.4 deg, 300,000 points/s).
+# Keys of this model only (sim.lidar.Mid100Config).
 model: mid100
 integration_s: 0.1
-rate_hz: null
+rate_hz: null          # null = 100,000 points/s per unit
 fov_deg: 38.4
 rosette_k: 3.825
 rosette_step_rad: 0.0017
 mid100_yaws_deg: [-30.0, 0.0, 30.0]
-channels: 32
-vertical_fov_deg: [-25.0, 15.0]
-horizontal_fov_deg: 360.0
-horizontal_resolution_deg: 0.2
 seed_offset: 0
 noise:
   enabled: true

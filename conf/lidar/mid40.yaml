@@ -1,15 +1,11 @@
 # Livox Mid-40: 38.4 deg circular FOV, non-repetitive rosette, 100,000 points/s.
+# Keys of this model only (sim.lidar.Mid40Config); a rig node may pick another model (docs/configs.md).
 model: mid40
 integration_s: 0.1
-rate_hz: null
+rate_hz: null          # null = 100,000 points/s
 fov_deg: 38.4
 rosette_k: 3.825
 rosette_step_rad: 0.0017
-mid100_yaws_deg: [-30.0, 0.0, 30.0]
-channels: 32
-vertical_fov_deg: [-25.0, 15.0]
-horizontal_fov_deg: 360.0
-horizontal_resolution_deg: 0.2
 seed_offset: 0
 noise:
   enabled: true

@@ -1,11 +1,7 @@
-# Spinning multi-line LiDAR (Velodyne-like).
+# Spinning multi-line LiDAR (Velodyne-like): channels x (horizontal FOV / resolution) rays per frame.
+# Keys of this model only (sim.lidar.MultilineConfig).
 model: multiline
 integration_s: 0.1
-rate_hz: null
-fov_deg: 38.4
-rosette_k: 3.825
-rosette_step_rad: 0.0017
-mid100_yaws_deg: [-30.0, 0.0, 30.0]
 channels: 32
 vertical_fov_deg: [-25.0, 15.0]
 horizontal_fov_deg: 360.0

@@ -1,15 +1,10 @@
 # Uniform random directions over a rectangular FOV (the paper's supplementary comparison).
+# Keys of this model only (sim.lidar.RandomLidarConfig).
 model: random
 integration_s: 0.1
 rate_hz: 300000
-fov_deg: 38.4
-rosette_k: 3.825
-rosette_step_rad: 0.0017
-mid100_yaws_deg: [-30.0, 0.0, 30.0]
-channels: 32
 vertical_fov_deg: [-19.2, 19.2]
 horizontal_fov_deg: 98.4
-horizontal_resolution_deg: 0.2
 seed_offset: 0
 noise:
   enabled: true

@@ -1,0 +1,89 @@
+"""Per-node sensors: a heterogeneous rig (Mid-40 + Mid-100 + 32-channel spinning LiDAR, one distorted
+camera, one node posed by full extrinsics) in one YAML file; existing presets unchanged."""
+import numpy as np
+import pytest
+
+from sim.config import ConfigError, load_config
+from tests.labelcheck import assert_labels_consistent
+from tests.simdata import compose_raw
+
+HET = ["rig=heterogeneous", "rig.num_people=2", "frames=2", "output.progress=false",
+       "render.scale=0.1"]
+
+
+def test_heterogeneous_rig_resolves_each_nodes_sensors():
+    from sim.rigs import build_cameras, build_lidars
+
+    cfg = load_config(compose_raw(*HET))
+    cams, lidars = build_cameras(cfg.rig), build_lidars(cfg.rig, cfg.lidar)
+    assert [l.model_config.model for l in lidars] == ["mid40", "mid100", "multiline"]
+    assert [l.pattern.num_rays for l in lidars] == [10_000, 30_000, 32 * 900]
+    assert [(c.width, c.height) for c in cams] == [(1920, 1080), (1280, 960), (1920, 1080)]
+    assert [bool(np.any(c.dist)) for c in cams] == [False, True, False]
+    # node2 is posed by its extrinsics: the camera is exactly them, the LiDAR 0.3 m above its centre
+    node2 = cfg.rig.nodes[2]
+    np.testing.assert_allclose(cams[2].R, node2.extrinsics.R)
+    np.testing.assert_allclose(lidars[2].pose[:3, 3], cams[2].center + [0, 0, 0.3], atol=1e-9)
+
+
+def test_heterogeneous_rig_simulates_with_consistent_labels(tmp_path):
+    from sim.dataset import SimDataset
+    from sim.generate import generate_dataset
+
+    cfg = load_config(compose_raw(*HET))
+    out = generate_dataset(cfg, out=tmp_path / "het")
+    ds = SimDataset(out)
+    assert [l.model["model"] for l in ds.rig.lidars] == ["mid40", "mid100", "multiline"]
+    assert "channels" not in ds.rig.lidars[0].model and ds.rig.lidars[2].model["channels"] == 32
+    assert_labels_consistent(out, cfg)
+
+
+@pytest.mark.parametrize("overrides, key", [
+    (["rig.nodes.0.lidar.model=hdl64"], "rig.nodes[0].lidar.model: unknown model"),
+    (["+rig.nodes.0.lidar.channels=16"], "rig.nodes[0].lidar.channels: unknown key"),
+    (["rig.nodes.1.camera.fx=-5"], "rig.nodes[1].camera.fx: focal length"),
+    (["+rig.nodes.0.camera=null", "rig.nodes.0.lidar=null"], "rig.nodes[0].camera: node node0 has neither"),
+    (["rig.nodes.2.extrinsics.R=[[1,0,0],[0,1,0],[0,0.5,1]]"], "rig.nodes[2].extrinsics.R: not a rotation"),
+    (["rig.nodes.1.target=[40.0,40.0,0.9]"], "rig.nodes[1].target: camera node1 does not see"),
+    (["render.width=320"], "render.width: the rig's cameras have different resolutions"),
+])
+def test_bad_node_sensors_name_the_key(overrides, key):
+    with pytest.raises(ConfigError) as e:
+        load_config(compose_raw(*HET, *overrides))
+    assert key in str(e.value) and "\n" not in str(e.value), str(e.value)
+
+
+def test_node_without_camera_or_lidar():
+    from sim.rigs import build_cameras, build_lidars
+
+    cfg = load_config(compose_raw(*HET, "+rig.nodes.0.camera=null", "rig.nodes.1.lidar=null"))
+    assert [c.name for c in build_cameras(cfg.rig)] == ["node1", "node2"]
+    assert [l.name for l in build_lidars(cfg.rig, cfg.lidar)] == ["node0", "node2"]
+
+
+def test_node_lidar_mapping_without_model_overrides_the_group_default():
+    cfg = load_config(compose_raw("rig=panoptic", "+rig.nodes.0.lidar.fov_deg=30.0"))
+    from sim.rigs import build_lidars
+
+    lidars = build_lidars(cfg.rig, cfg.lidar)
+    assert lidars[0].model_config.model == "mid40" and lidars[0].model_config.fov_deg == 30.0
+    assert lidars[1].model_config.fov_deg == 38.4
+
+
+def test_lidar_group_list_is_refused_not_merged(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from sim.config import check_group_overrides
+
+    with pytest.raises(ConfigError, match=r"lidar=\[mid40,mid100\]: selects several lidar options"):
+        check_group_overrides(["lidar=[mid40,mid100]"])
+    check_group_overrides(["lidar=mid40", "rig.nodes.0.lidar=mid100", "-m", "rig=basketball,panoptic"])
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-m", "sim", "lidar=[mid40,mid100]", f"out={tmp_path}/x",
+                        f"hydra.run.dir={tmp_path}/h"], capture_output=True, text=True, cwd=root,
+                       timeout=120)
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and "lidar=[mid40,mid100]" in lines[0], r.stderr
+    assert not (tmp_path / "x").exists()
