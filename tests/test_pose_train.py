@@ -158,3 +158,84 @@ def test_cosine_learning_rate_schedule():
         TrainConfig(lr_schedule="step")
     with pytest.raises(ValueError, match="lr_min_factor"):
         TrainConfig(lr_min_factor=2.0)
+
+
+# --- the open loop: init checkpoint, pluggable loss, what batches carry -------------------------
+def test_custom_loss_sees_cameras_detections_ids_and_entropy(tmp_path):
+    samples = [synthetic_sample(seed=5, index=i, n_points=80, noise_px=0.0) for i in range(6)]
+    seen = []
+
+    def loss_fn(batch, output):
+        joints, entropy = output["joints"], output["entropy"]
+        assert joints.shape == (len(joints), 15, 3) and entropy.shape == (len(joints), 15)
+        assert (entropy >= 0).all() and (entropy <= 3 * np.log(CUBE.grid) + 1e-4).all()
+        # the batch's cameras see the batch's (augmented) world: targets project onto the
+        # unchanged 2D detections (det noise off), and the original labels map into that world
+        uv, _ = batch["cameras"].project(batch["target"].double())
+        det = batch["det2d"].double()
+        ok = det[..., 2] > 0
+        assert ok.any() and torch.allclose(uv[ok], det[..., :2][ok], atol=1e-3)
+        orig = torch.tensor(np.stack([samples[i].joints15 for i in batch["sample_id"].tolist()]))
+        R, c = batch["world_rotation"], batch["world_pivot"][:, None]
+        assert torch.allclose((orig - c) @ R.transpose(1, 2) + c, batch["target"].double(), atol=1e-5)
+        seen.extend(batch["sample_id"].tolist())
+        loss = l1_joint_loss(joints, batch["target"])
+        return loss, {"mean_entropy": entropy.mean().detach()}
+
+    aug = AugmentConfig(det_noise_px=0.0, center_jitter=0.0)
+    fit(samples, tmp_path / "m.pt", MODEL, CUBE, _cfg(2), aug, loss_fn=loss_fn)
+    assert sorted(seen) == sorted(list(range(6)) * 2)     # sample ids index `samples`, each once an epoch
+    logs = load_checkpoint(tmp_path / "m.pt")["logs"]
+    assert len(logs) == 2 and logs[0]["mean_entropy"] > 0
+
+
+def test_training_starts_from_a_checkpoint_and_refuses_another_grid_or_variant(tmp_path):
+    from sim.errors import UserError
+
+    base = tmp_path / "base.pt"
+    train(_samples(4), base, MODEL, CUBE, _cfg(1), AugmentConfig(enabled=False))
+    start = load_checkpoint(base)["model"]
+
+    def zero_loss(batch, output):   # zero gradients: Adam leaves the weights where they start
+        return output["joints"].sum() * 0.0, {}
+
+    est, _ = fit(_samples(4), tmp_path / "tuned.pt", MODEL, CUBE, _cfg(1), AugmentConfig(enabled=False),
+                 init=base, loss_fn=zero_loss)
+    for name, p in est.named_parameters():
+        assert torch.equal(p.detach(), start[name]), name
+    with pytest.raises(UserError, match=r"base\.pt.*grid"):
+        fit(_samples(4), tmp_path / "g.pt", MODEL, CubeConfig(grid=12), _cfg(1), init=base)
+    with pytest.raises(UserError, match=r"base\.pt.*modality"):
+        fit(_samples(4), tmp_path / "v.pt", PoseModelConfig(name="fast", width=4, modality="camera_only"),
+            CUBE, _cfg(1), init=base)
+
+
+_FRESH = """
+import sys, torch
+torch.set_num_threads(1)
+from pipeline.pose.nets import PoseModelConfig
+from pipeline.pose.samples import synthetic_sample
+from pipeline.pose.train import AugmentConfig, TrainConfig, train
+from pipeline.pose.volume import CubeConfig
+samples = [synthetic_sample(seed=5, index=i, n_points=80) for i in range(8)]
+hist = train(samples, sys.argv[1], PoseModelConfig(name="fast", width=4), CubeConfig(grid=8),
+             TrainConfig(epochs=2, batch_size=4, seed=1, progress=False), AugmentConfig())
+print(repr(hist))
+"""
+
+
+def test_two_fresh_processes_train_identical_checkpoints(tmp_path):
+    import subprocess
+    import sys
+
+    outs = []
+    for k in range(2):
+        path = tmp_path / f"run{k}.pt"
+        res = subprocess.run([sys.executable, "-c", _FRESH, str(path)], capture_output=True, text=True,
+                             timeout=300)
+        assert res.returncode == 0, res.stderr[-2000:]
+        outs.append((res.stdout.strip().splitlines()[-1], load_checkpoint(path)))
+    assert outs[0][0] == outs[1][0]                       # same losses, printed in full precision
+    a, b = outs[0][1]["model"], outs[1][1]["model"]
+    for k in a:
+        assert torch.equal(a[k], b[k]), k

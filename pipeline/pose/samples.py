@@ -42,7 +42,9 @@ def encode_batch(samples, cube: CubeConfig, lidar: bool = True, camera: bool = T
     (sim.geometry.CameraTensors, float64, full resolution, views padded to the longest rig),
     det2d (B, V, K, 3) float32 [u, v, score] full-resolution 2D detections (NaN / score 0 where
     missing and in padding views), sample_id (B,) int64 (`sample_ids`, default -1), person_id and
-    frame_index (B,) int64."""
+    frame_index (B,) int64, and world_rotation (B, 3, 3) / world_pivot (B, 3) float64: the
+    training augmentation's change of world (X_batch = rotation (X - pivot) + pivot; identity for
+    samples that were not rotated), so labels of the original world map into the batch's."""
     samples = list(samples)
     B, G, K = len(samples), int(cube.grid), int(num_joints)
     cams = stack_cameras([s.cameras for s in samples], num_views=num_views)
@@ -67,11 +69,14 @@ def encode_batch(samples, cube: CubeConfig, lidar: bool = True, camera: bool = T
     target = np.stack([np.full((K, 3), np.nan) if s.joints15 is None
                        else np.asarray(s.joints15, dtype=np.float64).reshape(K, 3) for s in samples])
     ids = np.full(B, -1) if sample_ids is None else np.asarray(sample_ids).reshape(B)
+    rot = np.stack([np.asarray(s.meta.get("world_rotation", np.eye(3)), np.float64) for s in samples])
+    pivot = np.stack([np.asarray(s.meta.get("world_pivot", np.zeros(3)), np.float64) for s in samples])
     return {"occupancy": occ, "heatmaps": hm, "center": centers.to(torch.float32),
             "target": torch.from_numpy(target).to(torch.float32), "cameras": cams,
             "det2d": det_t.to(torch.float32), "sample_id": torch.as_tensor(ids, dtype=torch.int64),
             "person_id": torch.tensor([int(s.person_id) for s in samples], dtype=torch.int64),
-            "frame_index": torch.tensor([int(s.frame_index) for s in samples], dtype=torch.int64)}
+            "frame_index": torch.tensor([int(s.frame_index) for s in samples], dtype=torch.int64),
+            "world_rotation": torch.from_numpy(rot), "world_pivot": torch.from_numpy(pivot)}
 
 
 NETWORK_INPUTS = ("occupancy", "heatmaps", "center", "target")

@@ -121,7 +121,11 @@ def augment(sample: PersonSample, cfg: AugmentConfig, rng: np.random.Generator) 
     """One random training view of a sample (see AugmentConfig)."""
     if not cfg.enabled:
         return sample
-    s = rotate_sample_z(sample, np.radians(rng.uniform(-cfg.rotate_z, cfg.rotate_z)))
+    angle = np.radians(rng.uniform(-cfg.rotate_z, cfg.rotate_z))
+    s = rotate_sample_z(sample, angle)
+    # the world change, so a loss can map labels of the original world into this one
+    s.meta["world_rotation"] = rotation_z(angle)
+    s.meta["world_pivot"] = np.asarray(sample.center, np.float64).reshape(3)
     pts = np.asarray(s.points, dtype=np.float64).reshape(-1, 3)
     if len(pts):
         keep = rng.uniform(size=len(pts)) >= rng.uniform(0, cfg.point_dropout)
