@@ -1,0 +1,112 @@
+"""LiCamPose folders for the 2D estimator: each view's image, the persons to crop, and writing the
+estimated 2D poses back in the folder layout (licampose_examples/FORMAT.md):
+
+- BasketBall: images/camera/camera_{c}/{t:05d}.jpeg; poses pose_2d_ped/camera_{c}/{t:06d}_{ped:03d}.json
+- BasketBallSync: images/{view}/camera_{t}.jpg; poses pred_2d_folder/{ped}/{view}/{t:05d}.json
+
+Each pose file holds 15 [u, v, score] triples in full-resolution pixels, as the provided ones.
+"""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.io.licampose import LiCamPoseFrame
+from pipeline.pose2d.frame import Target, load_image
+from sim.atomic import write_text_atomic
+from sim.errors import UserError
+
+
+class CalibrationError(UserError):
+    """A view with images but no calibration."""
+
+
+def image_path(root, fr: LiCamPoseFrame, v: int) -> Path:
+    root = Path(root)
+    if fr.layout == "basketball":
+        return root / "images" / "camera" / f"camera_{v}" / f"{fr.index:05d}.jpeg"
+    return root / "images" / str(fr.meta["views"][v]) / f"camera_{fr.index}.jpg"
+
+
+def check_views(root, fr: LiCamPoseFrame) -> None:
+    """Every image folder must have a camera: a view without calibration is an error naming it
+    (its images would otherwise be silently ignored)."""
+    root = Path(root)
+    if fr.layout == "basketball":
+        have = {int(c.name.split("_")[1]) for c in fr.cameras}
+        for d in sorted((root / "images" / "camera").glob("camera_*")):
+            m = re.fullmatch(r"camera_(\d+)", d.name)
+            if d.is_dir() and m and int(m.group(1)) not in have:
+                raise CalibrationError(f"{d}: no calibration for view {m.group(1)} in "
+                                       f"{fr.meta.get('calibration', 'calibration.json')}")
+    else:
+        have = set(fr.meta["views"])
+        for d in sorted((root / "images").iterdir()):
+            if d.is_dir() and d.name.isdigit() and int(d.name) not in have:
+                raise CalibrationError(f"{d}: no calibration for view {d.name} "
+                                       f"({root / 'images' / f'camera_{d.name}.txt'} is missing)")
+
+
+def frame_images(root, fr: LiCamPoseFrame) -> list:
+    """Decoded images, one per camera; ImageError naming the file when one is missing or unreadable."""
+    check_views(root, fr)
+    return [load_image(image_path(root, fr, v), cam) for v, cam in enumerate(fr.cameras)]
+
+
+def targets_from_clouds(fr: LiCamPoseFrame) -> tuple[list[Target], np.ndarray]:
+    """One target per person with a per-person cloud (points_ped)."""
+    keep = [k for k, p in enumerate(fr.person_points) if len(p)]
+    return [Target(points=fr.person_points[k]) for k in keep], fr.person_ids[keep]
+
+
+def targets_from_detector(fr: LiCamPoseFrame, detector, match_m: float = 0.5):
+    """Detect persons in the scene cloud; crop each box's points. A detection takes the id of the
+    per-person cloud (when the folder has them) whose bird's-eye centre is nearest, within match_m,
+    one to one; the others get new ids above the largest. Returns (targets, ids, boxes, scores)."""
+    from scipy.optimize import linear_sum_assignment
+
+    from pipeline.crops import person_crops
+
+    det = detector(fr.points.astype(np.float32), None)
+    boxes = np.asarray(det.boxes, dtype=np.float64).reshape(-1, 7)
+    crops = person_crops(fr.points, boxes)
+    ids = np.full(len(boxes), -1, dtype=np.int64)
+    known = [(pid, (p.min(0) + p.max(0)) / 2) for pid, p in zip(fr.person_ids, fr.person_points) if len(p)]
+    if known and len(boxes):
+        d = np.linalg.norm(boxes[:, None, :2] - np.array([c for _, c in known])[None, :, :2], axis=-1)
+        r, c = linear_sum_assignment(d)
+        for i, j in zip(r, c):
+            if d[i, j] <= match_m:
+                ids[i] = known[j][0]
+    nxt = int(max([int(i) for i in fr.person_ids] + [0])) + 1
+    for i in np.flatnonzero(ids < 0):
+        ids[i], nxt = nxt, nxt + 1
+    targets = [Target(points=c.points, box=c.box) for c in crops]
+    return targets, ids, boxes, np.asarray(det.scores, dtype=np.float64)
+
+
+def pose_path(out, fr: LiCamPoseFrame, person_id: int, v: int) -> Path:
+    out = Path(out)
+    if fr.layout == "basketball":
+        return out / "pose_2d_ped" / f"camera_{v}" / f"{fr.index:06d}_{int(person_id):03d}.json"
+    return out / "pred_2d_folder" / str(int(person_id)) / str(fr.meta["views"][v]) / f"{fr.index:05d}.json"
+
+
+def write_poses(out, fr: LiCamPoseFrame, det2d: np.ndarray, person_ids) -> list[Path]:
+    """One JSON file per (person, view) with a pose; views without one get no file (the importer
+    reads a missing file as a missing detection). Dropped joints are written as [0, 0, 0]."""
+    written = []
+    for p, pid in enumerate(person_ids):
+        for v in range(det2d.shape[1]):
+            kp = det2d[p, v]
+            if not (np.nan_to_num(kp[:, 2]) > 0).any():
+                continue
+            rows = [[round(float(u), 3), round(float(vv), 3), round(float(s), 4)] if s > 0 and np.isfinite(u)
+                    else [0.0, 0.0, 0.0] for u, vv, s in kp]
+            path = pose_path(out, fr, pid, v)
+            write_text_atomic(path, json.dumps(rows) + "\n")
+            written.append(path)
+    return written
