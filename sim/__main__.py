@@ -1,3 +1,4 @@
 from sim.app import cli
 
-cli()
+if __name__ == "__main__":  # not when a spawned worker process re-imports the main module
+    cli()

@@ -17,16 +17,22 @@ CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
 
 
 def run(cfg) -> Path:
-    """Validate, then generate. Config problems exit with one line on stderr (status 2)."""
+    """Validate, then generate. Known problems (a config key, the output folder, a missing input
+    file) exit with one line on stderr (status 2) and nothing written; anything else is a bug and
+    keeps its traceback."""
     from sim.config import ConfigError, load_config
+    from sim.errors import UserError, one_line
     from sim.generate import generate_dataset
 
     try:
         sim_cfg = load_config(cfg)
+        out = generate_dataset(sim_cfg)
     except ConfigError as e:
-        print(f"config error: {e}", file=sys.stderr)
+        print(f"config error: {one_line(e)}", file=sys.stderr)
         sys.exit(2)
-    out = generate_dataset(sim_cfg)
+    except UserError as e:
+        print(f"error: {one_line(e)}", file=sys.stderr)
+        sys.exit(2)
     print(f"dataset: {out} ({sim_cfg.frames} frames, rig {sim_cfg.rig.name}, seed {sim_cfg.seed})")
     return out
 

@@ -10,6 +10,7 @@ import hashlib
 import io
 import json
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -236,7 +237,8 @@ def _simulator(cfg: SimConfig, threads: int | None = None) -> FrameSimulator:
     return _WORKER_SIM[key]
 
 
-def generate_shard(cfg: SimConfig, out: Path, shard: int, progress=None, threads: int | None = None) -> int:
+def generate_shard(cfg: SimConfig, out: Path, shard: int, progress=None, threads: int | None = None,
+                   before_commit=None) -> int:
     sim = _simulator(cfg, threads)
     lo = shard * cfg.output.shard_frames
     hi = min(cfg.frames, lo + cfg.output.shard_frames)
@@ -245,45 +247,140 @@ def generate_shard(cfg: SimConfig, out: Path, shard: int, progress=None, threads
         records.append(sim.simulate(i))
         if progress is not None:
             progress.update(1)
-    shards.write_shard(out, shard, shard_tables(records, len(sim.cameras)))
+    shards.write_shard(out, shard, shard_tables(records, len(sim.cameras)), before_commit=before_commit)
     return hi - lo
 
 
-def _worker(cfg, out, shard, threads):
-    import torch
+def prepare_output(out: str | Path, fingerprint: str, seed: int) -> bool:
+    """Check that `out` may receive this dataset, before anything is written; returns whether it
+    already holds (part of) it. `out` must be absent, an empty folder, or a dataset of this config
+    (meta.json with the same fingerprint); anything else stops with one line naming the path, and
+    nothing in it is touched. A folder holding only this writer's own temporary files (a run killed
+    before it wrote meta.json) counts as empty."""
+    from sim.config import ConfigError
+    from sim.dataset import DatasetError
 
-    torch.set_num_threads(threads)
-    return generate_shard(cfg, Path(out), shard, threads=threads)
+    if not str(out).strip():
+        raise ConfigError("out: empty; name the folder to write the dataset to")
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"{out}: exists and is not a folder; choose another out=")
+    if not out.exists():
+        return False
+    meta_path = out / "meta.json"
+    if not meta_path.exists():
+        try:
+            stray = sorted(e.name for e in os.scandir(out) if not shards.is_own_temp(e.name))
+        except OSError as e:
+            raise DatasetError(f"{out}: cannot list the folder ({e.strerror})") from None
+        if stray:
+            raise DatasetError(f"{out}: not empty and not a dataset (no meta.json; holds {stray[0]!r}"
+                               f"{f' and {len(stray) - 1} more' if len(stray) > 1 else ''}); "
+                               "choose an empty or new folder for out=")
+        return False
+    try:
+        old = json.loads(meta_path.read_bytes())
+    except (OSError, ValueError) as e:
+        raise DatasetError(f"{meta_path}: unreadable or not JSON ({type(e).__name__}); "
+                           "not a dataset this run can resume: choose another out=") from None
+    if not isinstance(old, dict) or old.get("fingerprint") != fingerprint:
+        theirs = old.get("seed") if isinstance(old, dict) else None
+        raise DatasetError(f"{out}: already holds a dataset of another config or seed (its seed {theirs}, "
+                           f"this run's {seed}); choose another out= or delete that folder")
+    return True
+
+
+def _complete_shards(out: Path) -> set[int]:
+    """Indices of the complete shards under `out`, from one listing (no stat per expected shard)."""
+    done = set()
+    with os.scandir(out) as it:
+        for e in it:
+            m = re.fullmatch(r"shard-(\d{5,})", e.name)
+            if m and e.is_dir() and shards.shard_complete(out, int(m.group(1))):
+                done.add(int(m.group(1)))
+    return done
 
 
 def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int | None = None) -> Path:
-    """Write (or resume) the dataset of `cfg` under `out`. Returns the dataset path."""
-    out = Path(out or cfg.out)
+    """Write (or resume) the dataset of `cfg` under `out`. Returns the dataset path.
+
+    Bad output folders and impossible settings stop with one line (a UserError) before anything
+    is written."""
+    from sim.dataset import DatasetError
+
+    out = cfg.out if out is None else out
     workers = workers or cfg.output.workers
-    out.mkdir(parents=True, exist_ok=True)
     fingerprint = config_fingerprint(cfg)
+    resuming = prepare_output(out, fingerprint, cfg.seed)
+    out = Path(out)
     meta_path = out / "meta.json"
-    if meta_path.exists():
-        old = json.loads(meta_path.read_text())
-        if old.get("fingerprint") != fingerprint:
-            raise ValueError(f"{out}: holds a dataset of a different config or seed; "
-                             "choose another out= or delete the directory")
-    shards.clean_partial(out)
-    n_shards = -(-cfg.frames // cfg.output.shard_frames)
-    todo = [s for s in range(n_shards) if not shards.shard_complete(out, s)]
-    if not meta_path.exists() or todo:
-        cameras, lidars = build_cameras(cfg.rig), build_lidars(cfg.rig, cfg.lidar)
-        rig = Rig(cameras=cameras, lidars=[LidarInfo(l.name, l.pose, to_plain(l.model_config)) for l in lidars],
-                  image_scale=image_scale(cfg))
-        meta = {"schema_version": shards.SCHEMA_VERSION, "fingerprint": fingerprint,
-                "num_frames": cfg.frames, "shard_frames": cfg.output.shard_frames, "fps": cfg.fps,
-                "seed": cfg.seed, "images": bool(cfg.render.enabled), "rig": rig.to_dict(),
-                "joints15": list(JOINTS15),
-                "config": data_config(cfg)}
-        # no timestamps: the same config and seed give byte-identical files (and DVC hashes)
-        shards.write_json_atomic(meta_path, meta)
-    if not todo:
-        return out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise PermissionError(13, "Permission denied")
+        if resuming:  # a dataset of this config: only its own leftovers are removed
+            shards.clean_partial(out)
+        n_shards = -(-cfg.frames // cfg.output.shard_frames)
+        done = _complete_shards(out)
+        todo = [s for s in range(n_shards) if s not in done]
+        if not resuming or todo:
+            cameras, lidars = build_cameras(cfg.rig), build_lidars(cfg.rig, cfg.lidar)
+            rig = Rig(cameras=cameras, lidars=[LidarInfo(l.name, l.pose, to_plain(l.model_config)) for l in lidars],
+                      image_scale=image_scale(cfg))
+            meta = {"schema_version": shards.SCHEMA_VERSION, "fingerprint": fingerprint,
+                    "num_frames": cfg.frames, "shard_frames": cfg.output.shard_frames, "fps": cfg.fps,
+                    "seed": cfg.seed, "images": bool(cfg.render.enabled), "rig": rig.to_dict(),
+                    "joints15": list(JOINTS15),
+                    "config": data_config(cfg)}
+            # no timestamps: the same config and seed give byte-identical files (and DVC hashes)
+            shards.write_meta(meta_path, meta)
+    except OSError as e:
+        raise DatasetError(f"{e.filename or out}: cannot write the dataset ({e.strerror or e})") from None
+    if todo:
+        _simulate_shards(cfg, out, todo, workers)
+    # complete: meta.json lists every shard file's sha256 (from the manifests written with each shard)
+    meta = json.loads(meta_path.read_text())
+    if "checksums" not in meta:
+        shards.write_meta(meta_path, {**meta, "checksums": shards.shard_checksums(out, n_shards)})
+    return out
+
+
+def _parent_watchdog(parent: int) -> None:
+    """In a worker: exit at once when the parent process is gone (killed with -9, say), instead of
+    simulating and writing shards for nobody. A killed parent's children are re-parented, so
+    os.getppid() changes."""
+    import threading
+    import time
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.05)
+        os._exit(3)
+
+    threading.Thread(target=watch, daemon=True, name="parent-watchdog").start()
+
+
+def _check_parent(parent: int) -> None:
+    if os.getppid() != parent:  # no shard appears after the parent died
+        os._exit(3)
+
+
+def _init_worker(parent: int, threads: int) -> None:
+    import torch
+
+    _parent_watchdog(parent)
+    torch.set_num_threads(threads)
+
+
+def _worker_job(job):
+    cfg, out, shard, threads, parent = job
+    import functools
+
+    return generate_shard(cfg, Path(out), shard, threads=threads,
+                          before_commit=functools.partial(_check_parent, parent))
+
+
+def _simulate_shards(cfg: SimConfig, out: Path, todo: list[int], workers: int) -> None:
     from tqdm import tqdm
 
     frames_todo = sum(min(cfg.frames, (s + 1) * cfg.output.shard_frames) - s * cfg.output.shard_frames for s in todo)
@@ -293,11 +390,17 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
             for s in todo:
                 generate_shard(cfg, out, s, progress=bar)
     else:
-        from joblib import Parallel, delayed
+        # A plain spawn Pool (not joblib/loky): no /dev/shm memmapping folders, and workers that
+        # watch their parent (see _parent_watchdog), so a killed run leaves no process behind.
+        import multiprocessing as mp
 
+        workers = min(workers, len(todo))
+        threads = max(1, (os.cpu_count() or 1) // workers)  # workers x threads = cores
+        parent = os.getpid()
         with tqdm(total=frames_todo, desc=f"simulate {out.name} ({workers} workers)", unit="frame",
-                  disable=not cfg.output.progress) as bar:
-            for n in Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
-                    delayed(_worker)(cfg, str(out), s, max(1, (os.cpu_count() or 1) // workers)) for s in todo):
+                  disable=not cfg.output.progress) as bar, \
+                mp.get_context("spawn").Pool(workers, initializer=_init_worker,
+                                             initargs=(parent, threads)) as pool:
+            jobs = [(cfg, str(out), s, threads, parent) for s in todo]
+            for n in pool.imap_unordered(_worker_job, jobs):
                 bar.update(n)
-    return out

@@ -8,14 +8,19 @@ Layout of a dataset directory (documented in docs/dataset.md):
         persons.parquet       one row per (frame, person): 3D joints, box, track id
         views.parquet         one row per (frame, person, camera view): 2D labels, simulated detections
         images.parquet        one row per (frame, view): PNG-encoded RGB and depth (optional)
+        checksums.json        sha256 of each table file of the shard (written with the shard)
+Every Parquet page carries a CRC (write_page_checksum), and meta.json lists the sha256 of every
+shard file once the dataset is complete (`python -m sim.verify DIR` checks them).
 A shard is written into `shard-00000.tmp/` and renamed into place in one atomic step, so a shard
 directory either exists complete or not at all; an interrupted run leaves only a `.tmp` directory,
 which the next run deletes before regenerating that shard.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -81,22 +86,71 @@ def write_json_atomic(path: Path, obj) -> None:
     write_text_atomic(path, json.dumps(obj, indent=1))
 
 
+def meta_digest(meta: dict) -> str:
+    """sha256 of meta.json's content (all keys but `meta_sha256`, canonical JSON): a flipped byte
+    that still parses (a calibration digit) is caught too."""
+    body = {k: v for k, v in meta.items() if k != "meta_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def write_meta(path: Path, meta: dict) -> None:
+    """Write a dataset's meta.json atomically, with its own digest as `meta_sha256`."""
+    meta = {k: v for k, v in meta.items() if k != "meta_sha256"}
+    write_json_atomic(path, {**meta, "meta_sha256": meta_digest(meta)})
+
+
+def shard_checksums(root: Path, num_shards: int) -> dict[str, str]:
+    """{"shard-00000/frames.parquet": sha256, ...} from the shards' manifests (for meta.json)."""
+    out = {}
+    for i in range(num_shards):
+        manifest = json.loads((Path(root) / shard_name(i) / CHECKSUMS).read_text())
+        out.update({f"{shard_name(i)}/{k}": manifest[k] for k in sorted(manifest)})
+    return out
+
+
+CHECKSUMS = "checksums.json"   # per-shard manifest: {"frames.parquet": "<sha256>", ...}
+
+
+def file_sha256(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def shard_complete(root: Path, index: int) -> bool:
+    """All tables and the checksum manifest are there (a shard of a writer without manifests is
+    regenerated, so that every shard of a dataset can be verified)."""
     d = Path(root) / shard_name(index)
-    return d.is_dir() and all((d / f"{t}.parquet").is_file() for t in TABLES)
+    return d.is_dir() and all((d / f"{t}.parquet").is_file() for t in TABLES) and (d / CHECKSUMS).is_file()
+
+
+# The only temporary names this writer creates in a dataset folder: `shard-00000.tmp/` (write_shard)
+# and `meta.json.<pid>.tmp` (sim.atomic). Nothing else is ever deleted, whatever its name.
+_OWN_TEMP = re.compile(r"shard-\d{5,}\.tmp|meta\.json\.\d+\.tmp")
+
+
+def is_own_temp(name: str) -> bool:
+    """True for the name of a temporary file or folder this writer creates in a dataset folder."""
+    return _OWN_TEMP.fullmatch(name) is not None
 
 
 def clean_partial(root: Path) -> list[str]:
-    """Delete `.tmp` leftovers of interrupted writes; returns what was removed."""
+    """Delete this writer's own leftovers of interrupted writes (see `is_own_temp`) in a dataset
+    folder; returns what was removed. Call it only on a folder known to be a dataset."""
     removed = []
-    for p in Path(root).glob("*.tmp"):
-        shutil.rmtree(p) if p.is_dir() else p.unlink()
+    for p in sorted(Path(root).iterdir()):
+        if not is_own_temp(p.name):
+            continue
+        shutil.rmtree(p) if (p.is_dir() and not p.is_symlink()) else p.unlink()
         removed.append(p.name)
     return removed
 
 
-def write_shard(root: Path, index: int, tables: dict[str, pa.Table]) -> Path:
-    """Write all tables of one shard atomically (tmp directory, then one rename)."""
+def write_shard(root: Path, index: int, tables: dict[str, pa.Table], before_commit=None) -> Path:
+    """Write all tables of one shard atomically (tmp directory, then one rename). `before_commit`,
+    if given, is called just before the rename (a worker checks there that its parent still runs)."""
     root = Path(root)
     final = root / shard_name(index)
     tmp = root / (shard_name(index) + ".tmp")
@@ -109,7 +163,11 @@ def write_shard(root: Path, index: int, tables: dict[str, pa.Table]) -> Path:
             raise ValueError(f"write_shard: table {name} does not match the schema")
         # Row groups of one frame's points keep per-frame reads cheap for readers that filter.
         pq.write_table(table, tmp / f"{name}.parquet", compression="zstd",
-                       row_group_size=200_000 if name == "points" else None)
+                       row_group_size=200_000 if name == "points" else None, write_page_checksum=True)
+    sums = {f"{name}.parquet": file_sha256(tmp / f"{name}.parquet") for name in TABLES}
+    (tmp / CHECKSUMS).write_text(json.dumps(sums, indent=1, sort_keys=True))
+    if before_commit is not None:
+        before_commit()
     if final.exists():  # a complete shard from an earlier run with the same seed: replace it
         shutil.rmtree(final)
     os.replace(tmp, final)

@@ -124,7 +124,7 @@ def test_interrupted_run_leaves_no_partial_shard_and_resumes(tiny_dataset, tmp_p
         assert tables_equal(pq.read_table(out / "shard-00001" / f"{t}.parquet"),
                             pq.read_table(tiny_dataset / "shard-00001" / f"{t}.parquet"))
     # a different config into the same directory is refused
-    with pytest.raises(ValueError, match="different config"):
+    with pytest.raises(ValueError, match="another config or seed"):
         generate.generate_dataset(tiny_config("seed=3"), out=out)
 
 

@@ -110,3 +110,52 @@ def test_rendered_images_resume_and_two_workers_identical(work):
     run_sim(IMAGES + ["output.workers=2"], two, work)
     assert_identical(ref, resumed)
     assert_identical(ref, two)
+
+
+def _children(pid: int) -> list[int]:
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"  # a zombie has exited (nobody reaps it in some containers)
+
+
+def test_kill_9_of_a_parallel_run_leaves_no_worker_and_no_new_shard(work):
+    out = work / "killed_parallel"
+    shm_before = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
+    proc = subprocess.Popen(sim_cmd(NO_IMAGES + ["output.workers=2"], out), cwd=work, env=sim_env(),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 180
+    try:
+        while not (out / "shard-00001").exists():
+            assert proc.poll() is None, "the run ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        kids = _children(proc.pid)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert len(kids) >= 2, "expected the worker processes"
+    t0 = time.monotonic()
+    while any(_alive(k) for k in kids) and time.monotonic() - t0 < 5:
+        time.sleep(0.05)
+    assert not [k for k in kids if _alive(k)], "workers outlived their killed parent"
+    shards_then = sorted(p.name for p in out.iterdir())
+    assert len([n for n in shards_then if n.startswith("shard-") and not n.endswith(".tmp")]) < FRAMES
+    time.sleep(1.0)
+    assert sorted(p.name for p in out.iterdir()) == shards_then, "a shard appeared after the kill"
+    shm_after = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
+    assert not [n for n in shm_after - shm_before if "joblib" in n or "loky" in n or n.startswith("sem.mp")]
