@@ -47,3 +47,26 @@ def test_low_confidence_outlier_is_down_weighted():
     det[0, :, 2] = 0.8
     high = np.linalg.norm(triangulate_joints(cams, det) - joints, axis=1).mean()
     assert low < high
+
+
+def test_distorted_rig_with_exact_2d_is_recovered_below_a_millimetre():
+    # the basketball rig's lens, and a stronger one with tangential terms
+    for dist in ([-0.10, 0.094, 0.0, 0.0, -0.017], [-0.3, 0.1, 0.001, 0.002, 0.0]):
+        rng = np.random.default_rng(2)
+        joints = synthetic_skeleton(rng, root_xy=(1.0, -2.0))
+        # a wide lens aimed 2.5 m beside the person: the joints sit far from the image centre
+        cams = synthetic_cameras(joints[2] + [2.0, 1.5, 0.0], n_views=4, rng=rng, fx=200.0)
+        det = []
+        for c in cams:
+            c.dist = np.asarray(dist, dtype=np.float64)
+            uv, _ = c.project(joints)
+            assert c.in_image(uv).all()
+            det.append(np.concatenate([uv, np.full((15, 1), 0.8)], 1))
+        det = np.stack(det)
+        est = triangulate_joints(cams, det)
+        assert np.abs(est - joints).max() < 1e-3
+        # the distorted pixels were not pinhole pixels: without undistortion the error is large
+        from pipeline.baselines.dlt import triangulate_dlt
+        P = np.stack([c.projection_matrix() for c in cams])
+        naive = np.stack([triangulate_dlt(P, det[:, j, :2], det[:, j, 2]) for j in range(15)])
+        assert np.abs(naive - joints).max() > 5e-3

@@ -3,14 +3,16 @@
 Each view with a finite keypoint and score > 0 contributes the two rows u P3 - P1 and v P3 - P2
 (P = Camera.projection_matrix()), each normalised to unit length (so a far camera's rows are not
 down-weighted by the scale of P) and then multiplied by the detection score. The point is the right
-singular vector of the smallest singular value. Distortion is not modelled here: 2D detections are
-expected undistorted (as the LiCamPose files are) or from distortion-free cameras.
+singular vector of the smallest singular value. Detections are undistorted first through the
+project's one camera model (sim.geometry.undistort_normalized, the inverse of the OpenCV
+distortion that Camera.project applies), so the pinhole P is exact for every lens; triangulating
+the distorted pixels directly left an ~85 mm error floor on the basketball rig's lens.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from sim.geometry import Camera
+from sim.geometry import Camera, undistort_normalized
 
 
 def triangulate_dlt(projections: np.ndarray, uv: np.ndarray, weights: np.ndarray,
@@ -43,5 +45,19 @@ def triangulate_joints(cameras: list[Camera], det2d: np.ndarray, min_views: int 
     if det2d.ndim != 3 or det2d.shape[0] != len(cameras) or det2d.shape[2] != 3:
         raise ValueError(f"det2d: expected ({len(cameras)}, J, 3), got {det2d.shape}")
     P = np.stack([c.projection_matrix() for c in cameras])
-    return np.stack([triangulate_dlt(P, det2d[:, j, :2], det2d[:, j, 2], min_views)
+    uv = np.stack([undistort_pixels(c, det2d[v, :, :2]) for v, c in enumerate(cameras)])
+    return np.stack([triangulate_dlt(P, uv[:, j], det2d[:, j, 2], min_views)
                      for j in range(det2d.shape[1])])
+
+
+def undistort_pixels(camera: Camera, uv: np.ndarray) -> np.ndarray:
+    """Pixels (..., 2) of `camera` as the distortion-free pinhole K [R | t] would see them (NaN
+    stays NaN); the identity for a camera without distortion."""
+    uv = np.asarray(uv, dtype=np.float64)
+    if not np.any(camera.dist):
+        return uv
+    K = camera.K
+    Kinv = np.linalg.inv(K)
+    xy_d = uv @ Kinv[:2, :2].T + Kinv[:2, 2]
+    xy = undistort_normalized(xy_d, camera.dist)
+    return xy @ K[:2, :2].T + K[:2, 2]
