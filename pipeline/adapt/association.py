@@ -1,0 +1,123 @@
+"""Link 3D person boxes to each view's unordered 2D pose detections, without ground-truth ids.
+
+One step serves every source of unlabelled data: simulated targets (the simulator's per-view
+detection lists, with their misses, swaps and false positives), the LiCamPose importer and a
+user's own captures. Per view, the cost of (box p, detection d) is
+
+    cost = median over d's valid keypoints of the distance to the nearest projected anchor of p,
+           divided by p's projected height in that view (so one gate fits near and far persons),
+
+where p's anchors are its LiDAR points (the crop, subsampled) when it has at least `min_points`,
+else a vertical line of points through the box (its centre axis, bottom to top). The Hungarian
+algorithm (scipy.optimize.linear_sum_assignment) finds the cheapest one-to-one assignment among the
+pairs with cost <= `max_cost` (the gate is applied before the assignment); other pairs stay unassigned, so a box that nobody detected gets a missing view (NaN, score 0)
+and a false positive is linked to no box.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from sim.geometry import Camera
+
+_BIG = 1e6
+
+
+@dataclass
+class AssociationConfig:
+    max_cost: float = 0.25        # gate on the normalised cost (fraction of the projected height)
+    min_points: int = 5           # fewer LiDAR points: anchors from the box instead
+    max_anchors: int = 256        # LiDAR points subsampled (evenly, deterministic) to this many
+    min_keypoints: int = 4        # a detection with fewer valid keypoints is ignored
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self):
+        if not self.max_cost > 0:
+            raise ValueError(f"max_cost: must be > 0, got {self.max_cost}")
+        for k in ("min_points", "max_anchors", "min_keypoints"):
+            if getattr(self, k) < 1:
+                raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)}")
+
+
+def box_anchors(box, points: np.ndarray | None, cfg: AssociationConfig) -> np.ndarray:
+    """3D anchor points (n, 3) standing for one person: its LiDAR points or its box's axis."""
+    pts = np.zeros((0, 3)) if points is None else np.asarray(points, np.float64).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(1)]
+    if len(pts) >= cfg.min_points:
+        if len(pts) > cfg.max_anchors:
+            pts = pts[np.linspace(0, len(pts) - 1, cfg.max_anchors).round().astype(int)]
+        return pts
+    cx, cy, cz, _, _, h = (float(v) for v in np.asarray(box, np.float64)[:6])
+    z = cz + np.linspace(-h / 2, h / 2, 16)
+    return np.stack([np.full_like(z, cx), np.full_like(z, cy), z], 1)
+
+
+def _box_height_px(box, cam: Camera) -> float:
+    cx, cy, cz, _, _, h = (float(v) for v in np.asarray(box, np.float64)[:6])
+    uv, depth = cam.project(np.array([[cx, cy, cz - h / 2], [cx, cy, cz + h / 2]]))
+    if not (depth > 0).all() or not np.isfinite(uv).all():
+        return np.nan
+    return float(max(np.linalg.norm(uv[1] - uv[0]), 1.0))
+
+
+def association_costs(boxes, crops_points, camera: Camera, detections: np.ndarray,
+                      cfg: AssociationConfig | None = None) -> np.ndarray:
+    """(P, D) normalised costs of boxes (P, 7) against one view's detections (D, K, 3); _BIG where
+    the box is behind the camera or the detection has too few keypoints."""
+    cfg = cfg or AssociationConfig()
+    boxes = np.asarray(boxes, np.float64).reshape(-1, 7)
+    dets = np.asarray(detections, np.float64).reshape(-1, detections.shape[-2] if len(detections) else 15, 3)
+    cost = np.full((len(boxes), len(dets)), _BIG)
+    if not len(boxes) or not len(dets):
+        return cost
+    ok = np.isfinite(dets).all(-1) & (np.nan_to_num(dets[..., 2]) > 0)
+    for p, box in enumerate(boxes):
+        height = _box_height_px(box, camera)
+        if not np.isfinite(height):
+            continue
+        uv, depth = camera.project(box_anchors(box, None if crops_points is None else crops_points[p], cfg))
+        uv = uv[(depth > 0) & np.isfinite(uv).all(1)]
+        if not len(uv):
+            continue
+        for d in range(len(dets)):
+            if ok[d].sum() < cfg.min_keypoints:
+                continue
+            kp = dets[d, ok[d], :2]
+            nearest = np.sqrt(((kp[:, None, :] - uv[None, :, :]) ** 2).sum(-1).min(1))
+            cost[p, d] = float(np.median(nearest)) / height
+    return cost
+
+
+def associate(boxes, crops_points, cameras: list[Camera], detections_per_view,
+              cfg: AssociationConfig | None = None, num_joints: int = 15):
+    """det2d (P, V, K, 3) for boxes (P, 7) from each view's unordered detections
+    (`detections_per_view[v]`: (D_v, K, 3) [u, v, score], NaN / score 0 where a joint is missed),
+    and the index (P, V) of the detection linked to each box (-1: none). `crops_points[p]` are the
+    LiDAR points of box p (or None: anchors from the box)."""
+    cfg = cfg or AssociationConfig()
+    boxes = np.asarray(boxes, np.float64).reshape(-1, 7)
+    if len(detections_per_view) != len(cameras):
+        raise ValueError(f"detections: {len(detections_per_view)} views of detections for {len(cameras)} cameras")
+    P, V = len(boxes), len(cameras)
+    det2d = np.full((P, V, num_joints, 3), np.nan)
+    det2d[..., 2] = 0.0
+    link = np.full((P, V), -1, dtype=np.int64)
+    for v, (cam, dets) in enumerate(zip(cameras, detections_per_view)):
+        dets = np.asarray(dets, np.float64).reshape(-1, num_joints, 3)
+        if not len(dets) or not P:
+            continue
+        cost = association_costs(boxes, crops_points, cam, dets, cfg)
+        # gate first: with finite costs for far pairs the optimum could trade a good match for
+        # two poor ones (a box without detection taking another's); gated pairs all cost _BIG, so
+        # the assignment maximises the number of admissible links, then minimises their cost
+        gated = np.where(cost <= cfg.max_cost, cost, _BIG)
+        rows, cols = linear_sum_assignment(gated)
+        for p, d in zip(rows, cols):
+            if cost[p, d] <= cfg.max_cost:
+                det2d[p, v] = dets[d]
+                link[p, v] = d
+    return det2d, link

@@ -1,0 +1,181 @@
+"""Entropy-guided unsupervised adaptation of a pretrained pose estimator to unlabelled persons.
+
+    from pipeline.adapt.loop import AdaptConfig, adapt
+    estimator, history = adapt(samples, "data/pose/fused.pt", "data/adapt/fused.pt", AdaptConfig())
+
+The samples are PersonSamples without 3D labels (`joints15` is never read): points, cube centre,
+cameras and the person's 2D detections in every view (from `pipeline.adapt.association`).
+
+Pseudo-label bank. Before the first epoch the pretrained model predicts every person (eval mode,
+no augmentation); after every epoch the adapted model predicts them again. Each person's entry is
+its joints (K, 3) and its maximum joint entropy; the L3D term of epoch e uses the bank written at
+the end of epoch e-1 (the pretrained model's predictions for epoch 0), gated by
+max entropy < lambda scaled to the cube's grid (pipeline.adapt.losses.entropy_threshold).
+
+Determinism and resume: the batch order of epoch e is rng_for(seed, "adapt_shuffle", e); the
+weights, optimizer state, bank and history are checkpointed atomically after every epoch, so a
+resumed run continues exactly where an uninterrupted one would be (same weights, bit for bit, on
+the same machine and thread count).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from pipeline.adapt.losses import AdaptLossConfig, adaptation_loss, entropy_threshold
+from pipeline.pose.estimator import PoseEstimator
+from pipeline.pose.nets import PoseModelConfig
+from pipeline.pose.predict import predict
+from pipeline.pose.samples import PersonSample, encode_sample
+from pipeline.pose.train import load_checkpoint
+from pipeline.pose.volume import CubeConfig
+from sim.atomic import atomic_path
+from sim.rng import rng_for
+
+TERMS = ("2d", "3d", "prior")
+
+
+@dataclass
+class AdaptConfig:
+    epochs: int = 4
+    batch_size: int = 8
+    lr: float = 1e-4
+    seed: int = 0
+    progress: bool = True
+    terms: list = field(default_factory=lambda: list(TERMS))   # ablation: a subset of TERMS
+    loss: AdaptLossConfig = field(default_factory=AdaptLossConfig)
+
+    def __post_init__(self):
+        if isinstance(self.loss, dict):
+            self.loss = AdaptLossConfig(**self.loss)
+        self.validate()
+
+    def validate(self):
+        if self.epochs < 1:
+            raise ValueError(f"epochs: must be >= 1, got {self.epochs}")
+        if self.batch_size < 1:
+            raise ValueError(f"batch_size: must be >= 1, got {self.batch_size}")
+        if not self.lr > 0:
+            raise ValueError(f"lr: must be > 0, got {self.lr}")
+        bad = [t for t in self.terms if t not in TERMS]
+        if bad or not self.terms:
+            raise ValueError(f"terms: must be a non-empty subset of {list(TERMS)}, got {self.terms}")
+        self.loss.validate()
+
+    def fingerprint(self) -> dict:
+        """What a resumed run must share with the run that wrote the checkpoint."""
+        d = asdict(self)
+        d.pop("progress")
+        d.pop("epochs")   # more epochs may be added to a finished run
+        return d
+
+
+def _estimator_from(ck: dict, path) -> PoseEstimator:
+    for key in ("model", "model_cfg", "cube_cfg"):
+        if key not in ck:
+            raise ValueError(f"{path}: checkpoint lacks '{key}'")
+    est = PoseEstimator(PoseModelConfig(**ck["model_cfg"]), CubeConfig(**ck["cube_cfg"]))
+    est.load_state_dict(ck["model"])
+    return est
+
+
+def _sample_keys(samples: Sequence[PersonSample]) -> list[list[int]]:
+    return [[int(s.frame_index), int(s.person_id)] for s in samples]
+
+
+def pseudo_labels(estimator: PoseEstimator, samples: Sequence[PersonSample], batch_size: int = 16):
+    """The bank entries: joints (N, K, 3) and maximum joint entropy (N,) of every sample."""
+    joints, entropy = predict(estimator, list(samples), batch_size=batch_size)
+    return joints.astype(np.float32), entropy.max(-1).astype(np.float32)
+
+
+def save_adapt_checkpoint(path, est: PoseEstimator, opt, epoch: int, bank: dict, history: list,
+                          cfg: AdaptConfig, pretrained: str, keys: list):
+    with atomic_path(path) as tmp:
+        torch.save({"model": est.state_dict(), "optimizer": opt.state_dict(), "epoch": int(epoch),
+                    "model_cfg": asdict(est.model_cfg), "cube_cfg": asdict(est.cube_cfg),
+                    "bank_joints": torch.from_numpy(bank["joints"]),
+                    "bank_entropy": torch.from_numpy(bank["entropy"]),
+                    "history": history, "adapt_cfg": cfg.fingerprint(), "pretrained": str(pretrained),
+                    "sample_keys": keys}, tmp)
+
+
+def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfig | None = None,
+          device: str | torch.device = "cpu",
+          on_epoch_end: Callable[[int, PoseEstimator, dict], dict | None] | None = None
+          ) -> tuple[PoseEstimator, list[dict]]:
+    """Adapt the estimator of checkpoint `pretrained` on `samples`; writes `out_path` (a pose
+    checkpoint that pipeline.pose.train.load_estimator reads, plus the bank and history) after
+    every epoch and resumes from it. Returns the estimator and one history entry per epoch:
+    mean loss parts, the number of persons whose pseudo-label passed the entropy gate, and
+    whatever `on_epoch_end(epoch, estimator, bank)` returns (e.g. the MPJPE on a labelled copy)."""
+    cfg = cfg or AdaptConfig()
+    samples = list(samples)
+    if not samples:
+        raise ValueError("samples: the adaptation set is empty")
+    out_path = Path(out_path)
+    base = load_checkpoint(pretrained)
+    torch.manual_seed(cfg.seed)
+    est = _estimator_from(base, pretrained).to(device)
+    opt = torch.optim.Adam(est.parameters(), lr=cfg.lr)
+    keys = _sample_keys(samples)
+    grid = est.cube_cfg.grid
+    lam = entropy_threshold(cfg.loss.entropy_lambda, grid)
+    start, history = 0, []
+    if out_path.exists():
+        ck = load_checkpoint(out_path)
+        if ck.get("adapt_cfg") != cfg.fingerprint():
+            raise ValueError(f"{out_path}: written with another adaptation config; delete it or change the path")
+        if ck.get("model_cfg") != base["model_cfg"] or ck.get("cube_cfg") != base["cube_cfg"]:
+            raise ValueError(f"{out_path}: adapts another model/cube than {pretrained}")
+        if ck.get("sample_keys") != keys:
+            raise ValueError(f"{out_path}: written for another set of target persons")
+        est.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        start, history = int(ck["epoch"]) + 1, list(ck["history"])
+        bank = {"joints": ck["bank_joints"].numpy(), "entropy": ck["bank_entropy"].numpy()}
+    else:
+        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples)))
+    lidar, camera = est.uses_lidar, est.uses_camera
+    K = est.model_cfg.num_joints
+    from tqdm import tqdm
+
+    for epoch in range(start, cfg.epochs):
+        order = rng_for(cfg.seed, "adapt_shuffle", epoch).permutation(len(samples))
+        kept = int((bank["entropy"] < lam).sum())
+        sums, steps = {}, 0
+        est.train()
+        bar = tqdm(range(0, len(order), cfg.batch_size), desc=f"adapt {est.model_cfg.modality} "
+                   f"epoch {epoch + 1}/{cfg.epochs}", disable=not cfg.progress, leave=False)
+        for b0 in bar:
+            idx = order[b0:b0 + cfg.batch_size]
+            batch = [samples[i] for i in idx]
+            enc = [encode_sample(s, est.cube_cfg, lidar=lidar, camera=camera, num_joints=K) for s in batch]
+            t = {k: torch.from_numpy(np.stack([e[k] for e in enc])).to(device)
+                 for k in ("occupancy", "heatmaps", "center")}
+            det2d = torch.from_numpy(np.stack([np.asarray(s.det2d, np.float32) for s in batch])).to(device)
+            joints, _ = est(t["occupancy"], t["heatmaps"], t["center"])
+            loss, parts = adaptation_loss(
+                joints, [s.cameras for s in batch], det2d,
+                torch.from_numpy(bank["joints"][idx]).to(device),
+                torch.from_numpy(bank["entropy"][idx]).to(device), cfg.loss, grid, terms=cfg.terms)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            for k, v in parts.items():
+                sums[k] = sums.get(k, 0.0) + v
+            steps += 1
+            bar.set_postfix(loss=f"{sums['total'] / steps:.3f}")
+        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples)))
+        entry = {"epoch": epoch, "kept_pseudo_labels": kept, "persons": len(samples),
+                 **{k: v / max(steps, 1) for k, v in sums.items() if k != "gated"},
+                 "mean_max_entropy": float(bank["entropy"].mean())}
+        if on_epoch_end is not None:
+            entry.update(on_epoch_end(epoch, est, bank) or {})
+        history.append(entry)
+        save_adapt_checkpoint(out_path, est, opt, epoch, bank, history, cfg, pretrained, keys)
+    return est.eval(), history

@@ -1,0 +1,98 @@
+"""Linking 3D boxes to each view's unordered 2D detections (pipeline.adapt.association) on synthetic
+scenes with swapped, missed and false-positive detections."""
+import numpy as np
+import pytest
+
+from pipeline.adapt.association import AssociationConfig, associate, association_costs
+from pipeline.pose.samples import detections_from_joints, synthetic_points, synthetic_skeleton
+from sim.geometry import Camera
+from sim.skeleton import FLIP15
+
+
+def scene(seed=0, n=4):
+    rng = np.random.default_rng(seed)
+    spots = [(-2.0, -1.5), (1.8, -1.2), (-1.0, 2.0), (2.2, 1.9), (0.0, 0.0)][:n]
+    joints = [synthetic_skeleton(rng, root_xy=xy) for xy in spots]
+    points = [synthetic_points(j, rng, n=200) for j in joints]
+    boxes = []
+    for j in joints:
+        lo, hi = j.min(0) - 0.15, j.max(0) + 0.15
+        boxes.append([*(lo + hi) / 2, *(hi - lo), 0.0])
+    cams = [Camera.look_at([10 * np.cos(a), 10 * np.sin(a), 3.0], [0, 0, 1], 800, 600, 600.0,
+                           dist=[-0.05, 0, 0, 0, 0])
+            for a in (0.3, 0.3 + 2 * np.pi / 3, 0.3 + 4 * np.pi / 3)]
+    det = np.stack([detections_from_joints(j, cams, rng, noise_px=3.0) for j in joints])   # (P, V, 15, 3)
+    return joints, points, np.array(boxes), cams, det, rng
+
+
+def unordered(det, rng, miss=(), swap=(), false_positives=1):
+    """Per view: the persons' detections in random order, minus `miss` (p, v), left/right swapped
+    for `swap` (p, v), plus false positives; returns the lists and the truth (v -> {p: index})."""
+    P, V = det.shape[:2]
+    lists, truth = [], []
+    for v in range(V):
+        rows, who = [], []
+        for p in range(P):
+            if (p, v) in miss:
+                continue
+            d = det[p, v][list(FLIP15)] if (p, v) in swap else det[p, v]
+            rows.append(d)
+            who.append(p)
+        for _ in range(false_positives):
+            fp = np.zeros((15, 3))
+            fp[:, :2] = rng.uniform([20, 20], [120, 120], (15, 2))   # a person-like blob in a corner
+            fp[:, 2] = 0.6
+            rows.append(fp)
+            who.append(-1)
+        order = rng.permutation(len(rows))
+        lists.append(np.stack([rows[k] for k in order]))
+        truth.append({who[k]: i for i, k in enumerate(order) if who[k] >= 0})
+    return lists, truth
+
+
+@pytest.mark.parametrize("with_points", [True, False])
+def test_associate_recovers_identities_despite_swaps_misses_and_false_positives(with_points):
+    joints, points, boxes, cams, det, rng = scene()
+    lists, truth = unordered(det, rng, miss={(1, 0), (3, 2)}, swap={(0, 1), (2, 2)}, false_positives=2)
+    out, link = associate(boxes, points if with_points else None, cams, lists)
+    assert out.shape == (4, 3, 15, 3) and link.shape == (4, 3)
+    for v in range(3):
+        for p in range(4):
+            if p in truth[v]:
+                assert link[p, v] == truth[v][p], (p, v)
+                np.testing.assert_array_equal(out[p, v], lists[v][truth[v][p]])
+            else:                       # missed in this view: no detection, and no false positive
+                assert link[p, v] == -1, (p, v)
+                assert (out[p, v, :, 2] == 0).all() and np.isnan(out[p, v, :, :2]).all()
+    assert {i for v in range(3) for i in link[:, v]} .isdisjoint({-2})
+    # each false positive stays unlinked
+    for v in range(3):
+        fps = set(range(len(lists[v]))) - set(truth[v].values())
+        assert fps.isdisjoint(set(link[:, v].tolist()))
+
+
+def test_box_without_detections_and_view_without_detections():
+    joints, points, boxes, cams, det, rng = scene(seed=3, n=2)
+    lists, _ = unordered(det, rng, false_positives=0)
+    lists[1] = np.zeros((0, 15, 3))
+    extra = np.array([[30.0, 30.0, 1.0, 0.6, 0.6, 1.8, 0.0]])   # a box nobody detected
+    out, link = associate(np.concatenate([boxes, extra]), points + [np.zeros((0, 3))], cams, lists)
+    assert (link[:, 1] == -1).all()
+    assert (link[2] == -1).all()
+    assert (link[:2, [0, 2]] >= 0).all()
+
+
+def test_costs_are_small_for_the_own_person_and_gate_others():
+    joints, points, boxes, cams, det, _ = scene(seed=1, n=3)
+    cost = association_costs(boxes, points, cams[0], det[:, 0])
+    assert np.all(np.diag(cost) < AssociationConfig().max_cost)
+    off = cost[~np.eye(3, dtype=bool)]
+    assert np.all(off > np.diag(cost).max())
+
+
+def test_bad_input():
+    _, points, boxes, cams, det, _ = scene(n=2)
+    with pytest.raises(ValueError, match="views"):
+        associate(boxes, points, cams, [det[:, 0]])
+    with pytest.raises(ValueError, match="max_cost"):
+        AssociationConfig(max_cost=0)

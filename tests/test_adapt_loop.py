@@ -1,0 +1,122 @@
+"""The adaptation loop (pipeline.adapt.loop): pseudo-label bank, resume, determinism across
+processes, labels never read, bad input."""
+import dataclasses
+import hashlib
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.adapt.loop import AdaptConfig, adapt
+from pipeline.pose.nets import PoseModelConfig
+from pipeline.pose.samples import synthetic_sample
+from pipeline.pose.train import AugmentConfig, TrainConfig, fit, load_checkpoint, load_estimator
+from pipeline.pose.volume import CubeConfig
+
+CUBE = CubeConfig(grid=16)
+MODEL = PoseModelConfig(width=4)
+
+
+@pytest.fixture(scope="module")
+def pretrained(tmp_path_factory):
+    path = tmp_path_factory.mktemp("adapt") / "pretrained.pt"
+    samples = [synthetic_sample(1, i, n_points=80) for i in range(6)]
+    fit(samples, path, MODEL, CUBE, TrainConfig(epochs=1, batch_size=3, progress=False), AugmentConfig())
+    return path
+
+
+def target(n=5, labels=False):
+    out = [synthetic_sample(2, i, n_views=3, n_points=60, noise_px=3.0) for i in range(n)]
+    return out if labels else [dataclasses.replace(s, joints15=None) for s in out]
+
+
+def digest(state: dict) -> str:
+    h = hashlib.sha256()
+    for k in sorted(state):
+        h.update(k.encode())
+        h.update(state[k].detach().cpu().numpy().tobytes())
+    return h.hexdigest()
+
+
+CFG = dict(epochs=2, batch_size=2, lr=1e-3, progress=False)
+
+
+def test_adapt_writes_checkpoint_bank_and_history(pretrained, tmp_path):
+    out = tmp_path / "adapted.pt"
+    seen = []
+    est, hist = adapt(target(), pretrained, out, AdaptConfig(**CFG),
+                      on_epoch_end=lambda e, est, bank: seen.append(e) or {"probe": e * 10})
+    assert seen == [0, 1] and [h["epoch"] for h in hist] == [0, 1] and hist[1]["probe"] == 10
+    for h in hist:
+        assert set(h) >= {"l2d", "l3d", "lprior", "total", "kept_pseudo_labels", "mean_max_entropy"}
+        assert h["persons"] == 5 and 0 <= h["kept_pseudo_labels"] <= 5
+    ck = load_checkpoint(out)
+    assert ck["epoch"] == 1 and ck["bank_joints"].shape == (5, 15, 3) and ck["bank_entropy"].shape == (5,)
+    # the adapted checkpoint is a pose checkpoint the evaluation reads, with changed weights
+    adapted, base = load_estimator(out), load_estimator(pretrained)
+    assert digest(adapted.state_dict()) == digest(est.state_dict())
+    assert digest(adapted.state_dict()) != digest(base.state_dict())
+
+
+def test_resume_equals_uninterrupted(pretrained, tmp_path):
+    full, _ = adapt(target(), pretrained, tmp_path / "a.pt", AdaptConfig(**CFG))
+    adapt(target(), pretrained, tmp_path / "b.pt", AdaptConfig(**{**CFG, "epochs": 1}))
+    resumed, hist = adapt(target(), pretrained, tmp_path / "b.pt", AdaptConfig(**CFG))
+    assert len(hist) == 2
+    assert digest(resumed.state_dict()) == digest(full.state_dict())
+    # a finished run resumes to itself without training
+    again, _ = adapt(target(), pretrained, tmp_path / "b.pt", AdaptConfig(**CFG))
+    assert digest(again.state_dict()) == digest(full.state_dict())
+
+
+def test_labels_are_never_read(pretrained, tmp_path):
+    """Targets with true 3D labels, with none, and with garbage in their place adapt to the same
+    weights: the loop cannot see joints15."""
+    plain, _ = adapt(target(), pretrained, tmp_path / "none.pt", AdaptConfig(**CFG))
+    labelled, _ = adapt(target(labels=True), pretrained, tmp_path / "true.pt", AdaptConfig(**CFG))
+    garbage = [dataclasses.replace(s, joints15=np.full((15, 3), 1e6)) for s in target()]
+    junk, _ = adapt(garbage, pretrained, tmp_path / "junk.pt", AdaptConfig(**CFG))
+    assert digest(plain.state_dict()) == digest(labelled.state_dict()) == digest(junk.state_dict())
+
+
+def test_ablation_terms_differ(pretrained, tmp_path):
+    a, ha = adapt(target(), pretrained, tmp_path / "2d.pt", AdaptConfig(**CFG, terms=["2d"]))
+    b, hb = adapt(target(), pretrained, tmp_path / "all.pt", AdaptConfig(**CFG))
+    assert "l3d" not in ha[0] and "lprior" not in ha[0]
+    assert digest(a.state_dict()) != digest(b.state_dict())
+
+
+def test_deterministic_in_two_fresh_processes(pretrained, tmp_path):
+    script = textwrap.dedent(f"""
+        import dataclasses, hashlib, torch
+        from pipeline.adapt.loop import AdaptConfig, adapt
+        from pipeline.pose.samples import synthetic_sample
+        torch.set_num_threads(1)
+        s = [dataclasses.replace(synthetic_sample(2, i, n_views=3, n_points=60, noise_px=3.0), joints15=None)
+             for i in range(5)]
+        est, _ = adapt(s, {str(pretrained)!r}, __import__("sys").argv[1], AdaptConfig(**{CFG!r}))
+        h = hashlib.sha256()
+        for k, v in sorted(est.state_dict().items()):
+            h.update(k.encode()); h.update(v.numpy().tobytes())
+        print(h.hexdigest())
+    """)
+    outs = [subprocess.run([sys.executable, "-c", script, str(tmp_path / f"p{i}.pt")], capture_output=True,
+                           text=True, check=True).stdout.strip() for i in range(2)]
+    assert len(outs[0]) == 64 and outs[0] == outs[1]
+
+
+def test_bad_input(pretrained, tmp_path):
+    with pytest.raises(ValueError, match="empty"):
+        adapt([], pretrained, tmp_path / "x.pt", AdaptConfig(**CFG))
+    with pytest.raises(ValueError, match="not found"):
+        adapt(target(), tmp_path / "missing.pt", tmp_path / "x.pt", AdaptConfig(**CFG))
+    adapt(target(), pretrained, tmp_path / "y.pt", AdaptConfig(**{**CFG, "epochs": 1}))
+    with pytest.raises(ValueError, match="another adaptation config"):
+        adapt(target(), pretrained, tmp_path / "y.pt", AdaptConfig(**{**CFG, "lr": 0.5}))
+    with pytest.raises(ValueError, match="another set of target persons"):
+        adapt(target(4), pretrained, tmp_path / "y.pt", AdaptConfig(**CFG))
+    with pytest.raises(ValueError, match="terms"):
+        AdaptConfig(terms=["2d", "depth"])
