@@ -308,8 +308,11 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
     is written."""
     from sim.dataset import DatasetError
 
+    from sim.preflight import preflight
+
     out = cfg.out if out is None else out
     workers = workers or cfg.output.workers
+    preflight(cfg, out, workers)
     fingerprint = config_fingerprint(cfg)
     resuming = prepare_output(out, fingerprint, cfg.seed)
     out = Path(out)

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import argparse
 import copy
-import sys
 from pathlib import Path
 
 import yaml
+
+from sim.errors import cli_entry
 
 
 def split_params(params: dict, name: str, split: dict, out_root) -> dict:
@@ -25,29 +26,33 @@ def split_params(params: dict, name: str, split: dict, out_root) -> dict:
     return cfg
 
 
+@cli_entry
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--out-root", default="data/sim")
     args = ap.parse_args(argv)
-    from sim.config import ConfigError, load_config
+    from sim.config import ConfigError, SplitConfig, build_dataclass, load_config
     from sim.generate import generate_dataset
+    from sim.preflight import preflight
 
     try:
         params = yaml.safe_load(Path(args.params).read_text())
-    except (OSError, yaml.YAMLError) as e:
-        print(f"config error: {args.params}: {str(e).splitlines()[0]}", file=sys.stderr)
-        sys.exit(2)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        raise ConfigError(f"{args.params}: {str(e).splitlines()[0]}") from None
+    if not isinstance(params, dict):
+        raise ConfigError(f"{args.params}: expected a mapping of parameters")
     splits = params.get("splits") or {}
     if not splits:
-        print(f"config error: {args.params}: splits: no splits to simulate", file=sys.stderr)
-        sys.exit(2)
+        raise ConfigError(f"{args.params}: splits: no splits to simulate")
+    # every split is validated (keys and what they imply) before the first one is written
+    configs = []
     for name, split in splits.items():
-        try:                     # the first call validates every split's keys: nothing is written
-            sim_cfg = load_config(split_params(params, name, split, args.out_root))
-        except ConfigError as e:
-            print(f"config error: {e}", file=sys.stderr)
-            sys.exit(2)
+        build_dataclass(SplitConfig, split, f"splits.{name}")  # its keys, before they are used
+        sim_cfg = load_config(split_params(params, name, split, args.out_root))
+        preflight(sim_cfg)
+        configs.append(sim_cfg)
+    for sim_cfg in configs:
         generate_dataset(sim_cfg)
         print(f"simulate: wrote {sim_cfg.out} ({sim_cfg.frames} frames, seed {sim_cfg.seed})")
 
