@@ -82,7 +82,7 @@ def test_cli_on_a_licampose_folder_and_overlay(tmp_path, monkeypatch):
     ck = tmp_path / "fused.pt"
     save_checkpoint(ck, est, None, 0, [])
     out = tmp_path / "poses.json"
-    main(["--checkpoint", str(ck), "--licampose", str(ex), "--out", str(out)])
+    main(["--checkpoint", str(ck), "--licampose", str(ex), "--out", str(out), "--pose2d", "provided"])
     doc = json.loads(out.read_text())
     assert [p["person_id"] for p in doc["persons"]] == [1, 2, 3]
     # persons 2 and 3 have clouds but no 2D poses: LiDAR evidence only, still a pose
@@ -110,7 +110,7 @@ def test_cli_scores_poses_when_labels_exist(tmp_path):
     ck = tmp_path / "m.pt"
     save_checkpoint(ck, _estimator(), None, 0, [])
     out = tmp_path / "p.json"
-    main(["--checkpoint", str(ck), "--licampose", str(root), "--out", str(out)])
+    main(["--checkpoint", str(ck), "--licampose", str(root), "--out", str(out), "--pose2d", "provided"])
     doc = json.loads(out.read_text())
     assert doc["metrics"]["count"] == 1 and doc["metrics"]["mpjpe"] > 0
     est_joints = np.array(doc["persons"][0]["joints15"])

@@ -12,8 +12,10 @@ with its reason in `PersonPose.note`.
 
 CLI (user data in the LiCamPose layouts, or a simulated dataset):
     python -m pipeline.pose.infer --checkpoint data/pose/fused.pt --licampose DIR [--frame 0]
-        [--out poses.json] [--render overlay.jpg]
+        [--out poses.json] [--render overlay.jpg] [--pose2d auto|estimator|provided]
     python -m pipeline.pose.infer --checkpoint data/pose/fused.pt --sim data/sim/test --frame 0
+2D poses (--pose2d, pipeline.pose2d.source): auto uses the data's own and runs the embedded 2D
+estimator on the images for the persons that have none.
 """
 from __future__ import annotations
 
@@ -201,6 +203,9 @@ def main(argv=None):
     ap.add_argument("--tta-views", type=int, default=1,
                     help="test-time views averaged per person (rotations about z + sub-voxel shifts; "
                          "more accurate, n times slower; the long run's metrics use 8)")
+    ap.add_argument("--pose2d", choices=["auto", "estimator", "provided"], default="auto",
+                    help="2D poses: the data's own (provided), the embedded estimator on the images "
+                         "(pipeline.pose2d), or auto: provided when the frame has any, else the estimator")
     args = ap.parse_args(argv)
     # every input and output is checked before the network runs
     if args.tta_views < 1:
@@ -217,9 +222,12 @@ def main(argv=None):
             raise DatasetError(f"{args.licampose}: frame {args.frame} holds no persons "
                                "(no per-person cloud and no 2D pose file for it)")
         # every person of the frame is estimated (or listed with the reason it cannot be placed)
-        poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d, person_points=fr.person_points,
+        from pipeline.pose2d.source import det2d_for_licampose
+
+        det, notes2d = det2d_for_licampose(args.licampose, fr, args.pose2d)
+        poses = estimate_poses(est, fr.points, fr.cameras, det, person_points=fr.person_points,
                                person_ids=fr.person_ids, tta_views=args.tta_views)
-        cams, images, det, labels = fr.cameras, fr.image_paths, fr.det2d, fr.joints15
+        cams, images, labels = fr.cameras, fr.image_paths, fr.joints15
         missing_images = [c.name or str(v) for v, (c, im) in enumerate(zip(cams, images)) if im is None]
     else:
         from sim.dataset import SimDataset
@@ -228,16 +236,22 @@ def main(argv=None):
         if not 0 <= args.frame < len(ds):
             raise DatasetError(f"--frame {args.frame}: {args.sim} holds frames 0 to {len(ds) - 1}")
         fr = ds.frame(args.frame, labels=True)
-        poses = estimate_poses(est, fr.points, fr.cameras, fr.det2d, boxes=fr.boxes, person_ids=fr.person_ids,
+        from pipeline.pose2d.source import det2d_for_sim
+
+        det, notes2d = det2d_for_sim(fr, args.pose2d)
+        poses = estimate_poses(est, fr.points, fr.cameras, det, boxes=fr.boxes, person_ids=fr.person_ids,
                                tta_views=args.tta_views)
-        cams, det, labels = fr.cameras, fr.det2d, fr.joints15
+        cams, labels = fr.cameras, fr.joints15
         images, missing_images = [None] * len(cams), []
         if args.render:   # decoded in memory; a corrupt images.parquet is an error naming it
             if ds.meta.get("images", False):
                 images = fr.images()
             else:
                 missing_images = [c.name or str(v) for v, c in enumerate(cams)]
-    doc = {"frame": args.frame, "checkpoint": str(args.checkpoint), "persons": [p.to_dict() for p in poses]}
+    for pose, note in zip(poses, notes2d):   # a person without estimated 2D keeps its LiDAR evidence
+        pose.note = "; ".join(n for n in (pose.note, note) if n)
+    doc = {"frame": args.frame, "checkpoint": str(args.checkpoint), "pose2d": args.pose2d,
+           "persons": [p.to_dict() for p in poses]}
     not_placed = [p.person_id for p in poses if not np.isfinite(p.joints).all()]
     if not_placed:
         doc["persons_not_placed"] = not_placed

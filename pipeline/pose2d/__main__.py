@@ -25,24 +25,12 @@ from sim.atomic import write_text_atomic
 from sim.errors import UserError, cli_entry
 
 
-def _detector(fr, checkpoint=None):
-    """The clustering baseline (or PointPillars with a checkpoint) over the cloud's own x/y range."""
-    from pipeline.detect import DetectorConfig, make_detector
-
-    lo, hi = fr.points.min(0), fr.points.max(0)
-    rng = dict(x_range=(float(lo[0]), float(hi[0]) + 1e-3), y_range=(float(lo[1]), float(hi[1]) + 1e-3))
-    if checkpoint:
-        return make_detector("pointpillars", checkpoint=checkpoint, **rng)
-    return make_detector("cluster", DetectorConfig(**rng).validate())
-
-
 @cli_entry
 def main(argv=None) -> None:
     from pipeline.io.licampose import load_licampose
     from pipeline.pose2d import licampose as lio
     from pipeline.pose2d.compare import compare_2d
     from pipeline.pose2d.estimator import BlazePoseEstimator
-    from pipeline.pose2d.frame import estimate_frame
 
     ap = argparse.ArgumentParser(prog="python -m pipeline.pose2d", description=__doc__.splitlines()[0],
                                  epilog="See docs/pose.md, section '2D poses from images'.")
@@ -75,22 +63,11 @@ def main(argv=None) -> None:
     out = Path(args.out) if args.out else Path("data/pose2d") / root.resolve().name
     if out.resolve() == root.resolve():
         raise UserError(f"--out {out}: is the input folder; its provided 2D poses would be overwritten")
-    images = lio.frame_images(root, fr)
-    mode = args.persons or ("clouds" if any(len(p) for p in fr.person_points) else "detect")
-    boxes, neighbours = None, []
-    has_scene = (root / "points_pcd_roi" / f"{args.frame:06d}.pcd").is_file()
-    if mode == "clouds":
-        targets, ids = lio.targets_from_clouds(fr)
-    if mode == "detect" or (has_scene and not args.no_mask):
-        # in clouds mode the detections nobody is annotated for are the neighbours to mask out
-        det_targets, det_ids, det_boxes, _ = lio.targets_from_detector(fr, _detector(fr, args.detector_checkpoint))
-        if mode == "detect":
-            targets, ids, boxes = det_targets, det_ids, det_boxes
-        else:
-            neighbours = [t.points for t, i in zip(det_targets, det_ids) if int(i) not in set(map(int, ids))]
     est = BlazePoseEstimator(args.model, num_threads=args.threads, passes=args.passes)
-    res = estimate_frame(est, images, fr.cameras, targets, flag_threshold=args.flag_threshold,
-                         mask=not args.no_mask, neighbours=neighbours, left_right=not args.no_left_right)
+    fp = lio.estimate_folder(root, fr, est, persons=args.persons, detector_checkpoint=args.detector_checkpoint,
+                             mask=not args.no_mask, flag_threshold=args.flag_threshold,
+                             left_right=not args.no_left_right)
+    res, ids, boxes, mode = fp.result, fp.person_ids, fp.boxes, fp.persons_from
     written = lio.write_poses(out, fr, res.det2d, ids)
     summary = {"dir": str(root), "frame": args.frame, "estimator": est.name, "persons_from": mode,
                "persons": [{"person_id": int(pid), "note": res.notes[p], "corrections": res.corrections[p],

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import json
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.io.licampose import LiCamPoseFrame
-from pipeline.pose2d.frame import Target, load_image
+from pipeline.pose2d.frame import FramePoses2D, Target, estimate_frame, load_image
 from sim.atomic import write_text_atomic
 from sim.errors import UserError
 
@@ -86,6 +87,70 @@ def targets_from_detector(fr: LiCamPoseFrame, detector, match_m: float = 0.5):
         ids[i], nxt = nxt, nxt + 1
     targets = [Target(points=c.points, box=c.box) for c in crops]
     return targets, ids, boxes, np.asarray(det.scores, dtype=np.float64)
+
+
+@dataclass
+class FolderPoses2D:
+    person_ids: np.ndarray          # (P,) ids of the estimated persons
+    result: FramePoses2D            # det2d (P, V, 15, 3), status, notes, corrections
+    persons_from: str               # "clouds" | "detect"
+    boxes: np.ndarray | None        # (P, 7) detector boxes ("detect")
+
+    def det2d_for(self, person_ids) -> tuple[np.ndarray, list[str]]:
+        """The estimated 2D poses laid out for `person_ids` (NaN + score 0 for a person not
+        estimated) and a note per person ("" when it has a pose in some view)."""
+        pos = {int(i): k for k, i in enumerate(self.person_ids)}
+        V = self.result.det2d.shape[1]
+        det = np.full((len(person_ids), V, 15, 3), np.nan)
+        det[..., 2] = 0.0
+        notes = []
+        for k, pid in enumerate(person_ids):
+            if int(pid) in pos:
+                det[k] = self.result.det2d[pos[int(pid)]]
+                notes.append(self.result.notes[pos[int(pid)]])
+            else:
+                notes.append("no per-person cloud to crop the images with: no estimated 2D pose")
+        return det, notes
+
+
+def detector_for(fr: LiCamPoseFrame, checkpoint=None):
+    """The clustering baseline (or PointPillars with a checkpoint) over the cloud's own x/y range."""
+    from pipeline.detect import DetectorConfig, make_detector
+
+    lo, hi = fr.points.min(0), fr.points.max(0)
+    rng = dict(x_range=(float(lo[0]), float(hi[0]) + 1e-3), y_range=(float(lo[1]), float(hi[1]) + 1e-3))
+    if checkpoint:
+        return make_detector("pointpillars", checkpoint=checkpoint, **rng)
+    return make_detector("cluster", DetectorConfig(**rng).validate())
+
+
+def estimate_folder(root, fr: LiCamPoseFrame, estimator, persons: str | None = None,
+                    detector_checkpoint=None, mask: bool = True, **kwargs) -> FolderPoses2D:
+    """2D poses for one frame of a LiCamPose folder from its images.
+
+    persons: "clouds" (the per-person clouds; default when the folder has them) or "detect" (the
+    detector on the scene cloud). With a scene cloud, the detections no per-person cloud accounts
+    for are masked out as neighbours in "clouds" mode too. kwargs go to `estimate_frame`."""
+    root = Path(root)
+    images = frame_images(root, fr)
+    mode = persons or ("clouds" if any(len(p) for p in fr.person_points) else "detect")
+    if mode not in ("clouds", "detect"):
+        raise ValueError(f"persons: must be 'clouds' or 'detect', got {mode!r}")
+    if len(fr.points) == 0 and mode == "detect":
+        raise UserError(f"{root}: frame {fr.index} has no point cloud to detect persons in")
+    boxes, neighbours = None, []
+    has_scene = fr.layout == "basketball" and (root / "points_pcd_roi" / f"{fr.index:06d}.pcd").is_file()
+    if mode == "clouds":
+        targets, ids = targets_from_clouds(fr)
+    if mode == "detect" or (has_scene and mask):
+        det_targets, det_ids, det_boxes, _ = targets_from_detector(fr, detector_for(fr, detector_checkpoint))
+        if mode == "detect":
+            targets, ids, boxes = det_targets, det_ids, det_boxes
+        else:
+            known = {int(i) for i in ids}
+            neighbours = [t.points for t, i in zip(det_targets, det_ids) if int(i) not in known]
+    res = estimate_frame(estimator, images, fr.cameras, targets, mask=mask, neighbours=neighbours, **kwargs)
+    return FolderPoses2D(person_ids=np.asarray(ids, dtype=np.int64), result=res, persons_from=mode, boxes=boxes)
 
 
 def pose_path(out, fr: LiCamPoseFrame, person_id: int, v: int) -> Path:
