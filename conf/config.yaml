@@ -10,7 +10,20 @@ defaults:
   - output: default
   - detector: pointpillars   # -> section `detect` (pipeline/detect, docs/detection.md)
   - model: fast              # -> section `pose` (network + cube; pipeline/pose, docs/pose.md)
+  - override hydra/job_logging: stdout   # messages to the console, no <job>.log file
   - _self_
+
+# Hydra writes nothing into the current folder: no outputs/<date>/<time>/ run directory, no .hydra/
+# copy of the config (each dataset's meta.json records its config). `-m` sweeps get a temporary
+# sweep directory that sim.app removes afterwards (a Slurm/submitit sweep keeps its logs here).
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
 
 seed: 0
 frames: 20

@@ -66,6 +66,26 @@ def _precheck_overrides(argv: list[str]) -> None:
         sys.exit(2)
 
 
+def _keeps_sweep_dir(argv: list[str]) -> bool:
+    """A sweep keeps Hydra's sweep directory when the user names one, or when its launcher writes
+    job logs there (submitit / Slurm: the only record of a failed cluster job)."""
+    return any(a.startswith(("hydra.sweep.dir=", "hydra/launcher=submitit", "hydra/launcher=slurm"))
+               for a in argv)
+
+
 def cli() -> None:
-    _precheck_overrides(sys.argv[1:])
-    main()
+    argv = sys.argv[1:]
+    _precheck_overrides(argv)
+    if not any(a in ("-m", "--multirun") for a in argv) or _keeps_sweep_dir(argv):
+        main()
+        return
+    # a sweep's multirun.yaml and per-job folders go to a temporary folder, removed afterwards
+    import shutil
+    import tempfile
+
+    sweep_dir = tempfile.mkdtemp(prefix="sim-sweep-")
+    sys.argv.append(f"hydra.sweep.dir={sweep_dir}")
+    try:
+        main()
+    finally:
+        shutil.rmtree(sweep_dir, ignore_errors=True)
