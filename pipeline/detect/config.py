@@ -133,9 +133,15 @@ class DetectorConfig:
             self.cluster = ClusterConfig(**self.cluster)
         if isinstance(self.refiner, dict):
             self.refiner = RefinerConfig(**self.refiner)
-        for name in ("x_range", "y_range", "z_range", "aug_scale"):
-            setattr(self, name, tuple(float(v) for v in getattr(self, name)))
-        self.backbone_channels = tuple(int(v) for v in self.backbone_channels)
+        for name in ("x_range", "y_range", "z_range", "aug_scale", "backbone_channels"):
+            value = getattr(self, name)
+            kind = int if name == "backbone_channels" else float
+            try:
+                if isinstance(value, (str, bytes)):
+                    raise TypeError
+                setattr(self, name, tuple(kind(v) for v in value))
+            except (TypeError, ValueError):
+                raise ConfigError(f"detect.{name}: must be a list of two numbers, got {value!r}") from None
 
     @property
     def output_stride(self) -> int:
