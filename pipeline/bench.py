@@ -1,11 +1,12 @@
 """Pipeline speed figures, one `name: value` line each (recorded in docs/benchmarks.md).
 
-    python -m pipeline.bench [--skip-pose] [--skip-detect] [--grid 32]
+    python -m pipeline.bench [--skip-pose] [--skip-detect] [--skip-pose2d] [--grid 32]
 
 - detect_latency_ms (PointPillars and the clustering baseline) on one basketball-sized frame:
   pipeline.detect.bench
 - pose_train_speedup_vs_paper_net, pose_infer_persons_per_s: pipeline.pose.bench (the paper's
   three-V2V network is built in the same process at the same grid)
+- pose2d_ms_per_person_view: pipeline.pose2d.bench (the embedded 2D estimator, 2 threads)
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--skip-detect", action="store_true")
     ap.add_argument("--skip-pose", action="store_true")
+    ap.add_argument("--skip-pose2d", action="store_true")
     ap.add_argument("--grid", type=int, default=32, help="pose cube grid for the speed comparison")
     args = ap.parse_args(argv)
     if args.grid < 4:
@@ -32,6 +34,10 @@ def main(argv=None) -> None:
         from pipeline.pose import bench as pose_bench
 
         figures.update(pose_bench.run(grid=args.grid))
+    if not args.skip_pose2d:
+        from pipeline.pose2d import bench as pose2d_bench
+
+        figures.update(pose2d_bench.run())
     for k, v in figures.items():
         print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
 

@@ -236,3 +236,10 @@ def test_a_view_with_swapped_legs_is_corrected_by_the_others():
     same, none = fix_left_right(cams, det)
     assert np.allclose(same, det) and none == []
     assert list(FLIP15[:3]) == [0, 1, 2]   # the flip permutation keeps neck, nose, mid_hip
+
+
+def test_bench_reports_the_per_person_view_time():
+    from pipeline.pose2d.bench import run
+
+    figures = run(threads=1, repeats=2)
+    assert 0 < figures["pose2d_ms_per_person_view_min"] <= figures["pose2d_ms_per_person_view"] < 10_000
