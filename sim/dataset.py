@@ -23,7 +23,7 @@ import pyarrow.parquet as pq
 
 from sim.errors import UserError
 from sim.geometry import Camera
-from sim.shards import SCHEMA_VERSION, TABLES, shard_name
+from sim.shards import SCHEMA_VERSION, TABLES, meta_digest, schema_problem, shard_name
 
 
 class DatasetError(UserError):
@@ -97,26 +97,64 @@ def _fixed_to_numpy(col: pa.ChunkedArray, shape: tuple) -> np.ndarray:
     return flat.reshape((len(arr),) + shape)
 
 
-class SimDataset:
-    """Read a dataset directory: meta.json + complete shard directories."""
+def read_meta(meta_path: Path) -> tuple[dict, Rig]:
+    """meta.json of a dataset, checked: JSON text, its own digest (when recorded), schema version,
+    the keys a reader needs and the rig calibration. Any problem is a DatasetError naming the file."""
+    meta_path = Path(meta_path)
+    if not meta_path.is_file():
+        raise DatasetError(f"{meta_path}: not found (not a dataset directory, or generation never started)")
+    try:
+        text = meta_path.read_bytes().decode("utf-8")
+        meta = json.loads(text)
+    except OSError as e:
+        raise DatasetError(f"{meta_path}: unreadable ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise DatasetError(f"{meta_path}: not UTF-8 text (a binary or damaged file)") from None
+    except json.JSONDecodeError as e:
+        raise DatasetError(f"{meta_path}: corrupt JSON ({e.msg} at line {e.lineno})") from None
+    if not isinstance(meta, dict):
+        raise DatasetError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
+    if "meta_sha256" in meta and meta["meta_sha256"] != meta_digest(meta):
+        raise DatasetError(f"{meta_path}: content does not match its meta_sha256 (the file was changed or damaged)")
+    version = meta.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise DatasetError(f"{meta_path}: schema_version {version} is not supported (expected {SCHEMA_VERSION})")
+    for key in ("rig", "num_frames", "shard_frames"):
+        if key not in meta:
+            raise DatasetError(f"{meta_path}: missing key {key!r}")
+    for key, least in (("num_frames", 0), ("shard_frames", 1)):
+        if isinstance(meta[key], bool) or not isinstance(meta[key], int) or meta[key] < least:
+            raise DatasetError(f"{meta_path}: {key}: expected an integer >= {least}, got {meta[key]!r}")
+    try:
+        rig = Rig.from_dict(meta["rig"])
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
+        raise DatasetError(f"{meta_path}: rig: malformed calibration ({type(e).__name__}: "
+                           f"{' '.join(str(e).split())})") from None
+    return meta, rig
 
-    def __init__(self, root, cache_shards: int = 2):
+
+class SimDataset:
+    """Read a dataset directory: meta.json + complete shard directories.
+
+    `verify=True` checks every file against the sha256 recorded in meta.json (and each table's
+    schema) on open, and raises a DatasetError naming the first bad file (`python -m sim.verify
+    DIR` lists them all). Without it, every read still checks Parquet page checksums and the
+    schema of what it reads, and names the file in any error."""
+
+    def __init__(self, root, cache_shards: int = 2, verify: bool = False):
         self.root = Path(root)
-        meta_path = self.root / "meta.json"
-        if not meta_path.is_file():
-            raise DatasetError(f"{meta_path}: not found (not a dataset directory, or generation never started)")
-        try:
-            self.meta = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as e:
-            raise DatasetError(f"{meta_path}: corrupt JSON ({e.msg} at line {e.lineno})") from None
-        version = self.meta.get("schema_version")
-        if version != SCHEMA_VERSION:
-            raise DatasetError(f"{meta_path}: schema_version {version} is not supported (expected {SCHEMA_VERSION})")
-        self.rig = Rig.from_dict(self.meta["rig"])
+        self.meta, self.rig = read_meta(self.root / "meta.json")
         self.num_frames = int(self.meta["num_frames"])
         self.shard_frames = int(self.meta["shard_frames"])
         self._cache: OrderedDict[int, dict] = OrderedDict()
         self._cache_size = cache_shards
+        if verify:
+            from sim.verify import verify_dataset
+
+            problems = verify_dataset(self.root)
+            if problems:
+                more = f" (and {len(problems) - 1} more; python -m sim.verify {self.root})" if len(problems) > 1 else ""
+                raise DatasetError(problems[0] + more)
 
     def __len__(self) -> int:
         return self.num_frames
@@ -130,16 +168,30 @@ class SimDataset:
         return [shard_name(i) for i in range(n) if not (self.root / shard_name(i)).is_dir()]
 
     # --- shard loading ------------------------------------------------------------------------
-    def _read(self, path: Path, columns=None) -> pa.Table:
+    @staticmethod
+    def _columns(path: Path, drop) -> list[str]:
+        """The column names of a table file except `drop`, read from its footer (errors name it)."""
         try:
-            table = pq.read_table(path, columns=columns)
+            names = pq.read_schema(path).names
         except FileNotFoundError:
             raise DatasetError(f"{path}: missing (incomplete dataset; rerun the generator to resume)") from None
-        except (pa.ArrowInvalid, OSError) as e:
-            raise DatasetError(f"{path}: corrupt Parquet file ({str(e).splitlines()[0]})") from None
+        except (pa.ArrowException, OSError) as e:
+            raise DatasetError(f"{path}: corrupt Parquet file ({' '.join(str(e).split())[:200]})") from None
+        return [c for c in names if c not in drop]
+
+    def _read(self, path: Path, columns=None) -> pa.Table:
+        try:
+            table = pq.read_table(path, columns=columns, page_checksum_verification=True)
+        except FileNotFoundError:
+            raise DatasetError(f"{path}: missing (incomplete dataset; rerun the generator to resume)") from None
+        except (pa.ArrowException, OSError) as e:
+            raise DatasetError(f"{path}: corrupt Parquet file ({' '.join(str(e).split())[:200]})") from None
         meta = table.schema.metadata or {}
         if meta.get(b"licam.schema_version", b"").decode() != str(SCHEMA_VERSION):
             raise DatasetError(f"{path}: schema version mismatch")
+        problem = schema_problem(path.stem, table.schema, columns) if path.stem in TABLES else None
+        if problem:
+            raise DatasetError(f"{path}: {problem}")
         return table
 
     def _shard(self, index: int, labels: bool) -> dict:
@@ -158,8 +210,7 @@ class SimDataset:
                 continue  # read lazily
             cols = None
             if not labels and name in _LABEL_COLS:
-                cols = [f.name for f in pq.read_schema(d / f"{name}.parquet")
-                        if f.name not in _LABEL_COLS[name]] if (d / f"{name}.parquet").exists() else None
+                cols = self._columns(d / f"{name}.parquet", _LABEL_COLS[name])
             tables[name] = self._read(d / f"{name}.parquet", columns=cols)
         shard = {"dir": d, "tables": tables,
                  "offsets": {n: t.column("frame").to_numpy() for n, t in tables.items()}}
@@ -221,8 +272,12 @@ class SimDataset:
                            int(np.searchsorted(frames, i, "right") - np.searchsorted(frames, i, "left")))
         col = "depth_png" if depth else "rgb_png"
         out = []
-        for blob in rows.column(col).to_pylist():
-            img = np.asarray(Image.open(io.BytesIO(blob)))
+        for v, blob in enumerate(rows.column(col).to_pylist()):
+            try:
+                img = np.asarray(Image.open(io.BytesIO(blob)))
+            except (OSError, ValueError, TypeError) as e:
+                raise DatasetError(f"{d / 'images.parquet'}: frame {i} view {v}: {col} is not a readable "
+                                   f"PNG ({type(e).__name__})") from None
             out.append(img.astype(np.float32) / 1000.0 if depth else img)
         return out
 

@@ -58,6 +58,22 @@ SCHEMAS: dict[str, pa.Schema] = {
 TABLES = tuple(SCHEMAS)
 
 
+def schema_problem(name: str, schema: pa.Schema, columns=None) -> str | None:
+    """What is wrong with a table's schema against the documented one (the `columns` read, or all):
+    a missing column or a column of another type (a fixed-size list of another size included).
+    None when it matches; extra columns are allowed."""
+    expected = SCHEMAS[name]
+    have = {f.name: f.type for f in schema}
+    for f in expected:
+        if columns is not None and f.name not in columns:
+            continue
+        if f.name not in have:
+            return f"column {f.name!r} missing"
+        if have[f.name] != f.type:
+            return f"column {f.name!r} has type {have[f.name]}, expected {f.type}"
+    return None
+
+
 def shard_name(index: int) -> str:
     return f"shard-{index:05d}"
 
