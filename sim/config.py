@@ -105,6 +105,10 @@ def build_dataclass(cls, data, path: str = ""):
     for key in data:
         if key not in known:
             raise ConfigError(f"{_join(path, key)}: unknown key (valid keys: {', '.join(sorted(known))})")
+    for f in dataclasses.fields(cls):
+        if f.init and f.name not in data and f.default is dataclasses.MISSING \
+                and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(f"{_join(path, f.name)}: missing (required)")
     kwargs = {k: _coerce(v, hints.get(k, Any), _join(path, k)) for k, v in data.items()}
     try:
         obj = cls(**kwargs)

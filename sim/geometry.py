@@ -422,3 +422,22 @@ def stack_cameras(rigs, num_views: int | None = None, dtype=None, device=None) -
         return torch.as_tensor(a, dtype=dt, device=device)
 
     return CameraTensors(tt(K), tt(R), tt(t), tt(dist), tt(size, torch.int64), tt(valid, torch.bool))
+
+
+def camera_from_projection(P, width: int, height: int, name: str = "") -> Camera:
+    """The pinhole Camera of a 3x4 projection matrix P = s K [R | t], s > 0 (RQ decomposition,
+    signs fixed so that diag K > 0, then K[2, 2] = 1): points in front of the camera must have a
+    positive third coordinate P X. A P whose rotation part is a mirror (det R < 0) is no camera:
+    ValueError. Skew is kept in K[0, 1]."""
+    from scipy.linalg import rq
+
+    P = np.asarray(P, dtype=np.float64).reshape(3, 4)
+    if not np.all(np.isfinite(P)):
+        raise ValueError(f"camera {name}: projection matrix holds NaN or infinite values")
+    K, R = rq(P[:, :3])
+    D = np.diag(np.sign(np.diag(K)))
+    K, R = K @ D, D @ R
+    if np.linalg.det(R) < 0:  # a mirrored world (or P scaled by a negative number): no camera
+        raise ValueError(f"camera {name}: projection matrix gives a mirrored camera (det R < 0)")
+    t = np.linalg.solve(K, P[:, 3])
+    return Camera(K=K / K[2, 2], R=R, t=t, width=width, height=height, name=name)
