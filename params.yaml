@@ -167,6 +167,7 @@ labels:
   det2d_swap_prob: 0.03
   det2d_miss_occluded_prob: 0.5
   det2d_miss_prob: 0.01
+  det2d_false_positive_rate: 0.2
   occlusion_tolerance_m: 0.05
   box_margin_m: 0.0
 output:

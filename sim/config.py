@@ -341,6 +341,7 @@ class LabelConfig:
     det2d_swap_prob: float = 0.03
     det2d_miss_occluded_prob: float = 0.5
     det2d_miss_prob: float = 0.01
+    det2d_false_positive_rate: float = 0.2   # mean false positives per view and frame (Poisson)
     occlusion_tolerance_m: float = 0.05
     box_margin_m: float = 0.0
 
@@ -350,6 +351,8 @@ class LabelConfig:
         for key in ("det2d_outlier_prob", "det2d_swap_prob", "det2d_miss_occluded_prob", "det2d_miss_prob"):
             if not 0.0 <= getattr(self, key) <= 1.0:
                 raise ValueError(f"{key}: a probability must be in [0, 1]")
+        if not self.det2d_false_positive_rate >= 0:
+            raise ValueError("det2d_false_positive_rate: must be >= 0 (false positives per view and frame)")
         if self.occlusion_tolerance_m < 0 or self.box_margin_m < 0:
             raise ValueError("occlusion_tolerance_m: must be >= 0")
 

@@ -6,8 +6,12 @@
         ...
     torch_ds = PersonTorchDataset(ds)   # a torch Dataset of per-person items
 
-`labels=False` never reads the 3D label columns (joints, boxes, point ids), so unsupervised
-adaptation can run on a dataset without touching its 3D labels.
+`labels=False` never reads a label: not the 3D joints, boxes or per-point person/part ids, and not
+the grouping of 2D detections by true person either (persons.parquet and views.parquet are not
+opened, frames.num_people is not read). What such a frame offers is what a real capture offers:
+points, cameras, images and every view's unordered 2D detections (`Frame.detections`, from
+detections.parquet); linking them to persons is pipeline.adapt.association's task. A copy of a
+dataset with those files and columns deleted therefore reads identically with labels=False.
 """
 from __future__ import annotations
 
@@ -65,8 +69,12 @@ class Frame:
     point_lidar: np.ndarray       # (N,) int16
     point_intensity: np.ndarray   # (N,) float32
     cameras: list[Camera]
-    person_ids: np.ndarray        # (P,) int64 track ids
-    det2d: np.ndarray             # (P, V, 15, 3) [u, v, score]; NaN and score 0 where missed
+    # the persons, and their 2D detections grouped by true person: labels, None with labels=False
+    person_ids: np.ndarray | None        # (P,) int64 track ids
+    det2d: np.ndarray | None             # (P, V, 15, 3) [u, v, score]; NaN and score 0 where missed
+    # every view's 2D detections as an unordered list (D_v, 15, 3) (no person ids; misses, left/right
+    # swaps and false positives as the simulator made them); None for datasets written without them
+    detections: list | None = None
     # 3D labels: None when read with labels=False
     point_person: np.ndarray | None = None   # (N,) int32, -1 background
     point_part: np.ndarray | None = None     # (N,) int16, -1 background
@@ -86,9 +94,9 @@ class Frame:
         return self._images()
 
 
-_LABEL_COLS = {"points": ["person", "part"], "persons": ["joints15", "coco17", "box_cx", "box_cy",
-               "box_cz", "box_l", "box_w", "box_h", "box_yaw", "action"],
-               "views": ["joints2d", "in_image", "visible"]}
+_LABEL_COLS = {"points": ["person", "part"], "frames": ["num_people"]}
+_LABEL_TABLES = ("persons", "views")     # every row is a true person (or person-view)
+_OPTIONAL_TABLES = ("detections",)      # absent in datasets written before it existed
 
 
 def _fixed_to_numpy(col: pa.ChunkedArray, shape: tuple) -> np.ndarray:
@@ -206,8 +214,10 @@ class SimDataset:
                                "rerun the generator with the same config to resume")
         tables = {}
         for name in TABLES:
-            if name == "images":
-                continue  # read lazily
+            if name == "images" or (not labels and name in _LABEL_TABLES):
+                continue  # images: read lazily; label tables: never opened without labels
+            if name in _OPTIONAL_TABLES and not (d / f"{name}.parquet").exists():
+                continue
             cols = None
             if not labels and name in _LABEL_COLS:
                 cols = self._columns(d / f"{name}.parquet", _LABEL_COLS[name])
@@ -234,18 +244,27 @@ class SimDataset:
         if fr.num_rows != 1:
             raise DatasetError(f"{shard['dir']}: frame {i} missing from frames.parquet")
         pts = self._rows(shard, "points", i)
-        per = self._rows(shard, "persons", i)
-        views = self._rows(shard, "views", i)
-        person_ids = per.column("person").to_numpy().astype(np.int64)
-        P, V = len(person_ids), self.num_views
-        if views.num_rows != P * V:
-            raise DatasetError(f"{shard['dir']}/views.parquet: frame {i} has {views.num_rows} rows, expected {P * V}")
-        # rows are written sorted by (person order, view)
-        det2d = _fixed_to_numpy(views.column("det2d"), (15, 3)).reshape(P, V, 15, 3)
+        V = self.num_views
+        person_ids = det2d = None
+        if labels:
+            per = self._rows(shard, "persons", i)
+            views = self._rows(shard, "views", i)
+            person_ids = per.column("person").to_numpy().astype(np.int64)
+            P = len(person_ids)
+            if views.num_rows != P * V:
+                raise DatasetError(f"{shard['dir']}/views.parquet: frame {i} has {views.num_rows} rows, expected {P * V}")
+            # rows are written sorted by (person order, view)
+            det2d = _fixed_to_numpy(views.column("det2d"), (15, 3)).reshape(P, V, 15, 3)
+        detections = None
+        if "detections" in shard["tables"]:
+            rows = self._rows(shard, "detections", i)   # sorted by (view, index)
+            view = rows.column("view").to_numpy()
+            dets = _fixed_to_numpy(rows.column("det2d"), (15, 3)) if rows.num_rows else np.zeros((0, 15, 3), np.float32)
+            detections = [dets[view == v] for v in range(V)]
         xyz = np.stack([pts.column(c).to_numpy() for c in ("x", "y", "z")], axis=1).astype(np.float32)
         f = Frame(index=i, time=float(fr.column("time")[0].as_py()), points=xyz,
                   point_lidar=pts.column("lidar").to_numpy(), point_intensity=pts.column("intensity").to_numpy(),
-                  cameras=self.rig.cameras, person_ids=person_ids, det2d=det2d)
+                  cameras=self.rig.cameras, person_ids=person_ids, det2d=det2d, detections=detections)
         if labels:
             f.point_person = pts.column("person").to_numpy()
             f.point_part = pts.column("part").to_numpy()
@@ -293,7 +312,11 @@ class SimDataset:
         from pipeline.crops import person_crops
         from pipeline.pose.samples import PersonSample
 
-        for f in self.frames(labels=labels or boxes is None):
+        if not labels:
+            raise DatasetError(f"{self.root}: persons(labels=False): per-person 2D detections are grouped by "
+                               "true person, a label; link frame.detections to boxes instead "
+                               "(pipeline.adapt.association)")
+        for f in self.frames(labels=True):
             if boxes is not None:
                 fb, fids = boxes.get(f.index, (np.zeros((0, 7)), np.zeros(0, dtype=np.int64)))
             else:

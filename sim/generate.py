@@ -19,7 +19,8 @@ import numpy as np
 from sim import shards
 from sim.config import SimConfig, to_plain
 from sim.dataset import LidarInfo, Rig
-from sim.labels import fit_boxes, heading_yaw, occlusion_mask, point_labels, project_joints, simulate_detections
+from sim.labels import (detection_lists, fit_boxes, heading_yaw, occlusion_mask, point_labels, project_joints,
+                        simulate_detections)
 from sim.rigs import build_cameras, build_lidars
 from sim.rng import rng_for
 from sim.skeleton import JOINTS15
@@ -72,6 +73,7 @@ class FrameRecord:
     det2d: np.ndarray
     rgb: list | None = None
     depth: list | None = None
+    detections: list | None = None   # per view (D_v, 15, 3): unordered, no person ids
 
 
 class FrameSimulator:
@@ -154,7 +156,9 @@ class FrameSimulator:
             joints15=sf.joints15, coco17=sf.coco17, boxes=boxes, actions=list(sf.actions),
             heights=sf.vertices[..., 2].max(axis=1) - sf.vertices[..., 2].min(axis=1),
             colors=np.asarray(sf.colors, dtype=np.float32), joints2d=joints2d, in_image=in_image,
-            visible=visible, det2d=det2d)
+            visible=visible, det2d=det2d,
+            # a stream of its own, so the per-person columns stay what they were without it
+            detections=detection_lists(det2d, self.cameras, cfg.labels, rng_for(cfg.seed, "det2d_lists", i)))
         if self.renderer is not None:
             from sim.render import RenderMesh
 
@@ -181,7 +185,7 @@ def image_scale(cfg: SimConfig) -> float:
 
 
 def shard_tables(records: list[FrameRecord], num_views: int) -> dict:
-    """Concatenate frame records into the five tables of one shard (rows sorted by frame)."""
+    """Concatenate frame records into the six tables of one shard (rows sorted by frame)."""
     cat = np.concatenate
     frames = shards.make_table("frames", {
         "frame": [r.index for r in records], "time": [r.time for r in records],
@@ -223,7 +227,15 @@ def shard_tables(records: list[FrameRecord], num_views: int) -> dict:
             d_mm = np.clip(np.nan_to_num(r.depth[v], nan=0.0) * 1000.0, 0, 65535).astype(np.uint16)
             img_cols["depth_png"].append(_png(d_mm))
     images = shards.make_table("images", img_cols)
-    return {"frames": frames, "points": pts, "persons": persons, "views": views, "images": images}
+    det_rows = [(r.index, v, k, d) for r in records for v, dets in enumerate(r.detections or [])
+                for k, d in enumerate(dets)]
+    detections = shards.make_table("detections", {
+        "frame": np.array([row[0] for row in det_rows], np.int32),
+        "view": np.array([row[1] for row in det_rows], np.int16),
+        "index": np.array([row[2] for row in det_rows], np.int16),
+        "det2d": np.array([row[3] for row in det_rows], np.float32).reshape(-1, 45)})
+    return {"frames": frames, "points": pts, "persons": persons, "views": views, "detections": detections,
+            "images": images}
 
 
 _WORKER_SIM: dict[str, FrameSimulator] = {}

@@ -127,3 +127,37 @@ def point_labels(mesh_id: np.ndarray, prim_id: np.ndarray, person_ids: np.ndarra
     person[is_person] = person_ids[mesh_id[is_person]]
     part[is_person] = face_part[prim_id[is_person]]
     return person, part
+
+
+# A stick figure (15 joints, JOINTS15 order) in units of its height, origin at the feet, v down:
+# the shape of a simulated false-positive detection (a person-like blob where nobody stands).
+_FALSE_POSITIVE_FIGURE = np.array([
+    [0.0, -0.82], [0.02, -0.93], [0.0, -0.52], [0.11, -0.8], [0.15, -0.64], [0.16, -0.5],
+    [0.06, -0.52], [0.07, -0.28], [0.07, -0.02], [-0.11, -0.8], [-0.15, -0.64], [-0.16, -0.5],
+    [-0.06, -0.52], [-0.07, -0.28], [-0.07, -0.02]])
+
+
+def detection_lists(det2d: np.ndarray, cameras: list[Camera], cfg, rng: np.random.Generator,
+                    min_keypoints: int = 4) -> list[np.ndarray]:
+    """Every view's 2D detections as an unordered list, as a 2D pose estimator returns them:
+    (D_v, 15, 3) [u, v, score] per view, in random order, holding the person-views of `det2d`
+    (P, V, 15, 3) with at least `min_keypoints` detected joints (their misses and left/right
+    swaps included) plus Poisson(`cfg.det2d_false_positive_rate`) false positives per view
+    (stick figures of random size and place, low scores, some joints missed). The order carries
+    no identity: linking a list entry to a person is the reader's task (pipeline.adapt.association)."""
+    P, V = det2d.shape[:2]
+    out = []
+    for v, cam in enumerate(cameras):
+        seen = [det2d[p, v] for p in range(P) if (det2d[p, v, :, 2] > 0).sum() >= min_keypoints]
+        for _ in range(int(rng.poisson(cfg.det2d_false_positive_rate))):
+            h = rng.uniform(0.1, 0.4) * cam.height
+            foot = rng.uniform([0, 0.3 * cam.height], [cam.width, cam.height])
+            fp = np.zeros((15, 3), np.float32)
+            fp[:, :2] = foot + h * _FALSE_POSITIVE_FIGURE + rng.normal(0, 0.02 * h, (15, 2))
+            fp[:, 2] = rng.uniform(0.1, 0.6, 15)
+            fp[(rng.random(15) < 0.2) | ~cam.in_image(fp[:, :2])] = [np.nan, np.nan, 0.0]
+            seen.append(fp)
+        order = rng.permutation(len(seen))
+        out.append(np.stack([seen[k] for k in order]).astype(np.float32) if seen
+                   else np.zeros((0, 15, 3), np.float32))
+    return out

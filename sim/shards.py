@@ -7,6 +7,8 @@ Layout of a dataset directory (documented in docs/dataset.md):
         points.parquet        one row per LiDAR point
         persons.parquet       one row per (frame, person): 3D joints, box, track id
         views.parquet         one row per (frame, person, camera view): 2D labels, simulated detections
+        detections.parquet    one row per (frame, view, detection): the view's 2D detections as an
+                              unordered list (no person id; misses, swaps, false positives)
         images.parquet        one row per (frame, view): PNG-encoded RGB and depth (optional)
         checksums.json        sha256 of each table file of the shard (written with the shard)
 Every Parquet page carries a CRC (write_page_checksum), and meta.json lists the sha256 of every
@@ -52,6 +54,9 @@ SCHEMAS: dict[str, pa.Schema] = {
     "views": pa.schema([("frame", pa.int32()), ("person", pa.int32()), ("view", pa.int16()),
                         ("joints2d", _fixed(pa.float32(), 30)), ("in_image", _fixed(pa.bool_(), 15)),
                         ("visible", _fixed(pa.bool_(), 15)), ("det2d", _fixed(pa.float32(), 45))]),
+    # label-free: what a 2D pose estimator returns per image, without the grouping by true person
+    "detections": pa.schema([("frame", pa.int32()), ("view", pa.int16()), ("index", pa.int16()),
+                             ("det2d", _fixed(pa.float32(), 45))]),
     "images": pa.schema([("frame", pa.int32()), ("view", pa.int16()), ("width", pa.int32()),
                          ("height", pa.int32()), ("rgb_png", pa.binary()), ("depth_png", pa.binary())]),
 }

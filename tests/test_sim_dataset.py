@@ -135,7 +135,9 @@ def test_reader_api_and_plain_parquet_access(tiny_dataset):
     ds = SimDataset(tiny_dataset)
     f = ds.frame(2, labels=False)
     assert f.joints15 is None and f.point_person is None and f.boxes is None
-    assert f.points.shape[1] == 3 and f.det2d.shape == (2, 5, 15, 3)
+    assert f.points.shape[1] == 3 and f.det2d is None and f.person_ids is None   # grouping by person: a label
+    assert len(f.detections) == 5 and all(d.shape[1:] == (15, 3) for d in f.detections)
+    assert ds.frame(2).det2d.shape == (2, 5, 15, 3)
     imgs = ds.frame(2).images()
     assert len(imgs) == 5 and imgs[0].shape == (108, 192, 3) and imgs[0].max() > 0
     depth = ds.images(2, depth=True)
