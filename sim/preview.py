@@ -1,8 +1,12 @@
 """Preview one frame of a dataset as a PNG: every camera image with the projected skeletons (solid,
-from the 3D labels), the simulated 2D detections (dots) and the LiDAR points coloured by person; and
-a bird's-eye view of the merged point cloud with the 3D boxes and track ids.
+from the 3D labels), the simulated 2D detections (dots) and the LiDAR points coloured by person; a
+bird's-eye view of the merged point cloud with the 3D boxes and track ids; and the rig's layout.
 
     python -m sim.preview data/sim/basketball_s0 --frame 0 --out preview.png
+    python -m sim.preview --layout rig=random seed=3 --out layout.png   # a rig, before simulating
+
+The layout (bird's-eye view) shows the capture area, each camera with its horizontal field of view,
+image size and whether it has lens distortion, and each LiDAR with its model.
 """
 from __future__ import annotations
 
@@ -13,6 +17,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from sim.dataset import SimDataset
+from sim.errors import cli_entry
 from sim.skeleton import BONES15
 
 PALETTE = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],
@@ -88,12 +93,77 @@ def draw_bev(frame, bounds, size: int = 640) -> Image.Image:
     return img
 
 
+LIDAR_COLORS = {"mid40": (255, 140, 0), "mid100": (0, 200, 255), "multiline": (120, 255, 120),
+                "random": (255, 80, 200)}
+
+
+def draw_layout(cameras, lidars, bounds, size: int = 640, title: str = "") -> Image.Image:
+    """Bird's-eye view of a rig: `cameras` (sim.geometry.Camera), `lidars` [(name, 4x4 pose,
+    model name)], the capture area `bounds` [xmin, xmax, ymin, ymax]."""
+    xs = [bounds[0], bounds[1]] + [c.center[0] for c in cameras] + [p[0, 3] for _, p, _ in lidars]
+    ys = [bounds[2], bounds[3]] + [c.center[1] for c in cameras] + [p[1, 3] for _, p, _ in lidars]
+    margin = 0.12 * max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
+    xmin, xmax, ymin, ymax = min(xs) - margin, max(xs) + margin, min(ys) - margin, max(ys) + margin
+    k = size / max(xmax - xmin, ymax - ymin)
+    img = Image.new("RGB", (int((xmax - xmin) * k), int((ymax - ymin) * k)), (0, 0, 0))
+    draw = ImageDraw.Draw(img)
+
+    def px(x, y):
+        return (x - xmin) * k, (ymax - y) * k
+
+    draw.rectangle([px(bounds[0], bounds[3]), px(bounds[1], bounds[2])], outline=(110, 110, 110))
+    reach = 0.35 * max(bounds[1] - bounds[0], bounds[3] - bounds[2])
+    for cam in cameras:
+        c = cam.center
+        # the horizontal FOV: rays through the left and right ends of the principal row
+        rays = cam.pixel_rays(np.array([[0.0, cam.K[1, 2]], [cam.width - 1.0, cam.K[1, 2]],
+                                        [cam.K[0, 2], cam.K[1, 2]]]))
+        color = (255, 255, 255)
+        for d in rays[:2]:
+            h = np.hypot(d[0], d[1]) or 1.0
+            draw.line([px(c[0], c[1]), px(c[0] + reach * d[0] / h, c[1] + reach * d[1] / h)], fill=color)
+        draw.ellipse([px(c[0], c[1])[0] - 4, px(c[0], c[1])[1] - 4, px(c[0], c[1])[0] + 4,
+                      px(c[0], c[1])[1] + 4], fill=color)
+        lens = " dist" if np.any(cam.dist) else ""
+        draw.text(px(c[0], c[1]), f" {cam.name} {cam.width}x{cam.height}{lens} z={c[2]:.1f}", fill=color)
+    for name, pose, model in lidars:
+        x, y = pose[0, 3], pose[1, 3]
+        color = LIDAR_COLORS.get(model, (200, 200, 200))
+        u, v = px(x, y)
+        draw.rectangle([u - 3, v - 3, u + 3, v + 3], outline=color)
+        fwd = pose[:2, 0] / (np.hypot(*pose[:2, 0]) or 1.0)
+        draw.line([(u, v), px(x + 0.5 * reach * fwd[0], y + 0.5 * reach * fwd[1])], fill=color)
+        draw.text((u + 4, v + 6), f"{model}", fill=color)
+    draw.text((5, 5), title or f"rig layout: {len(cameras)} cameras, {len(lidars)} LiDARs",
+              fill=(255, 255, 255))
+    return img
+
+
+def layout_from_overrides(overrides, out) -> Path:
+    """The layout of the rig a config (Hydra overrides, e.g. rig=random seed=3) describes."""
+    from hydra import compose, initialize_config_dir
+
+    from sim.app import CONF_DIR
+    from sim.config import load_config
+    from sim.rigs import build_cameras, build_lidars
+
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        cfg = load_config(compose("config", overrides=list(overrides)))
+    lidars = [(l.name, l.pose, l.model_config.model) for l in build_lidars(cfg.rig, cfg.lidar)]
+    img = draw_layout(build_cameras(cfg.rig), lidars, cfg.rig.bounds,
+                      title=f"rig {cfg.rig.name}, seed {cfg.seed}: {len(cfg.rig.nodes)} nodes")
+    out = Path(out or f"layout_{cfg.rig.name}_s{cfg.seed}.png")
+    img.save(out)
+    return out
+
+
 def preview(path, frame: int = 0, out=None) -> Path:
     ds = SimDataset(path)
     f = ds.frame(frame)
     views = [draw_view(ds, f, v) for v in range(len(f.cameras))]
     bounds = ds.meta["config"]["rig"]["bounds"]
-    tiles = views + [draw_bev(f, bounds)]
+    lidars = [(l.name, l.pose, l.model.get("model", "?")) for l in ds.rig.lidars]
+    tiles = views + [draw_bev(f, bounds), draw_layout(f.cameras, lidars, bounds)]
     th = 360  # every tile at the same height, laid out in rows of up to 3
     tiles = [t.resize((max(1, int(t.width * th / t.height)), th)) for t in tiles]
     cols = 2 if len(tiles) <= 4 else 3
@@ -110,12 +180,24 @@ def preview(path, frame: int = 0, out=None) -> Path:
     return out
 
 
+@cli_entry
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("dataset")
+    ap.add_argument("dataset", nargs="?", help="dataset folder (or, with --layout, Hydra overrides)")
     ap.add_argument("--frame", type=int, default=0)
     ap.add_argument("--out", default=None)
-    args = ap.parse_args(argv)
+    ap.add_argument("--layout", action="store_true",
+                    help="draw the rig a config describes instead (the remaining arguments are Hydra "
+                         "overrides, e.g. rig=random seed=3)")
+    args, rest = ap.parse_known_args(argv)
+    if args.layout:
+        overrides = ([args.dataset] if args.dataset else []) + rest
+        print(layout_from_overrides(overrides, args.out))
+        return
+    if rest:
+        ap.error(f"unrecognized arguments: {' '.join(rest)}")
+    if args.dataset is None:
+        ap.error("give a dataset folder, or --layout with Hydra overrides")
     print(preview(args.dataset, args.frame, args.out))
 
 

@@ -25,10 +25,10 @@ def assert_labels_consistent(ds_path, cfg, frames=None) -> None:
 
     from pipeline.crops import points_in_box
     from sim.dataset import SimDataset
-    from sim.generate import FrameSimulator
+    from sim.generate import _simulator
 
     ds = SimDataset(ds_path)
-    sim = FrameSimulator(cfg)
+    sim = _simulator(cfg)  # the generator's own (cached) simulator of this config: its scene
     assert ds.num_views == len(sim.cameras) and len(ds.rig.lidars) == len(sim.lidars)
     rays = [_pattern_rays(l.model) for l in ds.rig.lidars]
     trees = [None if r is None else cKDTree(r) for r in rays]

@@ -1,0 +1,75 @@
+"""rig=random: drawn per sequence seed from documented ranges; 20 seeds generate tiny datasets
+whose labels pass the consistency checks (one with images); the layout preview draws it."""
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from sim.config import ConfigError, load_config
+from tests.labelcheck import assert_labels_consistent
+from tests.simdata import compose_raw
+
+TINY = ["rig=random", "rig.num_people=1", "frames=1", "render=none", "output.progress=false",
+        "lidar.integration_s=0.02", "raycast_faces=1000"]
+
+
+def drawn(seed, *extra):
+    return load_config(compose_raw("rig=random", f"seed={seed}", *extra)).rig
+
+
+def test_random_rig_is_seeded_per_sequence_and_spans_its_ranges():
+    rigs = [drawn(s) for s in range(20)]
+    again = drawn(7)
+    assert [n.position for n in again.nodes] == [n.position for n in rigs[7].nodes]
+    assert [n.position for n in drawn(7, "rig.random.seed_offset=1").nodes] != [n.position for n in rigs[7].nodes]
+    counts = Counter(len(r.nodes) for r in rigs)
+    assert set(counts) <= set(range(2, 7)) and len(counts) >= 3
+    nodes = [n for r in rigs for n in r.nodes]
+    models = Counter(n.lidar["model"] for n in nodes)
+    assert set(models) == {"mid40", "mid100", "multiline"}
+    sizes = {(n.camera["width"], n.camera["height"]) for n in nodes}
+    assert len(sizes) == 4
+    distorted = [any(n.camera["dist"]) for n in nodes]
+    assert 0.2 < np.mean(distorted) < 0.8
+    for r in rigs:
+        xmin, xmax, ymin, ymax = r.bounds
+        for n in r.nodes:
+            x, y, z = n.position
+            assert 0.8 <= z <= 4.0 and not (xmin < x < xmax and ymin < y < ymax)  # outside the area
+            hfov = 2 * np.degrees(np.arctan(n.camera["width"] / 2 / n.camera["fx"]))
+            assert 45.0 - 1e-6 <= hfov <= 100.0 + 1e-6
+    assert rigs[0].random is None  # the drawn nodes are the rig (meta.json records them)
+
+
+def test_random_rig_ranges_are_validated():
+    for override, key in (("rig.random.nodes=[3,1]", "rig.random.nodes"),
+                          ("+rig.random.lidar_models.hdl64=1.0", "rig.random.lidar_models.hdl64: unknown model"),
+                          ("rig.random.hfov_deg=[10.0,175.0]", "rig.random.hfov_deg")):
+        with pytest.raises(ConfigError, match=key.replace(".", r"\.").replace("[", r"\[")):
+            load_config(compose_raw("rig=random", override))
+
+
+def test_random_rigs_over_20_seeds_generate_consistent_labels(tmp_path):
+    from sim.generate import generate_dataset
+
+    for seed in range(20):
+        cfg = load_config(compose_raw(*TINY, f"seed={seed}"))
+        out = generate_dataset(cfg, out=tmp_path / f"s{seed}")
+        assert_labels_consistent(out, cfg)
+
+
+def test_random_rig_with_images_and_its_layout(tmp_path):
+    from PIL import Image
+
+    from sim.dataset import SimDataset
+    from sim.generate import generate_dataset
+    from sim.preview import layout_from_overrides, preview
+
+    cfg = load_config(compose_raw(*TINY, "seed=5", "render=default", "render.scale=0.05"))
+    out = generate_dataset(cfg, out=tmp_path / "img")
+    assert_labels_consistent(out, cfg)
+    ds = SimDataset(out)
+    assert ds.meta["images"] and len(ds.frame(0).images()) == len(cfg.rig.nodes)
+    sheet = Image.open(preview(out, 0, tmp_path / "p.png"))
+    layout = Image.open(layout_from_overrides(["rig=random", "seed=5"], tmp_path / "layout.png"))
+    assert sheet.width > 0 and np.asarray(layout).max() > 0
