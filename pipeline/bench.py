@@ -4,8 +4,10 @@
 
 - detect_latency_ms (PointPillars and the clustering baseline) on one basketball-sized frame:
   pipeline.detect.bench
-- pose_train_speedup_vs_paper_net, pose_infer_persons_per_s: pipeline.pose.bench (the paper's
-  three-V2V network is built in the same process at the same grid)
+- pose_train_speedup_vs_paper_net, pose_train_samples_per_s (end to end: augmentation, batched
+  input encoding, forward, backward, step; default model and grid, 2 threads),
+  pose_infer_persons_per_s: pipeline.pose.bench (the paper's three-V2V network is built in the
+  same process at the same grid)
 - pose2d_ms_per_person_view: pipeline.pose2d.bench (the embedded 2D estimator, 2 threads)
 """
 from __future__ import annotations

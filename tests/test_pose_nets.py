@@ -54,6 +54,7 @@ def test_config_validation():
 def test_bench_reports_every_figure_at_a_tiny_grid():
     from pipeline.pose.bench import run
     out = run(threads=1, paper_steps=1, fast_steps=1, grid=8)
-    for k in ("pose_train_speedup_vs_paper_net", "pose_infer_persons_per_s", "pose_train_samples_per_s"):
+    for k in ("pose_train_speedup_vs_paper_net", "pose_infer_persons_per_s", "pose_train_samples_per_s",
+              "pose_train_encode_ms_per_sample"):
         assert out[k] > 0 and np.isfinite(out[k])
     assert out["pose_bench_grid"] == 8

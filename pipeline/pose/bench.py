@@ -5,7 +5,11 @@
 pose_train_speedup_vs_paper_net  default (fast, fused) training samples/s over the paper network's,
                                  both built here at the same grid (BENCH_GRID = 32, batch 4), on the
                                  same pre-encoded input volumes (network forward + backward + Adam)
-pose_train_samples_per_s         default model, full training step incl. input encoding
+pose_train_samples_per_s         default model (fast, fused) at the default grid, end to end through
+                                 the training loop's own parts: augmentation (AugmentedSamples),
+                                 batched input encoding (BatchEncoder), forward, backward, Adam step;
+                                 batch 8 (TrainConfig default), after one warm-up batch
+pose_train_encode_ms_per_sample  the data part of that (augmentation + encoding), ms per sample
 pose_infer_persons_per_s         default model, end to end (crop, occupancy, heatmaps,
                                  back-projection, network, soft-argmax), 8-person frames
 pose_paper_train_samples_per_s   the paper network's training speed at BENCH_GRID (for the record)
@@ -21,7 +25,7 @@ import torch
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.infer import estimate_poses
 from pipeline.pose.nets import PoseModelConfig
-from pipeline.pose.samples import encode_sample, synthetic_sample
+from pipeline.pose.samples import encode_batch, synthetic_sample
 from pipeline.pose.train import l1_joint_loss
 from pipeline.pose.volume import CubeConfig
 from pipeline.threads import torch_threads
@@ -31,8 +35,7 @@ BATCH = 4
 
 
 def _batch(cube: CubeConfig, n: int, seed: int = 0) -> dict[str, torch.Tensor]:
-    enc = [encode_sample(synthetic_sample(seed, i), cube) for i in range(n)]
-    return {k: torch.from_numpy(np.stack([e[k] for e in enc])) for k in enc[0]}
+    return encode_batch([synthetic_sample(seed, i) for i in range(n)], cube)
 
 
 def train_samples_per_s(est: PoseEstimator, batch: dict, steps: int) -> float:
@@ -53,6 +56,41 @@ def train_samples_per_s(est: PoseEstimator, batch: dict, steps: int) -> float:
     return steps * len(batch["center"]) / (time.perf_counter() - t)
 
 
+def train_end_to_end(cube: CubeConfig, est: PoseEstimator, batches: int = 4, batch_size: int = 8,
+                     num_workers: int = 0) -> tuple[float, float]:
+    """(samples/s, data ms per sample) of training `est` on fresh synthetic samples through the
+    training loop's parts (augmentation, batched encoding, forward, backward, Adam step)."""
+    from torch.utils.data import DataLoader
+
+    from pipeline.pose.train import AugmentConfig, AugmentedSamples, BatchEncoder, supervised_l1
+
+    samples = [synthetic_sample(1, i) for i in range(batch_size * (batches + 1))]
+    data = AugmentedSamples(samples, AugmentConfig(), seed=0)
+    loader = DataLoader(data, batch_size=batch_size, shuffle=False, num_workers=num_workers,
+                        collate_fn=BatchEncoder(cube, lidar=est.uses_lidar, camera=est.uses_camera))
+    opt = torch.optim.Adam(est.parameters(), lr=1e-3)
+    est.train()
+
+    def step(batch):
+        pred, entropy = est(batch["occupancy"], batch["heatmaps"], batch["center"])
+        loss, _ = supervised_l1(batch, {"joints": pred, "entropy": entropy})
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    it = iter(loader)
+    step(next(it))  # warm-up (allocator, oneDNN primitive selection)
+    data_s = 0.0
+    t = time.perf_counter()
+    for _ in range(batches):
+        t0 = time.perf_counter()
+        batch = next(it)
+        data_s += time.perf_counter() - t0
+        step(batch)
+    n = batches * batch_size
+    return n / (time.perf_counter() - t), 1e3 * data_s / n
+
+
 def run(threads: int = 2, paper_steps: int = 1, fast_steps: int = 10, grid: int = BENCH_GRID) -> dict[str, float]:
     """All figures (see module docstring); torch's thread count is restored afterwards."""
     with torch_threads(threads):
@@ -68,19 +106,7 @@ def _run(paper_steps: int, fast_steps: int, grid: int) -> dict[str, float]:
     fast_sps = train_samples_per_s(fast, batch, fast_steps)
     paper_sps = train_samples_per_s(paper, batch, paper_steps)
 
-    # full training step including encoding of fresh samples
-    samples = [synthetic_sample(1, i) for i in range(BATCH * 4)]
-    opt = torch.optim.Adam(fast.parameters(), lr=1e-3)
-    t = time.perf_counter()
-    for b in range(0, len(samples), BATCH):
-        enc = [encode_sample(s, cube) for s in samples[b:b + BATCH]]
-        bt = {k: torch.from_numpy(np.stack([e[k] for e in enc])) for k in enc[0]}
-        pred, _ = fast(bt["occupancy"], bt["heatmaps"], bt["center"])
-        loss = l1_joint_loss(pred, bt["target"])
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    e2e_sps = len(samples) / (time.perf_counter() - t)
+    e2e_sps, encode_ms = train_end_to_end(cube, fast)
 
     # end-to-end inference on 8-person frames
     fast.eval()
@@ -109,6 +135,7 @@ def _run(paper_steps: int, fast_steps: int, grid: int) -> dict[str, float]:
     infer_batched = 3 * len(frames[0]) / (time.perf_counter() - t)
     return {"pose_train_speedup_vs_paper_net": fast_sps / paper_sps,
             "pose_train_samples_per_s": e2e_sps,
+            "pose_train_encode_ms_per_sample": encode_ms,
             "pose_fast_net_train_samples_per_s": fast_sps,
             "pose_paper_train_samples_per_s": paper_sps,
             "pose_infer_persons_per_s": infer_batched,
