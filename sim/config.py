@@ -372,10 +372,44 @@ class OutputConfig:
 
 @dataclass
 class SplitConfig:
-    """One split the DVC `simulate` stage writes (sim/stage.py)."""
+    """One split the DVC `simulate` stage writes (sim/stage.py). Besides its seed and frame count a
+    split may change any part of the config: a group by option name (`rig: panoptic`, as on the
+    command line: the option's own defaults, e.g. the panoptic rig's Mid-40s, come with it) or by
+    a mapping of keys merged into that section (`render: {scale: 0.5}`), `num_people`, and any
+    dotted key in `set` (`{rig.nodes.0.lidar: mid100, lidar.noise.range_sigma_m: 0.03}`)."""
     seed: int
     frames: int
     images: bool = True    # false: no camera images for this split, whatever `render` says
+    rig: Any = None
+    lidar: Any = None
+    avatars: Any = None
+    motion: Any = None
+    render: Any = None
+    labels: Any = None
+    num_people: int | None = None   # shorthand for set: {rig.num_people: N}
+    set: dict = field(default_factory=dict)
+
+    def validate(self):
+        from pathlib import Path
+
+        conf = Path(__file__).resolve().parents[1] / "conf"
+        for group in SPLIT_GROUPS:
+            value = getattr(self, group)
+            if value is None or isinstance(value, dict):
+                continue
+            options = sorted(p.stem for p in (conf / group).glob("*.yaml"))
+            if not isinstance(value, str) or value not in options:
+                raise ValueError(f"{group}: unknown {group} option {value!r} (conf/{group}: "
+                                 f"{', '.join(options)}; or a mapping of {group} keys)")
+        if self.num_people is not None and self.num_people < 1:
+            raise ValueError(f"num_people: must be at least 1, got {self.num_people}")
+        for key in self.set:
+            if not isinstance(key, str) or not key or key.split(".")[0] in ("splits", "hydra"):
+                raise ValueError(f"set.{key}: not a settable config key")
+
+
+# Config groups a split may select by option name (SplitConfig).
+SPLIT_GROUPS = ("rig", "lidar", "avatars", "motion", "render", "labels")
 
 
 def _section_schemas() -> dict[str, type]:
