@@ -155,7 +155,8 @@ def estimate_frame(estimator, images, cameras: list[Camera], persons: list[Targe
             kp[~inside] = [np.nan, np.nan, 0.0]
             kp[:, :2] = (kp[:, :2] + 0.5) / scale - 0.5
             det[p, v] = kp
-            status[p][v] = "ok" if inside.all() else f"ok ({NUM_JOINTS - int(inside.sum())} joints outside its box dropped)"
+            outside = NUM_JOINTS - int(inside.sum())
+            status[p][v] = "ok" if not outside else f"ok ({outside} joints outside its box dropped)"
     corrections: list[list[str]] = [[] for _ in range(P)]
     if left_right:
         from pipeline.pose2d.consistency import fix_left_right

@@ -2,8 +2,8 @@
 on the images (`python -m pipeline.pose.infer --pose2d auto|estimator|provided`).
 
 auto: each person keeps its provided 2D poses when it has any; the persons without any (all of
-them in a raw capture of images and clouds) get the estimator's. A person the estimator finds in no view keeps its LiDAR evidence, and its
-PersonPose note says so (never silently dropped).
+them in a raw capture of images and clouds) get the estimator's. A person the estimator finds in
+no view keeps its LiDAR evidence, and its PersonPose note says so (never silently dropped).
 """
 from __future__ import annotations
 
