@@ -46,6 +46,11 @@ def test_heterogeneous_rig_simulates_with_consistent_labels(tmp_path):
     (["rig.nodes.2.extrinsics.R=[[1,0,0],[0,1,0],[0,0.5,1]]"], "rig.nodes[2].extrinsics.R: not a rotation"),
     (["rig.nodes.1.target=[40.0,40.0,0.9]"], "rig.nodes[1].target: camera node1 does not see"),
     (["render.width=320"], "render.width: the rig's cameras have different resolutions"),
+    (["rig.nodes.2.extrinsics.t=[nan,0.9,7.0]"], "rig.nodes[2].extrinsics.t[0]: must be finite"),
+    (["rig.nodes.2.extrinsics.t=[0.0,0.9,-7.0]"], "rig.nodes[2].extrinsics: camera node2 does not see"),
+    (["+rig.nodes.0.lidar_pose=[[1,0,0,0],[0,1,0,0],[0,0,2,1],[0,0,0,1]]"], "rig.nodes[0].lidar_pose: not a rotation"),
+    (["+rig.nodes.0.extrinsics={R:[[1,0,0],[0,1,0],[0,0,1]],t:[0,0,1]}"], "rig.nodes[0].position: give either"),
+    (["rig.nodes.1.lidar=velodyne"], "rig.nodes[1].lidar.model: unknown model 'velodyne'"),
 ])
 def test_bad_node_sensors_name_the_key(overrides, key):
     with pytest.raises(ConfigError) as e:
@@ -86,4 +91,20 @@ def test_lidar_group_list_is_refused_not_merged(tmp_path):
                        timeout=120)
     lines = [l for l in r.stderr.splitlines() if l.strip()]
     assert r.returncode == 2 and len(lines) == 1 and "lidar=[mid40,mid100]" in lines[0], r.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_cli_bad_node_sensor_is_one_line_before_any_work(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-m", "sim", "rig=heterogeneous", "rig.nodes.1.lidar.model=hdl64",
+                        f"out={tmp_path}/x", f"hydra.run.dir={tmp_path}/h"], capture_output=True,
+                       text=True, cwd=root, timeout=120)
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert r.returncode == 2 and lines == [
+        "config error: rig.nodes[1].lidar.model: unknown model 'hdl64'; choose one of "
+        "['mid100', 'mid40', 'multiline', 'random']"], r.stderr
     assert not (tmp_path / "x").exists()
