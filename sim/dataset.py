@@ -305,12 +305,11 @@ class SimDataset:
             yield self.frame(i, labels=labels)
 
     def persons(self, labels: bool = True, enlarge: float = 0.2, boxes=None, min_points: int = 0):
-        """Per-person samples (`pipeline.pose.samples.PersonSample`, the one sample type the pose
+        """Per-person samples (`sim.persons.PersonSample`, the one sample type the pose
         stages use): the points in the person's (enlarged) box, the cube centre and the person's
         2D detections in every view. Boxes default to the stored ground-truth boxes; pass
         `boxes={frame_index: (boxes (P,7), person_ids (P,))}` to use detections instead."""
-        from pipeline.crops import person_crops
-        from pipeline.pose.samples import PersonSample
+        from sim.persons import PersonSample, person_crops
 
         if not labels:
             raise DatasetError(f"{self.root}: persons(labels=False): per-person 2D detections are grouped by "

@@ -305,6 +305,24 @@ def lidar_look_at(eye, target) -> np.ndarray:
     return pose_matrix(np.stack([x, y, z], axis=1), eye)
 
 
+# --- person boxes -------------------------------------------------------------------------------
+def world_to_box_frame(points: np.ndarray, box) -> np.ndarray:
+    """Points (N, 3) in the frame of a yawed box (cx, cy, cz, l, w, h, yaw): origin at the box
+    centre, x along its heading (length), y along its width, z up."""
+    cx, cy, cz, yaw = float(box[0]), float(box[1]), float(box[2]), float(box[6])
+    d = np.asarray(points, dtype=np.float64)[:, :3] - np.array([cx, cy, cz])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1)
+
+
+def points_in_box(points: np.ndarray, box, enlarge: float = 0.0) -> np.ndarray:
+    """Boolean mask of points (N, 3) inside a yawed 3D box grown by `enlarge` metres per side."""
+    length, width, height = (float(v) for v in box[3:6])
+    local = world_to_box_frame(points, box)
+    return ((np.abs(local[:, 0]) <= length / 2 + enlarge) & (np.abs(local[:, 1]) <= width / 2 + enlarge)
+            & (np.abs(local[:, 2]) <= height / 2 + enlarge))
+
+
 # --- batched torch cameras ----------------------------------------------------------------------
 @dataclass
 class CameraTensors:

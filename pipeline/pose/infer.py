@@ -28,13 +28,13 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.baselines.dlt import triangulate_joints
-from pipeline.crops import cube_center, person_crops
 from pipeline.pose.predict import predict
 from pipeline.pose.samples import PersonSample
 from sim.atomic import atomic_path, write_text_atomic
 from sim.dataset import DatasetError
 from sim.errors import UserError, cli_entry
 from sim.geometry import Camera
+from sim.persons import build_person_samples
 from sim.skeleton import BONES15, JOINTS15
 
 
@@ -55,47 +55,19 @@ class PersonPose:
 
 def person_samples(points, cameras: list[Camera], det2d, boxes=None, person_points=None,
                    person_ids=None, enlarge: float = 0.2) -> tuple[list[PersonSample | None], list[str]]:
-    """One PersonSample per person (None where it cannot be placed) and a note per person."""
+    """One PersonSample per person (None where it cannot be placed) and a note per person, from the
+    one builder (sim.persons.build_person_samples); a person with neither points nor a box is
+    placed at the mid-point of its DLT-triangulated 2D detections."""
     det2d = np.asarray(det2d, dtype=np.float64)
-    P = det2d.shape[0]
-    if det2d.ndim != 4 or det2d.shape[1:] != (len(cameras), 15, 3):
-        raise ValueError(f"det2d: expected (P, {len(cameras)}, 15, 3), got {det2d.shape}")
-    ids = list(range(P)) if person_ids is None else [int(i) for i in person_ids]
-    if len(ids) != P:
-        raise ValueError(f"person_ids: {len(ids)} ids for {P} persons")
-    pts_all = np.zeros((0, 3)) if points is None else np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    crops = person_crops(pts_all, np.asarray(boxes).reshape(-1, 7), enlarge=enlarge) if boxes is not None else None
-    if crops is not None and len(crops) != P:
-        raise ValueError(f"boxes: {len(crops)} boxes for {P} persons")
-    if person_points is not None and len(person_points) != P:
-        raise ValueError(f"person_points: {len(person_points)} clouds for {P} persons")
-    samples, notes = [], []
-    for p in range(P):
-        note = ""
-        if person_points is not None:
-            pts = np.asarray(person_points[p], dtype=np.float64).reshape(-1, 3)
-            pts = pts[np.isfinite(pts).all(1)]
-            center = cube_center(pts) if len(pts) else (crops[p].center if crops else None)
-        elif crops is not None:
-            pts, center = crops[p].points, crops[p].center
-        else:
-            pts, center = np.zeros((0, 3)), None
-        if len(pts) == 0:
-            note = "no LiDAR points: camera evidence only"
-        if center is None:
-            tri = triangulate_joints(cameras, det2d[p])
-            ok = np.isfinite(tri).all(1)
-            if not ok.any():
-                samples.append(None)
-                notes.append("cannot place: no points, no box and no joint seen in two views")
-                continue
-            lo, hi = tri[ok].min(0), tri[ok].max(0)
-            center = (lo + hi) / 2
-            note += "; cube centred on triangulated 2D detections" if note else "cube centred on triangulated 2D detections"
-        samples.append(PersonSample(points=pts, center=np.asarray(center, dtype=np.float64), cameras=list(cameras),
-                                    det2d=det2d[p], person_id=ids[p]))
-        notes.append(note)
-    return samples, notes
+
+    def place(p):
+        tri = triangulate_joints(cameras, det2d[p])
+        ok = np.isfinite(tri).all(1)
+        return (tri[ok].min(0) + tri[ok].max(0)) / 2 if ok.any() else None
+
+    return build_person_samples(list(cameras), det2d, points=points, boxes=boxes,
+                                person_points=person_points, person_ids=person_ids,
+                                enlarge=enlarge, place=place)
 
 
 def estimate_poses(estimator, points, cameras: list[Camera], det2d, boxes=None, person_points=None,

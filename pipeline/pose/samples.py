@@ -1,34 +1,21 @@
 """The per-person sample interface that training, evaluation and inference share, its encoding into
 network inputs, adapters from dataset frames, and synthetic samples for tests and benchmarks.
 
-A PersonSample is everything the pose stage sees of one person in one frame: the points in or near
-the person's box, the cube centre, the calibrated cameras, the per-view 2D detections and (when
-labelled) the 15 ground-truth joints.
+A PersonSample (defined in sim.persons with the one builder of samples, so that the dataset reader
+can yield them without importing pipeline/) is everything the pose stage sees of one person in one
+frame: the points in or near the person's box, the cube centre, the calibrated cameras, the
+per-view 2D detections and (when labelled) the 15 ground-truth joints.
 """
 from __future__ import annotations
-
-from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 
-from pipeline.crops import person_crops
 from pipeline.pose.volume import CubeConfig, heatmap_volumes, occupancy_volumes
 from sim.geometry import Camera, stack_cameras
+from sim.persons import PersonSample, build_person_samples
 from sim.rng import rng_for
 from sim.skeleton import BONES15, J15
-
-
-@dataclass
-class PersonSample:
-    points: np.ndarray                 # (n, 3) world points of this person's crop (n may be 0)
-    center: np.ndarray                 # (3,) cube centre
-    cameras: list[Camera]
-    det2d: np.ndarray                  # (V, 15, 3) [u, v, score]; NaN / score 0 when missing
-    joints15: np.ndarray | None = None  # (15, 3) ground truth, metres
-    person_id: int = -1
-    frame_index: int = -1
-    meta: dict = field(default_factory=dict)
 
 
 def encode_batch(samples, cube: CubeConfig, lidar: bool = True, camera: bool = True,
@@ -95,27 +82,23 @@ def samples_from_frame(frame, boxes=None, enlarge: float = 0.2, box_jitter: floa
                        rng: np.random.Generator | None = None, with_labels: bool = True,
                        persons=None) -> list[PersonSample]:
     """Per-person samples from a sim.dataset Frame (or any object with points, cameras, det2d,
-    person_ids and, for ground-truth crops, boxes / joints15). `boxes` overrides frame.boxes (e.g.
-    detector output), one per person in frame order, or one per entry of `persons` (indices of the
-    frame's persons, e.g. those a detection was matched to). `box_jitter` (m) perturbs box
-    centres, so training sees crops as imperfect as a detector's."""
+    person_ids and, for ground-truth crops, boxes / joints15) through the one builder
+    (sim.persons.build_person_samples). `boxes` overrides frame.boxes (e.g. detector output), one
+    per person in frame order, or one per entry of `persons` (indices of the frame's persons,
+    e.g. those a detection was matched to). `box_jitter` (m) perturbs box centres, so training
+    sees crops as imperfect as a detector's."""
     boxes = np.array(frame.boxes if boxes is None else boxes, dtype=np.float64).reshape(-1, 7)
-    if box_jitter > 0:
-        rng = rng or np.random.default_rng(0)
-        boxes[:, :3] += rng.normal(0.0, box_jitter, size=(len(boxes), 3))
-    points = np.asarray(frame.points, dtype=np.float64).reshape(-1, 3)
-    crops = person_crops(points, boxes, enlarge=enlarge)
-    det2d = np.asarray(frame.det2d, dtype=np.float64)
+    persons = list(range(len(boxes))) if persons is None else [int(p) for p in persons]
+    if len(persons) != len(boxes):
+        raise ValueError(f"persons: {len(persons)} indices for {len(boxes)} boxes")
     joints = getattr(frame, "joints15", None) if with_labels else None
-    persons = range(len(crops)) if persons is None else [int(p) for p in persons]
-    if len(persons) != len(crops):
-        raise ValueError(f"persons: {len(persons)} indices for {len(crops)} boxes")
-    out = []
-    for p, crop in zip(persons, crops):
-        out.append(PersonSample(points=crop.points, center=crop.center, cameras=list(frame.cameras),
-                                det2d=det2d[p], joints15=None if joints is None else np.asarray(joints[p]),
-                                person_id=int(frame.person_ids[p]), frame_index=int(frame.index)))
-    return out
+    det2d = np.asarray(frame.det2d, dtype=np.float64).reshape(-1, len(frame.cameras), 15, 3)
+    samples, _ = build_person_samples(
+        list(frame.cameras), det2d[persons], points=frame.points, boxes=boxes,
+        joints15=None if joints is None else np.asarray(joints)[persons],
+        person_ids=np.asarray(frame.person_ids)[persons], frame_index=int(frame.index),
+        enlarge=enlarge, box_jitter=box_jitter, rng=rng)
+    return samples
 
 
 # --- synthetic samples (tests, benchmarks) ----------------------------------------------------
