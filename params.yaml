@@ -288,6 +288,39 @@ pose:
   detector_checkpoint: data/detect/pointpillars.pt
   detector_match_m: 0.5
   torch_threads: 2
+  adapt:
+    target_data: data/sim/target_adapt
+    test_data: data/sim/target_test
+    variants:
+    - fused
+    - camera_only
+    out_dir: data/adapt
+    metrics: metrics/adapt.json
+    epochs: 4
+    batch_size: 8
+    lr: 0.0001
+    seed: 0
+    progress: true
+    terms:
+    - 2d
+    - 3d
+    - prior
+    loss:
+      w2d: 0.02
+      w3d: 1.0
+      wprior: 10.0
+      entropy_lambda: 6.0
+      bone_min: 0.05
+      bone_max: 0.7
+    association:
+      max_cost: 0.25
+      min_points: 5
+      max_anchors: 256
+      min_keypoints: 4
+    min_points: 1
+    max_persons: 400
+    max_test_persons: 400
+    oracle: true
 seed: 0
 frames: 20
 fps: 10.0

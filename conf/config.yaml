@@ -95,3 +95,33 @@ pose:
   detector_checkpoint: data/detect/pointpillars.pt
   detector_match_m: 0.5
   torch_threads: 2                 # pinned: training results differ between thread counts
+  # Unsupervised adaptation to a target rig (pipeline.adapt.stage; DESIGN.md section 7):
+  # L = w2d L2D + w3d 1(H_max < lambda) L3D + wprior Lprior on the unlabelled target split.
+  adapt:
+    target_data: data/sim/target_adapt   # unlabelled adaptation split (read with labels=False)
+    test_data: data/sim/target_test      # labelled test split of the same rig
+    variants: [fused, camera_only]       # the 2D loss needs camera input: no lidar_only
+    out_dir: data/adapt
+    metrics: metrics/adapt.json
+    epochs: 4
+    batch_size: 8
+    lr: 0.0001
+    seed: 0
+    progress: true
+    terms: [2d, 3d, prior]               # ablation: any non-empty subset
+    loss:
+      w2d: 0.02
+      w3d: 1.0
+      wprior: 10.0
+      entropy_lambda: 6.0                # nats at 64^3; scaled to the grid: 6 ln G / ln 64 (5.0 at 32^3)
+      bone_min: 0.05
+      bone_max: 0.7
+    association:                         # box <-> unordered 2D detections, per view (Hungarian)
+      max_cost: 0.25                     # median keypoint distance to the box's projected points / its height
+      min_points: 5
+      max_anchors: 256
+      min_keypoints: 4
+    min_points: 1                        # boxes with fewer LiDAR points are skipped (counted)
+    max_persons: 400
+    max_test_persons: 400
+    oracle: true                         # also train a supervised oracle with the target's labels

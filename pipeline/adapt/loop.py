@@ -30,7 +30,7 @@ from pipeline.adapt.losses import AdaptLossConfig, adaptation_loss, entropy_thre
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.predict import predict
-from pipeline.pose.samples import PersonSample, encode_sample
+from pipeline.pose.samples import PersonSample, encode_batch
 from pipeline.pose.train import load_checkpoint
 from pipeline.pose.volume import CubeConfig
 from sim.atomic import atomic_path
@@ -154,13 +154,10 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
         for b0 in bar:
             idx = order[b0:b0 + cfg.batch_size]
             batch = [samples[i] for i in idx]
-            enc = [encode_sample(s, est.cube_cfg, lidar=lidar, camera=camera, num_joints=K) for s in batch]
-            t = {k: torch.from_numpy(np.stack([e[k] for e in enc])).to(device)
-                 for k in ("occupancy", "heatmaps", "center")}
-            det2d = torch.from_numpy(np.stack([np.asarray(s.det2d, np.float32) for s in batch])).to(device)
-            joints, _ = est(t["occupancy"], t["heatmaps"], t["center"])
+            t = encode_batch(batch, est.cube_cfg, lidar=lidar, camera=camera, num_joints=K)
+            joints, _ = est(t["occupancy"].to(device), t["heatmaps"].to(device), t["center"].to(device))
             loss, parts = adaptation_loss(
-                joints, [s.cameras for s in batch], det2d,
+                joints, t["cameras"], t["det2d"].to(device),
                 torch.from_numpy(bank["joints"][idx]).to(device),
                 torch.from_numpy(bank["entropy"][idx]).to(device), cfg.loss, grid, terms=cfg.terms)
             opt.zero_grad(set_to_none=True)

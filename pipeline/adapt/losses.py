@@ -29,7 +29,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from sim.geometry import project_points
 from sim.skeleton import BONES15, J15, SYMMETRIC_BONES15
 
 REFERENCE_GRID = 64
@@ -68,16 +67,17 @@ class AdaptLossConfig:
 
 # --- camera tensors ---------------------------------------------------------------------------
 def project_views(joints: torch.Tensor, cameras) -> torch.Tensor:
-    """Pixels (B, V, K, 2) of joints (B, K, 3) in each sample's cameras (`cameras[b]` a list of V
-    sim.geometry.Camera), through sim.geometry.project_points (the project's one camera model,
-    lens distortion included; differentiable in `joints`). NaN behind a camera."""
-    B = joints.shape[0]
-    if len(cameras) != B:
-        raise ValueError(f"cameras: {len(cameras)} camera lists for {B} persons")
-    out = []
-    for b in range(B):
-        out.append(torch.stack([project_points(joints[b], c.K, c.R, c.t, c.dist)[0] for c in cameras[b]]))
-    return torch.stack(out)
+    """Pixels (B, V, K, 2) of joints (B, K, 3) in each sample's cameras: a batch's
+    sim.geometry.CameraTensors (views padded) or `cameras[b]` a list of sim.geometry.Camera per
+    sample. Through the project's one camera model (sim.geometry, lens distortion included),
+    differentiable in `joints`; NaN behind a camera."""
+    from sim.geometry import CameraTensors, stack_cameras
+
+    if not isinstance(cameras, CameraTensors):
+        if len(cameras) != joints.shape[0]:
+            raise ValueError(f"cameras: {len(cameras)} camera lists for {joints.shape[0]} persons")
+        cameras = stack_cameras([list(c) for c in cameras], dtype=joints.dtype, device=joints.device)
+    return cameras.to(joints.device, joints.dtype).project(joints)[0]
 
 
 # --- the three terms ---------------------------------------------------------------------------

@@ -98,6 +98,7 @@ class PoseStageConfig:
         if d is not None and not isinstance(d, dict):
             raise ConfigError(f"pose: must be a mapping of settings, got {type(d).__name__}")
         d = dict(d or {})
+        d.pop("adapt", None)  # pose.adapt: the adaptation stage's own section (pipeline.adapt.stage validates it)
         nested = {"cube": CubeConfig, "train": TrainConfig, "augment": AugmentConfig}
         known = {f.name for f in fields(cls)}
         for k in d:

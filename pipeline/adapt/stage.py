@@ -1,0 +1,314 @@
+"""Stage entry points of the unsupervised adaptation to a target rig.
+
+    python -m pipeline.adapt.stage adapt --params params.yaml
+    python -m pipeline.adapt.stage evaluate --params params.yaml
+
+Both read the `pose` section of params.yaml (the pretrained checkpoints <pose.out_dir>/<variant>.pt,
+the cube, crop settings, the detector checkpoint) and its subsection `pose.adapt`
+(AdaptStageConfig; every key optional, unknown keys are an error).
+
+adapt: opens `target_data` WITHOUT labels (sim.dataset labels=False: no joints, boxes, point ids
+or grouping of 2D detections by person are read), boxes from the detector (PointPillars at
+pose.detector_checkpoint, else the clustering baseline), each box linked to each view's unordered
+2D detections (pipeline.adapt.association), then adapts every variant in `variants` from its
+pretrained checkpoint (pipeline.adapt.loop) into <out_dir>/<variant>.pt, resumable per epoch.
+With `oracle: true` it also trains the supervised oracle: the same network trained from scratch
+with the target's labels (ground-truth boxes of `target_data`), <out_dir>/oracle_<variant>.pt.
+
+evaluate: on the labelled `test_data` (same rig), the persons the detector finds (each matched to a
+labelled person by bird's-eye centre distance <= pose.detector_match_m) with their associated 2D
+detections, so every method sees the same persons and inputs: DLT triangulation, direct transfer
+(pretrained), adapted and oracle; MPJPE and PA-MPJPE (mm) to `metrics` as
+{"target": {"dlt", "direct", "adapted", "oracle"}, "variants": {...}, "config": ...}; the top-level
+entries are those of the first variant (the fused model by default). Beside it,
+<metrics stem>_entropy.json: per variant, for direct and adapted, the Spearman correlation of the
+per-person maximum joint entropy with the per-person MPJPE and, per lambda, the fraction of persons
+kept and their MPJPE; and per adaptation epoch the number of pseudo-labels that passed the gate.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.adapt.association import AssociationConfig
+from pipeline.adapt.data import TargetDataConfig, detector_boxes, frame_samples, target_samples
+from pipeline.adapt.loop import TERMS, AdaptConfig
+from pipeline.adapt.losses import AdaptLossConfig
+from sim.atomic import write_text_atomic
+from sim.errors import UserError, cli_entry
+
+
+@dataclass
+class AdaptStageConfig:
+    target_data: str = "data/sim/target_adapt"   # unlabelled adaptation split of the target rig
+    test_data: str = "data/sim/target_test"      # labelled test split of the same rig
+    variants: list = field(default_factory=lambda: ["fused", "camera_only"])
+    out_dir: str = "data/adapt"
+    metrics: str = "metrics/adapt.json"
+    epochs: int = 4
+    batch_size: int = 8
+    lr: float = 1e-4
+    seed: int = 0
+    progress: bool = True
+    terms: list = field(default_factory=lambda: list(TERMS))
+    loss: AdaptLossConfig = field(default_factory=AdaptLossConfig)
+    association: AssociationConfig = field(default_factory=AssociationConfig)
+    min_points: int = 1
+    max_persons: int = 400
+    max_test_persons: int = 400
+    oracle: bool = True
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self):
+        from pipeline.pose.nets import MODALITIES
+
+        bad = [v for v in self.variants if v not in MODALITIES or v == "lidar_only"]
+        if bad or not self.variants:
+            raise ValueError(f"variants: a non-empty subset of ['fused', 'camera_only'] (the 2D loss needs "
+                             f"camera evidence), got {self.variants}")
+        for k in ("target_data", "test_data", "out_dir", "metrics"):
+            if not isinstance(getattr(self, k), str) or not getattr(self, k):
+                raise ValueError(f"{k}: must be a non-empty path, got {getattr(self, k)!r}")
+        if self.max_test_persons < 1:
+            raise ValueError(f"max_test_persons: must be >= 1, got {self.max_test_persons}")
+        self.adapt_config()
+        self.data_config(0.2)
+
+    def adapt_config(self) -> AdaptConfig:
+        return AdaptConfig(epochs=self.epochs, batch_size=self.batch_size, lr=self.lr, seed=self.seed,
+                           progress=self.progress, terms=list(self.terms), loss=self.loss)
+
+    def data_config(self, crop_enlarge: float) -> TargetDataConfig:
+        return TargetDataConfig(crop_enlarge=crop_enlarge, min_points=self.min_points,
+                                max_persons=self.max_persons, association=self.association)
+
+    @classmethod
+    def from_dict(cls, d: dict | None, prefix: str = "pose.adapt") -> "AdaptStageConfig":
+        d = dict(d or {})
+        nested = {"loss": AdaptLossConfig, "association": AssociationConfig}
+        known = {f.name for f in fields(cls)}
+        kw = {}
+        for k, v in d.items():
+            if k not in known:
+                raise ValueError(f"{prefix}.{k}: unknown key (known: {sorted(known)})")
+            if k in nested:
+                sub = {f.name for f in fields(nested[k])}
+                for sk in (v or {}):
+                    if sk not in sub:
+                        raise ValueError(f"{prefix}.{k}.{sk}: unknown key (known: {sorted(sub)})")
+                try:
+                    kw[k] = nested[k](**(v or {}))
+                except ValueError as e:
+                    raise ValueError(f"{prefix}.{k}.{e}") from None
+            else:
+                kw[k] = list(v) if k in ("variants", "terms") else v
+        try:
+            return cls(**kw)
+        except ValueError as e:
+            raise ValueError(f"{prefix}.{e}") from None
+
+
+def load_configs(params_path):
+    """(PoseStageConfig, AdaptStageConfig) from a params.yaml."""
+    import yaml
+
+    from pipeline.pose.stage import PoseStageConfig
+
+    p = Path(params_path)
+    if not p.is_file():
+        raise UserError(f"{p}: params file not found")
+    data = yaml.safe_load(p.read_text()) or {}
+    pose = dict(data.get("pose") or {})
+    adapt_section = pose.pop("adapt", None)
+    try:
+        return PoseStageConfig.from_dict(pose), AdaptStageConfig.from_dict(adapt_section)
+    except ValueError as e:
+        raise UserError(f"{p}: {e}") from None
+
+
+def _detector(pose_cfg):
+    from pipeline.detect import ClusterDetector, DetectorConfig, load_detector
+
+    if pose_cfg.detector_checkpoint:
+        if not Path(pose_cfg.detector_checkpoint).is_file():
+            raise UserError(f"pose.detector_checkpoint: {pose_cfg.detector_checkpoint} not found "
+                            "(run the detect_train stage, or set it to '' for the clustering baseline)")
+        return load_detector(pose_cfg.detector_checkpoint), f"detector {pose_cfg.detector_checkpoint}"
+    return ClusterDetector(DetectorConfig()), "clustering baseline"
+
+
+def _open(path, what):
+    from sim.dataset import SimDataset
+
+    if not Path(path).is_dir():
+        raise UserError(f"pose.adapt.{what}: {path} not found (simulate the target split first)")
+    return SimDataset(path)
+
+
+def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
+    """Adapt every variant (and train the oracles); returns {variant: history}."""
+    from pipeline.adapt.loop import adapt
+    from pipeline.threads import torch_threads
+
+    with torch_threads(pose_cfg.torch_threads):
+        det, source = (detector, "given") if detector is not None else _detector(pose_cfg)
+        ds = _open(cfg.target_data, "target_data")
+        samples, counts = target_samples(ds, detector_boxes(det), cfg.data_config(pose_cfg.crop_enlarge),
+                                         seed=cfg.seed)
+        out = {}
+        for v in cfg.variants:
+            pre = Path(pose_cfg.out_dir) / f"{v}.pt"
+            if not pre.is_file():
+                raise UserError(f"{pre}: pretrained checkpoint not found (run the pose pretrain stage)")
+            _, hist = adapt(samples, pre, Path(cfg.out_dir) / f"{v}.pt", cfg.adapt_config())
+            out[v] = hist
+        if cfg.oracle:
+            from pipeline.pose.stage import dataset_samples
+            from pipeline.pose.train import fit_many
+
+            labelled = dataset_samples(_open(cfg.target_data, "target_data"), pose_cfg.max_train_persons,
+                                       pose_cfg.train.seed, pose_cfg.box_jitter, pose_cfg.crop_enlarge,
+                                       "adapt_oracle_crops")
+            fit_many(labelled, {v: (pose_cfg.model_config(v), Path(cfg.out_dir) / f"oracle_{v}.pt")
+                                for v in cfg.variants}, pose_cfg.cube, pose_cfg.train, pose_cfg.augment)
+        summary = {"crops": source, **counts, "history": out}
+        write_text_atomic(Path(cfg.out_dir) / "adapt_log.json", json.dumps(summary, indent=1) + "\n")
+        return summary
+
+
+def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
+    """Labelled test persons: detector boxes on each frame, linked to the unordered 2D detections
+    like the adaptation data (no ground-truth grouping), then matched to labelled persons for the
+    error only. Returns (samples with joints15, counts)."""
+    from pipeline.detect.track import match_boxes
+
+    dcfg = cfg.data_config(pose_cfg.crop_enlarge)
+    counts, out = {"persons": 0, "matched": 0}, []
+    for i in range(len(ds)):
+        free, lab = ds.frame(i, labels=False), ds.frame(i, labels=True)
+        boxes = detector(np.asarray(free.points, np.float32), np.asarray(free.point_intensity, np.float32)).boxes
+        samples = frame_samples(free, boxes, dcfg, counts)
+        labelled = [p for p in range(len(lab.boxes)) if np.isfinite(lab.joints15[p]).all()]
+        counts["persons"] += len(labelled)
+        if not samples:
+            continue
+        pairs = match_boxes(np.stack([s.meta["box"] for s in samples]), lab.boxes[labelled],
+                            pose_cfg.detector_match_m)
+        for s_idx, g in pairs:
+            s = samples[s_idx]
+            s.joints15 = np.asarray(lab.joints15[labelled[g]], np.float64)
+            out.append(s)
+    counts["matched"] = len(out)
+    if not out:
+        raise UserError(f"{cfg.test_data}: the detector matched no labelled person")
+    if len(out) > cfg.max_test_persons:
+        from sim.rng import rng_for
+
+        keep = np.sort(rng_for(cfg.seed, "adapt_test_subset").choice(len(out), cfg.max_test_persons, replace=False))
+        out = [out[k] for k in keep]
+    return out, counts
+
+
+def _report(pred, gt) -> dict:
+    from pipeline.metrics import mpjpe, pa_mpjpe
+
+    return {"mpjpe": round(mpjpe(pred, gt), 2), "pa_mpjpe": round(pa_mpjpe(pred, gt), 2)}
+
+
+def entropy_analysis(joints, entropy, gt, grid: int, lambdas=(1, 2, 3, 4, 5, 6, 7, 8, 10, 12.48)) -> dict:
+    """How well the maximum joint entropy flags bad poses: Spearman correlation of per-person max
+    entropy with per-person MPJPE, and per lambda (64^3 nats, scaled to `grid` as the L3D gate is)
+    the fraction of persons kept and their MPJPE (mm)."""
+    from scipy.stats import spearmanr
+
+    from pipeline.adapt.losses import entropy_threshold
+
+    err = 1000 * np.nanmean(np.linalg.norm(joints - gt, axis=-1), axis=-1)
+    hmax = entropy.max(-1)
+    rho = spearmanr(hmax, err).statistic if len(err) > 2 else float("nan")
+    rows = []
+    for lam in lambdas:
+        keep = hmax < entropy_threshold(lam, grid)
+        rows.append({"lambda": float(lam), "threshold_nats": round(entropy_threshold(lam, grid), 3),
+                     "kept_fraction": round(float(keep.mean()), 4),
+                     "kept_mpjpe": round(float(err[keep].mean()), 2) if keep.any() else None})
+    return {"spearman_max_entropy_vs_mpjpe": round(float(rho), 4), "persons": int(len(err)),
+            "by_lambda": rows}
+
+
+def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
+    from pipeline.baselines.dlt import triangulate_joints
+    from pipeline.pose.predict import predict
+    from pipeline.pose.train import load_estimator
+    from pipeline.threads import torch_threads
+
+    with torch_threads(pose_cfg.torch_threads):
+        det, source = (detector, "given") if detector is not None else _detector(pose_cfg)
+        samples, counts = test_samples(_open(cfg.test_data, "test_data"), det, pose_cfg, cfg)
+        gt = np.stack([s.joints15 for s in samples])
+        dlt = np.stack([triangulate_joints(s.cameras, s.det2d) for s in samples])
+        variants, analysis = {}, {}
+        for v in cfg.variants:
+            rows = {"dlt": _report(dlt, gt)}
+            for name, path in (("direct", Path(pose_cfg.out_dir) / f"{v}.pt"),
+                               ("adapted", Path(cfg.out_dir) / f"{v}.pt"),
+                               ("oracle", Path(cfg.out_dir) / f"oracle_{v}.pt")):
+                if name == "oracle" and not cfg.oracle:
+                    continue
+                if not path.is_file():
+                    raise UserError(f"{path}: checkpoint not found (run `python -m pipeline.adapt.stage adapt`)")
+                joints, entropy = predict(load_estimator(path), samples)
+                rows[name] = {**_report(joints, gt), "mean_max_entropy": round(float(entropy.max(-1).mean()), 3)}
+                if name in ("direct", "adapted"):
+                    analysis.setdefault(v, {})[name] = entropy_analysis(joints, entropy, gt, pose_cfg.cube.grid)
+            variants[v] = rows
+        table = {"target": variants[cfg.variants[0]], "variants": variants,
+                 "config": {"variant": cfg.variants[0], "test_persons": len(samples), "crops": source,
+                            **counts, "epochs": cfg.epochs, "terms": list(cfg.terms),
+                            "grid": pose_cfg.cube.grid}}
+        Path(cfg.metrics).parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(cfg.metrics, json.dumps(table, indent=2) + "\n")
+        log = Path(cfg.out_dir) / "adapt_log.json"
+        if log.is_file():   # per adaptation epoch: pseudo-labels kept (the bank's gate)
+            hist = json.loads(log.read_text()).get("history", {})
+            for v in analysis:
+                analysis[v]["epochs"] = [{"epoch": h["epoch"], "kept_pseudo_labels": h["kept_pseudo_labels"],
+                                          "persons": h["persons"], "mean_max_entropy": h["mean_max_entropy"]}
+                                         for h in hist.get(v, [])]
+        write_text_atomic(entropy_metrics_path(cfg), json.dumps(analysis, indent=2) + "\n")
+        return table
+
+
+def entropy_metrics_path(cfg: AdaptStageConfig) -> Path:
+    """metrics/adapt.json -> metrics/adapt_entropy.json (beside the main metrics)."""
+    p = Path(cfg.metrics)
+    return p.with_name(p.stem + "_entropy" + p.suffix)
+
+
+@cli_entry
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m pipeline.adapt.stage", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("command", choices=["adapt", "evaluate"])
+    ap.add_argument("--params", default="params.yaml")
+    args = ap.parse_args(argv)
+    pose_cfg, cfg = load_configs(args.params)
+    if args.command == "adapt":
+        summary = run_adapt(pose_cfg, cfg)
+        print(f"adapt: {summary['used']} target persons ({summary['boxes']} boxes; "
+              f"{summary.get('no_detections', 0)} without 2D detections, {summary.get('few_points', 0)} "
+              f"with too few points skipped) -> {cfg.out_dir}")
+    else:
+        table = run_evaluate(pose_cfg, cfg)
+        for name, r in table["target"].items():
+            print(f"{name}: MPJPE {r['mpjpe']:.1f} mm, PA-MPJPE {r['pa_mpjpe']:.1f} mm")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,84 @@
+"""python -m pipeline.adapt.stage adapt|evaluate on a tiny simulated target (end to end, CPU-small)."""
+import json
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from pipeline.adapt.stage import AdaptStageConfig, load_configs, main
+from pipeline.pose.nets import PoseModelConfig
+from pipeline.pose.samples import synthetic_sample
+from pipeline.pose.train import AugmentConfig, TrainConfig, fit
+from pipeline.pose.volume import CubeConfig
+from tests.simdata import tiny_config
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    from sim.generate import generate_dataset
+
+    root = tmp_path_factory.mktemp("adapt_stage")
+    data = generate_dataset(tiny_config("render=none", "rig.num_people=3"), out=root / "target")
+    cube = CubeConfig(grid=16)
+    for v in ("fused", "camera_only"):
+        fit([synthetic_sample(1, i, n_points=80) for i in range(4)], root / "pose" / f"{v}.pt",
+            PoseModelConfig(modality=v, width=4), cube, TrainConfig(epochs=1, batch_size=2, progress=False),
+            AugmentConfig())
+    params = {"pose": {"model": "fast", "width": 4, "variants": ["fused", "camera_only"],
+                       "cube": {"grid": 16}, "train": {"epochs": 1, "batch_size": 2, "progress": False},
+                       "out_dir": str(root / "pose"), "detector_checkpoint": "", "torch_threads": 0,
+                       "max_train_persons": 8,
+                       "adapt": {"target_data": str(data), "test_data": str(data), "out_dir": str(root / "adapt"),
+                                 "metrics": str(root / "metrics" / "adapt.json"), "epochs": 1, "batch_size": 2,
+                                 "progress": False}}}
+    path = root / "params.yaml"
+    path.write_text(yaml.safe_dump(params))
+    return root, path
+
+
+def test_adapt_then_evaluate_writes_the_metrics(study):
+    root, params = study
+    main(["adapt", "--params", str(params)])
+    for name in ("fused", "camera_only", "oracle_fused", "oracle_camera_only"):
+        assert (root / "adapt" / f"{name}.pt").is_file(), name
+    log = json.loads((root / "adapt" / "adapt_log.json").read_text())
+    assert log["used"] >= 4 and log["crops"] == "clustering baseline"
+    main(["evaluate", "--params", str(params)])
+    m = json.loads((root / "metrics" / "adapt.json").read_text())
+    assert set(m["target"]) == {"dlt", "direct", "adapted", "oracle"}
+    for row in m["target"].values():
+        assert row["mpjpe"] > 0 and row["pa_mpjpe"] > 0
+    assert set(m["variants"]) == {"fused", "camera_only"} and m["config"]["matched"] >= 1
+    assert m["target"]["direct"]["mpjpe"] != m["target"]["adapted"]["mpjpe"]
+    e = json.loads((root / "metrics" / "adapt_entropy.json").read_text())
+    lam = e["fused"]["direct"]["by_lambda"]
+    assert [r["kept_fraction"] for r in lam] == sorted(r["kept_fraction"] for r in lam)   # more kept as lambda grows
+    assert lam[-1]["kept_fraction"] == 1.0 and -1 <= e["fused"]["direct"]["spearman_max_entropy_vs_mpjpe"] <= 1
+    assert len(e["fused"]["epochs"]) == 1
+
+
+def test_bad_config_is_one_line(study, tmp_path):
+    root, params = study
+    data = yaml.safe_load(params.read_text())
+    data["pose"]["adapt"]["loss"] = {"entropy_lamda": 6}
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(data))
+    r = subprocess.run([sys.executable, "-m", "pipeline.adapt.stage", "adapt", "--params", str(bad)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "pose.adapt.loss.entropy_lamda: unknown key" in r.stderr
+    with pytest.raises(ValueError, match="lidar_only"):
+        AdaptStageConfig(variants=["lidar_only"])
+    data = yaml.safe_load(params.read_text())
+    data["pose"]["adapt"]["target_data"] = str(tmp_path / "nowhere")
+    bad.write_text(yaml.safe_dump(data))
+    r = subprocess.run([sys.executable, "-m", "pipeline.adapt.stage", "adapt", "--params", str(bad)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "nowhere not found" in r.stderr
+
+
+def test_committed_params_hold_the_adapt_section():
+    pose, cfg = load_configs("params.yaml")
+    assert cfg.loss.entropy_lambda == 6.0 and cfg.loss.w2d == 0.02 and cfg.loss.wprior == 10.0
+    assert cfg.variants == ["fused", "camera_only"]
