@@ -511,6 +511,7 @@ def load_config(cfg) -> SimConfig:
         sim_cfg.rig.random = None  # the drawn nodes are the rig now (and what meta.json records)
     check_node_sensors(sim_cfg)
     check_cameras_see_scene(sim_cfg.rig)
+    check_lidars_see_scene(sim_cfg)
     return sim_cfg
 
 
@@ -548,3 +549,27 @@ def check_cameras_see_scene(rig: RigConfig) -> None:
         if not np.any(cam.in_image(uv) & (depth > 0)):
             key = "target" if node.extrinsics is None else "extrinsics"
             raise ConfigError(f"rig.nodes[{i}].{key}: camera {cam.name} does not see the scene bounds")
+
+
+def check_lidars_see_scene(cfg: SimConfig) -> None:
+    """Each LiDAR's field of view must take in some part of the scene volume (bounds x [0, 2] m):
+    a sensor aimed away would record nothing of the people. From the model's angular window
+    (LidarModelConfig.in_fov), without building its pattern."""
+    from sim.rigs import node_lidar_config, node_lidar_pose
+
+    xmin, xmax, ymin, ymax = cfg.rig.bounds
+    gx, gy, gz = np.meshgrid(np.linspace(xmin, xmax, 17), np.linspace(ymin, ymax, 17), np.linspace(0, 2, 5))
+    pts = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
+    for i, node in enumerate(cfg.rig.nodes):
+        lcfg = node_lidar_config(cfg.rig, i, cfg.lidar)
+        if lcfg is None:
+            continue
+        pose = node_lidar_pose(node)
+        d = (pts - pose[:3, 3]) @ pose[:3, :3]  # sensor frame
+        n = np.linalg.norm(d, axis=1)
+        ok = n > 1e-6
+        if not np.any(lcfg.in_fov(d[ok] / n[ok, None])):
+            key = "lidar_pose" if node.lidar_pose is not None else (
+                "target" if node.extrinsics is None or node.target is not None else "extrinsics")
+            raise ConfigError(f"rig.nodes[{i}].{key}: LiDAR {node.name} ({lcfg.model}) sees nothing of "
+                              "the capture area (bounds x 0-2 m)")

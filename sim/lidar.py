@@ -118,6 +118,11 @@ class LidarModelConfig:
     def make_pattern(self) -> "ScanPattern":  # pragma: no cover - every model overrides it
         raise NotImplementedError
 
+    def in_fov(self, dirs: np.ndarray) -> np.ndarray:
+        """Which unit directions (N, 3), sensor frame, lie inside the model's field of view
+        (config validation: a LiDAR must see part of the capture area). Default: all of them."""
+        return np.ones(len(dirs), dtype=bool)
+
     @classmethod
     def from_mapping(cls, data, path: str = "lidar", base: "LidarModelConfig | None" = None):
         """Build the config of the model `data` names (a mapping or a bare model name).
@@ -155,6 +160,14 @@ def _check_rate(cfg) -> None:
         raise ValueError(f"lidar.rate_hz: must be > 0 or null, got {cfg.rate_hz}")
 
 
+def _window_in_fov(cfg, dirs: np.ndarray) -> np.ndarray:
+    """Directions inside an azimuth x elevation window (multiline, random)."""
+    az = np.degrees(np.arctan2(dirs[:, 1], dirs[:, 0]))
+    el = np.degrees(np.arcsin(np.clip(dirs[:, 2], -1.0, 1.0)))
+    lo, hi = cfg.vertical_fov_deg
+    return (np.abs(az) <= cfg.horizontal_fov_deg / 2) & (el >= lo) & (el <= hi)
+
+
 def _check_vertical_fov(cfg) -> None:
     lo, hi = (float(v) for v in cfg.vertical_fov_deg)
     if not -90 <= lo <= hi <= 90:
@@ -189,6 +202,13 @@ class Mid40Config(LidarModelConfig):
         if not self.rosette_k > 0:
             raise ValueError(f"lidar.rosette_k: must be > 0, got {self.rosette_k}")
         return self
+
+    def in_fov(self, dirs: np.ndarray) -> np.ndarray:
+        inside = np.zeros(len(dirs), dtype=bool)
+        for yaw in self.unit_yaws():  # a cone of half-angle fov/2 around each unit's boresight
+            boresight = np.array([math.cos(math.radians(yaw)), math.sin(math.radians(yaw)), 0.0])
+            inside |= dirs @ boresight >= math.cos(math.radians(self.fov_deg / 2))
+        return inside
 
     def make_pattern(self) -> "ScanPattern":
         yaws = self.unit_yaws()
@@ -236,6 +256,9 @@ class MultilineConfig(LidarModelConfig):
                              f"{self.horizontal_resolution_deg}")
         return self
 
+    def in_fov(self, dirs: np.ndarray) -> np.ndarray:
+        return _window_in_fov(self, dirs)
+
     def make_pattern(self) -> "ScanPattern":
         return MultilinePattern(self.channels, tuple(self.vertical_fov_deg),
                                 self.horizontal_fov_deg, self.horizontal_resolution_deg,
@@ -258,6 +281,9 @@ class RandomLidarConfig(LidarModelConfig):
         _check_rate(self)
         _check_vertical_fov(self)
         return self
+
+    def in_fov(self, dirs: np.ndarray) -> np.ndarray:
+        return _window_in_fov(self, dirs)
 
     def make_pattern(self) -> "ScanPattern":
         return RandomPattern(self.horizontal_fov_deg, tuple(self.vertical_fov_deg), self.rate_hz,

@@ -51,6 +51,11 @@ def test_heterogeneous_rig_simulates_with_consistent_labels(tmp_path):
     (["+rig.nodes.0.lidar_pose=[[1,0,0,0],[0,1,0,0],[0,0,2,1],[0,0,0,1]]"], "rig.nodes[0].lidar_pose: not a rotation"),
     (["+rig.nodes.0.extrinsics={R:[[1,0,0],[0,1,0],[0,0,1]],t:[0,0,1]}"], "rig.nodes[0].position: give either"),
     (["rig.nodes.1.lidar=velodyne"], "rig.nodes[1].lidar.model: unknown model 'velodyne'"),
+    # a LiDAR aimed away from the area (the camera still sees it): its window takes in nothing
+    (["+rig.nodes.0.lidar_pose=[[-1,0,0,-7],[0,-1,0,0],[0,0,1,2.2],[0,0,0,1]]"],
+     "rig.nodes[0].lidar_pose: LiDAR node0 (mid40) sees nothing of the capture area"),
+    (["rig.nodes.2.lidar.vertical_fov_deg=[40.0,60.0]"],
+     "rig.nodes[2].extrinsics: LiDAR node2 (multiline) sees nothing"),
 ])
 def test_bad_node_sensors_name_the_key(overrides, key):
     with pytest.raises(ConfigError) as e:
