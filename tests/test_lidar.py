@@ -125,6 +125,10 @@ def test_each_model_schema_holds_only_its_own_keys_and_conf_files_match():
         assert set(data) == fields[model], model          # the conf file lists exactly its keys
         cfg = LidarModelConfig.from_mapping(data, "lidar")
         assert type(cfg) is cls and cfg.make_pattern().num_rays > 0
+        # one set of defaults: the conf file spells out the schema's, it does not differ from them
+        from sim.config import to_plain
+
+        assert to_plain(cfg) == to_plain(cls()), model
 
 
 def test_exact_scan_hits_the_wall_in_world_frame():

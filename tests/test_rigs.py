@@ -113,3 +113,12 @@ def test_cli_bad_node_sensor_is_one_line_before_any_work(tmp_path):
         "config error: rig.nodes[1].lidar.model: unknown model 'hdl64'; choose one of "
         "['mid100', 'mid40', 'multiline', 'random']"], r.stderr
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("rig", ["basketball", "panoptic", "mvor"])
+def test_every_preset_generates_consistent_labels(rig, tmp_path):
+    from sim.generate import generate_dataset
+
+    cfg = load_config(compose_raw(f"rig={rig}", "rig.num_people=2", "frames=1", "render=none",
+                                  "output.progress=false", "lidar.integration_s=0.05"))
+    assert_labels_consistent(generate_dataset(cfg, out=tmp_path / rig), cfg)
