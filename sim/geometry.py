@@ -37,10 +37,13 @@ def _distort_xy(x, y, dist):
     dist (..., 5) whose leading dims broadcast against x's leading dims (trailing axis of x is
     the point axis)."""
     k1, k2, p1, p2, k3 = (dist[..., i, None] for i in range(5))
-    r2 = x * x + y * y
-    radial = 1 + k1 * r2 + k2 * r2 * r2 + k3 * r2 * r2 * r2
-    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    # Horner form and shared products: the same polynomial in fewer passes over the points (this
+    # runs on every node of every cube in every view during training)
+    x2, y2, xy = x * x, y * y, x * y
+    r2 = x2 + y2
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + (2 * p1) * xy + p2 * (r2 + 2 * x2)
+    yd = y * radial + p1 * (r2 + 2 * y2) + (2 * p2) * xy
     return xd, yd
 
 
@@ -79,6 +82,21 @@ def project_batched(X, K, R, t, dist=None, min_depth: float = 1e-6):
     uv (..., N, 2) pixels and depth (..., N); points at or behind the camera (depth <= min_depth)
     get uv = NaN. Camera parameters follow X's type, dtype and device.
     """
+    u, v, depth, safe = project_uv(X, K, R, t, dist, min_depth)
+    uv = _stack2(u, v)
+    if _is_torch(X):
+        import torch
+
+        uv = torch.where(safe[..., None], uv, torch.full_like(uv, float("nan")))
+    else:
+        uv = np.where(safe[..., None], uv, np.nan)
+    return uv, depth
+
+
+def project_uv(X, K, R, t, dist=None, min_depth: float = 1e-6):
+    """`project_batched` without the final stacking: (u (..., N), v (..., N), depth (..., N),
+    safe (..., N) = depth > min_depth). u, v are finite but meaningless where not safe (callers
+    mask them); for hot paths that use u and v apart."""
     K, R, t = _like(K, X), _like(R, X), _like(t, X)
     Xc = X @ R.swapaxes(-1, -2) + t[..., None, :]
     depth = Xc[..., 2]
@@ -94,14 +112,7 @@ def project_batched(X, K, R, t, dist=None, min_depth: float = 1e-6):
         x, y = _distort_xy(x, y, _like(dist, X))
     u = K[..., 0, 0, None] * x + K[..., 0, 1, None] * y + K[..., 0, 2, None]
     v = K[..., 1, 1, None] * y + K[..., 1, 2, None]
-    uv = _stack2(u, v)
-    if _is_torch(X):
-        import torch
-
-        uv = torch.where(safe[..., None], uv, torch.full_like(uv, float("nan")))
-    else:
-        uv = np.where(safe[..., None], uv, np.nan)
-    return uv, depth
+    return u, v, depth, safe
 
 
 def project_points(X, K, R, t, dist=None, min_depth: float = 1e-6):

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from sim.geometry import Camera, CameraTensors, stack_cameras
+from sim.geometry import Camera, CameraTensors, project_uv, stack_cameras
 
 
 @dataclass
@@ -206,8 +206,11 @@ def heatmap_volumes(cams: CameraTensors, det2d: torch.Tensor, centers: torch.Ten
     offsets = _offsets_torch(float(cfg.edge), int(cfg.grid))            # (N, 3) float64
     nodes = (centers[:, None, :] + offsets).to(torch.float32)            # (B, N, 3)
     small32 = small.to(torch.float32)
-    uv, _ = small32.project(nodes)                                         # (B, V, N, 2)
-    inside = small32.in_image(uv)                                          # (B, V, N)
+    pu, pv, _, safe = project_uv(nodes[:, None], small32.K, small32.R, small32.t, small32.dist)
+    W = small32.size[..., 0, None].to(torch.float32)
+    H = small32.size[..., 1, None].to(torch.float32)
+    # Camera.in_image's rule, on the separate coordinates (behind the camera -> outside)
+    inside = safe & (pu >= -0.5) & (pu <= W - 0.5) & (pv >= -0.5) & (pv <= H - 0.5) & small.valid[..., None]
     margin = int(np.ceil(3 * cfg.sigma)) + 1
     win = _windows(small, centers, cfg, margin)                            # (B, V, 4)
     ww, wh = win[..., 1] - win[..., 0], win[..., 3] - win[..., 2]
@@ -234,10 +237,10 @@ def heatmap_volumes(cams: CameraTensors, det2d: torch.Tensor, centers: torch.Ten
                          small.size[b, v, 0], small.size[b, v, 1])        # (M, J, Hg, Wg)
             # align_corners=True: -1 and +1 are the centres of the window's first and last pixels;
             # nodes outside the image (or behind the camera) are sent far outside the grid -> 0
-            p = uv[b, v]                                                   # (M, N, 2)
-            grid = torch.stack([2 * (p[..., 0] - u0[:, None].float()) / (Wg - 1) - 1,
-                                2 * (p[..., 1] - v0[:, None].float()) / (Hg - 1) - 1], -1)
-            grid = torch.where(inside[b, v][..., None], grid, torch.full_like(grid, -10.0))
+            ins = inside[b, v]
+            gx = torch.where(ins, (pu[b, v] - u0[:, None].float()) * (2.0 / (Wg - 1)) - 1, -10.0)
+            gy = torch.where(ins, (pv[b, v] - v0[:, None].float()) * (2.0 / (Hg - 1)) - 1, -10.0)
+            grid = torch.stack([gx, gy], -1)                               # (M, N, 2)
             sampled = F.grid_sample(hm, grid[:, None], mode="bilinear", padding_mode="zeros",
                                     align_corners=True)[:, :, 0]           # (M, J, N)
             total.index_add_(0, b, sampled)
