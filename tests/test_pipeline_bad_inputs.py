@@ -429,3 +429,29 @@ def test_an_unknown_error_keeps_its_traceback(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(clouds, "_read_ply", broken)
     with pytest.raises(KeyError):
         detect_main([good_cloud(tmp_path)])
+
+
+def test_a_damaged_training_checkpoint_is_named_on_resume(tmp_path, capsys):
+    """detect_train resumes from data/detect/checkpoints/last.pt: a truncated one is one line."""
+    ckpt = tmp_path / "out" / "checkpoints" / "last.pt"
+    write(ckpt, b"PK\x03\x04 truncated")
+    from pipeline.detect import DetectorConfig
+    from pipeline.detect.synthetic import synthetic_frame
+    from pipeline.detect.train import train_detector
+    from sim.errors import UserError
+
+    data = [synthetic_frame(0, i, num_people=2, court=(6, 6), num_points=3000) for i in range(2)]
+    with pytest.raises(UserError, match="last.pt"):
+        train_detector(data, DetectorConfig.from_dict({**DETECT_SMALL, "epochs": 1}), tmp_path / "out", progress=False)
+    assert ckpt.read_bytes() == b"PK\x03\x04 truncated"          # left as it was
+
+
+@pytest.mark.parametrize("module", ["pipeline.detect.__main__", "pipeline.detect.stage", "pipeline.detect.bench",
+                                    "pipeline.bench", "pipeline.pose.infer", "pipeline.pose.stage",
+                                    "pipeline.pose.train", "pipeline.analysis.detect_errors"])
+def test_every_entry_point_has_the_one_top_level_handler(module):
+    import importlib
+
+    main = importlib.import_module(module).main
+    assert getattr(main, "__wrapped__", None) is not None and main.__module__ == module
+    assert main.__code__.co_filename.endswith("sim/errors.py")    # the cli_entry wrapper

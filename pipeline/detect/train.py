@@ -185,7 +185,11 @@ def _train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool, progr
     start_epoch = 0
     last = ckpt_dir / "last.pt"
     if resume and last.exists():
-        state = torch.load(last, map_location=device, weights_only=True)
+        from pipeline.checkpoints import load_checkpoint_file
+
+        # a damaged last.pt (atomic writes make it rare: a copied or hand-edited folder) is named
+        state = load_checkpoint_file(last, "detector training", map_location=device,
+                                     required=("model", "optimizer", "scheduler", "epoch", "config", "history"))
         _check_resumable(state, cfg, last)
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
