@@ -202,3 +202,12 @@ def test_generation_detection_and_pose_open_no_network_socket(tmp_path):
     for name in ("boxes.json", "detect.json", "poses.json", "overlay.png", "pose.json"):
         assert (tmp_path / name).is_file(), name
     assert not log.exists(), log.read_text()
+
+
+def test_licampose_render_without_view_images_says_so(tmp_path, capsys):
+    root = basketball(tmp_path)                      # calibration, clouds and 2D poses, no images/
+    infer_main(["--checkpoint", pose_ckpt(tmp_path), "--licampose", root, "--out", str(tmp_path / "p.json"),
+                "--render", str(tmp_path / "o.png")])
+    err = capsys.readouterr().err
+    assert "no image for view(s) camera_0, camera_1, camera_2: drawn on grey" in err
+    assert (tmp_path / "o.png").is_file()
