@@ -16,7 +16,7 @@ import numpy as np
 from sim.config import ConfigError, SimConfig
 
 FPS_RANGE = (0.1, 1000.0)          # frame period between 1 ms and 10 s
-MAX_RAYS_PER_LIDAR = 20_000_000    # per frame (the default sensors cast 5,000-60,000)
+MAX_RAYS_PER_LIDAR = 5_000_000     # per frame: 20x a 128-channel spinning LiDAR (the defaults cast 5,000-60,000)
 BYTES_PER_RAY = 100                # rays, hits and returns of one ray in memory (upper estimate)
 MAX_IMAGE_SIDE = 16384             # the largest offscreen render target OpenGL drivers offer
 STORED_BYTES_PER_RAY = 8           # on disk, a lower estimate (measured ~16: most rays hit the ground)
@@ -57,6 +57,8 @@ def _rays(lcfg) -> tuple[float, float, str]:
             q = Fraction(lcfg.rosette_k).limit_denominator(10_000).denominator
             table = (2 * math.pi * q / lcfg.rosette_step_rad + rays / units) * 12.0
         key = "rate_hz" if lcfg.rate_hz is not None else "integration_s"
+        if table > max(rays * BYTES_PER_RAY, 1 << 30):  # a period of a finer rosette dominates
+            key = "rosette_step_rad"
         return rays, table, key
     return 0.0, 0.0, ""  # a model this check does not know: its own validate() is all there is
 
@@ -116,7 +118,8 @@ def check_images(cfg: SimConfig, cameras) -> float:
         w, h = output_size(cfg, cam)
         for key, side in (("width", w), ("height", h)):
             if side > MAX_IMAGE_SIDE:
-                src = f"render.{key}" if getattr(cfg.render, key) is not None else "render.scale"
+                src = ("render.width" if cfg.render.width is not None else
+                       "render.height" if cfg.render.height is not None else "render.scale")
                 raise ConfigError(f"{src}: images of {w} x {h} px for camera {cam.name} "
                                   f"(at most {MAX_IMAGE_SIDE} px a side)")
             if side < 1:
@@ -209,9 +212,12 @@ def check_disk(cfg: SimConfig, out, rays_per_frame: float, pixels_per_frame: flo
     need = per_frame * cfg.frames
     where = _existing_parent(Path(out))
     try:
-        free = shutil.disk_usage(where).free
+        usage = shutil.disk_usage(where)
     except OSError:
         return  # prepare_output reports an unusable out= with its reason
+    if usage.total == 0:  # a pseudo file system (/proc): prepare_output reports it
+        return
+    free = usage.free
     if need > free:
         raise ConfigError(f"frames: {cfg.frames:,} frames need at least {_gib(need)} on disk; "
                           f"{_gib(free)} free under {where}")
