@@ -12,8 +12,6 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
-import pytest
-import torch
 import yaml
 
 from pipeline.detect.__main__ import main as detect_main
@@ -21,8 +19,7 @@ from pipeline.detect.synthetic import synthetic_frame
 from pipeline.pose.infer import PersonPose, main as infer_main, render_overlay
 from sim.dataset import SimDataset
 from tests.simdata import TINY, tiny_dataset  # noqa: F401  (session fixture)
-from tests.test_pipeline_bad_inputs import (DETECT_SMALL, GOOD_ROWS, PLY_HEAD, basketball, detector_ckpt,
-                                            pose_ckpt, write)
+from tests.test_pipeline_bad_inputs import DETECT_SMALL, PLY_HEAD, basketball, detector_ckpt, pose_ckpt, write
 
 ROOT = Path(__file__).resolve().parents[1]
 
