@@ -60,7 +60,7 @@ def model_path(path=None, sha256: str = MODEL_SHA256) -> Path:
         got = sha256_of(p)
         if got != sha256:
             raise ModelFileError(f"{p}: sha256 {got} differs from the pinned {sha256} "
-                                 "(altered or wrong file; delete it and run scripts/setup.sh)")
+                                 "(altered or wrong file; scripts/setup.sh replaces it)")
         _checked[key] = True
     return p
 
