@@ -21,8 +21,7 @@ import dataclasses
 import numpy as np
 import torch
 
-from pipeline.pose.samples import PersonSample, encode_batch
-from pipeline.pose.train import rotate_sample_z
+from pipeline.pose.samples import PersonSample, encode_batch, rotate_sample_z
 from sim.geometry import rotation_z
 
 

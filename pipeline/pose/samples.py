@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from pipeline.pose.volume import CubeConfig, heatmap_volumes, occupancy_volumes
-from sim.geometry import Camera, stack_cameras
+from sim.geometry import Camera, rotation_z, stack_cameras
 from sim.persons import PersonSample, build_person_samples
 from sim.rng import rng_for
 from sim.skeleton import BONES15, J15
@@ -75,6 +75,26 @@ def encode_sample(sample: PersonSample, cube: CubeConfig, lidar: bool = True, ca
     center (3,), target (K,3) (NaN rows for missing joints); `encode_batch` with B = 1."""
     enc = encode_batch([sample], cube, lidar=lidar, camera=camera, num_joints=num_joints)
     return {k: enc[k][0].numpy() for k in NETWORK_INPUTS}
+
+
+# --- sample transforms --------------------------------------------------------------------------
+def rotate_sample_z(sample: PersonSample, angle: float, pivot=None) -> PersonSample:
+    """Rotate the world about the vertical axis through `pivot` (default: the cube centre).
+
+    Points and joints rotate; every camera is re-posed so that it sees the rotated scene exactly
+    as it saw the original one (sim.geometry.repose_for_world_rotation), so the 2D detections stay
+    valid without change."""
+    c = np.asarray(sample.center if pivot is None else pivot, dtype=np.float64)
+    Rz = rotation_z(angle)
+
+    def rot(X):
+        return None if X is None else (np.asarray(X) - c) @ Rz.T + c
+
+    cams = [cam.with_world_rotated(Rz, c) for cam in sample.cameras]
+    return PersonSample(points=rot(sample.points), center=rot(sample.center), cameras=cams,
+                        det2d=sample.det2d, joints15=rot(sample.joints15), person_id=sample.person_id,
+                        frame_index=sample.frame_index, meta=dict(sample.meta))
+
 
 
 # --- adapters from dataset frames -------------------------------------------------------------

@@ -23,7 +23,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig
-from pipeline.pose.samples import PersonSample, encode_batch
+from pipeline.pose.samples import PersonSample, encode_batch, rotate_sample_z  # noqa: F401 (re-export)
 from pipeline.pose.volume import CubeConfig
 from sim.geometry import rotation_z
 from sim.atomic import atomic_path
@@ -99,24 +99,6 @@ LR_SCHEDULES = ("constant", "cosine")
 
 
 # --- augmentation -------------------------------------------------------------------------------
-def rotate_sample_z(sample: PersonSample, angle: float, pivot=None) -> PersonSample:
-    """Rotate the world about the vertical axis through `pivot` (default: the cube centre).
-
-    Points and joints rotate; every camera is re-posed so that it sees the rotated scene exactly
-    as it saw the original one (sim.geometry.repose_for_world_rotation), so the 2D detections stay
-    valid without change."""
-    c = np.asarray(sample.center if pivot is None else pivot, dtype=np.float64)
-    Rz = rotation_z(angle)
-
-    def rot(X):
-        return None if X is None else (np.asarray(X) - c) @ Rz.T + c
-
-    cams = [cam.with_world_rotated(Rz, c) for cam in sample.cameras]
-    return PersonSample(points=rot(sample.points), center=rot(sample.center), cameras=cams,
-                        det2d=sample.det2d, joints15=rot(sample.joints15), person_id=sample.person_id,
-                        frame_index=sample.frame_index, meta=dict(sample.meta))
-
-
 def augment(sample: PersonSample, cfg: AugmentConfig, rng: np.random.Generator) -> PersonSample:
     """One random training view of a sample (see AugmentConfig)."""
     if not cfg.enabled:
