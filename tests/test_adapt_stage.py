@@ -76,6 +76,12 @@ def test_bad_config_is_one_line(study, tmp_path):
     r = subprocess.run([sys.executable, "-m", "pipeline.adapt.stage", "adapt", "--params", str(bad)],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "nowhere not found" in r.stderr
+    data = yaml.safe_load(params.read_text())
+    data["pose"]["cube"]["grid"] = 32               # the pretrained checkpoints are 16^3
+    bad.write_text(yaml.safe_dump(data))
+    r = subprocess.run([sys.executable, "-m", "pipeline.adapt.stage", "adapt", "--params", str(bad)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "fused.pt: checkpoint has cube.grid = 16" in r.stderr
 
 
 def test_committed_params_hold_the_adapt_section():

@@ -151,12 +151,25 @@ def _open(path, what):
     return SimDataset(path)
 
 
+def check_checkpoint(path, pose_cfg, variant: str) -> None:
+    """A one-line error naming the file when a checkpoint holds another network, variant or grid
+    than the `pose` section says (adapting or scoring it would silently use another model)."""
+    from pipeline.pose.train import load_estimator
+
+    load_estimator(path, model_cfg=pose_cfg.model_config(variant), cube_cfg=pose_cfg.cube)
+
+
 def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
     """Adapt every variant (and train the oracles); returns {variant: history}."""
     from pipeline.adapt.loop import adapt
     from pipeline.threads import torch_threads
 
     with torch_threads(pose_cfg.torch_threads):
+        for v in cfg.variants:   # every input checked before any work
+            pre = Path(pose_cfg.out_dir) / f"{v}.pt"
+            if not pre.is_file():
+                raise UserError(f"{pre}: pretrained checkpoint not found (run the pose pretrain stage)")
+            check_checkpoint(pre, pose_cfg, v)
         det, source = (detector, "given") if detector is not None else _detector(pose_cfg)
         ds = _open(cfg.target_data, "target_data")
         samples, counts = target_samples(ds, detector_boxes(det), cfg.data_config(pose_cfg.crop_enlarge),
@@ -164,8 +177,6 @@ def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
         out = {}
         for v in cfg.variants:
             pre = Path(pose_cfg.out_dir) / f"{v}.pt"
-            if not pre.is_file():
-                raise UserError(f"{pre}: pretrained checkpoint not found (run the pose pretrain stage)")
             _, hist = adapt(samples, pre, Path(cfg.out_dir) / f"{v}.pt", cfg.adapt_config())
             out[v] = hist
         if cfg.oracle:
@@ -263,6 +274,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
                     continue
                 if not path.is_file():
                     raise UserError(f"{path}: checkpoint not found (run `python -m pipeline.adapt.stage adapt`)")
+                check_checkpoint(path, pose_cfg, v)
                 joints, entropy = predict(load_estimator(path), samples)
                 rows[name] = {**_report(joints, gt), "mean_max_entropy": round(float(entropy.max(-1).mean()), 3)}
                 if name in ("direct", "adapted"):
