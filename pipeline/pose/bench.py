@@ -10,6 +10,8 @@ pose_train_samples_per_s         default model (fast, fused) at the default grid
                                  batched input encoding (BatchEncoder), forward, backward, Adam step;
                                  batch 8 (TrainConfig default), after one warm-up batch
 pose_train_encode_ms_per_sample  the data part of that (augmentation + encoding), ms per sample
+pose_train_samples_per_s_worker  the same with the data path in one DataLoader worker process
+                                 (train.num_workers: 1), overlapping the optimiser step
 pose_infer_persons_per_s         default model, end to end (crop, occupancy, heatmaps,
                                  back-projection, network, soft-argmax), 8-person frames
 pose_paper_train_samples_per_s   the paper network's training speed at BENCH_GRID (for the record)
@@ -107,6 +109,8 @@ def _run(paper_steps: int, fast_steps: int, grid: int) -> dict[str, float]:
     paper_sps = train_samples_per_s(paper, batch, paper_steps)
 
     e2e_sps, encode_ms = train_end_to_end(cube, fast)
+    # the same with the data path in a DataLoader worker (train.num_workers: 1), overlapping the step
+    e2e_worker_sps, _ = train_end_to_end(cube, fast, num_workers=1)
 
     # end-to-end inference on 8-person frames
     fast.eval()
@@ -136,6 +140,7 @@ def _run(paper_steps: int, fast_steps: int, grid: int) -> dict[str, float]:
     return {"pose_train_speedup_vs_paper_net": fast_sps / paper_sps,
             "pose_train_samples_per_s": e2e_sps,
             "pose_train_encode_ms_per_sample": encode_ms,
+            "pose_train_samples_per_s_worker": e2e_worker_sps,
             "pose_fast_net_train_samples_per_s": fast_sps,
             "pose_paper_train_samples_per_s": paper_sps,
             "pose_infer_persons_per_s": infer_batched,
