@@ -51,6 +51,7 @@ def rig_samples(cameras, n: int, seed: int, n_points: int, noise_px: float, labe
 
 def main(argv=None):
     from pipeline.adapt.loop import AdaptConfig, adapt
+    from pipeline.adapt.stage import entropy_analysis
     from pipeline.baselines.dlt import triangulate_joints
     from pipeline.metrics import mpjpe, pa_mpjpe
     from pipeline.pose.nets import PoseModelConfig
@@ -85,8 +86,12 @@ def main(argv=None):
     test = rig_samples(tgt_cams, args.test, 3, 120, 4.0, labels=True)
     gt = np.stack([s.joints15 for s in test])
 
-    def score(est):
+    entropy = {}
+
+    def score(est, name=None):
         j, h = predict(est, test)
+        if name:
+            entropy[name] = entropy_analysis(j, h, gt, args.grid)
         return {"mpjpe": round(mpjpe(j, gt), 2), "pa_mpjpe": round(pa_mpjpe(j, gt), 2),
                 "mean_max_entropy": round(float(h.max(-1).mean()), 3)}
 
@@ -96,20 +101,22 @@ def main(argv=None):
     result = {"target": {}}
     dlt = np.stack([triangulate_joints(s.cameras, s.det2d) for s in test])
     result["target"]["dlt"] = {"mpjpe": round(mpjpe(dlt, gt), 2), "pa_mpjpe": round(pa_mpjpe(dlt, gt), 2)}
-    result["target"]["direct"] = score(load_estimator(out / "pretrained.pt"))
+    result["target"]["direct"] = score(load_estimator(out / "pretrained.pt"), "direct")
     t1 = time.time()
     acfg = AdaptConfig(epochs=args.epochs, lr=args.lr, terms=args.terms.split(","), progress=False)
     est, hist = adapt(tgt_unlabelled, out / "pretrained.pt", out / "adapted.pt", acfg, on_epoch_end=per_epoch)
     t_adapt = time.time() - t1
-    result["target"]["adapted"] = score(est)
+    result["target"]["adapted"] = score(est, "adapted")
     if args.oracle:
         tgt_labelled = rig_samples(tgt_cams, args.persons, 2, 120, 4.0, labels=True)
         oracle = fit(tgt_labelled, out / "oracle.pt", model, cube, tcfg, AugmentConfig())[0]
         result["target"]["oracle"] = score(oracle.eval())
     result["history"] = hist
+    result["entropy"] = entropy
     result["config"] = {**vars(args), "pretrain_s": round(t_pre, 1), "adapt_s": round(t_adapt, 1)}
     (out / "adapt.json").write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result["target"], indent=1))
+    print("Spearman(max entropy, MPJPE):", {k: v["spearman_max_entropy_vs_mpjpe"] for k, v in entropy.items()})
     print("per epoch test MPJPE:", [h["test_mpjpe"] for h in hist], "kept:", [h["kept_pseudo_labels"] for h in hist])
 
 
