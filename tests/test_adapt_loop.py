@@ -8,7 +8,6 @@ import textwrap
 
 import numpy as np
 import pytest
-import torch
 
 from pipeline.adapt.loop import AdaptConfig, adapt
 from pipeline.pose.nets import PoseModelConfig
