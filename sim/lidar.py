@@ -16,6 +16,12 @@ Patterns
   horizontal FOV per frame at a fixed horizontal resolution.
 - Uniform random directions over an azimuth x elevation window (uniform in solid angle).
 
+Models: one config schema per model (`Mid40Config`, `Mid100Config`, `MultilineConfig`,
+`RandomLidarConfig`), each with only its own keys, behind one interface (`LidarModelConfig`:
+`make_pattern()`, `in_fov()`, `validate()`); `register_lidar_model` makes a new schema selectable as
+`model: <name>` in the `lidar` group and in a rig node's `lidar` (sim/rigs builds every LiDAR
+through that interface).
+
 Speed: the rosette is periodic in theta (period 2 pi q for k = p/q, 80 pi for k = 3.825 = 153/40,
 i.e. 1.48 s of points), so a table of one period (+ one frame) of directions is computed once per
 pattern and a frame is a slice of it starting at a random integer offset n0 (theta0 = 0.0017 n0).
@@ -523,6 +529,7 @@ class Lidar:
             raise ValueError("lidar.pose: rotation part is not a proper rotation")
         self.name, self.pose, self.pattern = name, pose, pattern
         self.seed_offset = 0  # see lidar_rng
+        self.model_config: LidarModelConfig | None = None  # set by from_config (dataset metadata)
         self.noise = (noise or LidarNoiseConfig()).validate()
         self.origin = pose[:3, 3].astype(np.float32)
         self._world_tables: dict[int, np.ndarray] = {}
@@ -532,6 +539,7 @@ class Lidar:
     def from_config(cls, name: str, pose: np.ndarray, cfg: LidarModelConfig) -> "Lidar":
         lidar = cls(name, pose, make_pattern(cfg), cfg.noise)
         lidar.seed_offset = int(cfg.seed_offset)
+        lidar.model_config = cfg
         return lidar
 
     def _world_table(self, unit: int) -> np.ndarray:

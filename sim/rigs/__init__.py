@@ -93,7 +93,6 @@ def build_lidars(rig, lidar_cfg) -> list:
         cfg = node_lidar_config(rig, i, lidar_cfg)
         if cfg is not None:
             lidars.append(Lidar.from_config(node.name, node_lidar_pose(node), cfg))
-            lidars[-1].model_config = cfg
     return lidars
 
 
