@@ -110,13 +110,8 @@ def occupancy_volumes(points: torch.Tensor, batch_index: torch.Tensor, centers: 
     return occ.reshape(B, 1, G, G, G)
 
 
-def valid_keypoints(det2d: np.ndarray, cameras: list[Camera]) -> np.ndarray:
-    """(V, J) bool: keypoint finite, score > 0 (and finite) and inside its image."""
-    det = torch.as_tensor(np.asarray(det2d, dtype=np.float64))[None]
-    return _valid_keypoints(stack_cameras([cameras]), det)[0].numpy()
-
-
 def _valid_keypoints(cams: CameraTensors, det2d: torch.Tensor) -> torch.Tensor:
+    """(B, V, J) bool: keypoint finite, score > 0 (and finite) and inside its image."""
     ok = torch.isfinite(det2d).all(-1) & (torch.nan_to_num(det2d[..., 2]) > 0)
     return ok & cams.in_image(torch.nan_to_num(det2d[..., :2], nan=-1e9))
 
@@ -143,17 +138,6 @@ def _windows(cams_s: CameraTensors, centers: torch.Tensor, cfg: CubeConfig, marg
     win = torch.stack([torch.where(finite, u0, zero), torch.where(finite, u1, W),
                        torch.where(finite, v0, zero), torch.where(finite, v1, H)], -1)
     return win.to(torch.int64)
-
-
-def render_heatmaps(keypoints: np.ndarray, scores: np.ndarray, window, sigma: float) -> np.ndarray:
-    """Gaussian heatmaps (J, v1-v0, u1-u0) over a pixel window, peak = score per joint; joints with
-    score 0 give all-zero maps. keypoints (J, 2) in the same (scaled) pixel frame as the window."""
-    u0, u1, v0, v1 = window
-    hm = _render(torch.as_tensor(np.asarray(keypoints, np.float64))[None],
-                 torch.as_tensor(np.asarray(scores, np.float64))[None],
-                 torch.tensor([u0]), torch.tensor([v0]), u1 - u0, v1 - v0, sigma,
-                 torch.tensor([u1]), torch.tensor([v1]))
-    return hm[0].numpy()
 
 
 def _render(kp, scores, u0, v0, width: int, height: int, sigma: float, u_end, v_end) -> torch.Tensor:
