@@ -405,17 +405,51 @@ def _simulate_shards(cfg: SimConfig, out: Path, todo: list[int], workers: int) -
             for s in todo:
                 generate_shard(cfg, out, s, progress=bar)
     else:
-        # A plain spawn Pool (not joblib/loky): no /dev/shm memmapping folders, and workers that
-        # watch their parent (see _parent_watchdog), so a killed run leaves no process behind.
-        import multiprocessing as mp
+        from concurrent.futures import as_completed
+        from concurrent.futures.process import BrokenProcessPool
+
+        from sim.config import ConfigError
 
         workers = min(workers, len(todo))
         threads = max(1, (os.cpu_count() or 1) // workers)  # workers x threads = cores
-        parent = os.getpid()
+        pool = _worker_pool(workers, threads)
         with tqdm(total=frames_todo, desc=f"simulate {out.name} ({workers} workers)", unit="frame",
-                  disable=not cfg.output.progress) as bar, \
-                mp.get_context("spawn").Pool(workers, initializer=_init_worker,
-                                             initargs=(parent, threads)) as pool:
-            jobs = [(cfg, str(out), s, threads, parent) for s in todo]
-            for n in pool.imap_unordered(_worker_job, jobs):
-                bar.update(n)
+                  disable=not cfg.output.progress) as bar:
+            futures = [pool.submit(_worker_job, (cfg, str(out), s, threads, os.getpid())) for s in todo]
+            try:
+                for f in as_completed(futures):
+                    bar.update(f.result())
+            except BrokenProcessPool:
+                _close_pool()
+                raise ConfigError("output.workers: a worker process failed to start or died (out of "
+                                  "memory?); the complete shards are kept, rerun to resume. A script "
+                                  "that sets workers > 1 needs an `if __name__ == '__main__':` guard") from None
+            finally:
+                for f in futures:  # after an error: no queued shard starts
+                    f.cancel()
+
+
+_POOL: dict = {"key": None, "pool": None}
+
+
+def _close_pool() -> None:
+    if _POOL["pool"] is not None:
+        _POOL["pool"].shutdown(wait=True, cancel_futures=True)
+    _POOL.update(key=None, pool=None)
+
+
+def _worker_pool(workers: int, threads: int):
+    """Spawned worker processes (not joblib/loky: no /dev/shm memmapping folders), kept for later
+    calls in this process as loky's executor was, so a second dataset finds its workers (and their
+    simulators) warm. The workers watch this process (_parent_watchdog): a killed run leaves no
+    process behind, and no shard is written after it died."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    key = (workers, threads, os.getpid())
+    if _POOL["key"] != key or getattr(_POOL["pool"], "_broken", False):
+        _close_pool()
+        _POOL.update(key=key, pool=ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                                                       initializer=_init_worker,
+                                                       initargs=(os.getpid(), threads)))
+    return _POOL["pool"]

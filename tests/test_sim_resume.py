@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from sim import shards
+
 ROOT = Path(__file__).resolve().parents[1]
 FRAMES = 24  # one frame per shard: a kill -9 lands between (or inside) shard writes
 BASE = ["rig=panoptic", "rig.num_people=2", f"frames={FRAMES}", "output.shard_frames=1",
@@ -95,8 +97,9 @@ def test_kill_9_then_resume_is_byte_identical(reference, work):
         proc.wait()
     done = sorted(p.name for p in out.glob("shard-*") if not p.name.endswith(".tmp"))
     assert len(done) < FRAMES, "killed after the last shard: the test did not interrupt the run"
-    for name in done:  # complete shards only: every table is there
-        assert len(list((out / name).glob("*.parquet"))) == 5
+    for name in done:  # complete shards only: every table and the manifest are there
+        assert sorted(p.name for p in (out / name).iterdir()) == \
+            sorted([f"{t}.parquet" for t in shards.TABLES] + [shards.CHECKSUMS])
     run_sim(NO_IMAGES, out, work)
     assert_identical(reference, out)
 
