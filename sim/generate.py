@@ -319,7 +319,6 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
     Bad output folders and impossible settings stop with one line (a UserError) before anything
     is written."""
     from sim.dataset import DatasetError
-
     from sim.preflight import preflight
 
     out = cfg.out if out is None else out
