@@ -1,6 +1,6 @@
 """Pipeline speed figures, one `name: value` line each (recorded in docs/benchmarks.md).
 
-    python -m pipeline.bench [--skip-pose] [--skip-detect] [--skip-pose2d] [--grid 32]
+    python -m pipeline.bench [--skip-pose] [--skip-detect] [--skip-pose2d] [--skip-frame] [--grid 32]
 
 - detect_latency_ms (PointPillars and the clustering baseline) on one basketball-sized frame:
   pipeline.detect.bench
@@ -9,6 +9,8 @@
   pose_infer_persons_per_s: pipeline.pose.bench (the paper's three-V2V network is built in the
   same process at the same grid)
 - pose2d_ms_per_person_view: pipeline.pose2d.bench (the embedded 2D estimator, 2 threads)
+- frame_end_to_end_s: pipeline.frame_bench (detect + 2D estimator + 3D pose for one simulated
+  10-person, 4-view basketball frame at render.scale=1.0, 2 threads)
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ def main(argv=None) -> None:
     ap.add_argument("--skip-detect", action="store_true")
     ap.add_argument("--skip-pose", action="store_true")
     ap.add_argument("--skip-pose2d", action="store_true")
+    ap.add_argument("--skip-frame", action="store_true", help="skip frame_end_to_end_s (simulates one frame)")
     ap.add_argument("--grid", type=int, default=32, help="pose cube grid for the speed comparison")
     args = ap.parse_args(argv)
     if args.grid < 4:
@@ -40,6 +43,10 @@ def main(argv=None) -> None:
         from pipeline.pose2d import bench as pose2d_bench
 
         figures.update(pose2d_bench.run())
+    if not args.skip_frame:
+        from pipeline import frame_bench
+
+        figures.update(frame_bench.run())
     for k, v in figures.items():
         print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
 
