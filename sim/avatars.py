@@ -28,7 +28,7 @@ import numpy as np
 
 from sim.motion.joints import NUM_JOINTS, SJ, SMPL_PARENTS
 from sim.rng import rng_for
-from sim.skeleton import COCO17, JOINTS15
+from sim.skeleton import COCO17, J15, JOINTS15, neck_from_shoulders
 
 # SMPL canonical (x left, y up, z forward) -> anny rest (x left, z up, -y forward); columns are
 # the images of the SMPL axes.
@@ -84,11 +84,13 @@ for _side, _long in (("l", "left"), ("r", "right")):
     for _j in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle"):
         _ANNY_COCO_LABEL[f"{_side}_{_j}"] = f"{_long}_{_j}"
 
-# joints15 from the SMPL pivots (neck, nose and mid_hip are handled separately).
+# joints15 from the SMPL pivots (neck, nose and mid_hip are handled separately: neck = the midpoint
+# of the two shoulder joints, the project's one definition (docs/dataset.md), as ViTPose/COCO data
+# and the 2D estimator have it; SMPL's neck pivot sits ~0.05 box diagonals above that line).
 _J15_FROM_PIVOT = {"l_shoulder": "l_shoulder", "l_elbow": "l_elbow", "l_wrist": "l_wrist",
                    "l_hip": "l_hip", "l_knee": "l_knee", "l_ankle": "l_ankle",
                    "r_shoulder": "r_shoulder", "r_elbow": "r_elbow", "r_wrist": "r_wrist",
-                   "r_hip": "r_hip", "r_knee": "r_knee", "r_ankle": "r_ankle", "neck": "neck"}
+                   "r_hip": "r_hip", "r_knee": "r_knee", "r_ankle": "r_ankle"}
 
 _CHILD_AGE_YEARS = 17.0
 
@@ -531,8 +533,9 @@ class AvatarSet:
                 j15[:, k] = coco[:, COCO17.index("nose")]
             elif name == "mid_hip":
                 j15[:, k] = (pivots[:, SJ["l_hip"]] + pivots[:, SJ["r_hip"]]) / 2
-            else:
+            elif name != "neck":
                 j15[:, k] = pivots[:, SJ[_J15_FROM_PIVOT[name]]]
+        j15[:, J15["neck"]] = neck_from_shoulders(j15)
         return PosedBodies(vertices=verts.astype(np.float32, copy=False), joints15=j15,
                            coco17=coco.astype(np.float32), pivots=pivots)
 

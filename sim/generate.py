@@ -46,8 +46,13 @@ def data_config(cfg: SimConfig) -> dict:
 
 
 def config_fingerprint(cfg: SimConfig) -> str:
-    """Hash of everything that changes the data (not workers, progress bars or the output path)."""
-    return hashlib.sha256(json.dumps(data_config(cfg), sort_keys=True).encode()).hexdigest()[:16]
+    """Hash of everything that changes the data (not workers, progress bars or the output path),
+    including the joint definitions of the code (a dataset labelled with another neck is not
+    resumed into)."""
+    from sim.skeleton import JOINT_DEFINITION
+
+    key = json.dumps(data_config(cfg), sort_keys=True) + JOINT_DEFINITION
+    return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
 @dataclass

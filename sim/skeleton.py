@@ -7,6 +7,17 @@ JOINTS15 = ("neck", "nose", "mid_hip", "l_shoulder", "l_elbow", "l_wrist", "l_hi
             "l_ankle", "r_shoulder", "r_elbow", "r_wrist", "r_hip", "r_knee", "r_ankle")
 J15 = {name: i for i, name in enumerate(JOINTS15)}
 ROOT15 = J15["mid_hip"]
+# The project's one neck: the midpoint of the two shoulder joints (docs/dataset.md, "Joints"), as
+# ViTPose/COCO-derived data and the 2D estimator define it; simulated labels follow it too.
+NECK_FROM15 = (J15["l_shoulder"], J15["r_shoulder"])
+# Part of every dataset's fingerprint (sim.generate.config_fingerprint): changing a joint's
+# definition must change it, so that an older dataset is not resumed with new labels.
+JOINT_DEFINITION = "neck=mid(l_shoulder,r_shoulder)"
+
+
+def neck_from_shoulders(joints15):
+    """The neck (..., D) of joints (..., 15, D): the midpoint of l_shoulder and r_shoulder."""
+    return (joints15[..., NECK_FROM15[0], :] + joints15[..., NECK_FROM15[1], :]) / 2
 
 BONES15 = ((0, 1), (0, 2), (0, 3), (3, 4), (4, 5), (0, 9), (9, 10), (10, 11), (2, 6), (2, 12),
            (6, 7), (7, 8), (12, 13), (13, 14))

@@ -99,5 +99,6 @@ def test_basketball_sync_joints_labels_are_reordered_to_z_up(tmp_path):
     (root / "joints" / "0").mkdir(parents=True)
     np.savetxt(root / "joints" / "0" / "joints_0.txt", zup[:, [0, 2, 1]])   # Unity (x, y_up, z)
     f = load_licampose(root)
-    assert np.allclose(f.joints15[0], zup)
+    neck = (zup[3] + zup[9]) / 2                 # the project's neck: the shoulder midpoint
+    assert np.allclose(f.joints15[0], np.r_[neck[None], zup[1:]])
     assert np.isnan(f.joints15[1:]).all()        # other persons unlabelled

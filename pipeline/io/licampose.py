@@ -17,7 +17,8 @@ it is an exact pinhole camera: RQ-decomposing P[:, :3] = K R (signs fixed so tha
 K[2,2] = 1) and t = K^-1 P[:, 3] gives a sim.geometry.Camera that reproduces the matrix projection
 (to float precision; tested). Per-person clouds points_ped/{ped}/{t:05d}.ply; 2D predictions
 pred_2d_folder/{ped}/{view}/{t:05d}.json; 3D labels joints/{ped}/joints_{t}.txt (Unity y-up,
-reordered to (x, z, y)) when present.
+reordered to (x, z, y)) when present, with the neck set to the shoulder midpoint (the project's one
+neck, sim.skeleton.neck_from_shoulders; the provided 2D poses, ViTPose-derived, already have it).
 
 Missing 2D detections are NaN with score 0, as everywhere in the project. Bad input (a frame the
 folder does not hold, a calibration value that is not a finite number, 2D poses for a view the
@@ -36,8 +37,10 @@ import numpy as np
 from pipeline.io.clouds import read_cloud
 from sim.dataset import DatasetError
 from sim.geometry import Camera
+from sim.skeleton import J15, neck_from_shoulders
 
 NUM_JOINTS = 15
+NECK = J15["neck"]
 IMAGE_SIZE = (2048, 1536)  # both layouts (FORMAT.md)
 
 
@@ -285,7 +288,9 @@ def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
                 raise DatasetError(f"{jt}: not rows of x y z ({' '.join(str(e).split())[:120]})") from None
             if j.shape != (NUM_JOINTS, 3):
                 raise DatasetError(f"{jt}: expected 15 rows of x y z, got {j.shape}")
-            joints.append(j[:, [0, 2, 1]])
+            j = j[:, [0, 2, 1]]
+            j[NECK] = neck_from_shoulders(j)
+            joints.append(j)
         else:
             joints.append(np.full((NUM_JOINTS, 3), np.nan))
     have_labels = any(np.isfinite(j).any() for j in joints)

@@ -132,8 +132,9 @@ def synthetic_skeleton(rng: np.random.Generator, root_xy=(0.0, 0.0)) -> np.ndarr
     j = np.zeros((15, 3))
     j[J15["mid_hip"]] = [root_xy[0], root_xy[1], 0.95 * scale]
     lean = rng.normal(0, 0.08) * fwd
-    j[J15["neck"]] = j[J15["mid_hip"]] + 0.52 * scale * up + lean
-    j[J15["nose"]] = j[J15["neck"]] + 0.2 * scale * up + 0.08 * fwd
+    # neck on the shoulder line, the project's one neck (sim.skeleton.neck_from_shoulders)
+    j[J15["neck"]] = j[J15["mid_hip"]] + 0.49 * scale * up + lean
+    j[J15["nose"]] = j[J15["neck"]] + 0.23 * scale * up + 0.08 * fwd
 
     def limb(parent, child, length, mean_dir):
         d = mean_dir + rng.normal(0, 0.45, 3)
@@ -141,7 +142,7 @@ def synthetic_skeleton(rng: np.random.Generator, root_xy=(0.0, 0.0)) -> np.ndarr
         j[child] = j[parent] + length * scale * d
 
     for side, s in (("l", 1.0), ("r", -1.0)):
-        j[J15[f"{side}_shoulder"]] = j[J15["neck"]] + 0.18 * scale * s * left - 0.03 * up
+        j[J15[f"{side}_shoulder"]] = j[J15["neck"]] + 0.18 * scale * s * left
         j[J15[f"{side}_hip"]] = j[J15["mid_hip"]] + 0.1 * scale * s * left
         limb(J15[f"{side}_shoulder"], J15[f"{side}_elbow"], 0.28, -up + 0.3 * s * left)
         limb(J15[f"{side}_elbow"], J15[f"{side}_wrist"], 0.25, -up + 0.5 * fwd)

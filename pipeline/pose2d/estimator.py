@@ -24,13 +24,16 @@ import numpy as np
 
 from pipeline.pose2d.crops import Crop, crop_from_alignment, sample_crop
 from pipeline.pose2d.model import model_path
+from sim.skeleton import JOINTS15, NECK_FROM15
 
 NUM_JOINTS = 15
 # BlazePose landmark index per project joint; neck and mid_hip are midpoints of the pairs.
 BLAZEPOSE_TO_15 = {"nose": 0, "l_shoulder": 11, "l_elbow": 13, "l_wrist": 15, "l_hip": 23, "l_knee": 25,
                    "l_ankle": 27, "r_shoulder": 12, "r_elbow": 14, "r_wrist": 16, "r_hip": 24, "r_knee": 26,
                    "r_ankle": 28}
-BLAZEPOSE_MIDPOINTS = {"neck": (11, 12), "mid_hip": (23, 24)}
+# neck: the project's definition, the midpoint of our two shoulders (sim.skeleton.NECK_FROM15)
+BLAZEPOSE_MIDPOINTS = {"neck": (BLAZEPOSE_TO_15[JOINTS15[NECK_FROM15[0]]], BLAZEPOSE_TO_15[JOINTS15[NECK_FROM15[1]]]),
+                       "mid_hip": (23, 24)}
 HIP_CENTER, BODY_RADIUS = 33, 34
 
 

@@ -4,8 +4,9 @@
 
 Prints pose2d_mean_px_vs_labels and pose2d_pck10_vs_labels (PCK at 0.1 of the label pose's box
 diagonal, over the joints that are in the image, full-resolution pixels), the same without the
-neck (the simulator's neck label sits above the shoulder midpoint, BlazePose's is the midpoint,
-docs/pose.md), and the detections' own figures (the noise model) for comparison.
+neck (datasets written before the project's one neck, the shoulder midpoint, have their neck label
+~0.05 box diagonals above it; docs/dataset.md "Joints"), and the detections' own figures (the noise
+model) for comparison.
 """
 from __future__ import annotations
 
