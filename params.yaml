@@ -162,13 +162,14 @@ render:
   distortion: true
   antialias: false
 labels:
-  det2d_sigma_px: 4.0
+  det2d_sigma_px: 2.7
   det2d_outlier_prob: 0.02
   det2d_swap_prob: 0.03
   det2d_miss_occluded_prob: 0.5
-  det2d_miss_prob: 0.01
+  det2d_miss_prob: 0.001
   det2d_false_positive_rate: 0.2
   occlusion_tolerance_m: 0.05
+  det2d_source: noise_model
   box_margin_m: 0.0
 output:
   shard_frames: 10

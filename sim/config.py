@@ -336,16 +336,23 @@ class RigConfig:
 
 @dataclass
 class LabelConfig:
-    det2d_sigma_px: float = 4.0
+    det2d_sigma_px: float = 2.7      # refitted to the embedded 2D estimator (docs/pose.md)
     det2d_outlier_prob: float = 0.02
     det2d_swap_prob: float = 0.03
     det2d_miss_occluded_prob: float = 0.5
-    det2d_miss_prob: float = 0.01
+    det2d_miss_prob: float = 0.001
     det2d_false_positive_rate: float = 0.2   # mean false positives per view and frame (Poisson)
     occlusion_tolerance_m: float = 0.05
     box_margin_m: float = 0.0
+    # which 2D detections the dataset holds: the simulator writes the noise model's; a dataset with
+    # the estimator's is made from one by `python -m pipeline.pose2d.fill` (sim never runs the model)
+    det2d_source: str = "noise_model"
 
     def validate(self):
+        if self.det2d_source != "noise_model":
+            raise ValueError(f"det2d_source: the simulator writes 'noise_model' detections; for the 2D "
+                             f"estimator's, run `python -m pipeline.pose2d.fill DATASET --out NEW` on its "
+                             f"dataset (got {self.det2d_source!r})")
         if self.det2d_sigma_px < 0:
             raise ValueError("det2d_sigma_px: must be >= 0")
         for key in ("det2d_outlier_prob", "det2d_swap_prob", "det2d_miss_occluded_prob", "det2d_miss_prob"):

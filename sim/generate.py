@@ -49,9 +49,14 @@ def config_fingerprint(cfg: SimConfig) -> str:
     """Hash of everything that changes the data (not workers, progress bars or the output path),
     including the joint definitions of the code (a dataset labelled with another neck is not
     resumed into)."""
+    return fingerprint_of(data_config(cfg))
+
+
+def fingerprint_of(config: dict) -> str:
+    """The fingerprint of a dataset's recorded config (meta.json `config`, i.e. data_config)."""
     from sim.skeleton import JOINT_DEFINITION
 
-    key = json.dumps(data_config(cfg), sort_keys=True) + JOINT_DEFINITION
+    key = json.dumps(config, sort_keys=True) + JOINT_DEFINITION
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
