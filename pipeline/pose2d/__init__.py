@@ -9,7 +9,8 @@ from images").
 Modules: model (the model file, its hash, the set-up fetch), estimator (the interface and the
 BlazePose/LiteRT implementation), crops (crop geometry, neighbour masks), frame (every person and
 view of a frame), consistency (left/right agreement across views), compare (figures against
-reference 2D), licampose (folders in the LiCamPose layouts); `python -m pipeline.pose2d DIR`.
+reference 2D), licampose (folders in the LiCamPose layouts), fill (a simulated dataset's copy with
+the estimator's 2D detections); `python -m pipeline.pose2d DIR`, `python -m pipeline.pose2d.fill`.
 """
 from pipeline.pose2d.estimator import BlazePoseEstimator, Pose2D, Pose2DEstimator
 from pipeline.pose2d.frame import FramePoses2D, ImageError, Target, estimate_frame
