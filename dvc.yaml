@@ -5,6 +5,13 @@ stages:
     cmd: python -m sim.stage --params params.yaml --out-root data/sim
     deps:
       - sim
+      # a split may pick a group option (e.g. rig: panoptic), read from conf/ at run time
+      - conf/rig
+      - conf/lidar
+      - conf/avatars
+      - conf/motion
+      - conf/render
+      - conf/labels
     params:
       - seed
       - fps
@@ -26,6 +33,8 @@ stages:
       - data/sim/train_03
       - data/sim/train_04
       - data/sim/test
+      - data/sim/target_adapt
+      - data/sim/target_test
 
   detect_train:
     cmd: python -m pipeline.detect.stage train --params params.yaml --train data/sim/train data/sim/train_01 data/sim/train_02 data/sim/train_03 data/sim/train_04 --out data/detect
@@ -92,3 +101,37 @@ stages:
           x: joint
           y: mpjpe
           template: bar_horizontal
+
+  # Unsupervised adaptation of the pretrained networks to the target rig (pose.adapt), then the
+  # target test split: DLT, direct transfer, adapted and a supervised oracle on the same persons.
+  adapt:
+    cmd: python -m pipeline.adapt.stage adapt --params params.yaml
+    deps:
+      - pipeline/adapt
+      - pipeline/pose
+      - data/pose
+      - data/detect/pointpillars.pt
+      - data/sim/target_adapt
+    params:
+      - pose
+    outs:
+      - data/adapt
+
+  evaluate_target:
+    cmd: python -m pipeline.adapt.stage evaluate --params params.yaml
+    deps:
+      - pipeline/adapt
+      - pipeline/pose
+      - pipeline/baselines
+      - pipeline/metrics.py
+      - data/pose
+      - data/adapt
+      - data/detect/pointpillars.pt
+      - data/sim/target_test
+    params:
+      - pose
+    metrics:
+      - metrics/adapt.json:
+          cache: false
+      - metrics/adapt_entropy.json:
+          cache: false

@@ -352,3 +352,13 @@ splits:
   test:
     seed: 1000
     frames: 20
+  target_adapt:
+    seed: 2000
+    frames: 20
+    rig: panoptic
+    images: false
+  target_test:
+    seed: 3000
+    frames: 10
+    rig: panoptic
+    images: false

@@ -46,6 +46,10 @@ splits:
   train_03: {seed: 3, frames: 60, images: false}
   train_04: {seed: 4, frames: 60, images: false}
   test: {seed: 1000, frames: 20}
+  # target rig of the adaptation study (pipeline.adapt.stage): the panoptic preset, unseen seeds;
+  # target_adapt is read without labels, target_test is its labelled test split
+  target_adapt: {seed: 2000, frames: 20, rig: panoptic, images: false}
+  target_test: {seed: 3000, frames: 10, rig: panoptic, images: false}
 
 # The default study must finish in ~20 minutes on 2 CPU cores: the detector sees 300 frames
 # (train + train_01..04) for 8 epochs (600 steps) and its box refiner their 3,000 persons for 16

@@ -5,8 +5,9 @@
 #                                 compose +experiment=EXPERIMENT with the user's Hydra overrides
 #                                 into PARAMS and simulate its splits under SIM_ROOT (finished
 #                                 shards are skipped, so reruns resume)
-#   training_splits PARAMS SIM_ROOT  print SIM_ROOT/<split> for every split of PARAMS but `test`,
-#                                 sorted by name (a stable training order)
+#   training_splits PARAMS SIM_ROOT  print SIM_ROOT/<split> for every split of PARAMS but `test`
+#                                 and the adaptation study's target rig (`target_*`), sorted by
+#                                 name (a stable training order)
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 PY=.venv/bin/python
@@ -26,7 +27,7 @@ training_splits() {
   $PY -c '
 import sys, yaml
 for name in sorted(yaml.safe_load(open(sys.argv[1]))["splits"]):
-    if name != "test":
+    if name != "test" and not name.startswith("target_"):
         print(f"{sys.argv[2]}/{name}")
 ' "$1" "$2"
 }

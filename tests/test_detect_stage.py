@@ -133,7 +133,7 @@ def test_long_run_experiment_composes_to_a_valid_detector_config():
     params = yaml.safe_load(compose_params(["+experiment=detect_long"]))
     cfg = DetectorConfig.from_dict(params["detect"])
     assert cfg.epochs == 40 and cfg.x_range == DetectorConfig().x_range
-    train = [k for k in params["splits"] if k != "test"]
+    train = [k for k in params["splits"] if k != "test" and not k.startswith("target_")]
     assert len(train) == 10 and len({params["splits"][k]["seed"] for k in train}) == 10
     # the held-out split (the default study's test seed) is in no training sequence
     default = yaml.safe_load(compose_params([]))
