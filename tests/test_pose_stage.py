@@ -204,7 +204,9 @@ def test_long_run_experiment_composes_to_a_valid_pose_config():
     import yaml
 
     params = yaml.safe_load(compose_params(["+experiment=pose_long"]))
-    assert len(params["splits"]) == 11 and params["splits"]["test"]["seed"] == 1000
+    # the default study's target-rig splits (target_*) come along; they are never trained on
+    own = [k for k in params["splits"] if not k.startswith("target_")]
+    assert len(own) == 11 and params["splits"]["test"]["seed"] == 1000
     cfg = PoseStageConfig.from_dict(params["pose"])
     assert len(cfg.train_paths()) == 10 and cfg.train.epochs == 5 and cfg.max_train_persons >= 6000
     assert params["render"]["enabled"] is False
