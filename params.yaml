@@ -257,7 +257,7 @@ pose:
   - lidar_only
   - camera_only
   train:
-    epochs: 4
+    epochs: 12
     batch_size: 8
     lr: 0.001
     seed: 0

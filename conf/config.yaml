@@ -64,7 +64,7 @@ detect:
 pose:
   variants: [fused, lidar_only, camera_only]
   train:
-    epochs: 4
+    epochs: 12           # 600 optimiser steps: batched torch encoding made them ~4x cheaper (session 5)
     batch_size: 8
     lr: 0.001
     seed: 0
