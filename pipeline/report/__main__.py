@@ -1,0 +1,3 @@
+from pipeline.report.study import main
+
+main()
