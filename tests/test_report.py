@@ -11,7 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from pipeline.pose.volume import CubeConfig
 from pipeline.report.study import main
+from tests.simdata import tiny_dataset  # noqa: F401  (fixture)
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = REPO.parent / "shared" / "licampose_examples"
@@ -103,18 +105,18 @@ def test_tables_hold_the_numbers_of_the_metrics_files(study):
     md, _ = run()
     fused = table_row(md, "ours: fused")
     assert fused[2] == "41.0 / 40.7" and fused[3] == "37" and fused[4] == "23.0 / 22.7"
-    assert table_row(md, "paper: LiCamPose (RGB + LiDAR)")[2:5] == ["31.8 / 27.4", "", "14.4 / 11.6"]
+    assert table_row(md, "paper: LiCamPose (RGB + LiDAR)")[2:5] == ["31.84 / 27.36", "", "14.44 / 11.61"]
     assert table_row(md, "ours: dlt")[2] == "44.0 / 43.7"
     assert table_row(md, "fused", "adapted")[3] == "33.3 / 30.0"
-    assert table_row(md, "fused", "adapted")[5].startswith("22.0 / 16.0")
+    assert table_row(md, "fused", "adapted")[5].startswith("22.00 / 15.96")
     assert table_row(md, "camera_only", "direct")[3] == "163.8 / 150.0"
     assert table_row(md, "DLT triangulation")[3] == "56.7 / 52.2"
     assert "adapted / DLT 0.59 (target <= 0.6)" in md
     pp = table_row(md, "ours (4 simulated basketball test frames)")
     assert pp[1:4] == ["PointPillars", "91.2", "55.7"]
-    assert table_row(md, "2D only")[1:] == ["90.1 / 80.0", "84.5"]
+    assert table_row(md, "2D only")[1:] == ["90.1 / 80.0", "84.49"]
     assert "Ordering (best first) differs from the paper's" in md
-    assert table_row(md, "matched: simulated panoptic rig")[3] == "23.0 / 22.7"
+    assert table_row(md, "matched: simulated panoptic rig")[3:6] == ["23.0 / 22.7", "37", "23.15"]
     assert table_row(md, "randomised simulated rigs", "panoptic")[3] == "64.0 / 63.7"
     entropy = "## Entropy"
     assert table_row(md, "fused", "direct", entropy)[2] == "0.56"     # Spearman rho
@@ -212,3 +214,23 @@ def test_real_frame_overlay(study):
     md = Path("reports/study.md").read_text()
     assert "](figures/overlay_real.png)" in md and "3 of 3 persons placed" in md
     assert Path("reports/figures/overlay_real.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_simulated_frame_overlay_and_layout_from_a_dataset(tiny_dataset, tmp_path):  # noqa: F811
+    import torch
+
+    from pipeline.pose.estimator import PoseEstimator
+    from pipeline.pose.nets import PoseModelConfig
+    from pipeline.pose.train import save_checkpoint
+    from pipeline.report.scenes import rig_layout, sim_overlay
+
+    torch.manual_seed(0)
+    ck = tmp_path / "fused.pt"
+    save_checkpoint(ck, PoseEstimator(PoseModelConfig(name="fast", width=4), CubeConfig(grid=8)).eval(), None, 0, [])
+    out = sim_overlay(Path(tiny_dataset), ck, None, 0.2, 0.5)
+    assert not isinstance(out, str), out
+    png, caption = out
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and "ground-truth boxes" in caption and "MPJPE of this person" in caption
+    assert sim_overlay(Path(tiny_dataset), tmp_path / "none.pt", None, 0.2, 0.5).startswith("not drawn: ")
+    png, caption = rig_layout(Path(tiny_dataset), {}, "panoptic rig")
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and "meta.json" in caption

@@ -126,6 +126,10 @@ def epoch_curves(series: dict) -> bytes:
         axes[1].plot(s["epoch"], s["entropy"], **style)
         if with_mpjpe and s.get("mpjpe"):
             axes[2].plot(s["epoch"], [np.nan if m is None else m for m in s["mpjpe"]], **style)
+    from matplotlib.ticker import MaxNLocator
+
+    for ax in axes:
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     axes[0].set(xlabel="adaptation epoch", ylabel="pseudo-labels kept (fraction)", ylim=(-0.02, 1.02),
                 title="pseudo-labels passing the gate")
     axes[1].set(xlabel="adaptation epoch", ylabel="mean max joint entropy (nats)", title="entropy")

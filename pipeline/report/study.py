@@ -48,6 +48,11 @@ def pair(a, b) -> str:
     return "-" if a is None else f"{mm(a)} / {mm(b)}"
 
 
+def quoted(*values) -> str:
+    """The paper's numbers as published (two decimals)."""
+    return " / ".join(f"{v:.2f}" for v in values)
+
+
 def not_run(path, command: str) -> str:
     return f"not run: {path} is absent ({command})"
 
@@ -98,7 +103,7 @@ def supervised_section(d: Document, inp: Inputs, pose, pan):
         rows.append([f"ours: {m}", training,
                      pair(*bb[:2]) if bb else "-", str(bb[2]) if bb and bb[2] is not None else "-",
                      pair(*pp[:2]) if pp else "-", str(pp[2]) if pp and pp[2] is not None else "-"])
-        rows.append([f"paper: {name}", training, pair(*ref["basketball"]), "", pair(*ref["panoptic"]), ""])
+        rows.append([f"paper: {name}", training, quoted(*ref["basketball"]), "", quoted(*ref["panoptic"]), ""])
     d.add(Table(["method", "training", "basketball rig (paper: BasketBallSync)", "persons",
                  "panoptic rig (paper: Panoptic)", "persons"], rows,
                 caption=f"ours: {inp.pose} (basketball), {inp.pose_panoptic} (panoptic), each trained and "
@@ -144,10 +149,10 @@ def adapted_section(d: Document, inp: Inputs, adapt):
                           get(adapt, inp.adapt, "target.dlt.mpjpe"),
                           get(adapt, inp.adapt, f"variants.{first}.dlt.pa_mpjpe") if "variants" in adapt else
                           get(adapt, inp.adapt, "target.dlt.pa_mpjpe")),
-                     "-", f"{pair(*p)} (paper {paper.TABLE1})"])
+                     "-", f"{quoted(*p)} (paper {paper.TABLE1})"])
     refs = {("fused", "adapted"): (paper.ADAPTED["fused"][1]["panoptic"], "paper " + paper.TABLE1),
             ("camera_only", "adapted"): (paper.ADAPTED["camera_only"][1]["panoptic"], "paper " + paper.TABLE1),
-            ("fused", "direct"): ((paper.SCENE["basketball"][1], None), "paper, " + paper.SCENE_SOURCE + ", BasketBall rig"),
+            ("fused", "direct"): ((paper.SCENE["basketball"][1],), "paper, " + paper.SCENE_SOURCE + ", BasketBall rig"),
             ("fused", "oracle"): (paper.POSE["fused"][2]["panoptic"], "paper " + paper.TABLE1 + ", supervised"),
             ("camera_only", "oracle"): (paper.POSE["camera_only"][2]["panoptic"],
                                         "paper " + paper.TABLE1 + ", VoxelPose supervised")}
@@ -166,8 +171,7 @@ def adapted_section(d: Document, inp: Inputs, adapt):
             rows.append([v, m, training[m], pair(get(adapt, inp.adapt, key(v, m) + ".mpjpe"),
                                                  get(adapt, inp.adapt, key(v, m) + ".pa_mpjpe")),
                          "-" if h is None else f"{number(h, f'{inp.adapt}: {key(v, m)}.mean_max_entropy'):.2f}",
-                         "-" if ref is None else f"{pair(*ref[0]) if ref[0][1] is not None else mm(ref[0][0])} "
-                                                 f"({ref[1]})"])
+                         "-" if ref is None else f"{quoted(*ref[0])} ({ref[1]})"])
     cfg = adapt.get("config") if isinstance(adapt.get("config"), dict) else {}
     d.add(Table(["variant", "model", "training", "ours: panoptic target rig", "mean max entropy (nats)",
                  "paper: Panoptic"], rows,
@@ -201,7 +205,7 @@ def detection_section(d: Document, inp: Inputs, det):
                      for k in ("MOTA", "IDF1")]
             rows.append([f"ours ({frames} simulated basketball test frames)", label_det(method), *vals, *extra])
         for data, method, ap50, ap70 in paper.DETECTION:
-            rows.append([f"paper, real {data}", method, mm(ap50), mm(ap70), "", "", "", ""])
+            rows.append([f"paper, real {data}", method, quoted(ap50), quoted(ap70), "", "", "", ""])
         d.add(Table(["source", "method", "AP50 3D", "AP70 3D", "AP50 BEV", "AP70 BEV", "MOTA", "IDF1"], rows,
                     caption=f"ours: {inp.detect} (trained on simulated data only: the paper's comparable row is "
                             "'pretrained on synthetic only'); paper: " + paper.DETECTION_SOURCE + ", " + paper.CITATION + "."))
@@ -240,7 +244,7 @@ def ablation_section(d: Document, inp: Inputs, abl):
             cell = pair(ours[k], get(abl, inp.adapt_ablation, f"{k}.pa_mpjpe"))
         else:
             cell = "-"
-        rows.append([name, cell, mm(ref)])
+        rows.append([name, cell, quoted(ref)])
     d.add(Table(["loss terms", "ours: panoptic target rig (MPJPE / PA-MPJPE)", "paper: BasketBallSync (MPJPE)"],
                 rows, caption=f"ours: {inp.adapt_ablation}; paper: {paper.ABLATION_SOURCE}, {paper.CITATION}."))
     if len(ours) >= 2:
@@ -260,7 +264,7 @@ def scene_section(d: Document, inp: Inputs, pan, adapt, rr_pan, rr_bb, pose):
     if pan is not None and "fused" in pan:
         r = pose_row(pan, inp.pose_panoptic, "fused")
         rows.append(["matched: simulated panoptic rig", "panoptic", "fused", pair(*r[:2]), str(r[2] or "-"),
-                     mm(paper.SCENE["matched"][1]), str(inp.pose_panoptic)])
+                     quoted(paper.SCENE["matched"][1]), str(inp.pose_panoptic)])
     if adapt is not None:
         variants = _adapt_variants(adapt, inp.adapt)
         key = (lambda v: f"variants.{v}.direct") if "variants" in adapt else (lambda v: "target.direct")
@@ -269,7 +273,7 @@ def scene_section(d: Document, inp: Inputs, pan, adapt, rr_pan, rr_bb, pose):
                 rows.append(["simulated basketball rig", "panoptic", v,
                              pair(get(adapt, inp.adapt, key(v) + ".mpjpe"), get(adapt, inp.adapt, key(v) + ".pa_mpjpe")),
                              str(adapt.get("config", {}).get("test_persons", "-")),
-                             mm(paper.SCENE["basketball"][1]) if v == "fused" else "-", str(inp.adapt)])
+                             quoted(paper.SCENE["basketball"][1]) if v == "fused" else "-", str(inp.adapt)])
     for doc, path, test in ((rr_pan, inp.random_rigs_panoptic, "panoptic"),
                             (rr_bb, inp.random_rigs_basketball, "basketball")):
         if doc is None:
