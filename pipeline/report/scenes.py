@@ -95,15 +95,22 @@ def sim_overlay(data_dir: Path, checkpoint: Path, detector_checkpoint: Path | No
     if not Path(checkpoint).is_file():
         return f"not drawn: {checkpoint} not trained (dvc repro pretrain)"
     est = load_estimator(checkpoint)
+    samples = []
+    crops = "ground-truth boxes (no detector checkpoint)"
     if detector_checkpoint is not None and Path(detector_checkpoint).is_file():
         from pipeline.detect import load_detector
+        from sim.dataset import DatasetError
 
-        samples, _ = detected_samples(_OneFrame(ds, frame), load_detector(detector_checkpoint), 10 ** 6, 0,
-                                      enlarge, match_m, "report_overlay")
-        crops = f"the persons the detector ({detector_checkpoint}) finds"
-    else:
-        samples = samples_from_frame(ds.frame(frame), enlarge=enlarge)
-        crops = "ground-truth boxes (no detector checkpoint)"
+        try:
+            samples, _ = detected_samples(_OneFrame(ds, frame), load_detector(detector_checkpoint), 10 ** 6, 0,
+                                          enlarge, match_m, "report_overlay")
+            crops = f"the persons the detector ({detector_checkpoint}) finds"
+        except DatasetError:   # it found no one on this frame: the picture still shows the model
+            crops = f"ground-truth boxes (the detector {detector_checkpoint} found no person on this frame)"
+    if not samples:
+        samples = [s for s in samples_from_frame(ds.frame(frame), enlarge=enlarge) if s.joints15 is not None]
+    if not samples:
+        return f"not drawn: frame {frame} of {data_dir} holds no labelled person"
     joints, entropy = predict(est, samples)
     gt = np.stack([s.joints15 for s in samples])
     err = mpjpe(joints, gt)

@@ -32,7 +32,7 @@ RUN = {
     "pose": "dvc repro evaluate",
     "pose_panoptic": "dvc repro evaluate_panoptic",
     "adapt": "dvc repro evaluate_target",
-    "adapt_ablation": "the loss ablation of docs/adapt.md (pose.adapt.terms)",
+    "adapt_ablation": "the loss ablation: docs/adapt.md, pose.adapt.terms",
     "random_rigs": "dvc repro experiments/random_rigs/dvc.yaml",
 }
 POSE_METHODS = ("fused", "camera_only", "lidar_only", "dlt")
@@ -268,11 +268,12 @@ def scene_section(d: Document, inp: Inputs, pan, adapt, rr_pan, rr_bb, pose):
     if adapt is not None:
         variants = _adapt_variants(adapt, inp.adapt)
         key = (lambda v: f"variants.{v}.direct") if "variants" in adapt else (lambda v: "target.direct")
+        cfg = adapt["config"] if isinstance(adapt.get("config"), dict) else {}
         for v, rv in variants.items():
             if isinstance(rv, dict) and "direct" in rv:
                 rows.append(["simulated basketball rig", "panoptic", v,
                              pair(get(adapt, inp.adapt, key(v) + ".mpjpe"), get(adapt, inp.adapt, key(v) + ".pa_mpjpe")),
-                             str(adapt.get("config", {}).get("test_persons", "-")),
+                             str(cfg.get("test_persons", "-")),
                              quoted(paper.SCENE["basketball"][1]) if v == "fused" else "-", str(inp.adapt)])
     for doc, path, test in ((rr_pan, inp.random_rigs_panoptic, "panoptic"),
                             (rr_bb, inp.random_rigs_basketball, "basketball")):
@@ -303,8 +304,10 @@ def _threshold(ent_doc, lam: float):
     for v in ent_doc.values() if ent_doc else ():
         if isinstance(v, dict):
             for m in ("direct", "adapted"):
-                for r in (v.get(m) or {}).get("by_lambda") or []:
-                    if isinstance(r, dict) and r.get("lambda") is not None and abs(float(r["lambda"]) - lam) < 1e-9:
+                rows = v.get(m).get("by_lambda") if isinstance(v.get(m), dict) else None
+                for r in rows if isinstance(rows, list) else ():
+                    if (isinstance(r, dict) and isinstance(r.get("lambda"), (int, float))
+                            and abs(float(r["lambda"]) - lam) < 1e-9 and isinstance(r.get("threshold_nats"), (int, float))):
                         return float(r["threshold_nats"])
     return None
 
