@@ -130,15 +130,16 @@ def project_points(X, K, R, t, dist=None, min_depth: float = 1e-6):
     return uv.reshape(shape + (2,)), depth.reshape(shape)
 
 
-def scale_intrinsics(K, factor: float):
-    """K (..., 3, 3) for images resized by `factor` (NumPy or torch). With pixel centres at
-    integers, a pixel u maps to (u + 0.5) * factor - 0.5."""
+def scale_intrinsics(K, factor: float, factor_y: float | None = None):
+    """K (..., 3, 3) for images resized by `factor` (NumPy or torch), or by `factor` across and
+    `factor_y` down. With pixel centres at integers, a pixel u maps to (u + 0.5) * factor - 0.5."""
+    fy = factor if factor_y is None else factor_y
     K = K.clone() if _is_torch(K) else np.array(K, dtype=np.float64, copy=True)
     K[..., 0, 0] *= factor
-    K[..., 1, 1] *= factor
+    K[..., 1, 1] *= fy
     K[..., 0, 1] *= factor
     K[..., 0, 2] = (K[..., 0, 2] + 0.5) * factor - 0.5
-    K[..., 1, 2] = (K[..., 1, 2] + 0.5) * factor - 0.5
+    K[..., 1, 2] = (K[..., 1, 2] + 0.5) * fy - 0.5
     return K
 
 
@@ -272,19 +273,34 @@ def invert_pose(T: np.ndarray) -> np.ndarray:
     return pose_matrix(R.T, -R.T @ t)
 
 
-def rotation_x(a: float) -> np.ndarray:
+def _elementary(a, i, j):
+    """Rotation(s) by angle(s) a (any shape) in the (i, j) coordinate plane, (..., 3, 3), filled
+    in place (fast for the many tiny per-frame arrays the motion library builds)."""
+    a = np.asarray(a, dtype=np.float64)
     c, s = np.cos(a), np.sin(a)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    R = np.zeros(a.shape + (3, 3))
+    k = 3 - i - j
+    R[..., k, k] = 1.0
+    R[..., i, i] = c
+    R[..., j, j] = c
+    R[..., i, j] = -s
+    R[..., j, i] = s
+    return R
 
 
-def rotation_y(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+def rotation_x(a) -> np.ndarray:
+    """Rotation(s) about x by angle(s) a (radians, any shape): (..., 3, 3)."""
+    return _elementary(a, 1, 2)
 
 
-def rotation_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+def rotation_y(a) -> np.ndarray:
+    """Rotation(s) about y by angle(s) a (radians, any shape): (..., 3, 3)."""
+    return _elementary(a, 2, 0)
+
+
+def rotation_z(a) -> np.ndarray:
+    """Rotation(s) about z by angle(s) a (radians, any shape): (..., 3, 3)."""
+    return _elementary(a, 0, 1)
 
 
 def look_at_rotation(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
@@ -316,14 +332,65 @@ def lidar_look_at(eye, target) -> np.ndarray:
     return pose_matrix(np.stack([x, y, z], axis=1), eye)
 
 
-# --- person boxes -------------------------------------------------------------------------------
+# --- the box (heading) frame -------------------------------------------------------------------
+# A box (cx, cy, cz, l, w, h, yaw), a body or a sensor turned by `yaw` about z has its own frame:
+# origin at its centre, x along its heading, y to its left, z up. These two functions are the one
+# place that frame is computed (detection, crops, labels, augmentation, the scene's body frames).
+def _cos_sin(yaw):
+    if _is_torch(yaw):
+        import torch
+
+        return torch.cos(yaw), torch.sin(yaw)
+    return np.cos(yaw), np.sin(yaw)
+
+
+def _with_xy(x, y, rest):
+    """(..., 2 + k): x, y and the k further coordinates `rest` (..., k) (None: none)."""
+    if _is_torch(x):
+        import torch
+
+        xy = torch.stack([x, y], dim=-1)
+        return xy if rest is None or rest.shape[-1] == 0 else torch.cat([xy, rest.to(xy.dtype)], dim=-1)
+    if rest is None or rest.shape[-1] == 0:
+        return np.stack([x, y], axis=-1)
+    return np.concatenate([x[..., None], y[..., None], rest], axis=-1)
+
+
+def _centre(centre, ref):
+    return centre if centre is None or _is_torch(ref) else np.asarray(centre)
+
+
+def to_box_frame(points, yaw, centre=None):
+    """World points (..., D), D >= 2, into the frame turned by `yaw` (radians about z, broadcast
+    against points[..., 0]) whose origin is `centre` (..., 2 or D), or the world origin when None
+    (world offsets). x, y are rotated by -yaw; further coordinates only move by the centre's (none
+    when it has two). NumPy or torch."""
+    centre = _centre(centre, points)
+    x, y, rest = points[..., 0], points[..., 1], points[..., 2:]
+    if centre is not None:
+        x, y = x - centre[..., 0], y - centre[..., 1]
+        rest = rest - centre[..., 2:] if centre.shape[-1] > 2 else rest
+    c, s = _cos_sin(yaw)
+    return _with_xy(c * x + s * y, -s * x + c * y, rest)
+
+
+def from_box_frame(local, yaw, centre=None):
+    """Inverse of `to_box_frame`: box-frame points (..., D) back to the world (x, y rotated by
+    yaw, then `centre` (..., 2 or D) added; None: world offsets). NumPy or torch."""
+    centre = _centre(centre, local)
+    c, s = _cos_sin(yaw)
+    x, y, rest = local[..., 0], local[..., 1], local[..., 2:]
+    if centre is None:
+        return _with_xy(c * x - s * y, s * x + c * y, rest)
+    return _with_xy(centre[..., 0] + c * x - s * y, centre[..., 1] + s * x + c * y,
+                    rest + centre[..., 2:] if centre.shape[-1] > 2 else rest)
+
+
 def world_to_box_frame(points: np.ndarray, box) -> np.ndarray:
     """Points (N, 3) in the frame of a yawed box (cx, cy, cz, l, w, h, yaw): origin at the box
     centre, x along its heading (length), y along its width, z up."""
-    cx, cy, cz, yaw = float(box[0]), float(box[1]), float(box[2]), float(box[6])
-    d = np.asarray(points, dtype=np.float64)[:, :3] - np.array([cx, cy, cz])
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1)
+    centre = np.array([float(box[0]), float(box[1]), float(box[2])])
+    return to_box_frame(np.asarray(points, dtype=np.float64)[:, :3], float(box[6]), centre)
 
 
 def points_in_box(points: np.ndarray, box, enlarge: float = 0.0) -> np.ndarray:

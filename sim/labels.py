@@ -8,20 +8,10 @@ own torso) is not counted as occlusion, as in the usual multi-person pose datase
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from sim.geometry import Camera
+from sim.geometry import Camera, from_box_frame, to_box_frame
 from sim.skeleton import FLIP15, J15
-
-
-@dataclass
-class ViewLabels:
-    joints2d: np.ndarray   # (P, V, 15, 2) with lens distortion
-    in_image: np.ndarray   # (P, V, 15) bool
-    visible: np.ndarray    # (P, V, 15) bool (in image and not occluded)
-    depth: np.ndarray      # (P, V, 15) camera-frame depth
 
 
 def project_joints(joints: np.ndarray, cameras: list[Camera]):
@@ -68,13 +58,11 @@ def fit_boxes(vertices: np.ndarray, yaw: np.ndarray, margin: float = 0.0) -> np.
     l is along the facing direction."""
     boxes = np.zeros((len(vertices), 7))
     for p, (verts, a) in enumerate(zip(vertices, yaw)):
-        c, s = np.cos(a), np.sin(a)
-        local_x = c * verts[:, 0] + s * verts[:, 1]
-        local_y = -s * verts[:, 0] + c * verts[:, 1]
-        lo = np.array([local_x.min(), local_y.min(), verts[:, 2].min()]) - margin
-        hi = np.array([local_x.max(), local_y.max(), verts[:, 2].max()]) + margin
+        local = to_box_frame(verts[:, :2], a)
+        lo = np.array([local[:, 0].min(), local[:, 1].min(), verts[:, 2].min()]) - margin
+        hi = np.array([local[:, 0].max(), local[:, 1].max(), verts[:, 2].max()]) + margin
         mid = (lo + hi) / 2
-        boxes[p, :3] = [c * mid[0] - s * mid[1], s * mid[0] + c * mid[1], mid[2]]
+        boxes[p, :2], boxes[p, 2] = from_box_frame(mid[:2], a), mid[2]
         boxes[p, 3:6] = hi - lo
         boxes[p, 6] = a
     return boxes

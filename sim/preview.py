@@ -18,6 +18,7 @@ from PIL import Image, ImageDraw
 
 from sim.dataset import SimDataset
 from sim.errors import cli_entry
+from sim.geometry import from_box_frame
 from sim.skeleton import BONES15
 
 PALETTE = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],
@@ -83,11 +84,11 @@ def draw_bev(frame, bounds, size: int = 640) -> Image.Image:
             draw.point(to_px(x, y), fill=(120, 120, 120))
     for box, pid in zip(frame.boxes, frame.person_ids):
         cx, cy, _, l, w, _, yaw = box
-        c, s = np.cos(yaw), np.sin(yaw)
-        corners = [(cx + c * dx - s * dy, cy + s * dx + c * dy)
-                   for dx, dy in ((l / 2, w / 2), (l / 2, -w / 2), (-l / 2, -w / 2), (-l / 2, w / 2))]
+        # the footprint's corners, then the heading's tip 0.5 m ahead of the centre
+        *corners, tip = from_box_frame(np.array([(l / 2, w / 2), (l / 2, -w / 2), (-l / 2, -w / 2),
+                                                 (-l / 2, w / 2), (0.5, 0.0)]), yaw, (cx, cy))
         draw.polygon([to_px(*p) for p in corners], outline=person_color(pid))
-        draw.line([to_px(cx, cy), to_px(cx + c * 0.5, cy + s * 0.5)], fill=person_color(pid))
+        draw.line([to_px(cx, cy), to_px(*tip)], fill=person_color(pid))
         draw.text(to_px(cx + 0.3, cy + 0.3), str(int(pid)), fill=(255, 255, 255))
     draw.text((5, 5), f"bird's-eye view, {len(pts)} points", fill=(255, 255, 255))
     return img

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.geometry import Camera, invert_pose, undistort_normalized
+from sim.geometry import Camera, invert_pose, scale_intrinsics, undistort_normalized
 
 RENDER_BACKENDS = ("egl", "osmesa")
 # OpenCV camera axes (x right, y down, z forward) -> OpenGL camera axes (x right, y up, z back)
@@ -326,12 +326,8 @@ class Renderer:
         h = h if h is not None else int(round(camera.height * sy))
         if (w, h) == (camera.width, camera.height):
             return camera
-        # pixel centres at integers: u' = (u + 0.5) * s - 0.5 (as Camera.scaled does)
-        K = camera.K.copy()
-        K[0, 0], K[0, 1], K[0, 2] = K[0, 0] * sx, K[0, 1] * sx, (K[0, 2] + 0.5) * sx - 0.5
-        K[1, 1], K[1, 2] = K[1, 1] * sy, (K[1, 2] + 0.5) * sy - 0.5
-        return Camera(K=K, R=camera.R, t=camera.t, width=w, height=h, dist=camera.dist,
-                      name=camera.name)
+        return Camera(K=scale_intrinsics(camera.K, sx, sy), R=camera.R, t=camera.t, width=w, height=h,
+                      dist=camera.dist, name=camera.name)
 
     def _target(self, width: int, height: int) -> _Target:
         key = (width, height)

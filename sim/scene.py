@@ -18,7 +18,8 @@ from sim.motion.clip import LIBRARY_ACTIONS, LOCOMOTION_ACTIONS, MotionConfig
 from sim.motion.library import (BodyDims, BodyPose, Style, body_pose, phase_rate, place_pose,
                                 stack_bodies, stack_styles, stance_touchdown, take_rows)
 from sim.motion.retarget import global_rotations
-from sim.motion.rotations import rot_z, slerp_matrices
+from sim.geometry import from_box_frame, rotation_z, to_box_frame
+from sim.motion.rotations import slerp_matrices
 from sim.rng import rng_for
 
 PROP_KINDS = ("hoop", "benches", "walls", "equipment")
@@ -310,9 +311,7 @@ class _Planner:
             target_v = np.zeros(N)
             if root_motion is not None:
                 steps, turns = root_motion
-                c, s_ = np.cos(head), np.sin(head)
-                f, l = steps[:, k, 0], steps[:, k, 1]
-                step = np.stack([c * f - s_ * l, s_ * f + c * l], -1)
+                step = from_box_frame(steps[:, k], head)        # body-frame (forward, left) steps
                 # A refused person keeps turning away for a while (avoid[i] frames).
                 new_head = head + turns[:, k] + np.where(avoid > 0, np.radians(90) * dt, 0.0)
                 avoid = np.maximum(avoid - 1, 0)
@@ -466,9 +465,7 @@ class SceneSequence:
             seam = k1 >= clip.num_frames
             k1 = np.where(seam, k, k1)
             d = clip.trans[k1, :2] - clip.trans[k, :2]
-            c, s_ = np.cos(yaw[k]), np.sin(yaw[k])
-            steps[p, :, 0] = (c * d[:, 0] + s_ * d[:, 1]) * self._clip_scale[p]
-            steps[p, :, 1] = (-s_ * d[:, 0] + c * d[:, 1]) * self._clip_scale[p]
+            steps[p] = to_box_frame(d, yaw[k]) * self._clip_scale[p]
             turns[p] = _wrap(yaw[k1] - yaw[k])
         return steps, turns
 
@@ -493,7 +490,6 @@ class SceneSequence:
             return out
         body, style = self.bodies[p], self.styles[p]
         ph = plan.phase[p, :i + 1]
-        c, s = np.cos(plan.heading[p, i]), np.sin(plan.heading[p, i])
         for k, (offset, side) in enumerate(((0.0, 1.0), (0.5, -1.0))):
             psi = (ph[i] + offset) % 1.0
             touch = ph[i] - psi                       # phase value at this cycle's touchdown
@@ -519,10 +515,8 @@ class SceneSequence:
             j1 = min(j0 + 1, i)
             xy = plan.xy[p, j0] * (1 - w) + plan.xy[p, j1] * w
             head = plan.heading[p, j0] + w * _wrap(plan.heading[p, j1] - plan.heading[p, j0])
-            world = xy + fwd * np.array([np.cos(head), np.sin(head)]) \
-                + side * lat * np.array([-np.sin(head), np.cos(head)])
-            d = world - plan.xy[p, i]
-            out[0, k] = (c * d[0] + s * d[1], -s * d[0] + c * d[1])
+            world = from_box_frame(np.array([fwd, side * lat]), head, xy)
+            out[0, k] = to_box_frame(world, plan.heading[p, i], plan.xy[p, i])
         return out
 
     def _library_poses(self, i) -> tuple[BodyPose, list[str]]:
@@ -561,7 +555,7 @@ class SceneSequence:
         k = int((self._clip_start[p] + i) % clip.num_frames)
         rot = clip.rotations[k].copy()
         # The planned heading replaces the clip's own yaw (it was integrated from it).
-        rot[0] = rot_z(-self._clip_yaw[self._clip_of[p]][k]) @ rot[0]
+        rot[0] = rotation_z(-self._clip_yaw[self._clip_of[p]][k]) @ rot[0]
         z = float(self._clip_pelvis_z(p, k)) + self._clip_z0[p]
         return rot, z, f"amass:{clip.name}"
 
@@ -578,7 +572,7 @@ class SceneSequence:
             actions = []
             for p in range(N):
                 rot, z, a = self._amass_pose(p, i)
-                rot[0] = rot_z(plan.heading[p, i]) @ rot[0]
+                rot[0] = rotation_z(plan.heading[p, i]) @ rot[0]
                 rotations[p], pelvis[p] = rot, (*plan.xy[p, i], z)
                 actions.append(a)
         else:
@@ -592,22 +586,3 @@ class SceneSequence:
                           coco17=bodies.coco17, colors=self.colors, actions=actions,
                           props=self.props)
 
-
-def _benchmark(frames: int = 30, seed: int = 0) -> None:
-    """Time the default scene: construction and posing (run: python -m sim.scene)."""
-    import time
-
-    t0 = time.perf_counter()
-    seq = SceneSequence(SceneConfig(num_frames=max(frames, 1)), seed=seed)
-    t1 = time.perf_counter()
-    times = []
-    for i in range(frames):
-        s = time.perf_counter()
-        seq.frame(i)
-        times.append(time.perf_counter() - s)
-    print(f"construct {t1 - t0:.2f} s (incl. anny load); frame of {seq.cfg.num_people} people: "
-          f"median {1e3 * np.median(times):.1f} ms, min {1e3 * np.min(times):.1f} ms")
-
-
-if __name__ == "__main__":
-    _benchmark()

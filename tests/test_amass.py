@@ -5,7 +5,7 @@ from sim.avatars import AvatarConfig, build_avatars
 from sim.motion import load_amass, resample
 from sim.motion.joints import SJ
 from sim.motion.retarget import UPRIGHT_FACING_X, retarget_clip
-from sim.motion.rotations import rot_z
+from sim.geometry import rotation_z
 from sim.skeleton import J15
 
 UPRIGHT_AA = np.array([np.pi / 2, 0.0, 0.0])   # AMASS root of a person standing up (y-up -> z-up)
@@ -46,7 +46,7 @@ def test_rest_pose_matches_anny_tpose(tmp_path, avatars):
     # AMASS upright root faces -y; the avatar's own T-pose faces +x: same layout up to that yaw.
     ref = avatars.pose(UPRIGHT_FACING_X[None].repeat(22, 0)[None],
                        np.array([[0, 0, avatars.pelvis_height[0]]])).joints15[0]
-    rel = (j[0] - j[0, J15["mid_hip"]]) @ rot_z(np.pi / 2).T
+    rel = (j[0] - j[0, J15["mid_hip"]]) @ rotation_z(np.pi / 2).T
     np.testing.assert_allclose(rel, ref - ref[J15["mid_hip"]], atol=1e-4)
     # Arms horizontal and sideways, legs straight down, feet on the ground.
     assert abs(j[0, J15["l_wrist"], 2] - j[0, J15["l_shoulder"], 2]) < 0.01

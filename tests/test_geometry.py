@@ -147,3 +147,27 @@ def test_world_rotation_repose_keeps_pixels():
         np.testing.assert_allclose(cam.with_world_rotated(Rz, c).project(Xr)[0], cam.project(X)[0], atol=1e-6)
     back = cams.camera(0, 1)
     np.testing.assert_allclose(back.project(Xr)[0], rig[1].project(X)[0], atol=1e-6)
+
+
+def test_box_frame_round_trip_numpy_and_torch():
+    """to_box_frame / from_box_frame: a box facing +y sees a point 1 m north of its centre straight
+    ahead (x) and one 1 m west to its left (y); z moves with a 3D centre only; the round trip
+    returns the points (NumPy and torch, batched yaws)."""
+    from sim.geometry import from_box_frame, rotation_z, to_box_frame
+
+    centre = np.array([2.0, -1.0, 0.9])
+    local = to_box_frame(np.array([[2.0, 0.0, 1.5], [1.0, -1.0, 0.9]]), np.pi / 2, centre)
+    np.testing.assert_allclose(local, [[1.0, 0.0, 0.6], [0.0, 1.0, 0.0]], atol=1e-12)
+    np.testing.assert_allclose(to_box_frame(np.array([[2.0, 0.0, 1.5]]), np.pi / 2, centre[:2]),
+                               [[1.0, 0.0, 1.5]], atol=1e-12)
+    rng = np.random.default_rng(0)
+    pts, yaw = rng.normal(0, 5, (6, 3)), rng.uniform(-4, 4, 6)
+    for c in (None, centre, centre[:2]):
+        back = from_box_frame(to_box_frame(pts, yaw, c), yaw, c)
+        np.testing.assert_allclose(back, pts, atol=1e-12)
+    # the same rotation as the matrix form: world offset = R_z(yaw) @ local
+    np.testing.assert_allclose(from_box_frame(pts, yaw), np.einsum("nij,nj->ni", rotation_z(yaw), pts), atol=1e-12)
+    tp, ty, tc = torch.tensor(pts), torch.tensor(yaw), torch.tensor(centre)
+    t_local = to_box_frame(tp, ty, tc)
+    np.testing.assert_allclose(t_local.numpy(), to_box_frame(pts, yaw, centre), atol=1e-12)
+    np.testing.assert_allclose(from_box_frame(t_local, ty, tc).numpy(), pts, atol=1e-12)

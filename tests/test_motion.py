@@ -6,7 +6,7 @@ from sim.motion import LIBRARY_ACTIONS, MotionClip, MotionConfig, resample, samp
 from sim.motion.joints import SJ
 from sim.motion.library import BodyDims, Style, body_pose, library_clip, phase_rate, stride_length
 from sim.motion.retarget import retarget_clip
-from sim.motion.rotations import rot_z
+from sim.geometry import rotation_z
 from sim.rng import rng_for
 
 
@@ -88,17 +88,17 @@ def test_resample_slerp_and_linear():
     fps, T = 30.0, 61
     t = np.arange(T) / fps
     rot = np.broadcast_to(np.eye(3), (T, 22, 3, 3)).copy()
-    rot[:, 5] = rot_z(0.8 * t)                       # constant angular velocity
+    rot[:, 5] = rotation_z(0.8 * t)                       # constant angular velocity
     trans = np.stack([t * 1.5, np.zeros(T), np.full(T, 0.9)], -1)
     clip = MotionClip(rot, trans, fps)
     out = resample(clip, 10.0)
     assert out.fps == 10.0 and out.num_frames == 21
     t10 = np.arange(21) / 10
-    np.testing.assert_allclose(out.rotations[:, 5], rot_z(0.8 * t10), atol=1e-9)
+    np.testing.assert_allclose(out.rotations[:, 5], rotation_z(0.8 * t10), atol=1e-9)
     np.testing.assert_allclose(out.trans[:, 0], 1.5 * t10, atol=1e-9)
     # Between source frames: slerp keeps rotations proper and at the interpolated angle.
     r, tr = sample_clip(clip, [1.0 / 60])
-    np.testing.assert_allclose(r[0, 5], rot_z(0.8 / 60), atol=1e-9)
+    np.testing.assert_allclose(r[0, 5], rotation_z(0.8 / 60), atol=1e-9)
     np.testing.assert_allclose(tr[0, 0], 1.5 / 60, atol=1e-12)
     with pytest.raises(ValueError, match="fps"):
         resample(clip, 0)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.crops import points_in_box
+from sim.geometry import from_box_frame, points_in_box, to_box_frame
 
 from .config import DetectorConfig
 from .ground import GroundPlane
@@ -33,9 +33,7 @@ def collect_person_bank(frames, grounds, max_people: int = 400, enlarge: float =
             mask = points_in_box(points, box, enlarge)
             if mask.sum() < 5:
                 continue
-            d = points[mask] - np.asarray(box[:3])
-            c, s = np.cos(box[6]), np.sin(box[6])
-            local = np.c_[c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1],
+            local = np.c_[to_box_frame(points[mask][:, :2], box[6], np.asarray(box[:2])),
                           ground.height(points[mask])]
             bank.append(PersonSample(local.astype(np.float32), intensity[mask].astype(np.float32),
                                      np.asarray(box[3:6], dtype=np.float64),
@@ -63,11 +61,9 @@ def augment_frame(points, intensity, boxes, ground: GroundPlane, cfg: DetectorCo
             else:
                 continue
             yaw = rng.uniform(-np.pi, np.pi)
-            c, s = np.cos(yaw), np.sin(yaw)
             lp = sample.points
             gz = float(ground.z_at(*xy))
-            world = np.c_[xy[0] + c * lp[:, 0] - s * lp[:, 1], xy[1] + s * lp[:, 0] + c * lp[:, 1],
-                          gz + lp[:, 2]]
+            world = np.c_[from_box_frame(lp[:, :2], yaw, xy), gz + lp[:, 2]]
             box = np.r_[xy, gz + sample.centre_height, sample.dims, yaw]
             # clear the spot: drop non-ground points of the frame inside the pasted footprint
             inside = points_in_box(points, box, 0.05) & (ground.height(points) > 0.1)

@@ -6,15 +6,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim.geometry import rotation_z
+
 
 def bev_corners(box) -> np.ndarray:
     """(4, 2) counter-clockwise corners of a box's bird's-eye rectangle."""
     cx, cy, _, length, width, _, yaw = (float(v) for v in box[:7])
-    c, s = np.cos(yaw), np.sin(yaw)
     local = np.array([[length, width], [-length, width], [-length, -width], [length, -width]]) / 2
     local = local[[2, 3, 0, 1]]        # start at (-l, -w) so the order is counter-clockwise
-    rot = np.array([[c, -s], [s, c]])
-    return local @ rot.T + np.array([cx, cy])
+    return local @ rotation_z(yaw)[:2, :2].T + np.array([cx, cy])
 
 
 def polygon_area(poly: np.ndarray) -> float:

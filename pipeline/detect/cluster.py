@@ -12,7 +12,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from pipeline.crops import points_in_box
+from sim.geometry import from_box_frame, points_in_box, to_box_frame
 
 from .config import ClusterConfig
 from .ground import GroundPlane, estimate_ground, sanitize_points
@@ -52,20 +52,17 @@ def fit_box(points: np.ndarray, ground_z: float, margin: float = 0.0,
     # yaw search on at most 256 evenly strided points (the percentiles over all angles dominate
     # the cost otherwise); the extents at the chosen yaw use every point
     sub = d[:: max(1, len(d) // 256)]
-    c, s = np.cos(_YAW_STEPS), np.sin(_YAW_STEPS)
-    u = sub[:, :1] * c + sub[:, 1:2] * s                   # (n, angles) along the heading
-    v = -sub[:, :1] * s + sub[:, 1:2] * c
+    local = to_box_frame(sub[:, None, :], _YAW_STEPS)       # (n, angles, 2): along the heading, across
+    u, v = local[..., 0], local[..., 1]
     # trimmed extents: a few stray points (noise, a neighbour's hand) must not inflate the box
     u_lo, u_hi = np.percentile(u, trim, axis=0)
     v_lo, v_hi = np.percentile(v, trim, axis=0)
     k = int(np.argmin((u_hi - u_lo) * (v_hi - v_lo)))
-    u = d[:, 0] * c[k] + d[:, 1] * s[k]
-    v = -d[:, 0] * s[k] + d[:, 1] * c[k]
-    (u_lo, u_hi), (v_lo, v_hi) = np.percentile(u, trim), np.percentile(v, trim)
-    mid_u, mid_v = (u_hi + u_lo) / 2, (v_hi + v_lo) / 2
     yaw = _YAW_STEPS[k]
-    cx = centre[0] + mid_u * np.cos(yaw) - mid_v * np.sin(yaw)
-    cy = centre[1] + mid_u * np.sin(yaw) + mid_v * np.cos(yaw)
+    local = to_box_frame(d, yaw)
+    (u_lo, u_hi), (v_lo, v_hi) = np.percentile(local[:, 0], trim), np.percentile(local[:, 1], trim)
+    mid_u, mid_v = (u_hi + u_lo) / 2, (v_hi + v_lo) / 2
+    cx, cy = from_box_frame(np.array([mid_u, mid_v]), yaw, centre)
     bottom = min(ground_z, float(points[:, 2].min()))
     top = float(np.percentile(points[:, 2], 100 - trim_percent)) if len(points) >= 50 else float(points[:, 2].max())
     return np.array([cx, cy, (bottom + top) / 2, u_hi - u_lo + 2 * margin, v_hi - v_lo + 2 * margin,

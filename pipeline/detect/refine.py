@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.crops import points_in_box
+from sim.geometry import from_box_frame, points_in_box, to_box_frame
 
 
 @dataclass(frozen=True)
@@ -67,14 +67,12 @@ def refine_boxes(found, cloud, ground_cut: float, margin: float, min_points: int
         keep = inside & (height <= regressed_top + 0.3)
         if keep.sum() < min_points:
             continue
-        d = xyz[keep, :2].astype(np.float64) - box[:2]
-        c, s = np.cos(box[6]), np.sin(box[6])
-        u_lo, u_hi = np.percentile(c * d[:, 0] + s * d[:, 1], [1.0, 99.0])
-        v_lo, v_hi = np.percentile(-s * d[:, 0] + c * d[:, 1], [1.0, 99.0])
+        local = to_box_frame(xyz[keep, :2].astype(np.float64), box[6], box[:2])
+        u_lo, u_hi = np.percentile(local[:, 0], [1.0, 99.0])
+        v_lo, v_hi = np.percentile(local[:, 1], [1.0, 99.0])
         mid_u, mid_v = (u_lo + u_hi) / 2, (v_lo + v_hi) / 2
         top = _dense_top(height[keep])
-        boxes[k, 0] += c * mid_u - s * mid_v
-        boxes[k, 1] += s * mid_u + c * mid_v
+        boxes[k, :2] += from_box_frame(np.array([mid_u, mid_v]), box[6])
         boxes[k, 3] = (box[3] + u_hi - u_lo) / 2 + margin
         boxes[k, 4] = (box[4] + v_hi - v_lo) / 2 + margin
         boxes[k, 2], boxes[k, 5] = bottom + top / 2, top

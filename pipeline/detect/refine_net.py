@@ -32,6 +32,7 @@ import torch.nn as nn
 from tqdm import tqdm
 
 from sim.errors import UserError
+from sim.geometry import from_box_frame, to_box_frame
 from sim.rng import rng_for
 
 from .config import RefinerConfig
@@ -92,9 +93,8 @@ def build_refiner(cfg: RefinerConfig, seed: int) -> BoxRefinerNet:
 def proposal_frame_points(xyz: np.ndarray, height: np.ndarray, box, margin: float) -> np.ndarray:
     """Points (n, 3) [u, v, height - HEIGHT_OFFSET] inside `box`'s footprint grown by `margin`,
     in the box's frame (u along its yaw). xyz (N, 3) world, height (N,) above ground."""
-    d0, d1 = xyz[:, 0] - box[0], xyz[:, 1] - box[1]
-    c, s = math.cos(box[6]), math.sin(box[6])
-    u, v = c * d0 + s * d1, -s * d0 + c * d1
+    local = to_box_frame(xyz[:, :2], box[6], box[:2])
+    u, v = local[:, 0], local[:, 1]
     keep = (np.abs(u) <= box[3] / 2 + margin) & (np.abs(v) <= box[4] / 2 + margin)
     return np.stack([u[keep], v[keep], height[keep] - HEIGHT_OFFSET], axis=1).astype(np.float32)
 
@@ -110,20 +110,17 @@ def sample_points(points: np.ndarray, n: int, rng: np.random.Generator | None = 
 
 def refinement_target(truth, proposal, ground_z: float) -> np.ndarray:
     """What the network regresses for `proposal` given the true box and the ground height there."""
-    c, s = math.cos(proposal[6]), math.sin(proposal[6])
-    d0, d1 = truth[0] - proposal[0], truth[1] - proposal[1]
+    u, v = to_box_frame(np.asarray(truth[:2]), proposal[6], np.asarray(proposal[:2]))
     dyaw = 2.0 * (truth[6] - proposal[6])
-    return np.array([c * d0 + s * d1, -s * d0 + c * d1, math.log(max(truth[3], 1e-3)),
+    return np.array([u, v, math.log(max(truth[3], 1e-3)),
                      math.log(max(truth[4], 1e-3)), math.sin(dyaw), math.cos(dyaw),
                      truth[2] - ground_z - HEIGHT_OFFSET, math.log(max(truth[5], 1e-3))], np.float32)
 
 
 def apply_refinement(proposal, out, ground_z: float, height: bool = True) -> np.ndarray:
     """The refined box: `refinement_target`'s inverse (z and h kept unless `height`)."""
-    c, s = math.cos(proposal[6]), math.sin(proposal[6])
     box = np.array(proposal, dtype=np.float64)
-    box[0] += c * out[0] - s * out[1]
-    box[1] += s * out[0] + c * out[1]
+    box[:2] += from_box_frame(np.asarray(out[:2]), proposal[6])
     box[3], box[4] = math.exp(min(out[2], 1.0)), math.exp(min(out[3], 1.0))
     box[6] = proposal[6] + 0.5 * math.atan2(out[4], out[5])
     if height:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.geometry import rotation_z
 from sim.rng import rng_for
 
 
@@ -78,8 +79,7 @@ def synthetic_frame(seed: int, index: int = 0, *, num_people: int = 10,
         height = rng.uniform(1.55, 2.0)
         yaw = rng.uniform(-np.pi, np.pi)
         local, normals, dims = person_surface(rng, height)
-        c, s = np.cos(yaw), np.sin(yaw)
-        rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        rot = rotation_z(yaw)
         world = local @ rot.T + np.r_[pos, ground_z]
         world_n = normals @ rot.T
         keep = np.zeros(len(world), dtype=bool)
@@ -102,7 +102,7 @@ def synthetic_frame(seed: int, index: int = 0, *, num_people: int = 10,
             local = rng.uniform([-1.0, -0.25, 0.0], [1.0, 0.25, 0.5], size=(n, 3))
             local[: n // 2, 2] = 0.5
             ang = rng.uniform(0, np.pi)
-            rot2 = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+            rot2 = rotation_z(ang)[:2, :2]
             pts = np.c_[local[:, :2] @ rot2.T + centre_b, local[:, 2] + ground_z]
             pts_all.append(pts), inten_all.append(rng.uniform(0.3, 0.9, n))
             owner_all.append(np.full(n, -1, dtype=np.int32))

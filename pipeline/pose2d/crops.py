@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.geometry import Camera
+from sim.geometry import Camera, rotation_z
 
 
 @dataclass(frozen=True)
@@ -65,9 +65,7 @@ def box_corners(box) -> np.ndarray:
     cx, cy, cz, length, width, height, yaw = (float(v) for v in np.asarray(box)[:7])
     sx, sy, sz = np.meshgrid([-0.5, 0.5], [-0.5, 0.5], [-0.5, 0.5], indexing="ij")
     local = np.stack([sx.ravel() * length, sy.ravel() * width, sz.ravel() * height], axis=1)
-    c, s = np.cos(yaw), np.sin(yaw)
-    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return local @ R.T + np.array([cx, cy, cz])
+    return local @ rotation_z(yaw).T + np.array([cx, cy, cz])
 
 
 def extent_box(points) -> np.ndarray:

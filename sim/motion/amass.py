@@ -16,9 +16,10 @@ import numpy as np
 
 from sim.motion.clip import MotionClip
 from sim.motion.joints import NUM_JOINTS
-from sim.motion.rotations import axis_angle_to_matrix, rot_x
+from sim.geometry import rotation_x
+from sim.motion.rotations import axis_angle_to_matrix
 
-_Y_UP_TO_Z_UP = rot_x(np.pi / 2)
+_Y_UP_TO_Z_UP = rotation_x(np.pi / 2)
 
 
 def _get(data, path, key):

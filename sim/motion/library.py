@@ -23,7 +23,7 @@ import numpy as np
 from sim.motion.clip import LIBRARY_ACTIONS, MotionClip
 from sim.motion.joints import NUM_JOINTS, SJ
 from sim.motion.retarget import UPRIGHT_FACING_X
-from sim.motion.rotations import rot_x, rot_y, rot_z
+from sim.geometry import from_box_frame, rotation_x, rotation_y, rotation_z
 
 G = 9.81
 
@@ -144,25 +144,25 @@ def _legs(body: BodyDims, pelvis_z, feet, tilt, foot_pitch):
     alpha = np.arctan2(t[..., 2], np.hypot(t[..., 0], t[..., 1]))
     delta = np.arccos(np.clip((l1 ** 2 + r ** 2 - l2 ** 2) / (2 * l1 * r), -1, 1))
     kappa = np.pi - np.arccos(np.clip((l1 ** 2 + l2 ** 2 - r ** 2) / (2 * l1 * l2), -1, 1))
-    hip = rot_z(phi) @ rot_x(-(alpha + delta))
-    knee = rot_x(kappa)
+    hip = rotation_z(phi) @ rotation_x(-(alpha + delta))
+    knee = rotation_x(kappa)
     chain = tilt[:, None] @ hip @ knee
-    ankle = np.swapaxes(chain, -1, -2) @ rot_x(foot_pitch)
+    ankle = np.swapaxes(chain, -1, -2) @ rotation_x(foot_pitch)
     return hip, knee, ankle
 
 
 def _arm(side: float, down, swing, elbow, twist=0.0):
     """Shoulder and elbow rotations: arm lowered by `down` from the T-pose (rad, 0 = horizontal,
     pi/2 = hanging), swung forward by `swing`, elbow flexed by `elbow` (forearm forward)."""
-    shoulder = rot_x(-np.asarray(swing)) @ rot_y(side * np.asarray(twist)) @ \
-        rot_z(-side * np.asarray(down))
-    return shoulder, rot_y(-side * np.asarray(elbow))
+    shoulder = rotation_x(-np.asarray(swing)) @ rotation_y(side * np.asarray(twist)) @ \
+        rotation_z(-side * np.asarray(down))
+    return shoulder, rotation_y(-side * np.asarray(elbow))
 
 
 def _frontal_arm(side: float, raise_angle, forearm_up):
     """Arm raised sideways (`raise_angle` above horizontal) with the forearm rotated up in the
     frontal plane by `forearm_up` (waving)."""
-    return rot_z(side * np.asarray(raise_angle)), rot_z(side * np.asarray(forearm_up))
+    return rotation_z(side * np.asarray(raise_angle)), rotation_z(side * np.asarray(forearm_up))
 
 
 class _Pose:
@@ -190,10 +190,10 @@ class _Pose:
         """Spread a forward lean / twist / side bend over the three spine joints; the neck
         compensates part of the lean so the gaze stays level."""
         lean, twist, side = (np.asarray(a, dtype=np.float64) for a in (lean, twist, side))
-        seg = rot_x(lean / 3) @ rot_y(twist / 3) @ rot_z(side / 3)
+        seg = rotation_x(lean / 3) @ rotation_y(twist / 3) @ rotation_z(side / 3)
         for name in ("spine1", "spine2", "spine3"):
             self.set(name, seg)
-        self.set("neck", rot_x(-head_comp * lean) @ rot_y(-0.5 * twist))
+        self.set("neck", rotation_x(-head_comp * lean) @ rotation_y(-0.5 * twist))
 
     def result(self, tilt):
         self.R[:, 0] = tilt
@@ -283,7 +283,7 @@ def _gait(t, phase, speed, body, style, action, plant=None):
     z = np.minimum(body.pelvis_height - 0.005, reach.min(axis=1)) - comp
     lean = {"walk": 0.04, "turn": 0.0, "run": 0.04, "dribble": 0.30}[action]
     lean = lean + 0.12 * run + style.lean
-    tilt = rot_x(lean * np.ones(T) * 0.5)
+    tilt = rotation_x(lean * np.ones(T) * 0.5)
     hip, knee, ankle = _legs(body, z, feet, tilt, pitch)
     P = _Pose(T)
     P.legs(hip, knee, ankle)
@@ -314,7 +314,7 @@ def _idle(t, body, style):
     T = len(t)
     tt = t + style.time_offset
     sway = 0.025 * np.sin(2 * np.pi * tt / 4.0)
-    tilt = rot_x(np.full(T, 0.02)) @ rot_z(0.03 * np.sin(2 * np.pi * tt / 4.0))
+    tilt = rotation_x(np.full(T, 0.02)) @ rotation_z(0.03 * np.sin(2 * np.pi * tt / 4.0))
     feet = _standing_feet(body, style, T)
     feet[..., 1] -= sway[:, None]
     z, legs = _stand(body, style, T, 0.01, tilt, feet)
@@ -325,7 +325,7 @@ def _idle(t, body, style):
     breathe = 0.03 * np.sin(2 * np.pi * tt / 3.5)
     P.arms(_arm(1.0, 1.38, 0.05 + breathe, 0.2), _arm(-1.0, 1.38, 0.05 - breathe, 0.2))
     P.trunk(0.02 + breathe)
-    P.set("head", rot_y(0.4 * np.sin(2 * np.pi * tt / 7.0)))
+    P.set("head", rotation_y(0.4 * np.sin(2 * np.pi * tt / 7.0)))
     return P.result(tilt)
 
 
@@ -335,7 +335,7 @@ def _squat(t, body, style):
     depth = 0.5 * (1 - np.cos(2 * np.pi * c))
     drop = 0.38 * body.leg * depth
     lean = 0.55 * depth
-    tilt = rot_x(lean * 0.6)
+    tilt = rotation_x(lean * 0.6)
     feet = _standing_feet(body, style, T, extra_width=0.06, forward=0.04 + 0.12 * depth)
     z, legs = _stand(body, style, T, drop, tilt, feet)
     P = _Pose(T)
@@ -360,7 +360,7 @@ def _jump(t, body, style, height=0.25, period=2.2, arm_mode="jump"):
     air = ((c >= t1) & (c < t2)).astype(float)
     drop = 0.22 * body.leg * crouch
     lean = 0.35 * crouch
-    tilt = rot_x(lean * 0.6)
+    tilt = rotation_x(lean * 0.6)
     feet = _standing_feet(body, style, T)
     tuck = air * np.sin(np.pi * np.clip((c - t1) / flight, 0, 1))   # legs tuck, toes point
     feet[..., 2] += (lift - 0.04 * tuck)[:, None]
@@ -413,7 +413,7 @@ def _defend(t, body, style):
     sway = 0.07 * np.sin(2 * np.pi * 0.7 * tt)
     bounce = 0.015 * np.sin(2 * np.pi * 2.8 * tt)
     lean = 0.35
-    tilt = rot_x(np.full(T, lean * 0.6))
+    tilt = rotation_x(np.full(T, lean * 0.6))
     feet = _standing_feet(body, style, T, extra_width=0.18)
     feet[..., 1] -= sway[:, None]
     z, legs = _stand(body, style, T, 0.13 * body.leg + bounce, tilt, feet)
@@ -459,13 +459,10 @@ def place_pose(pose: BodyPose, path_xy, heading):
     """World root rotation and pelvis for a BodyPose on path points (T, 2) with headings (T,).
     Returns (rotations (T, 22, 3, 3) with the world root, pelvis (T, 3))."""
     heading = np.asarray(heading, dtype=np.float64)
-    Rz = rot_z(heading)
+    Rz = rotation_z(heading)
     rotations = pose.rotations.copy()
     rotations[:, 0] = Rz @ UPRIGHT_FACING_X @ pose.rotations[:, 0]
-    c, s = np.cos(heading), np.sin(heading)
-    f, l = pose.offset[:, 0], pose.offset[:, 1]
-    pelvis = np.stack([path_xy[:, 0] + c * f - s * l, path_xy[:, 1] + s * f + c * l,
-                       pose.offset[:, 2]], -1)
+    pelvis = from_box_frame(pose.offset, heading, path_xy)   # body-frame offset, on the path
     return rotations, pelvis
 
 

@@ -1,37 +1,11 @@
-"""Vectorised rotation helpers (NumPy): elementary rotations, axis-angle, quaternions, slerp.
+"""Vectorised rotation helpers (NumPy): axis-angle, quaternions, slerp. The elementary rotations
+about x, y, z are sim.geometry.rotation_x / rotation_y / rotation_z (the one geometry home).
 
 Quaternions are (w, x, y, z). All functions broadcast over leading dimensions.
 """
 from __future__ import annotations
 
 import numpy as np
-
-
-def _elementary(a, i, j):
-    """Rotation by angle(s) a in the (i, j) coordinate plane, filled in place (fast for the
-    many tiny per-frame arrays the motion library builds)."""
-    a = np.asarray(a, dtype=np.float64)
-    c, s = np.cos(a), np.sin(a)
-    R = np.zeros(a.shape + (3, 3))
-    k = 3 - i - j
-    R[..., k, k] = 1.0
-    R[..., i, i] = c
-    R[..., j, j] = c
-    R[..., i, j] = -s
-    R[..., j, i] = s
-    return R
-
-
-def rot_x(a) -> np.ndarray:
-    return _elementary(a, 1, 2)
-
-
-def rot_y(a) -> np.ndarray:
-    return _elementary(a, 2, 0)
-
-
-def rot_z(a) -> np.ndarray:
-    return _elementary(a, 0, 1)
 
 
 def axis_angle_to_matrix(aa: np.ndarray) -> np.ndarray:
@@ -107,12 +81,6 @@ def quat_slerp(q0: np.ndarray, q1: np.ndarray, w) -> np.ndarray:
 
 def slerp_matrices(R0: np.ndarray, R1: np.ndarray, w) -> np.ndarray:
     return quat_to_matrix(quat_slerp(matrix_to_quat(R0), matrix_to_quat(R1), w))
-
-
-def rotation_angle(R: np.ndarray) -> np.ndarray:
-    """Angle (rad) of rotation matrices."""
-    tr = np.trace(R, axis1=-2, axis2=-1)
-    return np.arccos(np.clip((tr - 1) / 2, -1.0, 1.0))
 
 
 def matrix_to_axis_angle(R: np.ndarray) -> np.ndarray:
