@@ -4,7 +4,6 @@
     frame = ds.frame(0)                 # points, cameras, 2D detections, and (labels=True) 3D labels
     for sample in ds.persons():         # per-person samples for the pose network
         ...
-    torch_ds = PersonTorchDataset(ds)   # a torch Dataset of per-person items
 
 `labels=False` never reads a label: not the 3D joints, boxes or per-point person/part ids, and not
 the grouping of 2D detections by true person either (persons.parquet and views.parquet are not
@@ -171,10 +170,6 @@ class SimDataset:
     def num_views(self) -> int:
         return len(self.rig.cameras)
 
-    def missing_shards(self) -> list[str]:
-        n = -(-self.num_frames // self.shard_frames)
-        return [shard_name(i) for i in range(n) if not (self.root / shard_name(i)).is_dir()]
-
     # --- shard loading ------------------------------------------------------------------------
     @staticmethod
     def _columns(path: Path, drop) -> list[str]:
@@ -331,15 +326,3 @@ class SimDataset:
                                    joints15=joints, person_id=int(crop.track_id), frame_index=f.index,
                                    meta={"box": crop.box})
 
-
-class PersonTorchDataset:
-    """A torch-compatible Dataset (map-style) of per-person samples, materialised once."""
-
-    def __init__(self, ds: SimDataset, labels: bool = True, **kwargs):
-        self.samples = list(ds.persons(labels=labels, **kwargs))
-
-    def __len__(self):
-        return len(self.samples)
-
-    def __getitem__(self, i):
-        return self.samples[i]
