@@ -4,14 +4,12 @@ L1 loss on the 15 joint positions (metres; missing labels masked), Adam (paper: 
 on-the-fly augmentation, one checkpoint per epoch written atomically (tmp file + os.replace) and
 resumed automatically, seeded end to end (the augmentation of sample i in epoch e is drawn from
 rng_for(seed, "pose_aug", e, i), so a resumed run reproduces an uninterrupted one exactly), tqdm
-progress, and torch DDP when started under torchrun (or by `train(..., rank, world_size)` with an
-initialised process group). Checkpoints load with torch.load(weights_only=True).
+progress, and torch DDP when started under torchrun (pipeline.pose.ddp, the entry point) or by
+`train(..., rank, world_size)` with an initialised process group. Checkpoints load with torch.load(weights_only=True).
 """
 from __future__ import annotations
 
-import argparse
 import math
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Sequence
@@ -27,7 +25,7 @@ from pipeline.pose.samples import PersonSample, encode_batch, rotate_sample_z  #
 from pipeline.pose.volume import CubeConfig
 from sim.geometry import rotation_z
 from sim.atomic import atomic_path
-from sim.errors import UserError, cli_entry, one_line
+from sim.errors import UserError, one_line
 from sim.rng import rng_for
 
 
@@ -390,37 +388,3 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
             dist.barrier()
     return {k: (st["est"], st["history"]) for k, st in state.items()}
 
-
-@cli_entry
-def main(argv=None):
-    """torchrun entry point: `torchrun --nproc_per_node N -m pipeline.pose.train --params params.yaml
-    --variant fused` trains one variant on data/sim/train with DDP (gloo on CPU, nccl on GPU)."""
-    from pipeline.pose.stage import PoseStageConfig, load_stage_config, training_samples
-
-    ap = argparse.ArgumentParser(description=main.__doc__)
-    ap.add_argument("--params", default="params.yaml")
-    ap.add_argument("--variant", default="fused", choices=["fused", "lidar_only", "camera_only"])
-    ap.add_argument("--out", default=None)
-    args = ap.parse_args(argv)
-    cfg: PoseStageConfig = load_stage_config(args.params)
-    world_size = int(os.environ.get("WORLD_SIZE", "1"))
-    rank = int(os.environ.get("RANK", "0"))
-    device = "cpu"
-    if world_size > 1:
-        backend = "nccl" if torch.cuda.is_available() else "gloo"
-        dist.init_process_group(backend)
-        if torch.cuda.is_available():
-            device = f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}"
-            torch.cuda.set_device(device)
-    elif torch.cuda.is_available():
-        device = "cuda"
-    samples = training_samples(cfg)
-    out = args.out or str(Path(cfg.out_dir) / f"{args.variant}.pt")
-    train(samples, out, cfg.model_config(args.variant), cfg.cube, cfg.train, cfg.augment,
-          rank=rank, world_size=world_size, device=device)
-    if world_size > 1:
-        dist.destroy_process_group()
-
-
-if __name__ == "__main__":
-    main()
