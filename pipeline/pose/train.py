@@ -5,7 +5,8 @@ on-the-fly augmentation, one checkpoint per epoch written atomically (tmp file +
 resumed automatically, seeded end to end (the augmentation of sample i in epoch e is drawn from
 rng_for(seed, "pose_aug", e, i), so a resumed run reproduces an uninterrupted one exactly), tqdm
 progress, and torch DDP when started under torchrun (pipeline.pose.ddp, the entry point) or by
-`train(..., rank, world_size)` with an initialised process group. Checkpoints load with torch.load(weights_only=True).
+`train(..., rank, world_size)` with an initialised process group. Checkpoints load with
+torch.load(weights_only=True).
 """
 from __future__ import annotations
 
