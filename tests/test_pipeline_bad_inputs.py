@@ -279,21 +279,21 @@ CASES = {
     "lcp_no_frames": lambda t, s: (INF, ["--checkpoint", pose_ckpt(t), "--licampose", _no_frames(t)], ["bb", "no frames"]),
     "lcp_fx_nan": lambda t, s: (INF, ["--checkpoint", pose_ckpt(t), "--licampose",
                                       basketball(t, calib=calibration(3, fx=float("nan")))],
-                                ["calibration.json", "camera 0", "'fx'"]),
+                                ["calibration.json", "0.fx"]),
     "lcp_fx_negative": lambda t, s: (INF, ["--checkpoint", pose_ckpt(t), "--licampose",
                                            basketball(t, calib=calibration(3, fx=-5.0))], ["calibration.json", "fx"]),
     "lcp_calib_lacks_R": lambda t, s: (INF, ["--checkpoint", pose_ckpt(t), "--licampose",
                                              basketball(t, calib={"0": {"T": [0, 0, 0], "fx": 1, "fy": 1, "cx": 0, "cy": 0}})],
-                                       ["calibration.json", "'R'"]),
+                                       ["calibration.json", "0.R: missing"]),
     "lcp_calib_R_not_rotation": lambda t, s: (INF, ["--checkpoint", pose_ckpt(t), "--licampose",
                                                     basketball(t, calib=calibration(3, R=np.eye(3).tolist()[:2] + [[0, 0, 3]]))],
-                                              ["calibration.json", "'R'"]),
+                                              ["calibration.json", "0.R: not a rotation"]),
     "lcp_calib_T_short": lambda t, s: (INF, ["--checkpoint", pose_ckpt(t), "--licampose",
-                                             basketball(t, calib=calibration(3, T=[1, 2]))], ["calibration.json", "'T'"]),
+                                             basketball(t, calib=calibration(3, T=[1, 2]))], ["calibration.json", "0.T"]),
     "lcp_calib_bad_key": lambda t, s: (INF, ["--checkpoint", pose_ckpt(t), "--licampose",
                                              basketball(t, calib={"left": calibration(1)["0"]})], ["calibration.json", "left"]),
     "lcp_calib_not_json": lambda t, s: (INF, ["--checkpoint", pose_ckpt(t), "--licampose", _calib_text(t, "{fx: 1")],
-                                        ["calibration.json", "not a JSON"]),
+                                        ["calibration.json", "not JSON"]),
     "lcp_calibration_option_missing": lambda t, s: (INF, ["--checkpoint", pose_ckpt(t), "--licampose", basketball(t),
                                                           "--calibration", str(t / "cal.json")], ["cal.json", "not found"]),
     "lcp_4_views_3_cameras": lambda t, s: (INF, ["--checkpoint", pose_ckpt(t), "--licampose",
@@ -448,7 +448,7 @@ def test_a_damaged_training_checkpoint_is_named_on_resume(tmp_path, capsys):
 
 @pytest.mark.parametrize("module", ["pipeline.detect.__main__", "pipeline.detect.stage", "pipeline.detect.bench",
                                     "pipeline.bench", "pipeline.pose.infer", "pipeline.pose.stage",
-                                    "pipeline.pose.train", "pipeline.analysis.detect_errors"])
+                                    "pipeline.pose.ddp", "pipeline.analysis.detect_errors"])
 def test_every_entry_point_has_the_one_top_level_handler(module):
     import importlib
 

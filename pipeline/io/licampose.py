@@ -36,7 +36,8 @@ import numpy as np
 
 from pipeline.io.clouds import read_cloud
 from sim.dataset import DatasetError
-from sim.geometry import Camera
+from sim.geometry import Camera, camera_from_projection
+from sim.rigs.calibration import CalibrationError, clip_matrix_projection, read_licampose
 from sim.skeleton import J15, neck_from_shoulders
 
 NUM_JOINTS = 15
@@ -91,75 +92,21 @@ def _missing_det():
 # --- cameras ------------------------------------------------------------------------------------
 def cameras_from_calibration(path, width: int = IMAGE_SIZE[0], height: int = IMAGE_SIZE[1],
                              apply_distortion: bool = False) -> list[Camera]:
-    """LiCamPose calibration.json (keys "0".."n") -> Cameras ordered by key.
-
-    apply_distortion=False (default) is what the undistorted 2D poses need (FORMAT.md)."""
-    path = Path(path)
-    if not path.is_file():
-        raise DatasetError(f"{path}: calibration file not found")
+    """LiCamPose calibration.json (keys "0".."n") -> Cameras ordered by key, read by the project's
+    one reader (sim.rigs.calibration.read_licampose) with the file's R kept as it is and k, p
+    optional. apply_distortion=False (default) is what the undistorted 2D poses need (FORMAT.md)."""
     try:
-        calib = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise DatasetError(f"{path}: not a JSON calibration ({' '.join(str(e).split())[:120]})") from None
-    if not isinstance(calib, dict) or not calib:
-        raise DatasetError(f"{path}: expected a JSON object of cameras keyed \"0\", \"1\", ...")
-    bad_keys = [k for k in calib if not str(k).isdigit()]
-    if bad_keys:
-        raise DatasetError(f"{path}: camera key {bad_keys[0]!r} is not a camera number")
-    cams = []
-    for key in sorted(calib, key=lambda k: int(k)):
-        c = calib[key]
-        if not isinstance(c, dict):
-            raise DatasetError(f"{path}: camera {key} is not a JSON object")
-        for need in ("R", "T", "fx", "fy", "cx", "cy"):
-            if need not in c:
-                raise DatasetError(f"{path}: camera {key} lacks '{need}'")
-        values = {}
-        for name, shape in (("fx", ()), ("fy", ()), ("cx", ()), ("cy", ()), ("R", (3, 3)), ("T", (3,)),
-                            ("k", (3,)), ("p", (2,))):
-            try:
-                v = np.asarray(c.get(name, np.zeros(shape)), dtype=np.float64)
-                v = v.reshape(shape)
-            except (TypeError, ValueError):
-                raise DatasetError(f"{path}: camera {key} '{name}' must be {'a number' if not shape else f'{int(np.prod(shape))} numbers'}") from None
-            if not np.isfinite(v).all():
-                raise DatasetError(f"{path}: camera {key} '{name}' is not finite ({v.tolist()})")
-            values[name] = v
-        if not (values["fx"] > 0 and values["fy"] > 0):
-            raise DatasetError(f"{path}: camera {key} focal lengths fx, fy must be > 0")
-        if not np.allclose(values["R"] @ values["R"].T, np.eye(3), atol=1e-3) or np.linalg.det(values["R"]) < 0:
-            raise DatasetError(f"{path}: camera {key} 'R' is not a rotation matrix")
-        K = np.array([[values["fx"], 0, values["cx"]], [0, values["fy"], values["cy"]], [0, 0, 1]])
-        k, p = values["k"], values["p"]
-        dist = np.array([k[0], k[1], p[0], p[1], k[2]]) if apply_distortion else np.zeros(5)
-        cams.append(Camera(K=K, R=values["R"], t=values["T"], width=width,
-                           height=height, dist=dist, name=f"camera_{key}"))
-    return cams
-
-
-UNITY_TO_ZUP = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=np.float64)
-
-
-def clip_matrix_projection(M: np.ndarray, width: int = IMAGE_SIZE[0], height: int = IMAGE_SIZE[1]) -> np.ndarray:
-    """3x4 matrix mapping z-up homogeneous points to homogeneous pixels, per FORMAT.md."""
-    M = np.asarray(M, dtype=np.float64).reshape(4, 4)
-    return np.stack([width / 2 * (M[0] + M[3]), height / 2 * (M[3] - M[1]), M[3]]) @ UNITY_TO_ZUP
+        cams = read_licampose(path, (width, height), snap_rotation=False, require_distortion=False)
+    except CalibrationError as e:
+        raise DatasetError(str(e)) from None
+    return [Camera(K=c.K, R=c.R, t=c.t, width=c.width, height=c.height,
+                   dist=c.dist if apply_distortion else np.zeros(5), name=c.name) for c in cams]
 
 
 def camera_from_clip_matrix(M: np.ndarray, width: int = IMAGE_SIZE[0], height: int = IMAGE_SIZE[1],
                             name: str = "") -> Camera:
     """An exact pinhole Camera equivalent to a Unity clip matrix (see module docstring)."""
-    from scipy.linalg import rq
-
-    P = clip_matrix_projection(M, width, height)
-    K, R = rq(P[:, :3])
-    D = np.diag(np.sign(np.diag(K)))
-    K, R = K @ D, D @ R
-    if np.linalg.det(R) < 0:
-        raise ValueError(f"camera {name}: clip matrix gives a mirrored camera (det R < 0)")
-    t = np.linalg.solve(K, P[:, 3])
-    s = K[2, 2]
-    return Camera(K=K / s, R=R, t=t, width=width, height=height, name=name)
+    return camera_from_projection(clip_matrix_projection(M, width, height), width, height, name=name)
 
 
 # --- layouts ------------------------------------------------------------------------------------

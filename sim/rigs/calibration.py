@@ -83,13 +83,13 @@ def _numbers(value, shape: tuple, where: str) -> np.ndarray:
     return arr
 
 
-def _rotation(R: np.ndarray, where: str) -> np.ndarray:
+def _rotation(R: np.ndarray, where: str, snap: bool = True) -> np.ndarray:
     err = float(np.abs(R @ R.T - np.eye(3)).max())
     det = float(np.linalg.det(R))
     if err > 1e-3 or abs(det - 1) > 1e-3:
         raise CalibrationError(f"{where}: not a rotation matrix (max |R R^T - I| = {err:.3g}, "
                                f"det = {det:.4g})")
-    if err <= 1e-5:  # kept exactly: the simulated cameras then reproduce the file's projection
+    if err <= 1e-5 or not snap:  # kept exactly: cameras then reproduce the file's projection
         return R
     # a file rounded to a few digits (error <= 1e-3): the nearest rotation, so that the rig
     # validates at its own tolerance (1e-4); projections then differ by the file's rounding
@@ -117,7 +117,13 @@ def _load_text(path: Path) -> str:
 
 
 # --- readers ------------------------------------------------------------------------------------
-def read_licampose(path, image_size=DEFAULT_IMAGE_SIZE) -> list[CalibratedCamera]:
+def read_licampose(path, image_size=DEFAULT_IMAGE_SIZE, *, snap_rotation: bool = True,
+                   require_distortion: bool = True) -> list[CalibratedCamera]:
+    """The one reader of LiCamPose calibration.json (the rig importer's and pipeline.io.licampose's).
+
+    snap_rotation: an R rounded by the file (1e-5 < |R R^T - I| <= 1e-3) becomes the nearest
+    rotation, as a rig needs; False keeps the file's R as it is (the capture's 2D poses were made
+    with it). require_distortion=False reads a camera without k / p as distortion-free."""
     path = Path(path)
     try:
         calib = json.loads(_load_text(path))
@@ -134,10 +140,11 @@ def read_licampose(path, image_size=DEFAULT_IMAGE_SIZE) -> list[CalibratedCamera
         f = {k: _numbers(_need(c, k, f"{where}.{k}"), (), f"{where}.{k}") for k in ("fx", "fy", "cx", "cy")}
         if f["fx"] <= 0 or f["fy"] <= 0:
             raise CalibrationError(f"{where}.fx: focal lengths must be > 0")
-        R = _rotation(_numbers(_need(c, "R", f"{where}.R"), (3, 3), f"{where}.R"), f"{where}.R")
+        R = _rotation(_numbers(_need(c, "R", f"{where}.R"), (3, 3), f"{where}.R"), f"{where}.R",
+                      snap=snap_rotation)
         T = _numbers(_need(c, "T", f"{where}.T"), (3,), f"{where}.T")
-        k = _numbers(_need(c, "k", f"{where}.k"), (3,), f"{where}.k")
-        p = _numbers(_need(c, "p", f"{where}.p"), (2,), f"{where}.p")
+        k, p = (_numbers(_need(c, name, f"{where}.{name}") if require_distortion or name in c
+                         else np.zeros(n), (n,), f"{where}.{name}") for name, n in (("k", 3), ("p", 2)))
         K = np.array([[f["fx"], 0, f["cx"]], [0, f["fy"], f["cy"]], [0, 0, 1.0]])
         cams.append(CalibratedCamera(f"camera_{key}", K, R, T, int(image_size[0]), int(image_size[1]),
                                      np.array([k[0], k[1], p[0], p[1], k[2]])))
@@ -147,7 +154,8 @@ def read_licampose(path, image_size=DEFAULT_IMAGE_SIZE) -> list[CalibratedCamera
 UNITY_TO_ZUP = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=np.float64)
 
 
-def clip_matrix_projection(M, width: int, height: int) -> np.ndarray:
+def clip_matrix_projection(M, width: int = DEFAULT_IMAGE_SIZE[0],
+                           height: int = DEFAULT_IMAGE_SIZE[1]) -> np.ndarray:
     """3x4 map of z-up homogeneous points to homogeneous pixels of a Unity clip matrix (see the
     module doc; pixel coordinates exactly as the LiCamPose format states them)."""
     M = np.asarray(M, dtype=np.float64).reshape(4, 4)
