@@ -223,3 +223,27 @@ def test_calibration_whose_cameras_miss_the_area_is_refused(tmp_path):
     with pytest.raises(CalibrationError, match=r"c\.yaml: rig\.nodes\[0\]\.extrinsics: camera .* does not see"):
         import_rig(tmp_path / "c.yaml", "opencv", bounds=[-20, -15, -2, 2])
     assert yaml.safe_load(text.replace("%YAML:1.0\n", "").replace("!!opencv-matrix", ""))
+
+
+def test_one_licampose_reader_serves_the_rig_importer_and_the_pipeline_importer(tmp_path):
+    """read_licampose snaps a rounded R to the nearest rotation for rigs; the pipeline's importer
+    reads the same file through it keeping the file's R bit for bit, and cameras without k / p."""
+    from pipeline.io.licampose import cameras_from_calibration
+    from sim.rigs.calibration import read_licampose
+
+    R = np.eye(3)[[0, 2, 1]] * [[1], [1], [-1]]          # a proper rotation, then rounded by 4e-4
+    R_file = np.round(R + [[4e-4, 0, 0], [0, 0, 0], [0, 0, 0]], 6)
+    cal = {"0": {"R": R_file.tolist(), "T": [0.0, 1.0, 10.0], "fx": 1000.0, "fy": 1000.0, "cx": 1000.0,
+                 "cy": 700.0, "k": [0.1, 0.0, 0.0], "p": [0.0, 0.0]}}
+    path = tmp_path / "calibration.json"
+    path.write_text(json.dumps(cal))
+    rig_R = read_licampose(path)[0].R
+    assert np.abs(rig_R @ rig_R.T - np.eye(3)).max() < 1e-12 and not np.array_equal(rig_R, R_file)
+    cam = cameras_from_calibration(path)[0]
+    assert np.array_equal(cam.R, R_file) and not cam.dist.any()
+    assert cameras_from_calibration(path, apply_distortion=True)[0].dist.tolist() == [0.1, 0, 0, 0, 0]
+    del cal["0"]["k"], cal["0"]["p"]
+    path.write_text(json.dumps(cal))
+    assert not cameras_from_calibration(path, apply_distortion=True)[0].dist.any()
+    with pytest.raises(CalibrationError, match=r"0\.k: missing"):
+        read_licampose(path)
