@@ -5,11 +5,12 @@ points inside the (slightly enlarged) box; the pose cube is centred at the centr
 axis-aligned bounding box of those points (not the box centre), as in LiCamPose. Boxes are
 (cx, cy, cz, l, w, h, yaw): centre, length along the heading, width, height, yaw about z.
 
-`build_person_samples` is the one place that assembles PersonSamples from a frame's data, fed by
-ground-truth boxes, detector boxes, or per-person clouds; the dataset reader
-(sim.dataset.SimDataset.persons), the pose stages (pipeline.pose.samples.samples_from_frame) and
-inference (pipeline.pose.infer) call it. It lives in sim so that the dataset reader needs nothing
-from pipeline/.
+`build_person_samples` assembles PersonSamples from a frame's data, fed by ground-truth boxes,
+detector boxes, or per-person clouds; the pose stages (pipeline.pose.samples.samples_from_frame),
+inference (pipeline.pose.infer) and adaptation's label-free path (pipeline.adapt.data) call it.
+The dataset reader (sim.dataset.SimDataset.persons) crops with `person_crops` itself: its samples
+keep the stored float32 points, where the builder works in float64. It lives in sim so that the
+dataset reader needs nothing from pipeline/.
 """
 from __future__ import annotations
 

@@ -18,9 +18,8 @@ from typing import Callable
 import numpy as np
 
 from pipeline.adapt.association import AssociationConfig, associate
-from pipeline.crops import person_crops
-from pipeline.pose.samples import PersonSample
 from sim.errors import UserError
+from sim.persons import PersonSample, build_person_samples, person_crops
 
 
 @dataclass
@@ -60,17 +59,20 @@ def frame_samples(frame, boxes, cfg: TargetDataConfig, counts: dict | None = Non
     det2d, link = associate(boxes, [c.points for c in crops], list(frame.cameras), frame.detections,
                             cfg.association)
     counts["boxes"] = counts.get("boxes", 0) + len(crops)
+    # the one builder, fed the crops the association used (each box's points: cube centre as
+    # person_crops places it); person ids are the box indices, no labels
+    samples, _ = build_person_samples(list(frame.cameras), det2d, person_points=[c.points for c in crops],
+                                      frame_index=int(frame.index))
     out = []
-    for k, crop in enumerate(crops):
-        if len(crop.points) < cfg.min_points:
+    for k, (crop, sample) in enumerate(zip(crops, samples)):
+        if len(crop.points) < cfg.min_points:      # (min_points >= 1: every kept box has points)
             counts["few_points"] = counts.get("few_points", 0) + 1
             continue
         if int((link[k] >= 0).sum()) < max(cfg.min_views, 1):
             counts["no_detections"] = counts.get("no_detections", 0) + 1
             continue
-        out.append(PersonSample(points=crop.points, center=crop.center, cameras=list(frame.cameras),
-                                det2d=det2d[k], joints15=None, person_id=k, frame_index=int(frame.index),
-                                meta={"box": crop.box, "views": int((link[k] >= 0).sum())}))
+        sample.meta = {"box": crop.box, "views": int((link[k] >= 0).sum())}
+        out.append(sample)
     return out
 
 
