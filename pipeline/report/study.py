@@ -82,7 +82,7 @@ def scale_para(pose, pose_path, adapt, adapt_path) -> Para:
                     f"{c.get('test_persons')} test persons on the basketball rig ({pose_path})")
     if adapt is not None and isinstance(adapt.get("config"), dict):
         c = adapt["config"]
-        bits.append(f"adaptation: {c.get('epochs')} epochs, terms {c.get('terms')}, {c.get('test_persons')} "
+        bits.append(f"adaptation: {c.get('epochs')} epochs, loss terms {', '.join(map(str, c.get('terms') or []))}, {c.get('test_persons')} "
                     f"target test persons ({adapt_path})")
     scale = "; ".join(bits) if bits else "no pose or adaptation metrics yet"
     return Para("Ours are small CPU runs on simulated data (2 cores, minutes per stage): " + scale +
@@ -112,17 +112,17 @@ def supervised_section(d: Document, inp: Inputs, pose, pan):
     for doc, path, cmd in ((pose, inp.pose, RUN["pose"]), (pan, inp.pose_panoptic, RUN["pose_panoptic"])):
         if doc is None:
             d.add(Note(not_run(path, cmd)))
-    rigs = {}
+    rigs, read = {}, []
     for title, path in (("basketball rig", inp.pose_per_joint), ("panoptic rig", inp.pose_panoptic_per_joint)):
         rows_csv = read_csv(path, ("method", "joint", "mpjpe"))
         if rows_csv:
             rigs[title] = _per_joint(rows_csv, path)
+            read.append(str(path))
     if rigs:
         from pipeline.report.figures import per_joint_bars
 
         d.add(Figure("per_joint", per_joint_bars(rigs),
-                     "per-joint MPJPE of each method, in-rig (" + ", ".join(
-                         str(p) for p in (inp.pose_per_joint, inp.pose_panoptic_per_joint) if p) + ")"))
+                     "per-joint MPJPE of each method, in-rig (" + ", ".join(read) + ")"))
     else:
         d.add(Note(not_run(inp.pose_per_joint, RUN["pose"]) + ": no per-joint figure"))
 
