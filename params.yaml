@@ -243,6 +243,15 @@ detect:
     yaw_uniform: 0.2
     size_sigma: 0.12
     point_dropout: 0.4
+  background:
+    enabled: true
+    voxel_size: 0.2
+    window: 20
+    min_frames: 3
+    min_fraction: 0.5
+    min_extent: 2.0
+    grow: 1
+    floor_margin: 0.2
 pose:
   model: fast
   width: 16

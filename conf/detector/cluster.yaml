@@ -57,3 +57,12 @@ refiner:                    # second-stage PointNet box refinement (pipeline/det
   yaw_uniform: 0.2
   size_sigma: 0.12
   point_dropout: 0.4
+background:                 # static-background model for sequences (pipeline/detect/background.py)
+  enabled: true             # sequences only (the eval/pose/adapt stages), never a single frame
+  voxel_size: 0.2           # m; occupancy voxels over x, y and height above the ground
+  window: 20                # frames of history
+  min_frames: 3             # history before anything is removed (a single frame: nothing)
+  min_fraction: 0.5         # a voxel occupied in >= this fraction of the history is static ...
+  min_extent: 2.0           # ... and removed when its connected structure spans >= 2 m in x or y
+  grow: 1                   # voxels the removed structure grows by (its sparsely seen fringe)
+  floor_margin: 0.2         # m; lower points (the floor) are always kept

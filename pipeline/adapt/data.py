@@ -101,7 +101,14 @@ def target_samples(ds, boxes_fn: Callable, cfg: TargetDataConfig | None = None, 
 
 
 def detector_boxes(detector) -> Callable:
-    """boxes_fn for target_samples from a detector with the pipeline.detect call signature."""
+    """boxes_fn for target_samples from a detector with the pipeline.detect call signature. The
+    frames of one call are one sequence in time order, so the detector runs behind its static-
+    background model (pipeline.detect.background, the detector's `cfg.background`; a fresh one
+    per call)."""
+    from pipeline.detect.background import sequence_detector
+
+    detector = sequence_detector(detector)
+
     def boxes(frame):
         det = detector(np.asarray(frame.points, np.float32), np.asarray(frame.point_intensity, np.float32))
         return det.boxes

@@ -3,6 +3,10 @@
 
     python -m pipeline.detect.bench [--threads 2] [--checkpoint data/detect/pointpillars.pt]
 
+`detect_background_latency_ms` is PointPillars behind the static-background model
+(pipeline.detect.background) with a full history: the same frame every call, so every voxel is
+static, the model's worst case (the largest structures to label).
+
 prints `name: value` lines. Two torch threads by default, the target's "2 CPU cores" (session 4 on
 the 2-core VM: 58-79 ms at 2 threads, 83-107 at 1); on a machine busy with other work, two
 threads can be slower than one (sessions 1-2 measured 2-3x), so `--threads 1` is the check there
@@ -85,11 +89,22 @@ def _run(repeats: int, checkpoint) -> dict[str, float]:
     cluster = ClusterDetector(DetectorConfig().validate())
     pp_median, pp_min, pp_cpu = _times_ms(lambda: pointpillars(frame.points, frame.point_intensity), repeats)
     cl_median, cl_min, cl_cpu = _times_ms(lambda: cluster(frame.points, frame.point_intensity), repeats)
+    from .background import SequenceDetector
+    from .config import BackgroundConfig
+    background = BackgroundConfig(enabled=True)
+    sequence = SequenceDetector(pointpillars, background)
+    for _ in range(background.window):              # a full history before timing
+        sequence(frame.points, frame.point_intensity)
+    bg_median, bg_min, bg_cpu = _times_ms(lambda: sequence(frame.points, frame.point_intensity), repeats)
     figures = {
         "detect_points": float(len(frame.points)),
         "detect_latency_ms": pp_median,
         "detect_latency_min_ms": pp_min,
         "detect_latency_cpu_ms": pp_cpu,
+        "detect_background_latency_ms": bg_median,
+        "detect_background_latency_min_ms": bg_min,
+        "detect_background_latency_cpu_ms": bg_cpu,
+        "detect_background_removed_points": float(sequence.last_removed),
         "detect_cluster_latency_ms": cl_median,
         "detect_cluster_latency_min_ms": cl_min,
         "detect_cluster_latency_cpu_ms": cl_cpu,

@@ -85,6 +85,57 @@ class RefinerConfig:
 
 
 @dataclass
+class BackgroundConfig:
+    """Static-background model (pipeline.detect.background); composed under detect.background.
+
+    A fixed rig sees the same walls and props in every frame: a voxel occupied in at least
+    `min_fraction` of the last `window` frames of the sequence is background, and the points of
+    the current frame in such voxels are removed before detection (causal: frame i uses frames
+    < i only; nothing is removed before `min_frames` frames of history, so one frame is unchanged)."""
+    enabled: bool = True            # on: the default study's basketball and panoptic test splits
+                                    # score the same, cross-rig MOTA rises (docs/detection.md)
+    voxel_size: float = 0.2         # m, side of the occupancy voxels (x, y, height above ground)
+    window: int = 20                # frames of history kept
+    min_frames: int = 3             # history needed before any point is removed
+    min_fraction: float = 0.5       # of the history frames a voxel must be occupied in
+    floor_margin: float = 0.2       # m; points lower than this above the ground are never removed
+                                    # (both detectors fit the floor; PointPillars counts it per cell)
+    min_extent: float = 2.0         # m; a static structure (connected background voxels) narrower
+                                    # than this in x and y is kept: it may be a person standing
+                                    # still (0 = remove every background voxel)
+    grow: int = 1                   # voxels a removed structure is grown by: its sparsely seen
+                                    # fringe would otherwise be left as person-sized fragments
+
+    def validate(self) -> "BackgroundConfig":
+        if not isinstance(self.enabled, bool):
+            raise ConfigError(f"detect.background.enabled: must be true or false, got {self.enabled!r}")
+        for name, kind in (("voxel_size", float), ("window", int), ("min_frames", int),
+                           ("min_fraction", float), ("floor_margin", float), ("min_extent", float),
+                           ("grow", int)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+                    kind is int and not float(value).is_integer()):
+                raise ConfigError(f"detect.background.{name}: must be a{'n integer' if kind is int else ' number'}, "
+                                  f"got {value!r}")
+        if not 0.05 <= self.voxel_size <= 2.0:
+            raise ConfigError(f"detect.background.voxel_size: must be in [0.05, 2.0] m, got {self.voxel_size}")
+        if self.window < 1:
+            raise ConfigError(f"detect.background.window: must be >= 1, got {self.window}")
+        if not 1 <= self.min_frames <= self.window:
+            raise ConfigError(f"detect.background.min_frames: must be in [1, window={self.window}], "
+                              f"got {self.min_frames}")
+        if not 0.0 < self.min_fraction <= 1.0:
+            raise ConfigError(f"detect.background.min_fraction: must be in (0, 1], got {self.min_fraction}")
+        if self.floor_margin < 0:
+            raise ConfigError(f"detect.background.floor_margin: must be >= 0, got {self.floor_margin}")
+        if not 0 <= self.grow <= 5:
+            raise ConfigError(f"detect.background.grow: must be in [0, 5] voxels, got {self.grow}")
+        if self.min_extent < 0:
+            raise ConfigError(f"detect.background.min_extent: must be >= 0, got {self.min_extent}")
+        return self
+
+
+@dataclass
 class DetectorConfig:
     """PointPillars (centre-based head) for the person class, its training and post-processing.
 
@@ -127,12 +178,15 @@ class DetectorConfig:
     aug_copy_paste: int = 4             # people pasted per frame from a bank of training crops
     cluster: ClusterConfig = field(default_factory=ClusterConfig)
     refiner: RefinerConfig = field(default_factory=RefinerConfig)   # second stage (PointPillars)
+    background: BackgroundConfig = field(default_factory=BackgroundConfig)   # sequences only
 
     def __post_init__(self):
         if isinstance(self.cluster, dict):
             self.cluster = ClusterConfig(**self.cluster)
         if isinstance(self.refiner, dict):
             self.refiner = RefinerConfig(**self.refiner)
+        if isinstance(self.background, dict):
+            self.background = BackgroundConfig(**self.background)
         for name in ("x_range", "y_range", "z_range", "aug_scale", "backbone_channels"):
             value = getattr(self, name)
             kind = int if name == "backbone_channels" else float
@@ -192,6 +246,7 @@ class DetectorConfig:
             raise ConfigError(f"detect.heatmap_sigma: must be > 0, got {self.heatmap_sigma}")
         self.cluster.validate()
         self.refiner.validate()
+        self.background.validate()
         return self
 
     def to_dict(self) -> dict[str, Any]:
@@ -210,7 +265,8 @@ class DetectorConfig:
         if unknown:
             raise ConfigError(f"detect.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})")
         nested = {}
-        for key, kind in (("cluster", ClusterConfig), ("refiner", RefinerConfig)):
+        for key, kind in (("cluster", ClusterConfig), ("refiner", RefinerConfig),
+                          ("background", BackgroundConfig)):
             section = values.pop(key, None) or {}
             if not isinstance(section, dict):
                 raise ConfigError(f"detect.{key}: must be a mapping of {kind.__name__} fields")

@@ -82,28 +82,17 @@ def _tracking(detections, gt_tracks, times, cfg: DetectorConfig) -> dict:
     return {"MOTA": round(100 * m.mota, 3), "IDF1": round(100 * m.idf1, 3), "id_switches": m.id_switches}
 
 
-def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *,
-             dataset_factory: Callable = _sim_dataset, methods=("pointpillars", "cluster")) -> dict:
-    """Evaluate each method on every frame of the test split; writes the metrics JSON and the PR CSV."""
-    from . import make_detector
-    detectors = {}       # first: a missing or unreadable checkpoint fails before any data is read
-    for method in methods:
-        if method == "pointpillars":
-            if not Path(checkpoint).is_file():
-                raise UserError(f"{checkpoint}: no trained detector (run the detect_train stage)")
-            # AP ranks all detections: keep low-scored ones (tracking applies cfg.score_threshold)
-            detectors[method] = make_detector(method, checkpoint=checkpoint, x_range=cfg.x_range,
-                                              y_range=cfg.y_range, score_threshold=AP_SCORE_THRESHOLD)
-        else:
-            detectors[method] = make_detector(method, cfg)
-    dataset = dataset_factory(test_dir)
+def score_sequence(dataset, detectors: dict, cfg: DetectorConfig, name) -> tuple[dict, list]:
+    """Run each detector (name -> callable, e.g. a sequence_detector wrapper made for this
+    sequence) on every frame of `dataset` in index (time) order; returns ({name: AP, counts,
+    latency, tracking}, PR rows). The one scoring path of `detect_eval` and `pipeline.detect.rigs`."""
     if len(dataset) == 0:
-        raise DatasetError(f"{test_dir}: the test split is empty")
+        raise DatasetError(f"{name}: the test split is empty")
     results, ground_truth, gt_tracks, times = {m: [] for m in detectors}, [], [], []
     seconds = {m: 0.0 for m in detectors}
     for i in range(len(dataset)):
         frame = dataset.frame(i, labels=True)
-        points, intensity, boxes = frame_arrays(frame, name=f"{test_dir} frame {i}")
+        points, intensity, boxes = frame_arrays(frame, name=f"{name} frame {i}")
         ground_truth.append(boxes)
         ids = getattr(frame, "person_ids", None)
         gt_tracks.append((boxes, np.arange(len(boxes)) if ids is None else np.asarray(ids)))
@@ -124,6 +113,37 @@ def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *
         for key, r in aps.items():
             recall, precision = _thin(r.recall, r.precision)
             rows += [(method, r.iou_threshold, r.mode, float(a), float(b)) for a, b in zip(recall, precision)]
+    return metrics, rows
+
+
+def eval_detectors(cfg: DetectorConfig, checkpoint, methods=("pointpillars", "cluster")) -> dict:
+    """The detectors `detect_eval` scores, by method name: PointPillars from `checkpoint` with the
+    params' x/y range and a low score threshold (AP ranks all detections; tracking applies
+    cfg.score_threshold), the clustering baseline from `cfg`. A missing checkpoint is a UserError."""
+    from . import make_detector
+    detectors = {}
+    for method in methods:
+        if method == "pointpillars":
+            if not Path(checkpoint).is_file():
+                raise UserError(f"{checkpoint}: no trained detector (run the detect_train stage)")
+            detectors[method] = make_detector(method, checkpoint=checkpoint, x_range=cfg.x_range,
+                                              y_range=cfg.y_range, score_threshold=AP_SCORE_THRESHOLD)
+        else:
+            detectors[method] = make_detector(method, cfg)
+    return detectors
+
+
+def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *,
+             dataset_factory: Callable = _sim_dataset, methods=("pointpillars", "cluster")) -> dict:
+    """Evaluate each method on every frame of the test split, with the static-background model
+    when `detect.background.enabled` (the split is one sequence); writes the metrics JSON and the
+    PR CSV."""
+    from .background import sequence_detector
+    # first: a missing or unreadable checkpoint fails before any data is read
+    detectors = eval_detectors(cfg, checkpoint, methods)
+    dataset = dataset_factory(test_dir)
+    metrics, rows = score_sequence(dataset, {m: sequence_detector(d, cfg.background) for m, d in detectors.items()},
+                                   cfg, test_dir)
     metrics["num_frames"] = len(dataset)
     write_text_atomic(metrics_path, json.dumps(metrics, indent=2) + "\n")
     with atomic_path(pr_path) as tmp, tmp.open("w", newline="") as fh:
