@@ -35,6 +35,7 @@ stages:
       - data/sim/test
       - data/sim/target_adapt
       - data/sim/target_test
+      - data/sim/target_train
 
   detect_train:
     cmd: python -m pipeline.detect.stage train --params params.yaml --train data/sim/train data/sim/train_01 data/sim/train_02 data/sim/train_03 data/sim/train_04 --out data/detect
@@ -102,6 +103,44 @@ stages:
           y: mpjpe
           template: bar_horizontal
 
+  # The panoptic rig trained and tested in-rig (pose_runs.panoptic): the second in-rig row of the
+  # pose table and the adaptation study's supervised oracle.
+  pretrain_panoptic:
+    cmd: python -m pipeline.pose.stage pretrain --params params.yaml --run panoptic
+    deps:
+      - pipeline/pose
+      - pipeline/crops.py
+      - data/sim/target_train
+    params:
+      - pose
+      - pose_runs.panoptic
+    outs:
+      - data/pose_panoptic
+
+  evaluate_panoptic:
+    cmd: python -m pipeline.pose.stage evaluate --params params.yaml --run panoptic
+    deps:
+      - pipeline/pose
+      - pipeline/baselines
+      - pipeline/metrics.py
+      - pipeline/crops.py
+      - pipeline/detect
+      - data/pose_panoptic
+      - data/sim/target_test
+      - data/detect/pointpillars.pt
+    params:
+      - pose
+      - pose_runs.panoptic
+    metrics:
+      - metrics/pose_panoptic.json:
+          cache: false
+    plots:
+      - metrics/pose_panoptic_per_joint.csv:
+          cache: false
+          x: joint
+          y: mpjpe
+          template: bar_horizontal
+
   # Unsupervised adaptation of the pretrained networks to the target rig (pose.adapt), then the
   # target test split: DLT, direct transfer, adapted and a supervised oracle on the same persons.
   adapt:
@@ -126,6 +165,7 @@ stages:
       - pipeline/metrics.py
       - data/pose
       - data/adapt
+      - data/pose_panoptic
       - data/detect/pointpillars.pt
       - data/sim/target_test
     params:

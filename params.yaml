@@ -330,7 +330,7 @@ pose:
     min_points: 1
     max_persons: 400
     max_test_persons: 400
-    oracle: true
+    oracle_dir: data/pose_panoptic
 seed: 0
 frames: 20
 fps: 10.0
@@ -368,6 +368,131 @@ splits:
     images: false
   target_test:
     seed: 3000
-    frames: 10
+    frames: 20
     rig: panoptic
     images: false
+  target_train:
+    seed: 5
+    frames: 60
+    rig: panoptic
+    images: false
+pose_runs:
+  panoptic:
+    train_data: data/sim/target_train
+    test_data: data/sim/target_test
+    out_dir: data/pose_panoptic
+    metrics: metrics/pose_panoptic.json
+    per_joint_csv: metrics/pose_panoptic_per_joint.csv
+  random_rigs:
+    variants:
+    - fused
+    - camera_only
+    train_data:
+    - data/sim_random/random_00
+    - data/sim_random/random_01
+    - data/sim_random/random_02
+    - data/sim_random/random_03
+    - data/sim_random/random_04
+    - data/sim_random/random_05
+    - data/sim_random/random_06
+    - data/sim_random/random_07
+    max_train_persons: 960
+    train:
+      epochs: 6
+    test_data: data/sim/target_test
+    out_dir: data/pose_random_rigs
+    metrics: metrics/pose_random_rigs_panoptic.json
+    per_joint_csv: metrics/pose_random_rigs_panoptic_per_joint.csv
+  random_rigs_on_basketball:
+    variants:
+    - fused
+    - camera_only
+    test_data: data/sim/test
+    out_dir: data/pose_random_rigs
+    metrics: metrics/pose_random_rigs_basketball.json
+    per_joint_csv: metrics/pose_random_rigs_basketball_per_joint.csv
+random_rig_splits:
+  random_00:
+    seed: 100
+    frames: 30
+    rig: random
+    images: false
+  random_01:
+    seed: 101
+    frames: 30
+    rig: random
+    images: false
+  random_02:
+    seed: 102
+    frames: 30
+    rig: random
+    images: false
+  random_03:
+    seed: 103
+    frames: 30
+    rig: random
+    images: false
+  random_04:
+    seed: 104
+    frames: 30
+    rig: random
+    images: false
+  random_05:
+    seed: 105
+    frames: 30
+    rig: random
+    images: false
+  random_06:
+    seed: 106
+    frames: 30
+    rig: random
+    images: false
+  random_07:
+    seed: 107
+    frames: 30
+    rig: random
+    images: false
+detect_rig_splits:
+  basketball:
+    seed: 910
+    frames: 15
+    rig: basketball
+    images: false
+  panoptic:
+    seed: 911
+    frames: 15
+    rig: panoptic
+    images: false
+  mvor:
+    seed: 912
+    frames: 15
+    rig: mvor
+    images: false
+  heterogeneous:
+    seed: 913
+    frames: 15
+    rig: heterogeneous
+    images: false
+  random_900:
+    seed: 900
+    frames: 15
+    rig: random
+    images: false
+  random_901:
+    seed: 901
+    frames: 15
+    rig: random
+    images: false
+    set:
+      rig.props:
+      - benches
+      - equipment
+  random_902:
+    seed: 902
+    frames: 15
+    rig: random
+    images: false
+    set:
+      rig.props:
+      - benches
+      - equipment

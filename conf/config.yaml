@@ -38,7 +38,7 @@ raycast_faces: 4000      # triangles of each body's ray-casting proxy (0 = the f
 # train_01..04: four more sequences (40 more avatars) for the detector only, without camera images
 # (cheap: LiDAR at ~12 frames/s); body variety is what the box refiner learns from (docs/detection.md:
 # on validation sequences AP70 3D rose from 53/69/74 to 66/67/77 with them, AP50 81 -> 97 on the
-# hardest). The pose stage trains on `train` only.
+# hardest).
 splits:
   train: {seed: 0, frames: 60}
   train_01: {seed: 1, frames: 60, images: false}
@@ -49,7 +49,10 @@ splits:
   # target rig of the adaptation study (pipeline.adapt.stage): the panoptic preset, unseen seeds;
   # target_adapt is read without labels, target_test is its labelled test split
   target_adapt: {seed: 2000, frames: 20, rig: panoptic, images: false}
-  target_test: {seed: 3000, frames: 10, rig: panoptic, images: false}
+  target_test: {seed: 3000, frames: 20, rig: panoptic, images: false}
+  # labelled training split of the target rig (seed 5): the in-rig panoptic row of the pose table, which is
+  # also the adaptation study's supervised oracle (pose_runs.panoptic)
+  target_train: {seed: 5, frames: 60, rig: panoptic, images: false}
 
 # The default study must finish in ~20 minutes on 2 CPU cores: the detector sees 300 frames
 # (train + train_01..04) for 8 epochs (600 steps) and its box refiner their 3,000 persons for 16
@@ -128,4 +131,62 @@ pose:
     min_points: 1                        # boxes with fewer LiDAR points are skipped (counted)
     max_persons: 400
     max_test_persons: 400
-    oracle: true                         # also train a supervised oracle with the target's labels
+    oracle_dir: data/pose_panoptic       # the supervised oracle: the in-rig run pose_runs.panoptic
+
+# Further runs of the pose stage (`python -m pipeline.pose.stage pretrain|evaluate --run NAME`):
+# each is the `pose` section above with these keys replaced (nested sections key by key).
+pose_runs:
+  # the panoptic rig trained and tested in-rig (its own labelled split; test = the adaptation
+  # study's target test split): the second in-rig row, and the adaptation's supervised oracle
+  panoptic:
+    train_data: data/sim/target_train
+    test_data: data/sim/target_test
+    out_dir: data/pose_panoptic
+    metrics: metrics/pose_panoptic.json
+    per_joint_csv: metrics/pose_panoptic_per_joint.csv
+  # Experiment "pretrain on randomised rigs" (experiments/random_rigs/dvc.yaml, not part of the
+  # default `dvc repro`): the same networks trained only on random_rig_splits (a new rig per
+  # sequence, none of them a preset), tested on rigs they never saw
+  random_rigs:
+    variants: [fused, camera_only]
+    train_data: [data/sim_random/random_00, data/sim_random/random_01, data/sim_random/random_02,
+                 data/sim_random/random_03, data/sim_random/random_04, data/sim_random/random_05,
+                 data/sim_random/random_06, data/sim_random/random_07]
+    max_train_persons: 960
+    train: {epochs: 6}
+    test_data: data/sim/target_test
+    out_dir: data/pose_random_rigs
+    metrics: metrics/pose_random_rigs_panoptic.json
+    per_joint_csv: metrics/pose_random_rigs_panoptic_per_joint.csv
+  random_rigs_on_basketball:        # the same checkpoints, tested on the basketball test split
+    variants: [fused, camera_only]
+    test_data: data/sim/test
+    out_dir: data/pose_random_rigs
+    metrics: metrics/pose_random_rigs_basketball.json
+    per_joint_csv: metrics/pose_random_rigs_basketball_per_joint.csv
+
+# The random-rig experiment's sequences (python -m sim.stage --section random_rig_splits): rig=random
+# draws each sequence's own node count, layout, cameras and LiDAR models from its seed
+random_rig_splits:
+  random_00: {seed: 100, frames: 30, rig: random, images: false}
+  random_01: {seed: 101, frames: 30, rig: random, images: false}
+  random_02: {seed: 102, frames: 30, rig: random, images: false}
+  random_03: {seed: 103, frames: 30, rig: random, images: false}
+  random_04: {seed: 104, frames: 30, rig: random, images: false}
+  random_05: {seed: 105, frames: 30, rig: random, images: false}
+  random_06: {seed: 106, frames: 30, rig: random, images: false}
+  random_07: {seed: 107, frames: 30, rig: random, images: false}
+
+# The cross-rig detection experiment's sequences (experiments/detect_rigs/dvc.yaml, issue 14; not
+# part of the default `dvc repro`): one short test sequence per rig preset and three randomised
+# rigs, all with seeds no training split uses; random_901/902 also carry static clutter (benches,
+# operating-room equipment: people-sized negatives). `python -m pipeline.detect.rigs` scores both
+# detectors, with and without the static-background model, on each of them.
+detect_rig_splits:
+  basketball: {seed: 910, frames: 15, rig: basketball, images: false}
+  panoptic: {seed: 911, frames: 15, rig: panoptic, images: false}
+  mvor: {seed: 912, frames: 15, rig: mvor, images: false}
+  heterogeneous: {seed: 913, frames: 15, rig: heterogeneous, images: false}
+  random_900: {seed: 900, frames: 15, rig: random, images: false}
+  random_901: {seed: 901, frames: 15, rig: random, images: false, set: {rig.props: [benches, equipment]}}
+  random_902: {seed: 902, frames: 15, rig: random, images: false, set: {rig.props: [benches, equipment]}}

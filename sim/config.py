@@ -486,7 +486,13 @@ def check_group_overrides(overrides) -> None:
 
 
 # Sections of the composed config that belong to the pipeline, not the simulator.
-PIPELINE_SECTIONS = ("detect", "pose")
+PIPELINE_SECTIONS = ("detect", "pose", "pose_runs")
+
+
+def _simulator_key(key) -> bool:
+    """A top-level key the simulator validates: not a pipeline section, not Hydra's, and not an
+    experiment's own list of splits (`<name>_splits`, read by `python -m sim.stage --section`)."""
+    return key not in PIPELINE_SECTIONS and key != "hydra" and not str(key).endswith("_splits")
 
 
 def load_config(cfg) -> SimConfig:
@@ -498,7 +504,7 @@ def load_config(cfg) -> SimConfig:
             cfg = OmegaConf.to_container(cfg, resolve=True)
     except ImportError:  # pragma: no cover
         pass
-    data = {k: v for k, v in dict(cfg).items() if k not in PIPELINE_SECTIONS and k != "hydra"}
+    data = {k: v for k, v in dict(cfg).items() if _simulator_key(k)}
     for key in ("rig", "lidar", "avatars", "motion", "render"):
         if key not in data:
             raise ConfigError(f"{key}: missing config section")

@@ -108,24 +108,24 @@ def split_params(params: dict, name: str, split: dict, out_root) -> dict:
     return cfg
 
 
-def split_configs(params: dict, out_root) -> list:
-    """Validated SimConfigs of every split (ConfigError naming the split and key on the first
-    problem): nothing is simulated before all of them are known to be valid."""
+def split_configs(params: dict, out_root, section: str = "splits") -> list:
+    """Validated SimConfigs of every split under `section` (ConfigError naming the split and key
+    on the first problem): nothing is simulated before all of them are known to be valid."""
     from sim.config import ConfigError, SplitConfig, build_dataclass, load_config
     from sim.preflight import preflight
 
-    splits = params.get("splits") or {}
+    splits = params.get(section) or {}
     if not isinstance(splits, dict) or not splits:
-        raise ConfigError("splits: no splits to simulate")
+        raise ConfigError(f"{section}: no splits to simulate")
     for name, split in splits.items():  # the splits' own keys first
-        build_dataclass(SplitConfig, split, f"splits.{name}")
+        build_dataclass(SplitConfig, split, f"{section}.{name}")
     configs = []
     for name, split in splits.items():
         data = split_params(params, name, split, out_root)  # its errors name splits.<name>.set...
         try:
             sim_cfg = load_config(data)
         except ConfigError as e:
-            raise ConfigError(f"splits.{name}: {e}") from None
+            raise ConfigError(f"{section}.{name}: {e}") from None
         preflight(sim_cfg)  # what the keys imply (rays, memory, disk, ...): sim/preflight.py
         configs.append(sim_cfg)
     return configs
@@ -136,6 +136,8 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--out-root", default="data/sim")
+    ap.add_argument("--section", default="splits",
+                    help="the params key that lists the splits (an experiment's own, e.g. random_rig_splits)")
     args = ap.parse_args(argv)
     from sim.config import ConfigError
     from sim.generate import generate_dataset
@@ -147,7 +149,7 @@ def main(argv=None) -> None:
     if not isinstance(params, dict):
         raise ConfigError(f"{args.params}: expected a mapping of config sections")
     try:
-        configs = split_configs(params, args.out_root)
+        configs = split_configs(params, args.out_root, args.section)
     except ConfigError as e:
         raise ConfigError(f"{args.params}: {e}") from None
     for sim_cfg in configs:

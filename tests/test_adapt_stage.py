@@ -31,7 +31,10 @@ def study(tmp_path_factory):
                        "max_train_persons": 8,
                        "adapt": {"target_data": str(data), "test_data": str(data), "out_dir": str(root / "adapt"),
                                  "metrics": str(root / "metrics" / "adapt.json"), "epochs": 1, "batch_size": 2,
-                                 "progress": False}}}
+                                 "progress": False, "oracle_dir": str(root / "oracle")}},
+              # the oracle: the pose stage's in-rig run on the target's labelled data
+              "pose_runs": {"target": {"train_data": str(data), "out_dir": str(root / "oracle"),
+                                       "train": {"seed": 3}}}}
     path = root / "params.yaml"
     path.write_text(yaml.safe_dump(params))
     return root, path
@@ -39,9 +42,16 @@ def study(tmp_path_factory):
 
 def test_adapt_then_evaluate_writes_the_metrics(study):
     root, params = study
+    from pipeline.pose.stage import load_stage_config
+    from pipeline.pose.stage import main as pose_main
+
+    run = load_stage_config(params, "target")   # pose_runs.target merged over pose, key by key
+    assert run.train.seed == 3 and run.train.batch_size == 2 and run.out_dir == str(root / "oracle")
+    pose_main(["pretrain", "--params", str(params), "--run", "target"])
     main(["adapt", "--params", str(params)])
-    for name in ("fused", "camera_only", "oracle_fused", "oracle_camera_only"):
+    for name in ("fused", "camera_only"):
         assert (root / "adapt" / f"{name}.pt").is_file(), name
+        assert (root / "oracle" / f"{name}.pt").is_file(), name
     log = json.loads((root / "adapt" / "adapt_log.json").read_text())
     assert log["used"] >= 4 and log["crops"] == "clustering baseline"
     main(["evaluate", "--params", str(params)])
@@ -55,7 +65,14 @@ def test_adapt_then_evaluate_writes_the_metrics(study):
     lam = e["fused"]["direct"]["by_lambda"]
     assert [r["kept_fraction"] for r in lam] == sorted(r["kept_fraction"] for r in lam)   # more kept as lambda grows
     assert lam[-1]["kept_fraction"] == 1.0 and -1 <= e["fused"]["direct"]["spearman_max_entropy_vs_mpjpe"] <= 1
-    assert len(e["fused"]["epochs"]) == 1
+    assert len(e["fused"]["epochs"]) == 1 and e["fused"]["epochs"][0]["test_mpjpe"] > 0
+    # the epoch-1 snapshot is the adapted model (1 epoch): the same figure as the adapted row
+    assert e["fused"]["epochs"][0]["test_mpjpe"] == m["target"]["adapted"]["mpjpe"]
+    rows = (root / "metrics" / "adapt_persons.csv").read_text().splitlines()
+    assert rows[0] == "variant,model,person,max_entropy,mpjpe"
+    assert len(rows) == 1 + 2 * 2 * m["config"]["test_persons"]    # 2 variants x (direct, adapted)
+    assert (root / "metrics" / "adapt_lambda.csv").read_text().count("fused_direct") == len(lam)
+    assert (root / "metrics" / "adapt_epochs.csv").read_text().splitlines()[1].startswith("fused,1,")
 
 
 def test_bad_config_is_one_line(study, tmp_path):
@@ -82,6 +99,9 @@ def test_bad_config_is_one_line(study, tmp_path):
     r = subprocess.run([sys.executable, "-m", "pipeline.adapt.stage", "adapt", "--params", str(bad)],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "fused.pt: checkpoint has cube.grid = 16" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "pipeline.pose.stage", "pretrain", "--params", str(params),
+                        "--run", "nosuch"], capture_output=True, text=True)
+    assert r.returncode == 2 and "pose_runs.nosuch: no such run (known: ['target'])" in r.stderr
 
 
 def test_committed_params_hold_the_adapt_section():

@@ -218,3 +218,56 @@ def test_batched_encoding_matches_the_numpy_reference():
         # the one-sample API is the same code
         np.testing.assert_allclose(heatmap_volume(s.cameras, s.det2d, s.center, cube), vol[b], atol=1e-6)
     assert occ[2].sum() == 0 and occ[0].sum() > 0
+
+
+def _width_across_ray_m(cube, distance):
+    """Width (weighted std, metres) of a one-view heatmap volume across the viewing ray, for a joint
+    at the cube centre seen by a camera `distance` m away along -x."""
+    c = np.array([0.0, 0.0, 1.0])
+    cam = Camera.look_at([distance, 0.0, 1.0], c, 1920, 1080, fx=1000.0)
+    det = np.full((1, 15, 3), np.nan)
+    det[0, :] = [*cam.project(c[None])[0][0], 1.0]
+    hm = heatmap_volume([cam], det, c, cube)[0]
+    g = cube.grid // 2
+    prof = hm[g, :, g]                              # along world y, through the centre
+    y = cube_nodes(c, cube)[g, :, g, 1] - c[1]
+    return float(np.sqrt((prof * y ** 2).sum() / prof.sum()))
+
+
+def test_metric_sigma_gives_the_same_evidence_width_at_any_distance():
+    """sigma_m: the back-projected Gaussian has the same width in the cube for a near and a far
+    camera (rig-invariant input); in pixel mode it grows with the distance."""
+    metric = CubeConfig(grid=48, sigma_m=0.1)
+    near, far = _width_across_ray_m(metric, 4.0), _width_across_ray_m(metric, 16.0)
+    assert abs(near - 0.1) < 0.015 and abs(far - 0.1) < 0.015
+    px = CubeConfig(grid=48, sigma=2.0)
+    assert _width_across_ray_m(px, 16.0) > 2.5 * _width_across_ray_m(px, 4.0)
+    with pytest.raises(ValueError, match="sigma_m"):
+        CubeConfig(sigma_m=-1.0)
+
+
+def test_lidar_stats_features_count_points_and_keep_their_sub_voxel_offset():
+    import torch
+
+    from pipeline.pose.estimator import PoseEstimator
+    from pipeline.pose.nets import PoseModelConfig
+    from pipeline.pose.volume import occupancy_volumes
+
+    cube = CubeConfig(grid=24, lidar_features="stats")
+    c = np.array([0.0, 0.0, 1.0])
+    node = cube_nodes(c, cube)[3, 4, 5]
+    shift = np.array([0.2, -0.3, 0.1]) * cube.spacing
+    pts = np.stack([node + shift, node + shift, node + shift, cube_nodes(c, cube)[10, 10, 10], [np.nan, 0, 0]])
+    vol = occupancy_volumes(torch.tensor(pts), torch.zeros(len(pts), dtype=torch.int64),
+                            torch.tensor(c[None]), cube)[0].numpy()
+    assert vol.shape == (5, 24, 24, 24)
+    np.testing.assert_array_equal(vol[0], lidar_occupancy(pts, c, CubeConfig(grid=24)))  # channel 0 = occupancy
+    assert np.isclose(vol[1, 3, 4, 5], np.log1p(3) / np.log1p(16)) and np.isclose(vol[1, 10, 10, 10], np.log1p(1) / np.log1p(16))
+    np.testing.assert_allclose(vol[2:, 3, 4, 5], [0.2, -0.3, 0.1], atol=1e-5)
+    assert np.allclose(vol[2:, 10, 10, 10], 0, atol=1e-5) and vol[1].sum() > 0 and vol[:, 0, 0, 0].sum() == 0
+    # the network takes as many LiDAR channels as the cube's features have
+    est = PoseEstimator(PoseModelConfig(width=4), CubeConfig(grid=8, lidar_features="stats"))
+    j, _ = est(torch.zeros(2, 5, 8, 8, 8), torch.zeros(2, 15, 8, 8, 8), torch.zeros(2, 3))
+    assert j.shape == (2, 15, 3)
+    with pytest.raises(ValueError, match="lidar_features"):
+        CubeConfig(lidar_features="intensity")

@@ -12,8 +12,9 @@ or grouping of 2D detections by person are read), boxes from the detector (Point
 pose.detector_checkpoint, else the clustering baseline), each box linked to each view's unordered
 2D detections (pipeline.adapt.association), then adapts every variant in `variants` from its
 pretrained checkpoint (pipeline.adapt.loop) into <out_dir>/<variant>.pt, resumable per epoch.
-With `oracle: true` it also trains the supervised oracle: the same network trained from scratch
-with the target's labels (ground-truth boxes of `target_data`), <out_dir>/oracle_<variant>.pt.
+The supervised oracle is not trained here: it is the in-rig run of the pose stage on the target
+rig's labelled training split (`pose_runs.panoptic` of the default study, its checkpoints in
+`oracle_dir`), so the adaptation study and the in-rig table share one model.
 
 evaluate: on the labelled `test_data` (same rig), the persons the detector finds (each matched to a
 labelled person by bird's-eye centre distance <= pose.detector_match_m) with their associated 2D
@@ -23,7 +24,9 @@ detections, so every method sees the same persons and inputs: DLT triangulation,
 entries are those of the first variant (the fused model by default). Beside it,
 <metrics stem>_entropy.json: per variant, for direct and adapted, the Spearman correlation of the
 per-person maximum joint entropy with the per-person MPJPE and, per lambda, the fraction of persons
-kept and their MPJPE; and per adaptation epoch the number of pseudo-labels that passed the gate.
+kept and their MPJPE; and per adaptation epoch the number of pseudo-labels that passed the gate and
+the test MPJPE of that epoch's weights (<out_dir>/epochs/). The same as flat CSVs for DVC plots:
+<stem>_persons.csv (per test person: max entropy, MPJPE), <stem>_lambda.csv, <stem>_epochs.csv.
 """
 from __future__ import annotations
 
@@ -60,7 +63,7 @@ class AdaptStageConfig:
     min_points: int = 1
     max_persons: int = 400
     max_test_persons: int = 400
-    oracle: bool = True
+    oracle_dir: str = ""   # <oracle_dir>/<variant>.pt: supervised in-rig checkpoints ("" = no oracle row)
 
     def __post_init__(self):
         self.validate()
@@ -75,6 +78,8 @@ class AdaptStageConfig:
         for k in ("target_data", "test_data", "out_dir", "metrics"):
             if not isinstance(getattr(self, k), str) or not getattr(self, k):
                 raise ValueError(f"{k}: must be a non-empty path, got {getattr(self, k)!r}")
+        if not isinstance(self.oracle_dir, str):
+            raise ValueError(f"oracle_dir: must be a path or '' (no oracle), got {self.oracle_dir!r}")
         if self.max_test_persons < 1:
             raise ValueError(f"max_test_persons: must be >= 1, got {self.max_test_persons}")
         self.adapt_config()
@@ -177,20 +182,28 @@ def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
         out = {}
         for v in cfg.variants:
             pre = Path(pose_cfg.out_dir) / f"{v}.pt"
-            _, hist = adapt(samples, pre, Path(cfg.out_dir) / f"{v}.pt", cfg.adapt_config())
+            _, hist = adapt(samples, pre, Path(cfg.out_dir) / f"{v}.pt", cfg.adapt_config(),
+                            on_epoch_end=_snapshot(cfg, v))
             out[v] = hist
-        if cfg.oracle:
-            from pipeline.pose.stage import dataset_samples
-            from pipeline.pose.train import fit_many
-
-            labelled = dataset_samples(_open(cfg.target_data, "target_data"), pose_cfg.max_train_persons,
-                                       pose_cfg.train.seed, pose_cfg.box_jitter, pose_cfg.crop_enlarge,
-                                       "adapt_oracle_crops")
-            fit_many(labelled, {v: (pose_cfg.model_config(v), Path(cfg.out_dir) / f"oracle_{v}.pt")
-                                for v in cfg.variants}, pose_cfg.cube, pose_cfg.train, pose_cfg.augment)
         summary = {"crops": source, **counts, "history": out}
         write_text_atomic(Path(cfg.out_dir) / "adapt_log.json", json.dumps(summary, indent=1) + "\n")
         return summary
+
+
+def epoch_snapshot_path(cfg: AdaptStageConfig, variant: str, epoch: int) -> Path:
+    """The adapted weights after `epoch` (0-based), for the per-epoch test curve of evaluate."""
+    return Path(cfg.out_dir) / "epochs" / f"{variant}_epoch{epoch + 1:02d}.pt"
+
+
+def _snapshot(cfg: AdaptStageConfig, variant: str):
+    def save(epoch, est, bank):
+        from pipeline.pose.train import save_checkpoint
+
+        path = epoch_snapshot_path(cfg, variant, epoch)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save_checkpoint(path, est, None, epoch, [])
+        return {}
+    return save
 
 
 def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
@@ -264,21 +277,26 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
         samples, counts = test_samples(_open(cfg.test_data, "test_data"), det, pose_cfg, cfg)
         gt = np.stack([s.joints15 for s in samples])
         dlt = np.stack([triangulate_joints(s.cameras, s.det2d) for s in samples])
-        variants, analysis = {}, {}
+        variants, analysis, persons = {}, {}, ["variant,model,person,max_entropy,mpjpe"]
+        per_person = lambda j: 1000 * np.nanmean(np.linalg.norm(j - gt, axis=-1), axis=-1)   # noqa: E731
         for v in cfg.variants:
             rows = {"dlt": _report(dlt, gt)}
             for name, path in (("direct", Path(pose_cfg.out_dir) / f"{v}.pt"),
                                ("adapted", Path(cfg.out_dir) / f"{v}.pt"),
-                               ("oracle", Path(cfg.out_dir) / f"oracle_{v}.pt")):
-                if name == "oracle" and not cfg.oracle:
+                               ("oracle", Path(cfg.oracle_dir or ".") / f"{v}.pt")):
+                if name == "oracle" and not cfg.oracle_dir:
                     continue
                 if not path.is_file():
-                    raise UserError(f"{path}: checkpoint not found (run `python -m pipeline.adapt.stage adapt`)")
+                    how = ("the in-rig pose run of the target rig, pose.adapt.oracle_dir" if name == "oracle"
+                           else "`python -m pipeline.adapt.stage adapt`")
+                    raise UserError(f"{path}: checkpoint not found (run {how})")
                 check_checkpoint(path, pose_cfg, v)
                 joints, entropy = predict(load_estimator(path), samples)
                 rows[name] = {**_report(joints, gt), "mean_max_entropy": round(float(entropy.max(-1).mean()), 3)}
                 if name in ("direct", "adapted"):
                     analysis.setdefault(v, {})[name] = entropy_analysis(joints, entropy, gt, pose_cfg.cube.grid)
+                    persons += [f"{v},{name},{i},{h:.4f},{e:.2f}" for i, (h, e) in
+                                enumerate(zip(entropy.max(-1), per_person(joints)))]
             variants[v] = rows
         table = {"target": variants[cfg.variants[0]], "variants": variants,
                  "config": {"variant": cfg.variants[0], "test_persons": len(samples), "crops": source,
@@ -287,13 +305,21 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
         Path(cfg.metrics).parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(cfg.metrics, json.dumps(table, indent=2) + "\n")
         log = Path(cfg.out_dir) / "adapt_log.json"
-        if log.is_file():   # per adaptation epoch: pseudo-labels kept (the bank's gate)
+        if log.is_file():   # per adaptation epoch: pseudo-labels kept (the bank's gate), test MPJPE
             hist = json.loads(log.read_text()).get("history", {})
             for v in analysis:
-                analysis[v]["epochs"] = [{"epoch": h["epoch"], "kept_pseudo_labels": h["kept_pseudo_labels"],
-                                          "persons": h["persons"], "mean_max_entropy": h["mean_max_entropy"]}
-                                         for h in hist.get(v, [])]
+                rows = []
+                for h in hist.get(v, []):
+                    row = {"epoch": h["epoch"], "kept_pseudo_labels": h["kept_pseudo_labels"],
+                           "persons": h["persons"], "mean_max_entropy": h["mean_max_entropy"]}
+                    snap = epoch_snapshot_path(cfg, v, h["epoch"])
+                    if snap.is_file():   # the weights after this epoch on the labelled test persons
+                        row["test_mpjpe"] = _report(predict(load_estimator(snap), samples)[0], gt)["mpjpe"]
+                    rows.append(row)
+                analysis[v]["epochs"] = rows
         write_text_atomic(entropy_metrics_path(cfg), json.dumps(analysis, indent=2) + "\n")
+        write_text_atomic(persons_csv_path(cfg), "\n".join(persons) + "\n")
+        write_plot_tables(cfg, analysis)
         return table
 
 
@@ -301,6 +327,32 @@ def entropy_metrics_path(cfg: AdaptStageConfig) -> Path:
     """metrics/adapt.json -> metrics/adapt_entropy.json (beside the main metrics)."""
     p = Path(cfg.metrics)
     return p.with_name(p.stem + "_entropy" + p.suffix)
+
+
+def write_plot_tables(cfg: AdaptStageConfig, analysis: dict) -> None:
+    """The entropy analysis as flat CSVs for DVC plots, beside the metrics: <stem>_lambda.csv
+    (variant, model, lambda, kept_fraction, kept_mpjpe) and <stem>_epochs.csv (variant, epoch,
+    kept_pseudo_labels, mean_max_entropy, test_mpjpe)."""
+    p = Path(cfg.metrics)
+    lam = ["series,variant,model,lambda,kept_fraction,kept_mpjpe"]
+    ep = ["variant,epoch,kept_pseudo_labels,mean_max_entropy,test_mpjpe"]
+    for v, a in analysis.items():
+        for model in ("direct", "adapted"):
+            for r in a.get(model, {}).get("by_lambda", []):
+                kept = "" if r["kept_mpjpe"] is None else r["kept_mpjpe"]
+                lam.append(f"{v}_{model},{v},{model},{r['lambda']},{r['kept_fraction']},{kept}")
+        for r in a.get("epochs", []):
+            ep.append(f"{v},{r['epoch'] + 1},{r['kept_pseudo_labels']},{r['mean_max_entropy']:.4f},"
+                      f"{r.get('test_mpjpe', '')}")
+    write_text_atomic(p.with_name(p.stem + "_lambda.csv"), "\n".join(lam) + "\n")
+    write_text_atomic(p.with_name(p.stem + "_epochs.csv"), "\n".join(ep) + "\n")
+
+
+def persons_csv_path(cfg: AdaptStageConfig) -> Path:
+    """metrics/adapt.json -> metrics/adapt_persons.csv: per test person and model (direct, adapted)
+    its maximum joint entropy and MPJPE (mm), for the entropy-vs-error scatter (DVC plots)."""
+    p = Path(cfg.metrics)
+    return p.with_name(p.stem + "_persons.csv")
 
 
 @cli_entry

@@ -21,7 +21,7 @@ class PoseEstimator(nn.Module):
         if cube.grid % 4:
             raise ValueError(f"grid: must be divisible by 4 for model {model.name!r}, got {cube.grid}")
         self.model_cfg, self.cube_cfg = model, cube
-        self.net = build_model(model)
+        self.net = build_model(model, lidar_channels=cube.lidar_channels)
         self.register_buffer("offsets", torch.from_numpy(cube_offsets(cube).astype(np.float32)),
                              persistent=False)
 

@@ -26,12 +26,13 @@ import torch.nn as nn
 MODALITIES = ("fused", "lidar_only", "camera_only")
 
 
-def input_channels(modality: str, num_joints: int) -> tuple[int, int]:
-    """(LiDAR channels, heatmap channels) that a modality feeds the network."""
+def input_channels(modality: str, num_joints: int, lidar_channels: int = 1) -> tuple[int, int]:
+    """(LiDAR channels, heatmap channels) that a modality feeds the network (`lidar_channels`:
+    the cube's LiDAR features, pipeline.pose.volume.LIDAR_FEATURES)."""
     if modality == "fused":
-        return 1, num_joints
+        return lidar_channels, num_joints
     if modality == "lidar_only":
-        return 1, 0
+        return lidar_channels, 0
     if modality == "camera_only":
         return 0, num_joints
     raise ValueError(f"modality: must be one of {MODALITIES}, got {modality!r}")
@@ -90,9 +91,9 @@ class V2V(nn.Module):
 class PaperV2VFusion(nn.Module):
     """The LiCamPose network (three V2V nets for `fused`, two for a single modality)."""
 
-    def __init__(self, num_joints: int = 15, modality: str = "fused", **_):
+    def __init__(self, num_joints: int = 15, modality: str = "fused", lidar_channels: int = 1, **_):
         super().__init__()
-        self.lidar_ch, self.heat_ch = input_channels(modality, num_joints)
+        self.lidar_ch, self.heat_ch = input_channels(modality, num_joints, lidar_channels)
         self.modality = modality
         self.heat_branch = V2V(self.heat_ch, 32) if self.heat_ch else None
         self.lidar_branch = V2V(self.lidar_ch, 32) if self.lidar_ch else None
@@ -111,9 +112,10 @@ class FastV2V(nn.Module):
     """CPU-efficient encoder-decoder: strided 3^3 stem (G -> G/2), Res blocks at G/2 and G/4,
     one skip, transposed-conv output at G. `width` sets the channel count (default 16)."""
 
-    def __init__(self, num_joints: int = 15, modality: str = "fused", width: int = 16, **_):
+    def __init__(self, num_joints: int = 15, modality: str = "fused", width: int = 16,
+                 lidar_channels: int = 1, **_):
         super().__init__()
-        self.lidar_ch, self.heat_ch = input_channels(modality, num_joints)
+        self.lidar_ch, self.heat_ch = input_channels(modality, num_joints, lidar_channels)
         self.modality = modality
         w = int(width)
         self.stem = Basic3D(self.lidar_ch + self.heat_ch, w, 3, stride=2)
@@ -172,8 +174,9 @@ class PoseModelConfig:
         return asdict(self)
 
 
-def build_model(cfg: PoseModelConfig) -> nn.Module:
-    return MODELS[cfg.name](num_joints=cfg.num_joints, modality=cfg.modality, width=cfg.width)
+def build_model(cfg: PoseModelConfig, lidar_channels: int = 1) -> nn.Module:
+    return MODELS[cfg.name](num_joints=cfg.num_joints, modality=cfg.modality, width=cfg.width,
+                            lidar_channels=lidar_channels)
 
 
 def count_parameters(model: nn.Module) -> int:

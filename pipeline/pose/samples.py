@@ -23,7 +23,7 @@ def encode_batch(samples, cube: CubeConfig, lidar: bool = True, camera: bool = T
     """Network inputs for a batch of B samples, built at once in torch (pipeline.pose.volume), and
     what a custom loss needs. Keys:
 
-    occupancy (B, 1, G, G, G) float32, heatmaps (B, K, G, G, G) float32 (zeros for an unused
+    occupancy (B, C, G, G, G) float32 (C = cube.lidar_channels), heatmaps (B, K, G, G, G) float32 (zeros for an unused
     modality, so batches of every variant collate), center (B, 3) float32 cube centres, target
     (B, K, 3) float32 (NaN rows for missing labels / unlabelled samples), cameras
     (sim.geometry.CameraTensors, float64, full resolution, views padded to the longest rig),
@@ -51,7 +51,7 @@ def encode_batch(samples, cube: CubeConfig, lidar: bool = True, camera: bool = T
         bidx = torch.from_numpy(np.repeat(np.arange(B), [len(p) for p in pts]))
         occ = occupancy_volumes(torch.from_numpy(np.concatenate(pts)), bidx, centers, cube)
     else:
-        occ = torch.zeros((B, 1, G, G, G))
+        occ = torch.zeros((B, cube.lidar_channels, G, G, G))
     hm = heatmap_volumes(cams, det_t, centers, cube) if camera else torch.zeros((B, K, G, G, G))
     target = np.stack([np.full((K, 3), np.nan) if s.joints15 is None
                        else np.asarray(s.joints15, dtype=np.float64).reshape(K, 3) for s in samples])

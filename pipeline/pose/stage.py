@@ -1,7 +1,7 @@
 """DVC stage entry points of the pose estimator.
 
-    python -m pipeline.pose.stage pretrain --params params.yaml
-    python -m pipeline.pose.stage evaluate --params params.yaml
+    python -m pipeline.pose.stage pretrain --params params.yaml [--run NAME]
+    python -m pipeline.pose.stage evaluate --params params.yaml [--run NAME]
 
 Both read the `pose` section of params.yaml (PoseStageConfig; every key optional, unknown keys are
 an error) and the simulated datasets through sim.dataset.SimDataset. Training crops use
@@ -11,6 +11,14 @@ the detection stage's boxes when `detector_checkpoint` is set (the default study
 pretrain writes <out_dir>/<variant>.pt for every variant; evaluate writes `metrics` (JSON: MPJPE,
 PA-MPJPE, root-relative MPJPE per method: the variants and the DLT baseline) and `per_joint_csv`
 (long format: method, joint, mpjpe, pa_mpjpe, rr_mpjpe) for DVC plots.
+
+`--run NAME` trains / evaluates another run of the same method: the `pose` section with the keys
+of `pose_runs.NAME` replaced (nested sections merged key by key), e.g. the panoptic rig trained and
+tested in-rig with its own data, checkpoints and metrics:
+
+    pose_runs:
+      panoptic: {train_data: data/sim/target_train, test_data: data/sim/target_test,
+                 out_dir: data/pose_panoptic, metrics: metrics/pose_panoptic.json, ...}
 """
 from __future__ import annotations
 
@@ -134,9 +142,33 @@ class PoseStageConfig:
         return asdict(self)
 
 
-def load_stage_config(params_path) -> PoseStageConfig:
-    """The `pose` section of a params.yaml. A missing file is an error; a missing section means
-    all defaults."""
+def merge_sections(base: dict, update: dict) -> dict:
+    """`base` with the keys of `update` replaced; mappings are merged key by key."""
+    out = dict(base)
+    for k, v in update.items():
+        out[k] = merge_sections(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def run_section(data: dict, run: str | None, where) -> dict | None:
+    """The `pose` mapping of a params dict, with `pose_runs.<run>` merged over it when `run` is
+    given (ConfigError naming the key when that run does not exist)."""
+    pose = data.get("pose")
+    if run is None:
+        return pose
+    runs = data.get("pose_runs") or {}
+    if not isinstance(runs, dict) or run not in runs:
+        known = sorted(runs) if isinstance(runs, dict) else []
+        raise ConfigError(f"{where}: pose_runs.{run}: no such run (known: {known})")
+    over = runs[run]
+    if not isinstance(over, dict):
+        raise ConfigError(f"{where}: pose_runs.{run}: must be a mapping of pose keys, got {type(over).__name__}")
+    return merge_sections(pose if isinstance(pose, dict) else {}, over)
+
+
+def load_stage_config(params_path, run: str | None = None) -> PoseStageConfig:
+    """The `pose` section of a params.yaml (with `pose_runs.<run>` over it when `run` is given).
+    A missing file is an error; a missing section means all defaults."""
     import yaml
 
     p = Path(params_path)
@@ -148,10 +180,11 @@ def load_stage_config(params_path) -> PoseStageConfig:
         raise ConfigError(f"{p}: cannot read parameters ({one_line(err)[:200]})") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: must be a YAML mapping of sections, got {type(data).__name__}")
+    section = run_section(data, run, p)
     try:
-        return PoseStageConfig.from_dict(data.get("pose"))
+        return PoseStageConfig.from_dict(section)
     except ConfigError as err:
-        raise ConfigError(f"{p}: {one_line(err)}") from None
+        raise ConfigError(f"{p}: {one_line(err)}" + (f" (run {run})" if run else "")) from None
 
 
 def _open_dataset(path):
@@ -307,8 +340,9 @@ def main(argv=None):
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("command", choices=["pretrain", "evaluate"])
     ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--run", default=None, help="a run of `pose_runs` in the params file (its keys over `pose`)")
     args = ap.parse_args(argv)
-    cfg = load_stage_config(args.params)
+    cfg = load_stage_config(args.params, args.run)
     if args.command == "pretrain":
         hist = pretrain(cfg)
         for v, h in hist.items():

@@ -4,8 +4,13 @@ The cube (edge `edge` m, `grid` nodes per axis, spacing edge/(grid-1)) is centre
 the person's point bounding box (pipeline.crops.cube_center). Node (i, j, k) sits at
 centre - edge/2 + (i, j, k) * spacing: axis order x, y, z (world axes; the cube is not rotated).
 
-Camera evidence. For every view a 2D heatmap per joint is a Gaussian (sigma in heatmap pixels,
-peak = detection score) at the detected keypoint, at 1/4 image resolution (Camera.scaled). Every
+Camera evidence. For every view a 2D heatmap per joint is a Gaussian (peak = detection score) at
+the detected keypoint, of sigma `sigma` heatmap pixels or, when `sigma_m` is set, of the pixel size
+that `sigma_m` metres have at the depth of the cube centre in that view (sigma_m * f / depth): the
+back-projected evidence then has the same width in the cube whatever the rig's focal lengths and
+distances, like the authors' sigma relative to the person's image size. A fixed pixel sigma makes a
+network trained on a far, long-lens rig (basketball: ~0.12 m at 18 m) see 3x sharper evidence on a
+near rig (panoptic: ~0.04 m at 5 m), a domain shift of the input itself, at 1/4 image resolution (Camera.scaled). Every
 node is projected into every view through sim.geometry (the project's one camera model) and the
 heatmaps are sampled bilinearly (torch grid_sample). The volume for joint j is the mean over the
 views in which (a) the node projects inside the image and (b) joint j was detected: finite u, v,
@@ -39,7 +44,9 @@ class CubeConfig:
     edge: float = 2.0              # cube edge, metres (paper: 2 m)
     grid: int = 32                 # nodes per axis (paper: 64)
     heatmap_scale: float = 0.25    # heatmap resolution relative to the image (paper: 1/4)
-    sigma: float = 2.0             # Gaussian sigma of 2D heatmaps, heatmap pixels
+    sigma: float = 2.0             # Gaussian sigma of 2D heatmaps, heatmap pixels (when sigma_m is 0)
+    sigma_m: float = 0.0           # > 0: sigma in metres at the cube centre's depth, per view (rig-invariant)
+    lidar_features: str = "occupancy"   # occupancy (1 channel) | stats (5: occupancy, point count, mean offset)
 
     def __post_init__(self):
         self.validate()
@@ -53,10 +60,25 @@ class CubeConfig:
             raise ValueError(f"heatmap_scale: must be in (0, 1], got {self.heatmap_scale}")
         if not self.sigma > 0:
             raise ValueError(f"sigma: must be > 0 heatmap pixels, got {self.sigma}")
+        if self.lidar_features not in LIDAR_FEATURES:
+            raise ValueError(f"lidar_features: must be one of {list(LIDAR_FEATURES)}, got {self.lidar_features!r}")
+        if not (np.isfinite(self.sigma_m) and self.sigma_m >= 0):
+            raise ValueError(f"sigma_m: must be >= 0 m (0: use sigma in pixels), got {self.sigma_m}")
 
     @property
     def spacing(self) -> float:
         return self.edge / (self.grid - 1)
+
+    @property
+    def lidar_channels(self) -> int:
+        return LIDAR_FEATURES[self.lidar_features]
+
+
+# LiDAR voxel features -> channel count. `stats`: binary occupancy, log(1 + points) / log(1 + 16)
+# (how much of the surface the voxel holds: dense near sensors, sparse far away), and the mean
+# offset of the voxel's points from its node in voxel units (-0.5..0.5 per axis: the sub-voxel
+# position that binary occupancy throws away at 6 cm voxels).
+LIDAR_FEATURES = {"occupancy": 1, "stats": 5}
 
 
 @lru_cache(maxsize=8)
@@ -84,7 +106,7 @@ def cube_nodes(center, cfg: CubeConfig) -> np.ndarray:
 
 
 def lidar_occupancy(points: np.ndarray, center, cfg: CubeConfig) -> np.ndarray:
-    """Binary occupancy (G, G, G) float32 for one person (`occupancy_volumes` with B = 1)."""
+    """Binary occupancy (G, G, G) float32 for one person (channel 0 of `occupancy_volumes`, B = 1)."""
     pts = torch.as_tensor(np.asarray(points, dtype=np.float64).reshape(-1, 3))
     return occupancy_volumes(pts, torch.zeros(len(pts), dtype=torch.int64),
                              torch.as_tensor(np.asarray(center, np.float64).reshape(1, 3)), cfg)[0, 0].numpy()
@@ -92,22 +114,31 @@ def lidar_occupancy(points: np.ndarray, center, cfg: CubeConfig) -> np.ndarray:
 
 def occupancy_volumes(points: torch.Tensor, batch_index: torch.Tensor, centers: torch.Tensor,
                       cfg: CubeConfig) -> torch.Tensor:
-    """Binary occupancy (B, 1, G, G, G) float32: 1 at the node nearest to each point inside its
-    sample's cube. points (M, 3) float64 of all samples, batch_index (M,) the sample of each,
-    centers (B, 3). Points outside the cube and non-finite points are ignored; a sample with no
-    points gets an empty volume (the network then relies on camera evidence)."""
-    B, G = int(centers.shape[0]), int(cfg.grid)
-    occ = torch.zeros(B * G ** 3, dtype=torch.float32, device=centers.device)
+    """LiDAR volumes (B, C, G, G, G) float32, C = cfg.lidar_channels. Channel 0 is the binary
+    occupancy: 1 at the node nearest to each point inside its sample's cube; `stats` adds the
+    point count and mean offset (LIDAR_FEATURES). points (M, 3) float64 of all samples,
+    batch_index (M,) the sample of each, centers (B, 3). Points outside the cube and non-finite
+    points are ignored; a sample with no points gets an empty volume (the network then relies on
+    camera evidence)."""
+    B, G, C = int(centers.shape[0]), int(cfg.grid), cfg.lidar_channels
+    out = torch.zeros((C, B * G ** 3), dtype=torch.float32, device=centers.device)
     pts = points.to(torch.float64)
     keep = torch.isfinite(pts).all(1)
     pts, bi = pts[keep], batch_index[keep]
     if len(pts):
         # torch.round rounds half to even, as np.rint did: the same node for a point on a midpoint
-        idx = torch.round((pts - centers.to(torch.float64)[bi] + cfg.edge / 2) / cfg.spacing).to(torch.int64)
+        rel = (pts - centers.to(torch.float64)[bi] + cfg.edge / 2) / cfg.spacing
+        idx = torch.round(rel).to(torch.int64)
         ok = ((idx >= 0) & (idx < G)).all(1)
-        idx, bi = idx[ok], bi[ok]
-        occ[((bi * G + idx[:, 0]) * G + idx[:, 1]) * G + idx[:, 2]] = 1.0
-    return occ.reshape(B, 1, G, G, G)
+        idx, bi, rel = idx[ok], bi[ok], rel[ok]
+        flat = ((bi * G + idx[:, 0]) * G + idx[:, 1]) * G + idx[:, 2]
+        out[0, flat] = 1.0
+        if C > 1:
+            count = torch.zeros(B * G ** 3, dtype=torch.float64).index_add_(0, flat, torch.ones(len(flat), dtype=torch.float64))
+            offset = torch.zeros((B * G ** 3, 3), dtype=torch.float64).index_add_(0, flat, rel - idx)
+            out[1] = (torch.log1p(count) / np.log1p(16.0)).to(torch.float32)
+            out[2:5] = (offset / count.clamp(min=1.0)[:, None]).T.to(torch.float32)
+    return out.reshape(C, B, G, G, G).transpose(0, 1).contiguous()
 
 
 def _valid_keypoints(cams: CameraTensors, det2d: torch.Tensor) -> torch.Tensor:
@@ -120,10 +151,29 @@ _CORNERS = torch.tensor([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz
                         dtype=torch.float64)
 
 
-def _windows(cams_s: CameraTensors, centers: torch.Tensor, cfg: CubeConfig, margin: int) -> torch.Tensor:
+# a per-view metric sigma is kept within these heatmap-pixel bounds (a cube almost at the camera
+# would otherwise ask for a Gaussian wider than the image, one far away for a sub-pixel spike)
+_SIGMA_PX_RANGE = (0.5, 32.0)
+
+
+def view_sigmas(small: CameraTensors, centers: torch.Tensor, cfg: CubeConfig) -> torch.Tensor:
+    """(B, V) Gaussian sigma in heatmap pixels of each view: `cfg.sigma`, or with `cfg.sigma_m` the
+    size of sigma_m metres at the depth of the cube centre in that (scaled) camera."""
+    B, V = small.batch_size, small.num_views
+    if not cfg.sigma_m > 0:
+        return torch.full((B, V), float(cfg.sigma), dtype=torch.float64)
+    c = centers.to(torch.float64)
+    depth = torch.einsum("bvij,bj->bvi", small.R.to(torch.float64), c)[..., 2] + small.t.to(torch.float64)[..., 2]
+    f = 0.5 * (small.K[..., 0, 0] + small.K[..., 1, 1]).to(torch.float64)
+    sig = cfg.sigma_m * f / depth.clamp(min=1e-6)
+    sig = sig.clamp(*_SIGMA_PX_RANGE)
+    return torch.where(depth > 0, sig, torch.full_like(sig, float(cfg.sigma)))
+
+
+def _windows(cams_s: CameraTensors, centers: torch.Tensor, cfg: CubeConfig, margin) -> torch.Tensor:
     """(B, V, 4) int64 pixel windows [u0, u1) x [v0, v1) of the scaled images onto which each cube
-    projects (plus `margin`), clipped to the image; the whole image where the cube straddles the
-    camera plane."""
+    projects (plus `margin`, an int or a (B, V) tensor), clipped to the image; the whole image
+    where the cube straddles the camera plane."""
     corners = centers.to(torch.float64)[:, None, :] + _CORNERS * (cfg.edge / 2)
     uv, _ = cams_s.project(corners)                                       # (B, V, 8, 2)
     W = cams_s.size[..., 0].to(torch.float64)
@@ -140,11 +190,12 @@ def _windows(cams_s: CameraTensors, centers: torch.Tensor, cfg: CubeConfig, marg
     return win.to(torch.int64)
 
 
-def _render(kp, scores, u0, v0, width: int, height: int, sigma: float, u_end, v_end) -> torch.Tensor:
+def _render(kp, scores, u0, v0, width: int, height: int, sigma, u_end, v_end) -> torch.Tensor:
     """(M, J, height, width) float32 Gaussian heatmaps of M windows whose top-left pixels are
     (u0, v0) (M,); columns >= u_end and rows >= v_end (the image border) are 0. kp (M, J, 2) in
-    scaled pixels (NaN allowed: all-zero map), scores (M, J)."""
+    scaled pixels (NaN allowed: all-zero map), scores (M, J), sigma a float or (M,) per window."""
     kp = torch.nan_to_num(kp.to(torch.float64), nan=-1e9)
+    sigma = torch.as_tensor(sigma, dtype=torch.float64).reshape(-1, 1, 1)
     us = u0[:, None].to(torch.float64) + torch.arange(width, dtype=torch.float64)      # (M, W)
     vs = v0[:, None].to(torch.float64) + torch.arange(height, dtype=torch.float64)     # (M, H)
     gu = torch.exp(-((us[:, None, :] - kp[..., :1]) ** 2) / (2 * sigma ** 2))          # (M, J, W)
@@ -195,7 +246,8 @@ def heatmap_volumes(cams: CameraTensors, det2d: torch.Tensor, centers: torch.Ten
     H = small32.size[..., 1, None].to(torch.float32)
     # Camera.in_image's rule, on the separate coordinates (behind the camera -> outside)
     inside = safe & (pu >= -0.5) & (pu <= W - 0.5) & (pv >= -0.5) & (pv <= H - 0.5) & small.valid[..., None]
-    margin = int(np.ceil(3 * cfg.sigma)) + 1
+    sigmas = view_sigmas(small, centers, cfg)                              # (B, V)
+    margin = torch.ceil(3 * sigmas) + 1
     win = _windows(small, centers, cfg, margin)                            # (B, V, 4)
     ww, wh = win[..., 1] - win[..., 0], win[..., 3] - win[..., 2]
     # a view enters only with a detection of this person and some node in its image
@@ -217,7 +269,7 @@ def heatmap_volumes(cams: CameraTensors, det2d: torch.Tensor, centers: torch.Ten
             b, v = bi[g], vi[g]
             u0, u1, v0, v1 = win[b, v].unbind(-1)
             Wg, Hg = int(w_m[g].max()), int(h_m[g].max())
-            hm = _render(kp[g], scores[g], u0, v0, Wg, Hg, cfg.sigma,
+            hm = _render(kp[g], scores[g], u0, v0, Wg, Hg, sigmas[b, v],
                          small.size[b, v, 0], small.size[b, v, 1])        # (M, J, Hg, Wg)
             # align_corners=True: -1 and +1 are the centres of the window's first and last pixels;
             # nodes outside the image (or behind the camera) are sent far outside the grid -> 0

@@ -1,0 +1,63 @@
+# Experiment "pretrain on randomised rigs" (issue 11): not part of the default study.
+#   dvc repro experiments/random_rigs/dvc.yaml      (runs the default study's stages it needs first)
+# Parameters: params.yaml at the repository root (random_rig_splits, pose_runs.random_rigs*).
+stages:
+  simulate_random_rigs:
+    wdir: ../..
+    cmd: python -m sim.stage --params params.yaml --section random_rig_splits --out-root data/sim_random
+    deps:
+      - sim
+      - conf/rig/random.yaml
+      - conf/lidar
+    params:
+      - params.yaml:
+          - seed
+          - fps
+          - raycaster
+          - raycast_faces
+          - lidar_sampling
+          - random_rig_splits
+          - lidar
+          - avatars
+          - motion
+          - labels
+    outs:
+      - data/sim_random
+
+  pretrain_random_rigs:
+    wdir: ../..
+    cmd: python -m pipeline.pose.stage pretrain --params params.yaml --run random_rigs
+    deps:
+      - pipeline/pose
+      - pipeline/crops.py
+      - data/sim_random
+    params:
+      - params.yaml:
+          - pose
+          - pose_runs.random_rigs
+    outs:
+      - data/pose_random_rigs
+
+  evaluate_random_rigs:
+    wdir: ../..
+    cmd:
+      - python -m pipeline.pose.stage evaluate --params params.yaml --run random_rigs
+      - python -m pipeline.pose.stage evaluate --params params.yaml --run random_rigs_on_basketball
+    deps:
+      - pipeline/pose
+      - pipeline/baselines
+      - pipeline/metrics.py
+      - data/pose_random_rigs
+      - data/sim/target_test
+      - data/sim/test
+      - data/detect/pointpillars.pt
+    params:
+      - params.yaml:
+          - pose
+          - pose_runs.random_rigs
+          - pose_runs.random_rigs_on_basketball
+    metrics:
+      - metrics/pose_random_rigs_panoptic.json:
+          cache: false
+      - metrics/pose_random_rigs_basketball.json:
+          cache: false
