@@ -210,8 +210,10 @@ def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
     """Labelled test persons: detector boxes on each frame, linked to the unordered 2D detections
     like the adaptation data (no ground-truth grouping), then matched to labelled persons for the
     error only. Returns (samples with joints15, counts)."""
+    from pipeline.detect.background import sequence_detector
     from pipeline.detect.track import match_boxes
 
+    detector = sequence_detector(detector)   # ds is one sequence: its static background removed
     dcfg = cfg.data_config(pose_cfg.crop_enlarge)
     counts, out = {"persons": 0, "matched": 0}, []
     for i in range(len(ds)):
