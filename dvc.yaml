@@ -175,3 +175,52 @@ stages:
           cache: false
       - metrics/adapt_entropy.json:
           cache: false
+    plots:
+      # per test person: maximum joint entropy against MPJPE (direct transfer and adapted)
+      - metrics/adapt_persons.csv:
+          cache: false
+          x: max_entropy
+          y: mpjpe
+          template: scatter
+      # per lambda: the fraction of persons whose max entropy passes the gate, and their MPJPE
+      - metrics/adapt_lambda.csv:
+          cache: false
+          x: lambda
+          y: kept_fraction
+          template: linear
+      # per adaptation epoch: pseudo-labels that passed the gate, and the test MPJPE of its weights
+      - metrics/adapt_epochs.csv:
+          cache: false
+          x: epoch
+          y: test_mpjpe
+          template: linear
+
+  # The study report (docs/report.md): reports/study.md and a self-contained reports/study.html.
+  # Optional inputs (metrics/adapt_ablation.json, the random-rigs experiment's metrics,
+  # ../shared/licampose_examples) are read when present, so they are not deps: after writing them,
+  # `dvc repro -f report`.
+  report:
+    cmd: python -m pipeline.report --params params.yaml --out reports
+    deps:
+      - pipeline/report
+      - pipeline/pose/infer.py
+      - sim/preview.py
+      - metrics/detect.json
+      - metrics/detect_pr.csv
+      - metrics/pose.json
+      - metrics/pose_per_joint.csv
+      - metrics/pose_panoptic.json
+      - metrics/pose_panoptic_per_joint.csv
+      - metrics/adapt.json
+      - metrics/adapt_entropy.json
+      - metrics/adapt_persons.csv
+      - data/pose/fused.pt
+      - data/detect/pointpillars.pt
+      - data/sim/test
+      - data/sim/target_test
+    params:
+      - pose
+      - pose_runs
+    outs:
+      - reports:
+          cache: false

@@ -108,3 +108,19 @@ def test_committed_params_hold_the_adapt_section():
     pose, cfg = load_configs("params.yaml")
     assert cfg.loss.entropy_lambda == 6.0 and cfg.loss.w2d == 0.02 and cfg.loss.wprior == 10.0
     assert cfg.variants == ["fused", "camera_only"]
+
+
+def test_loss_ablation_writes_every_term_subset_and_all_equals_the_stage(study):
+    from pipeline.adapt.ablation import ABLATIONS
+    from pipeline.adapt.ablation import main as ablation_main
+
+    root, params = study
+    main(["adapt", "--params", str(params)])      # resumes (or runs) the stage's own adaptation
+    main(["evaluate", "--params", str(params)])
+    stage = json.loads((root / "metrics" / "adapt.json").read_text())["target"]
+    ablation_main(["--params", str(params)])
+    t = json.loads((root / "metrics" / "adapt_ablation.json").read_text())
+    assert set(ABLATIONS) <= set(t) and t["config"]["variant"] == "fused"
+    # `all` is the stage's configuration: the same target persons, seed and terms -> the same model
+    assert t["all"]["mpjpe"] == stage["adapted"]["mpjpe"] and t["direct"] == stage["direct"]
+    assert len({t[k]["mpjpe"] for k in ABLATIONS}) > 1    # the terms change the result

@@ -1,0 +1,71 @@
+"""The loss ablation of the adaptation (issue 10; the paper's ablation on BasketBallSync):
+
+    python -m pipeline.adapt.ablation --params params.yaml [--variant fused]
+
+adapts the pretrained `variant` to the target rig with each subset of the loss terms, exactly as
+the adapt stage does with `pose.adapt.terms` set to that subset (same target persons, seed, epochs
+and weights), into <pose.adapt.out_dir>_ablation/<name>/, scores each on the target test split
+like evaluate_target (same persons, detector crops) and writes metrics/adapt_ablation.json:
+
+    {"2d": {"mpjpe", "pa_mpjpe", "mean_max_entropy"}, "2d_3d": ..., "2d_prior": ..., "all": ...,
+     "config": {...}}
+
+Run by experiments/adapt_ablation/dvc.yaml (not part of the default `dvc repro`: four more
+adaptations). Each adaptation resumes per epoch like the stage's.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import replace
+from pathlib import Path
+
+from sim.atomic import write_text_atomic
+from sim.errors import cli_entry
+
+ABLATIONS = {"2d": ["2d"], "2d_3d": ["2d", "3d"], "2d_prior": ["2d", "prior"], "all": ["2d", "3d", "prior"]}
+
+
+def ablation_configs(cfg, variant: str) -> dict:
+    """name -> the adapt stage's config with only those terms, its own out_dir and metrics."""
+    root = Path(cfg.out_dir + "_ablation")
+    return {name: replace(cfg, terms=list(terms), variants=[variant], out_dir=str(root / name),
+                          metrics=str(root / name / "adapt.json"), oracle_dir="")
+            for name, terms in ABLATIONS.items()}
+
+
+def run_ablation(pose_cfg, cfg, variant: str = "fused", out: str | None = None, detector=None) -> dict:
+    from pipeline.adapt.stage import run_adapt, run_evaluate
+
+    table = {}
+    for name, c in ablation_configs(cfg, variant).items():
+        run_adapt(pose_cfg, c, detector=detector)
+        r = run_evaluate(pose_cfg, c, detector=detector)
+        table[name] = r["target"]["adapted"]
+        if name == "all":
+            table["direct"], table["dlt"] = r["target"]["direct"], r["target"]["dlt"]
+            table["config"] = {**r["config"], "variant": variant, "terms": {k: v for k, v in ABLATIONS.items()}}
+    out = Path(out or Path(cfg.metrics).with_name(Path(cfg.metrics).stem + "_ablation.json"))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out, json.dumps(table, indent=2) + "\n")
+    return table
+
+
+@cli_entry
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m pipeline.adapt.ablation", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--variant", default="fused", choices=["fused", "camera_only"])
+    ap.add_argument("--out", default=None, help="default: metrics/adapt_ablation.json beside pose.adapt.metrics")
+    args = ap.parse_args(argv)
+    from pipeline.adapt.stage import load_configs
+
+    pose_cfg, cfg = load_configs(args.params)
+    table = run_ablation(pose_cfg, cfg, args.variant, args.out)
+    for name in ABLATIONS:
+        print(f"{name}: MPJPE {table[name]['mpjpe']:.1f} mm, PA-MPJPE {table[name]['pa_mpjpe']:.1f} mm")
+
+
+if __name__ == "__main__":
+    main()
