@@ -57,6 +57,8 @@ def test_pretrain_then_evaluate_writes_checkpoints_and_metrics(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "metrics/pose_per_joint.csv")))
     assert len(rows) == 4 * 15 and {r["method"] for r in rows} == {"fused", "lidar_only", "camera_only", "dlt"}
     assert on_disk["config"]["tta_views"] == 1 and "mpjpe_single_view" not in on_disk["fused"]
+    # the fusion check, per evaluated rig: fused minus camera only
+    assert on_disk["fused_minus_camera_only_mm"] == round(on_disk["fused"]["mpjpe"] - on_disk["camera_only"]["mpjpe"], 2)
     # test-time views: the one-view figure is kept beside the averaged one, and equals the plain run
     cfg.tta_views = 3
     tta = evaluate(cfg, FakeDataset(3, seed=1))
@@ -117,7 +119,7 @@ pose:
     out = capsys.readouterr().out
     assert "fused: MPJPE" in out and "camera_only: MPJPE" in out and "dlt: MPJPE" in out
     table = json.loads((tmp_path / "m/pose.json").read_text())
-    assert set(table) == {"fused", "camera_only", "dlt", "config"}
+    assert set(table) == {"fused", "camera_only", "dlt", "config", "fused_minus_camera_only_mm"}
     assert not (tmp_path / "pose" / "lidar_only.pt").exists()
 
 

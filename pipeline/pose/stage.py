@@ -324,6 +324,9 @@ def _evaluate(cfg: PoseStageConfig, ds) -> dict:
             per_joint.append({"method": method, "joint": joint, **{k: round(v, 2) for k, v in row.items()}})
         table[method] = {k: round(v, 2) if isinstance(v, float) else v
                          for k, v in rep.items() if k != "per_joint"}
+    if "fused" in table and "camera_only" in table:
+        # the fusion check: what the LiDAR adds over the camera evidence alone (< 0: it helps)
+        table["fused_minus_camera_only_mm"] = round(table["fused"]["mpjpe"] - table["camera_only"]["mpjpe"], 2)
     table["config"] = {"model": cfg.model, "grid": cfg.cube.grid, "epochs": cfg.train.epochs,
                        "tta_views": cfg.tta_views,
                        "test_persons": len(samples), "crops": crops}

@@ -213,8 +213,11 @@ def load_checkpoint(path) -> dict:
 
 
 def _config_mismatch(path, saved: dict, expected, section: str):
-    """A UserError naming the first setting where the checkpoint differs from `expected`."""
+    """A UserError naming the first setting where the checkpoint differs from `expected`. A key
+    the checkpoint lacks (written before the setting existed) counts as that setting's default,
+    which is what the checkpoint was trained with."""
     want = asdict(expected)
+    saved = {**asdict(type(expected)()), **saved}
     for key in sorted(set(want) | set(saved)):
         if saved.get(key) != want.get(key):
             return UserError(f"{path}: checkpoint has {section}.{key} = {saved.get(key)!r}, the config says "
