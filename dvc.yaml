@@ -75,6 +75,10 @@ stages:
       - pipeline/pose
       - pipeline/crops.py
       - data/sim/train
+      - data/sim/train_01
+      - data/sim/train_02
+      - data/sim/train_03
+      - data/sim/train_04
     params:
       - pose
     outs:

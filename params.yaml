@@ -261,6 +261,8 @@ pose:
     grid: 32
     heatmap_scale: 0.25
     sigma: 2.0
+    sigma_m: 0.08
+    lidar_features: occupancy
   variants:
   - fused
   - lidar_only
@@ -285,7 +287,12 @@ pose:
     view_drop: 0.15
     no_camera: 0.05
     no_lidar: 0.05
-  train_data: data/sim/train
+  train_data:
+  - data/sim/train
+  - data/sim/train_01
+  - data/sim/train_02
+  - data/sim/train_03
+  - data/sim/train_04
   test_data: data/sim/test
   out_dir: data/pose
   metrics: metrics/pose.json

@@ -86,7 +86,9 @@ pose:
     view_drop: 0.15
     no_camera: 0.05
     no_lidar: 0.05
-  train_data: data/sim/train
+  # 400 persons drawn from all five basketball sequences (3,000 persons, 50 avatars): more bodies
+  # at the same number of steps
+  train_data: [data/sim/train, data/sim/train_01, data/sim/train_02, data/sim/train_03, data/sim/train_04]
   test_data: data/sim/test
   out_dir: data/pose
   metrics: metrics/pose.json

@@ -8,4 +8,9 @@ cube:
   edge: 2.0
   grid: 64
   heatmap_scale: 0.25
-  sigma: 2.0
+  sigma: 2.0       # heatmap pixels, used only when sigma_m is 0
+  # Gaussian sigma in metres at the cube centre's depth, per view: the same evidence width in the
+  # cube on every rig (a fixed pixel sigma is 3x wider on the far basketball rig than on the near
+  # panoptic one; measured, docs/pose.md: panoptic direct transfer 158.7 -> 38.8 mm with it)
+  sigma_m: 0.08
+  lidar_features: occupancy   # occupancy (1 channel) | stats (+ point count, mean offset; docs/pose.md)
