@@ -313,7 +313,7 @@ pose:
     - camera_only
     out_dir: data/adapt
     metrics: metrics/adapt.json
-    epochs: 4
+    epochs: 8
     batch_size: 8
     lr: 0.0001
     seed: 0

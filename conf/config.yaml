@@ -112,7 +112,7 @@ pose:
     variants: [fused, camera_only]       # the 2D loss needs camera input: no lidar_only
     out_dir: data/adapt
     metrics: metrics/adapt.json
-    epochs: 4
+    epochs: 8
     batch_size: 8
     lr: 0.0001
     seed: 0

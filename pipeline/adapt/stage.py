@@ -293,7 +293,9 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
                            else "`python -m pipeline.adapt.stage adapt`")
                     raise UserError(f"{path}: checkpoint not found (run {how})")
                 check_checkpoint(path, pose_cfg, v)
-                joints, entropy = predict(load_estimator(path), samples)
+                # test-time views as in the pose stage's evaluation (pose.tta_views), so the
+                # target figures compare with the in-rig tables
+                joints, entropy = predict(load_estimator(path), samples, tta_views=pose_cfg.tta_views)
                 rows[name] = {**_report(joints, gt), "mean_max_entropy": round(float(entropy.max(-1).mean()), 3)}
                 if name in ("direct", "adapted"):
                     analysis.setdefault(v, {})[name] = entropy_analysis(joints, entropy, gt, pose_cfg.cube.grid)
@@ -303,6 +305,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
         table = {"target": variants[cfg.variants[0]], "variants": variants,
                  "config": {"variant": cfg.variants[0], "test_persons": len(samples), "crops": source,
                             **counts, "epochs": cfg.epochs, "terms": list(cfg.terms),
+                            "tta_views": pose_cfg.tta_views,
                             "grid": pose_cfg.cube.grid}}
         Path(cfg.metrics).parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(cfg.metrics, json.dumps(table, indent=2) + "\n")
@@ -315,7 +318,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
                     row = {"epoch": h["epoch"], "kept_pseudo_labels": h["kept_pseudo_labels"],
                            "persons": h["persons"], "mean_max_entropy": h["mean_max_entropy"]}
                     snap = epoch_snapshot_path(cfg, v, h["epoch"])
-                    if snap.is_file():   # the weights after this epoch on the labelled test persons
+                    if snap.is_file():   # the weights after this epoch on the test persons (one view)
                         row["test_mpjpe"] = _report(predict(load_estimator(snap), samples)[0], gt)["mpjpe"]
                     rows.append(row)
                 analysis[v]["epochs"] = rows
