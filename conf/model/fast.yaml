@@ -11,6 +11,6 @@ cube:
   sigma: 2.0       # heatmap pixels, used only when sigma_m is 0
   # Gaussian sigma in metres at the cube centre's depth, per view: the same evidence width in the
   # cube on every rig (a fixed pixel sigma is 3x wider on the far basketball rig than on the near
-  # panoptic one; measured, docs/pose.md: panoptic direct transfer 158.7 -> 38.8 mm with it)
+  # panoptic one: a shift of the input between rigs; measured effect in docs/pose.md)
   sigma_m: 0.08
   lidar_features: occupancy   # occupancy (1 channel) | stats (+ point count, mean offset; docs/pose.md)

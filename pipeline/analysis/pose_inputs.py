@@ -1,0 +1,87 @@
+"""Which input settings make the pose network carry over to another rig: train one setting of the
+`pose` section, test it in-rig and on a second rig.
+
+    python -m pipeline.analysis.pose_inputs --name metric_sigma --set cube.sigma_m=0.08 \
+        --train data/sim/train data/sim/train_01 --variants fused camera_only
+
+trains the study's network (params.yaml's `pose` section with the `--set` keys replaced) on the
+`--train` datasets into data/analysis/pose_inputs/<name>/, then evaluates it with ground-truth
+boxes (+ the section's box jitter, so the detector plays no part) on each `--test` dataset
+(default: the basketball test split and the panoptic target test split of the study) and prints
+one JSON line {"name", "train_s", "<test>": {"<variant>": MPJPE mm, "dlt": MPJPE mm}}. It is the
+command behind docs/pose.md's input comparison (pixel vs metric heatmap sigma, one vs five training
+sequences, LiDAR features). Resumable: finished checkpoints are reused.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import yaml
+
+from sim.errors import UserError, cli_entry
+
+
+def _parse_value(text: str):
+    return yaml.safe_load(text)
+
+
+def _set_dotted(section: dict, key: str, value) -> None:
+    node = section
+    parts = key.split(".")
+    for p in parts[:-1]:
+        if not isinstance(node.get(p, {}), dict):
+            raise UserError(f"--set {key}: pose.{p} is not a section")
+        node = node.setdefault(p, {})
+    node[parts[-1]] = value
+
+
+def run(params: str, name: str, sets: list[str], train: list[str], tests: list[str], variants: list[str],
+        out_root: str = "data/analysis/pose_inputs") -> dict:
+    from pipeline.pose.stage import PoseStageConfig, evaluate, pretrain
+
+    p = Path(params)
+    if not p.is_file():
+        raise UserError(f"{p}: params file not found")
+    pose = dict((yaml.safe_load(p.read_text()) or {}).get("pose") or {})
+    pose.pop("adapt", None)
+    for item in sets:
+        if "=" not in item:
+            raise UserError(f"--set {item}: expected key=value (a key of the pose section)")
+        k, v = item.split("=", 1)
+        _set_dotted(pose, k.strip(), _parse_value(v))
+    out = Path(out_root) / name
+    pose.update(variants=list(variants), train_data=list(train), out_dir=str(out), detector_checkpoint="")
+    base = PoseStageConfig.from_dict({**pose, "test_data": tests[0]})
+    t0 = time.time()
+    pretrain(base)
+    result = {"name": name, "sets": sets, "train_s": round(time.time() - t0, 1)}
+    for test in tests:
+        tag = Path(test).name
+        cfg = PoseStageConfig.from_dict({**pose, "test_data": test, "metrics": str(out / f"{tag}.json"),
+                                         "per_joint_csv": str(out / f"{tag}_per_joint.csv")})
+        table = evaluate(cfg)
+        result[tag] = {m: table[m]["mpjpe"] for m in [*variants, "dlt"]}
+    return result
+
+
+@cli_entry
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m pipeline.analysis.pose_inputs", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--name", required=True, help="output folder under --out-root")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a key of the pose section, e.g. cube.sigma_m=0 or cube.lidar_features=stats")
+    ap.add_argument("--train", nargs="+", default=["data/sim/train"])
+    ap.add_argument("--test", nargs="+", default=["data/sim/test", "data/sim/target_test"])
+    ap.add_argument("--variants", nargs="+", default=["fused", "camera_only"])
+    ap.add_argument("--out-root", default="data/analysis/pose_inputs")
+    args = ap.parse_args(argv)
+    print(json.dumps(run(args.params, args.name, args.set, args.train, args.test, args.variants, args.out_root)))
+
+
+if __name__ == "__main__":
+    main()
