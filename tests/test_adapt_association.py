@@ -96,3 +96,26 @@ def test_bad_input():
         associate(boxes, points, cams, [det[:, 0]])
     with pytest.raises(ValueError, match="max_cost"):
         AssociationConfig(max_cost=0)
+
+
+def test_a_view_linked_to_the_wrong_person_is_relinked_by_the_triangulated_skeleton():
+    """Two persons whose anchor costs tie in one view (side by side, crops overlapping): the
+    leave-one-out triangulation from the person's other views re-links that view correctly."""
+    from pipeline.adapt.association import refine_links
+
+    joints, points, boxes, cams, det, rng = scene(seed=3, n=2)
+    views = [det[:, v].copy() for v in range(len(cams))]       # view v: detection p is person p
+    link = np.tile(np.arange(2), (len(cams), 1)).T.copy()      # (P, V), all right ...
+    link[:, 1] = [1, 0]                                        # ... but view 1 swapped
+    det2d = np.stack([np.stack([views[v][link[p, v]] for v in range(len(cams))]) for p in range(2)])
+    gates = {v: np.zeros((2, 2)) for v in range(len(cams))}    # every pair admissible
+    cfg = AssociationConfig()
+    refine_links(boxes, cams, views, det2d, link, gates, cfg)
+    assert (link == np.arange(2)[:, None]).all()
+    np.testing.assert_array_equal(det2d, det)
+    # with refinement off, the swap stays
+    link[:, 1] = [1, 0]
+    refine_links(boxes, cams, views, det2d, link, gates, AssociationConfig(refine_passes=0))
+    assert (link[:, 1] == [1, 0]).all()
+    with pytest.raises(ValueError, match="refine_passes"):
+        AssociationConfig(refine_passes=-1)

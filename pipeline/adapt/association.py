@@ -5,13 +5,18 @@ detection lists, with their misses, swaps and false positives), the LiCamPose im
 user's own captures. Per view, the cost of (box p, detection d) is
 
     cost = median over d's valid keypoints of the distance to the nearest projected anchor of p,
-           divided by p's projected height in that view (so one gate fits near and far persons),
+           divided by p's projected height in that view (so one gate fits near and far persons)
+           [+ overlap_weight * (1 - IoU of the two point sets' bounding boxes)],
 
 where p's anchors are its LiDAR points (the crop, subsampled) when it has at least `min_points`,
 else a vertical line of points through the box (its centre axis, bottom to top). The Hungarian
 algorithm (scipy.optimize.linear_sum_assignment) finds the cheapest one-to-one assignment among the
-pairs with cost <= `max_cost` (the gate is applied before the assignment); other pairs stay unassigned, so a box that nobody detected gets a missing view (NaN, score 0)
-and a false positive is linked to no box.
+pairs whose distance part is <= `max_cost` (the gate is applied before the assignment); other pairs stay unassigned, so a box that nobody detected gets a missing view (NaN, score 0)
+and a false positive is linked to no box. Then, with three or more views, each view is re-linked
+(`refine_passes` times) by the cost of its detections against the reprojection of each person's
+skeleton triangulated from the person's other linked views (leave-one-out DLT): the anchors tell
+people apart by where their points are, the skeletons by where their joints are, which separates
+two persons standing side by side whose crops overlap.
 """
 from __future__ import annotations
 
@@ -31,6 +36,14 @@ class AssociationConfig:
     min_points: int = 5           # fewer LiDAR points: anchors from the box instead
     max_anchors: int = 256        # LiDAR points subsampled (evenly, deterministic) to this many
     min_keypoints: int = 4        # a detection with fewer valid keypoints is ignored
+    # + overlap_weight * (1 - IoU of the detection's keypoint bounding box and the box's projected
+    # anchors' bounding box): the nearest-anchor distance alone is small for a neighbour whose
+    # keypoints fall on the box's few points that lie in front of it, the extents tell them apart
+    overlap_weight: float = 0.0
+    # re-link every view by the reprojection of the person's skeleton triangulated from its other
+    # views (leave-one-out), `refine_passes` times: two persons side by side have overlapping LiDAR
+    # crops, so the anchor cost alone swaps their detections in ~10 % of the panoptic rig's views
+    refine_passes: int = 2
 
     def __post_init__(self):
         self.validate()
@@ -38,6 +51,10 @@ class AssociationConfig:
     def validate(self):
         if not self.max_cost > 0:
             raise ValueError(f"max_cost: must be > 0, got {self.max_cost}")
+        if not (np.isfinite(self.overlap_weight) and self.overlap_weight >= 0):
+            raise ValueError(f"overlap_weight: must be >= 0, got {self.overlap_weight}")
+        if not (isinstance(self.refine_passes, int) and self.refine_passes >= 0):
+            raise ValueError(f"refine_passes: must be an integer >= 0, got {self.refine_passes!r}")
         for k in ("min_points", "max_anchors", "min_keypoints"):
             if getattr(self, k) < 1:
                 raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)}")
@@ -62,6 +79,15 @@ def _box_height_px(box, cam: Camera) -> float:
     if not (depth > 0).all() or not np.isfinite(uv).all():
         return np.nan
     return float(max(np.linalg.norm(uv[1] - uv[0]), 1.0))
+
+
+def _bbox_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """IoU of the axis-aligned bounding boxes of two 2D point sets (n, 2), (m, 2)."""
+    lo, hi = np.maximum(a.min(0), b.min(0)), np.minimum(a.max(0), b.max(0))
+    inter = float(np.prod(np.clip(hi - lo, 0, None)))
+    area = lambda x: float(np.prod(x.max(0) - x.min(0)))   # noqa: E731
+    union = area(a) + area(b) - inter
+    return inter / union if union > 0 else 0.0
 
 
 def association_costs(boxes, crops_points, camera: Camera, detections: np.ndarray,
@@ -89,7 +115,15 @@ def association_costs(boxes, crops_points, camera: Camera, detections: np.ndarra
             kp = dets[d, ok[d], :2]
             nearest = np.sqrt(((kp[:, None, :] - uv[None, :, :]) ** 2).sum(-1).min(1))
             cost[p, d] = float(np.median(nearest)) / height
+            if cfg.overlap_weight > 0:
+                cost[p, d] += cfg.overlap_weight * (1.0 - _bbox_iou(kp, uv))
     return cost
+
+
+def _distance_only(cfg: AssociationConfig) -> AssociationConfig:
+    from dataclasses import replace
+
+    return replace(cfg, overlap_weight=0.0)
 
 
 def associate(boxes, crops_points, cameras: list[Camera], detections_per_view,
@@ -106,18 +140,74 @@ def associate(boxes, crops_points, cameras: list[Camera], detections_per_view,
     det2d = np.full((P, V, num_joints, 3), np.nan)
     det2d[..., 2] = 0.0
     link = np.full((P, V), -1, dtype=np.int64)
-    for v, (cam, dets) in enumerate(zip(cameras, detections_per_view)):
-        dets = np.asarray(dets, np.float64).reshape(-1, num_joints, 3)
+    views = [np.asarray(d, np.float64).reshape(-1, num_joints, 3) for d in detections_per_view]
+    gates = {}
+    for v, (cam, dets) in enumerate(zip(cameras, views)):
         if not len(dets) or not P:
             continue
         cost = association_costs(boxes, crops_points, cam, dets, cfg)
+        # the gate is on the distance part (the overlap term ranks admissible pairs only)
+        gate = association_costs(boxes, crops_points, cam, dets, _distance_only(cfg)) if cfg.overlap_weight > 0 else cost
         # gate first: with finite costs for far pairs the optimum could trade a good match for
         # two poor ones (a box without detection taking another's); gated pairs all cost _BIG, so
         # the assignment maximises the number of admissible links, then minimises their cost
-        gated = np.where(cost <= cfg.max_cost, cost, _BIG)
+        gated = np.where(gate <= cfg.max_cost, cost, _BIG)
         rows, cols = linear_sum_assignment(gated)
         for p, d in zip(rows, cols):
-            if cost[p, d] <= cfg.max_cost:
+            if gate[p, d] <= cfg.max_cost:
                 det2d[p, v] = dets[d]
                 link[p, v] = d
+        gates[v] = gate
+    refine_links(boxes, cameras, views, det2d, link, gates, cfg)
     return det2d, link
+
+
+def refine_links(boxes, cameras, views, det2d, link, gates: dict, cfg: AssociationConfig) -> None:
+    """Re-link each view (in place: det2d (P, V, K, 3), link (P, V)) by the reprojection of every
+    person's skeleton triangulated from its other linked views, among the pairs the anchor gate
+    admits (`gates[v]`: (P, D_v) anchor costs); up to `cfg.refine_passes` passes, stopping when a
+    pass changes nothing. Needs three or more views (two give no leave-one-out triangulation)."""
+    P = len(boxes)
+    for _ in range(cfg.refine_passes if len(cameras) >= 3 else 0):
+        changed = False
+        for v, gate in gates.items():
+            cost = _reprojection_costs(boxes, cameras, views[v], det2d, link, v, gate, cfg)
+            gated = np.where(gate <= cfg.max_cost, cost, _BIG)
+            rows, cols = linear_sum_assignment(gated)
+            new = np.full(P, -1, dtype=np.int64)
+            for p, d in zip(rows, cols):
+                if gate[p, d] <= cfg.max_cost:
+                    new[p] = d
+            if (new != link[:, v]).any():
+                changed = True
+                link[:, v] = new
+                det2d[:, v] = np.nan
+                det2d[:, v, :, 2] = 0.0
+                det2d[new >= 0, v] = views[v][new[new >= 0]]
+        if not changed:
+            break
+
+
+def _reprojection_costs(boxes, cameras, dets, det2d, link, v, gate, cfg) -> np.ndarray:
+    """(P, D) costs of view v's detections: the median distance of their keypoints to the
+    reprojection of each person's skeleton triangulated from its other linked views, over the
+    person's projected height; the gate's value where fewer than two other views are linked or too
+    few joints compare."""
+    from pipeline.baselines.dlt import triangulate_joints
+
+    cost = np.array(gate, dtype=np.float64)
+    ok_det = np.isfinite(dets).all(-1) & (np.nan_to_num(dets[..., 2]) > 0)
+    for p in range(len(boxes)):
+        others = [u for u in range(len(cameras)) if u != v and link[p, u] >= 0]
+        height = _box_height_px(boxes[p], cameras[v])
+        if len(others) < 2 or not np.isfinite(height):
+            continue
+        X = triangulate_joints([cameras[u] for u in others], det2d[p, others])
+        uv, depth = cameras[v].project(np.nan_to_num(X))
+        seen = np.isfinite(X).all(1) & (depth > 0) & np.isfinite(uv).all(1)
+        for d in range(len(dets)):
+            ok = seen & ok_det[d]
+            if gate[p, d] >= _BIG or ok.sum() < cfg.min_keypoints:
+                continue
+            cost[p, d] = float(np.median(np.linalg.norm(dets[d, ok, :2] - uv[ok], axis=-1))) / height
+    return cost
