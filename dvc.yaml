@@ -80,7 +80,27 @@ stages:
       - data/sim/train_03
       - data/sim/train_04
     params:
-      - pose
+      # the pose section but its `adapt` subsection (which only the adaptation stages read)
+      - pose.model
+      - pose.width
+      - pose.beta
+      - pose.variants
+      - pose.cube
+      - pose.train
+      - pose.augment
+      - pose.train_data
+      - pose.test_data
+      - pose.out_dir
+      - pose.metrics
+      - pose.per_joint_csv
+      - pose.max_train_persons
+      - pose.max_test_persons
+      - pose.box_jitter
+      - pose.crop_enlarge
+      - pose.tta_views
+      - pose.detector_checkpoint
+      - pose.detector_match_m
+      - pose.torch_threads
     outs:
       - data/pose
 
@@ -96,7 +116,27 @@ stages:
       - data/sim/test
       - data/detect/pointpillars.pt
     params:
-      - pose
+      # the pose section but its `adapt` subsection (which only the adaptation stages read)
+      - pose.model
+      - pose.width
+      - pose.beta
+      - pose.variants
+      - pose.cube
+      - pose.train
+      - pose.augment
+      - pose.train_data
+      - pose.test_data
+      - pose.out_dir
+      - pose.metrics
+      - pose.per_joint_csv
+      - pose.max_train_persons
+      - pose.max_test_persons
+      - pose.box_jitter
+      - pose.crop_enlarge
+      - pose.tta_views
+      - pose.detector_checkpoint
+      - pose.detector_match_m
+      - pose.torch_threads
     metrics:
       - metrics/pose.json:
           cache: false
@@ -116,7 +156,27 @@ stages:
       - pipeline/crops.py
       - data/sim/target_train
     params:
-      - pose
+      # the pose section but its `adapt` subsection (which only the adaptation stages read)
+      - pose.model
+      - pose.width
+      - pose.beta
+      - pose.variants
+      - pose.cube
+      - pose.train
+      - pose.augment
+      - pose.train_data
+      - pose.test_data
+      - pose.out_dir
+      - pose.metrics
+      - pose.per_joint_csv
+      - pose.max_train_persons
+      - pose.max_test_persons
+      - pose.box_jitter
+      - pose.crop_enlarge
+      - pose.tta_views
+      - pose.detector_checkpoint
+      - pose.detector_match_m
+      - pose.torch_threads
       - pose_runs.panoptic
     outs:
       - data/pose_panoptic
@@ -133,7 +193,27 @@ stages:
       - data/sim/target_test
       - data/detect/pointpillars.pt
     params:
-      - pose
+      # the pose section but its `adapt` subsection (which only the adaptation stages read)
+      - pose.model
+      - pose.width
+      - pose.beta
+      - pose.variants
+      - pose.cube
+      - pose.train
+      - pose.augment
+      - pose.train_data
+      - pose.test_data
+      - pose.out_dir
+      - pose.metrics
+      - pose.per_joint_csv
+      - pose.max_train_persons
+      - pose.max_test_persons
+      - pose.box_jitter
+      - pose.crop_enlarge
+      - pose.tta_views
+      - pose.detector_checkpoint
+      - pose.detector_match_m
+      - pose.torch_threads
       - pose_runs.panoptic
     metrics:
       - metrics/pose_panoptic.json:

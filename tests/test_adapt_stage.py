@@ -60,6 +60,8 @@ def test_adapt_then_evaluate_writes_the_metrics(study):
     for row in m["target"].values():
         assert row["mpjpe"] > 0 and row["pa_mpjpe"] > 0
     assert set(m["variants"]) == {"fused", "camera_only"} and m["config"]["matched"] >= 1
+    # the association scored against the simulator's grouping (evaluation only)
+    assert m["config"]["links"] >= 1 and 0 <= m["config"].get("wrong_links", 0) <= m["config"]["links"]
     assert m["target"]["direct"]["mpjpe"] != m["target"]["adapted"]["mpjpe"]
     e = json.loads((root / "metrics" / "adapt_entropy.json").read_text())
     lam = e["fused"]["direct"]["by_lambda"]

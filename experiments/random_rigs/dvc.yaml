@@ -33,7 +33,26 @@ stages:
       - data/sim_random
     params:
       - params.yaml:
-          - pose
+          - pose.model
+          - pose.width
+          - pose.beta
+          - pose.variants
+          - pose.cube
+          - pose.train
+          - pose.augment
+          - pose.train_data
+          - pose.test_data
+          - pose.out_dir
+          - pose.metrics
+          - pose.per_joint_csv
+          - pose.max_train_persons
+          - pose.max_test_persons
+          - pose.box_jitter
+          - pose.crop_enlarge
+          - pose.tta_views
+          - pose.detector_checkpoint
+          - pose.detector_match_m
+          - pose.torch_threads
           - pose_runs.random_rigs
     outs:
       - data/pose_random_rigs
@@ -53,7 +72,26 @@ stages:
       - data/detect/pointpillars.pt
     params:
       - params.yaml:
-          - pose
+          - pose.model
+          - pose.width
+          - pose.beta
+          - pose.variants
+          - pose.cube
+          - pose.train
+          - pose.augment
+          - pose.train_data
+          - pose.test_data
+          - pose.out_dir
+          - pose.metrics
+          - pose.per_joint_csv
+          - pose.max_train_persons
+          - pose.max_test_persons
+          - pose.box_jitter
+          - pose.crop_enlarge
+          - pose.tta_views
+          - pose.detector_checkpoint
+          - pose.detector_match_m
+          - pose.torch_threads
           - pose_runs.random_rigs
           - pose_runs.random_rigs_on_basketball
     metrics:

@@ -229,6 +229,7 @@ def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
         for s_idx, g in pairs:
             s = samples[s_idx]
             s.joints15 = np.asarray(lab.joints15[labelled[g]], np.float64)
+            _count_links(s.det2d, lab.det2d[labelled[g]], counts)
             out.append(s)
     counts["matched"] = len(out)
     if not out:
@@ -239,6 +240,22 @@ def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
         keep = np.sort(rng_for(cfg.seed, "adapt_test_subset").choice(len(out), cfg.max_test_persons, replace=False))
         out = [out[k] for k in keep]
     return out, counts
+
+
+def _count_links(linked, truth, counts: dict, tol_px: float = 5.0) -> None:
+    """Score the label-free association against the simulator's grouping (evaluation only): per
+    view, a link is wrong when the linked detection is not the person's own (median keypoint
+    distance > tol_px), missed when the person was detected but nothing was linked."""
+    for v in range(min(len(linked), len(truth))):
+        has_l, has_t = np.isfinite(linked[v, :, 0]).any(), np.isfinite(truth[v, :, 0]).any()
+        if has_l:
+            counts["links"] = counts.get("links", 0) + 1
+            d = np.linalg.norm(linked[v, :, :2] - truth[v, :, :2], axis=-1)
+            d = d[np.isfinite(d)]
+            if not has_t or not len(d) or np.median(d) > tol_px:
+                counts["wrong_links"] = counts.get("wrong_links", 0) + 1
+        elif has_t:
+            counts["missed_links"] = counts.get("missed_links", 0) + 1
 
 
 def _report(pred, gt) -> dict:
