@@ -284,7 +284,9 @@ stages:
   # ../shared/licampose_examples) are read when present, so they are not deps: after writing them,
   # `dvc repro -f report`.
   report:
-    cmd: python -m pipeline.report --params params.yaml --out reports
+    # --licampose-examples "": no real-frame overlay in the committed report (the example images
+    # are licensed and stay outside the repository; docs/report.md says how to draw it locally)
+    cmd: python -m pipeline.report --params params.yaml --out reports --licampose-examples ""
     deps:
       - pipeline/report
       - pipeline/pose/infer.py

@@ -156,6 +156,10 @@ def test_absent_inputs_give_notes_and_stale_figures_go(study):
         assert line in md
     assert "not run: metrics/detect.json is absent" in html
     assert not (study / "reports" / "figures" / "detect_pr.png").exists()
+    # the study's own report (--licampose-examples ""): never the licensed example images
+    main(["--params", "params.yaml", "--out", "reports", "--licampose-examples", ""])
+    md = (study / "reports" / "study.md").read_text()
+    assert "not drawn in the committed report" in md and "overlay_real" not in md
     # the rigs are drawn from params.yaml's split configs before anything is simulated
     assert "](figures/layout_panoptic.png)" in md and "params.yaml splits.target_test" in md
 

@@ -152,8 +152,12 @@ def real_overlay(examples: Path | None, checkpoint: Path, frame: int = 0):
     from pipeline.pose.train import load_estimator
     from pipeline.pose2d.source import det2d_for_licampose
 
-    root = None if examples is None else Path(examples) / "BasketBall_example"
-    if root is None or not root.is_dir():
+    if examples is None:   # the study's committed report: the example images are licensed, never copied
+        return ("not drawn in the committed report: it would embed the LiCamPose example images, which stay "
+                "outside the repository; to see it: python -m pipeline.report --params params.yaml --out "
+                "/tmp/report --licampose-examples ../shared/licampose_examples")
+    root = Path(examples) / "BasketBall_example"
+    if not root.is_dir():
         return (f"not drawn: the real BasketBall example ({root or '../shared/licampose_examples'}"
                 "/BasketBall_example) is not on this machine")
     if not Path(checkpoint).is_file():
