@@ -87,6 +87,13 @@ def test_cli_on_a_licampose_folder_and_overlay(tmp_path, monkeypatch):
     assert [p["person_id"] for p in doc["persons"]] == [1, 2, 3]
     # persons 2 and 3 have clouds but no 2D poses: LiDAR evidence only, still a pose
     assert all(np.isfinite(np.array(p["joints15"])).all() for p in doc["persons"])
+    # the label-free bone check: counted from the joints, summed over the persons
+    from sim.skeleton import BONES15
+    for p in doc["persons"]:
+        j = np.array(p["joints15"])
+        L = [np.linalg.norm(j[a] - j[b]) for a, b in BONES15]
+        assert p["bones_in_range"] == sum(0.05 <= x <= 0.7 for x in L) and p["bones"] == 14
+    assert doc["bones_in_range"] == f"{sum(p['bones_in_range'] for p in doc['persons'])} of 42"
     from pipeline.io.licampose import load_licampose
     fr = load_licampose(ex)
     poses = estimate_poses(est, None, fr.cameras, fr.det2d[:1], person_points=fr.person_points[:1])

@@ -47,10 +47,17 @@ class PersonPose:
     num_points: int
     note: str = ""
 
+    def bones_in_range(self, lo: float = 0.05, hi: float = 0.7) -> int:
+        """How many of the skeleton's bones have a plausible length (lo..hi m; the adaptation's
+        bone prior range): a quick check of a pose without labels."""
+        L = np.linalg.norm(self.joints[[a for a, _ in BONES15]] - self.joints[[b for _, b in BONES15]], axis=-1)
+        return int(((L >= lo) & (L <= hi)).sum())
+
     def to_dict(self) -> dict:
         return {"person_id": self.person_id, "joints15": np.round(self.joints, 4).tolist(),
                 "entropy": np.round(self.entropy, 4).tolist(), "center": np.round(self.center, 4).tolist(),
-                "num_points": self.num_points, "note": self.note, "joint_names": list(JOINTS15)}
+                "num_points": self.num_points, "note": self.note, "joint_names": list(JOINTS15),
+                "bones_in_range": self.bones_in_range(), "bones": len(BONES15)}
 
 
 def person_samples(points, cameras: list[Camera], det2d, boxes=None, person_points=None,
@@ -236,6 +243,9 @@ def main(argv=None):
         if labelled.any():
             rep = pose_report(np.stack([p.joints for p in poses])[labelled], labels[labelled])
             doc["metrics"] = {k: rep[k] for k in ("mpjpe", "pa_mpjpe", "rr_mpjpe", "count")}
+    placed = [p for p in poses if np.isfinite(p.joints).all()]
+    doc["bones_in_range"] = f"{sum(p.bones_in_range() for p in placed)} of {len(BONES15) * len(placed)}"
+    print(f"plausible bones (0.05-0.7 m): {doc['bones_in_range']} over {len(placed)} persons", file=sys.stderr)
     text = json.dumps(doc, indent=1)
     if args.out:
         write_text_atomic(args.out, text + "\n")
