@@ -43,16 +43,18 @@ def _compose_sections(overrides: tuple[str, ...]) -> dict:
     return {k: cfg.get(k) for k in SIM_SECTIONS}
 
 
-def _merge(base, update):
+def merge_mappings(base, update):
+    """`base` with the keys of `update` replaced; mappings are merged key by key (a split's group
+    mapping, a pose run over the pose section)."""
     if isinstance(base, dict) and isinstance(update, dict):
         out = dict(base)
         for k, v in update.items():
-            out[k] = _merge(base.get(k), v) if k in base else v
+            out[k] = merge_mappings(base.get(k), v) if k in base else v
         return out
     return update
 
 
-def _set_dotted(cfg: dict, key: str, value, where: str) -> None:
+def set_dotted(cfg: dict, key: str, value, where: str) -> None:
     """cfg[a][b][0]... = value for key "a.b.0...", naming the split's key when a step is missing."""
     from sim.config import ConfigError
 
@@ -98,11 +100,11 @@ def split_params(params: dict, name: str, split: dict, out_root) -> dict:
                 cfg[section] = chosen[section]
     for group in SPLIT_GROUPS:
         if isinstance(split.get(group), dict):
-            cfg[group] = _merge(cfg.get(group) or {}, split[group])
+            cfg[group] = merge_mappings(cfg.get(group) or {}, split[group])
     if split.get("num_people") is not None:
         cfg.setdefault("rig", {})["num_people"] = split["num_people"]
     for key, value in (split.get("set") or {}).items():
-        _set_dotted(cfg, str(key), copy.deepcopy(value), f"splits.{name}.set")
+        set_dotted(cfg, str(key), copy.deepcopy(value), f"splits.{name}.set")
     if split.get("images", True) is False:
         cfg["render"] = {**(cfg.get("render") or {}), "enabled": False}
     return cfg

@@ -22,6 +22,7 @@ from pathlib import Path
 import yaml
 
 from sim.errors import UserError, cli_entry
+from sim.stage import set_dotted
 
 
 def _parse_value(text: str):
@@ -29,13 +30,8 @@ def _parse_value(text: str):
 
 
 def _set_dotted(section: dict, key: str, value) -> None:
-    node = section
-    parts = key.split(".")
-    for p in parts[:-1]:
-        if not isinstance(node.get(p, {}), dict):
-            raise UserError(f"--set {key}: pose.{p} is not a section")
-        node = node.setdefault(p, {})
-    node[parts[-1]] = value
+    """pose[a][b]... = value for --set "a.b...=value" (sim.stage.set_dotted: the splits' `set`)."""
+    set_dotted({"pose": section}, f"pose.{key}", value, "--set")
 
 
 def run(params: str, name: str, sets: list[str], train: list[str], tests: list[str], variants: list[str],

@@ -44,6 +44,7 @@ from sim.config import ConfigError
 from sim.dataset import DatasetError
 from sim.errors import cli_entry, one_line
 from sim.rng import rng_for
+from sim.stage import merge_mappings
 from sim.skeleton import JOINTS15
 
 
@@ -142,14 +143,6 @@ class PoseStageConfig:
         return asdict(self)
 
 
-def merge_sections(base: dict, update: dict) -> dict:
-    """`base` with the keys of `update` replaced; mappings are merged key by key."""
-    out = dict(base)
-    for k, v in update.items():
-        out[k] = merge_sections(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def run_section(data: dict, run: str | None, where) -> dict | None:
     """The `pose` mapping of a params dict, with `pose_runs.<run>` merged over it when `run` is
     given (ConfigError naming the key when that run does not exist)."""
@@ -163,7 +156,7 @@ def run_section(data: dict, run: str | None, where) -> dict | None:
     over = runs[run]
     if not isinstance(over, dict):
         raise ConfigError(f"{where}: pose_runs.{run}: must be a mapping of pose keys, got {type(over).__name__}")
-    return merge_sections(pose if isinstance(pose, dict) else {}, over)
+    return merge_mappings(pose if isinstance(pose, dict) else {}, over)
 
 
 def load_stage_config(params_path, run: str | None = None) -> PoseStageConfig:
