@@ -335,7 +335,6 @@ pose:
       max_anchors: 256
       min_keypoints: 4
       refine_passes: 2
-      overlap_weight: 0.0
     min_points: 1
     max_persons: 400
     max_test_persons: 400

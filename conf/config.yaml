@@ -131,7 +131,6 @@ pose:
       max_anchors: 256
       min_keypoints: 4
       refine_passes: 2                   # re-link views by the leave-one-out triangulated skeleton
-      overlap_weight: 0.0                # + w (1 - bbox IoU): measured no help (docs/adapt.md)
     min_points: 1                        # boxes with fewer LiDAR points are skipped (counted)
     max_persons: 400
     max_test_persons: 400

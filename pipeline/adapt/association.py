@@ -5,13 +5,12 @@ detection lists, with their misses, swaps and false positives), the LiCamPose im
 user's own captures. Per view, the cost of (box p, detection d) is
 
     cost = median over d's valid keypoints of the distance to the nearest projected anchor of p,
-           divided by p's projected height in that view (so one gate fits near and far persons)
-           [+ overlap_weight * (1 - IoU of the two point sets' bounding boxes)],
+           divided by p's projected height in that view (so one gate fits near and far persons),
 
 where p's anchors are its LiDAR points (the crop, subsampled) when it has at least `min_points`,
 else a vertical line of points through the box (its centre axis, bottom to top). The Hungarian
 algorithm (scipy.optimize.linear_sum_assignment) finds the cheapest one-to-one assignment among the
-pairs whose distance part is <= `max_cost` (the gate is applied before the assignment); other pairs stay unassigned, so a box that nobody detected gets a missing view (NaN, score 0)
+pairs with cost <= `max_cost` (the gate is applied before the assignment); other pairs stay unassigned, so a box that nobody detected gets a missing view (NaN, score 0)
 and a false positive is linked to no box. Then, with three or more views, each view is re-linked
 (`refine_passes` times) by the cost of its detections against the reprojection of each person's
 skeleton triangulated from the person's other linked views (leave-one-out DLT): the anchors tell
@@ -36,10 +35,6 @@ class AssociationConfig:
     min_points: int = 5           # fewer LiDAR points: anchors from the box instead
     max_anchors: int = 256        # LiDAR points subsampled (evenly, deterministic) to this many
     min_keypoints: int = 4        # a detection with fewer valid keypoints is ignored
-    # + overlap_weight * (1 - IoU of the detection's keypoint bounding box and the box's projected
-    # anchors' bounding box): the nearest-anchor distance alone is small for a neighbour whose
-    # keypoints fall on the box's few points that lie in front of it, the extents tell them apart
-    overlap_weight: float = 0.0
     # re-link every view by the reprojection of the person's skeleton triangulated from its other
     # views (leave-one-out), `refine_passes` times: two persons side by side have overlapping LiDAR
     # crops, so the anchor cost alone swaps their detections in ~10 % of the panoptic rig's views
@@ -51,8 +46,6 @@ class AssociationConfig:
     def validate(self):
         if not self.max_cost > 0:
             raise ValueError(f"max_cost: must be > 0, got {self.max_cost}")
-        if not (np.isfinite(self.overlap_weight) and self.overlap_weight >= 0):
-            raise ValueError(f"overlap_weight: must be >= 0, got {self.overlap_weight}")
         if not (isinstance(self.refine_passes, int) and self.refine_passes >= 0):
             raise ValueError(f"refine_passes: must be an integer >= 0, got {self.refine_passes!r}")
         for k in ("min_points", "max_anchors", "min_keypoints"):
@@ -81,15 +74,6 @@ def _box_height_px(box, cam: Camera) -> float:
     return float(max(np.linalg.norm(uv[1] - uv[0]), 1.0))
 
 
-def _bbox_iou(a: np.ndarray, b: np.ndarray) -> float:
-    """IoU of the axis-aligned bounding boxes of two 2D point sets (n, 2), (m, 2)."""
-    lo, hi = np.maximum(a.min(0), b.min(0)), np.minimum(a.max(0), b.max(0))
-    inter = float(np.prod(np.clip(hi - lo, 0, None)))
-    area = lambda x: float(np.prod(x.max(0) - x.min(0)))   # noqa: E731
-    union = area(a) + area(b) - inter
-    return inter / union if union > 0 else 0.0
-
-
 def association_costs(boxes, crops_points, camera: Camera, detections: np.ndarray,
                       cfg: AssociationConfig | None = None) -> np.ndarray:
     """(P, D) normalised costs of boxes (P, 7) against one view's detections (D, K, 3); _BIG where
@@ -115,15 +99,7 @@ def association_costs(boxes, crops_points, camera: Camera, detections: np.ndarra
             kp = dets[d, ok[d], :2]
             nearest = np.sqrt(((kp[:, None, :] - uv[None, :, :]) ** 2).sum(-1).min(1))
             cost[p, d] = float(np.median(nearest)) / height
-            if cfg.overlap_weight > 0:
-                cost[p, d] += cfg.overlap_weight * (1.0 - _bbox_iou(kp, uv))
     return cost
-
-
-def _distance_only(cfg: AssociationConfig) -> AssociationConfig:
-    from dataclasses import replace
-
-    return replace(cfg, overlap_weight=0.0)
 
 
 def associate(boxes, crops_points, cameras: list[Camera], detections_per_view,
@@ -145,13 +121,11 @@ def associate(boxes, crops_points, cameras: list[Camera], detections_per_view,
     for v, (cam, dets) in enumerate(zip(cameras, views)):
         if not len(dets) or not P:
             continue
-        cost = association_costs(boxes, crops_points, cam, dets, cfg)
-        # the gate is on the distance part (the overlap term ranks admissible pairs only)
-        gate = association_costs(boxes, crops_points, cam, dets, _distance_only(cfg)) if cfg.overlap_weight > 0 else cost
+        gate = association_costs(boxes, crops_points, cam, dets, cfg)
         # gate first: with finite costs for far pairs the optimum could trade a good match for
         # two poor ones (a box without detection taking another's); gated pairs all cost _BIG, so
         # the assignment maximises the number of admissible links, then minimises their cost
-        gated = np.where(gate <= cfg.max_cost, cost, _BIG)
+        gated = np.where(gate <= cfg.max_cost, gate, _BIG)
         rows, cols = linear_sum_assignment(gated)
         for p, d in zip(rows, cols):
             if gate[p, d] <= cfg.max_cost:
