@@ -91,12 +91,14 @@ def resolve_inputs(params_path, detect_metrics="metrics/detect.json", detect_pr=
 
 
 # --- readers ---------------------------------------------------------------------------------------
+def _existing(path) -> Path | None:
+    """`path` as a Path when it names an existing file; None for None or an absent file."""
+    return Path(path) if path is not None and Path(path).is_file() else None
+
+
 def read_json(path) -> dict | None:
     """A metrics JSON object, or None when the file does not exist."""
-    if path is None:
-        return None
-    p = Path(path)
-    if not p.is_file():
+    if (p := _existing(path)) is None:
         return None
     try:
         doc = json.loads(p.read_text(encoding="utf-8"))
@@ -112,10 +114,7 @@ def read_json(path) -> dict | None:
 def read_csv(path, columns: tuple[str, ...]) -> list[dict] | None:
     """Rows of a CSV file with (at least) `columns`, or None when the file does not exist. Numeric
     columns are the caller's to convert (number())."""
-    if path is None:
-        return None
-    p = Path(path)
-    if not p.is_file():
+    if (p := _existing(path)) is None:
         return None
     try:
         with open(p, newline="", encoding="utf-8") as fh:
