@@ -16,9 +16,10 @@ The supervised oracle is not trained here: it is the in-rig run of the pose stag
 rig's labelled training split (`pose_runs.panoptic` of the default study, its checkpoints in
 `oracle_dir`), so the adaptation study and the in-rig table share one model.
 
-evaluate: on the labelled `test_data` (same rig), the persons the detector finds (each matched to a
-labelled person by bird's-eye centre distance <= pose.detector_match_m) with their associated 2D
-detections, so every method sees the same persons and inputs: DLT triangulation, direct transfer
+evaluate: on the labelled `test_data` (same rig), the persons the detector finds with their associated 2D
+detections (each matched to a labelled person, for the error only, by the bird's-eye distance
+between the skeleton triangulated from its linked detections and the person's joints, <=
+pose.detector_match_m: a box straddling two persons is scored as the one its links show), so every method sees the same persons and inputs: DLT triangulation, direct transfer
 (pretrained), adapted and oracle; MPJPE and PA-MPJPE (mm) to `metrics` as
 {"target": {"dlt", "direct", "adapted", "oracle"}, "variants": {...}, "config": ...}; the top-level
 entries are those of the first variant (the fused model by default). Beside it,
@@ -211,11 +212,11 @@ def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
     like the adaptation data (no ground-truth grouping), then matched to labelled persons for the
     error only. Returns (samples with joints15, counts)."""
     from pipeline.detect.background import sequence_detector
-    from pipeline.detect.track import match_boxes
+    from pipeline.detect.track import gated_assignment
 
     detector = sequence_detector(detector)   # ds is one sequence: its static background removed
     dcfg = cfg.data_config(pose_cfg.crop_enlarge)
-    counts, out = {"persons": 0, "matched": 0}, []
+    counts, out = {"persons": 0, "matched": 0, "links": 0, "wrong_links": 0, "missed_links": 0}, []
     for i in range(len(ds)):
         free, lab = ds.frame(i, labels=False), ds.frame(i, labels=True)
         boxes = detector(np.asarray(free.points, np.float32), np.asarray(free.point_intensity, np.float32)).boxes
@@ -224,8 +225,14 @@ def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
         counts["persons"] += len(labelled)
         if not samples:
             continue
-        pairs = match_boxes(np.stack([s.meta["box"] for s in samples]), lab.boxes[labelled],
-                            pose_cfg.detector_match_m)
+        # a sample is the person its linked 2D detections show: a detector box straddling two
+        # persons is linked (consistently over the views) to one of them, and its pose is that
+        # person's, so matching by box centre alone would score it against the other; the
+        # position is the skeleton triangulated from the links (box centre when fewer than two
+        # views are linked), and the labelled persons' is their joints' centre; both bird's-eye
+        pos = np.stack([linked_position(s) for s in samples])
+        truth = np.stack([np.nanmean(lab.joints15[p], axis=0)[:2] for p in labelled])
+        pairs = gated_assignment(np.linalg.norm(pos[:, None] - truth[None], axis=-1), pose_cfg.detector_match_m)
         for s_idx, g in pairs:
             s = samples[s_idx]
             s.joints15 = np.asarray(lab.joints15[labelled[g]], np.float64)
@@ -240,6 +247,16 @@ def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
         keep = np.sort(rng_for(cfg.seed, "adapt_test_subset").choice(len(out), cfg.max_test_persons, replace=False))
         out = [out[k] for k in keep]
     return out, counts
+
+
+def linked_position(sample) -> np.ndarray:
+    """Bird's-eye position (2,) of a label-free sample: the centre of the joints triangulated from
+    its linked 2D detections (DLT, undistorted), else its box centre."""
+    from pipeline.baselines.dlt import triangulate_joints
+
+    X = triangulate_joints(sample.cameras, sample.det2d)
+    X = X[np.isfinite(X).all(1)]
+    return X.mean(0)[:2] if len(X) >= 3 else np.asarray(sample.meta["box"][:2], np.float64)
 
 
 def _count_links(linked, truth, counts: dict, tol_px: float = 5.0) -> None:
