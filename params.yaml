@@ -504,3 +504,83 @@ detect_rig_splits:
       rig.props:
       - benches
       - equipment
+detect_train_rig_splits:
+  basketball_a:
+    seed: 1400
+    frames: 30
+    rig: basketball
+    images: false
+  basketball_b:
+    seed: 1401
+    frames: 30
+    rig: basketball
+    images: false
+    set:
+      rig.clutter.count: 12
+  panoptic_a:
+    seed: 1402
+    frames: 30
+    rig: panoptic
+    images: false
+  panoptic_b:
+    seed: 1403
+    frames: 30
+    rig: panoptic
+    images: false
+    set:
+      rig.clutter.count: 10
+  heterogeneous:
+    seed: 1404
+    frames: 30
+    rig: heterogeneous
+    images: false
+    set:
+      rig.clutter.count: 10
+  mvor:
+    seed: 1405
+    frames: 30
+    rig: mvor
+    images: false
+  random_1406:
+    seed: 1406
+    frames: 30
+    rig: random
+    images: false
+    set:
+      rig.clutter.count: 10
+  random_1407:
+    seed: 1407
+    frames: 30
+    rig: random
+    images: false
+  random_1408:
+    seed: 1408
+    frames: 30
+    rig: random
+    images: false
+    set:
+      rig.clutter.count: 10
+      rig.props:
+      - benches
+      - equipment
+  random_1409:
+    seed: 1409
+    frames: 30
+    rig: random
+    images: false
+  random_1410:
+    seed: 1410
+    frames: 30
+    rig: random
+    images: false
+    set:
+      rig.clutter.count: 10
+  random_1411:
+    seed: 1411
+    frames: 30
+    rig: random
+    images: false
+    set:
+      rig.clutter.count: 6
+      rig.props:
+      - walls

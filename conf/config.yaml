@@ -193,3 +193,23 @@ detect_rig_splits:
   random_900: {seed: 900, frames: 15, rig: random, images: false}
   random_901: {seed: 901, frames: 15, rig: random, images: false, set: {rig.props: [benches, equipment]}}
   random_902: {seed: 902, frames: 15, rig: random, images: false, set: {rig.props: [benches, equipment]}}
+
+# Training data for detection across rigs (experiments/detect_rigs/dvc.yaml, issue 14 part 1; not
+# part of the default `dvc repro`): the four presets and six randomised rigs, seeds 1400-1411 (no
+# other section uses them; the test rigs are detect_rig_splits' 900-902 / 910-913), about half
+# with seeded static clutter (rig.clutter: walls, poles, benches, chairs, hoops, cabinets around
+# the walking area, sim/clutter.py). 30 frames each (360 in all): more rigs, fewer frames per rig.
+# `python -m sim.stage --params params.yaml --section detect_train_rig_splits --out-root data/sim_detect_train_rigs`
+detect_train_rig_splits:
+  basketball_a: {seed: 1400, frames: 30, rig: basketball, images: false}
+  basketball_b: {seed: 1401, frames: 30, rig: basketball, images: false, set: {rig.clutter.count: 12}}
+  panoptic_a: {seed: 1402, frames: 30, rig: panoptic, images: false}
+  panoptic_b: {seed: 1403, frames: 30, rig: panoptic, images: false, set: {rig.clutter.count: 10}}
+  heterogeneous: {seed: 1404, frames: 30, rig: heterogeneous, images: false, set: {rig.clutter.count: 10}}
+  mvor: {seed: 1405, frames: 30, rig: mvor, images: false}
+  random_1406: {seed: 1406, frames: 30, rig: random, images: false, set: {rig.clutter.count: 10}}
+  random_1407: {seed: 1407, frames: 30, rig: random, images: false}
+  random_1408: {seed: 1408, frames: 30, rig: random, images: false, set: {rig.clutter.count: 10, rig.props: [benches, equipment]}}
+  random_1409: {seed: 1409, frames: 30, rig: random, images: false}
+  random_1410: {seed: 1410, frames: 30, rig: random, images: false, set: {rig.clutter.count: 10}}
+  random_1411: {seed: 1411, frames: 30, rig: random, images: false, set: {rig.clutter.count: 6, rig.props: [walls]}}

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 
+from sim.clutter import ClutterConfig
 from sim.errors import UserError
 
 
@@ -318,6 +319,7 @@ class RigConfig:
     nodes: list[NodeConfig] = field(default_factory=list)
     camera: CameraConfig = field(default_factory=CameraConfig)
     props: list[str] = field(default_factory=list)
+    clutter: ClutterConfig = field(default_factory=ClutterConfig)   # seeded static clutter (sim/clutter.py)
     random: RandomRigConfig | None = None   # set: `nodes` are drawn per sequence seed (rig=random)
 
     def validate(self):

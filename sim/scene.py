@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim.avatars import AvatarConfig, build_avatars
+from sim.clutter import ClutterConfig, build_clutter
 from sim.motion.clip import LIBRARY_ACTIONS, LOCOMOTION_ACTIONS, MotionConfig
 from sim.motion.library import (BodyDims, BodyPose, Style, body_pose, phase_rate, place_pose,
                                 stack_bodies, stack_styles, stance_touchdown, take_rows)
@@ -45,6 +46,10 @@ class SceneConfig:
     props: list[str] = field(default_factory=lambda: ["hoop", "benches"])
     ground: bool = True
     ground_color: tuple[float, float, float] = (0.76, 0.60, 0.42)
+    # seeded static clutter around the bounds (sim/clutter.py; rig.clutter); clear_xy: sensor
+    # node positions (x, y) the clutter keeps clear of
+    clutter: ClutterConfig = field(default_factory=ClutterConfig)
+    clear_xy: list = field(default_factory=list)
 
     def __post_init__(self):
         self.validate()
@@ -67,6 +72,9 @@ class SceneConfig:
         if unknown:
             raise ValueError(f"props: unknown {unknown}; known: {PROP_KINDS} or 'none'")
         self.props = props
+        if isinstance(self.clutter, dict):
+            self.clutter = ClutterConfig(**self.clutter)
+        self.clutter.validate()
 
 
 @dataclass
@@ -108,8 +116,9 @@ def _box(extents, center):
                                 transform=trimesh.transformations.translation_matrix(center))
 
 
-def build_props(cfg: SceneConfig) -> list[StaticMesh]:
-    """Ground quad plus the configured props, with regulation-like sizes."""
+def build_props(cfg: SceneConfig, seed: int = 0) -> list[StaticMesh]:
+    """Ground quad plus the configured props, with regulation-like sizes, then the clutter drawn
+    from `seed` (none unless cfg.clutter.count > 0)."""
     import trimesh
 
     props = []
@@ -176,6 +185,9 @@ def build_props(cfg: SceneConfig) -> list[StaticMesh]:
         arm = trimesh.creation.cylinder(radius=0.03, height=0.9)
         arm.apply_translation([cx + 0.3, cy, 2.6])
         props.append(_mesh("surgical_lamp", trimesh.util.concatenate([lamp, arm]), (0.9, 0.9, 0.85)))
+    bounds = (cfg.xmin, cfg.xmax, cfg.ymin, cfg.ymax)
+    for name, tm, color in build_clutter(cfg.clutter, bounds, seed, cfg.clear_xy):
+        props.append(_mesh(name, tm, color))
     return props
 
 
@@ -407,7 +419,7 @@ class SceneSequence:
         self.person_ids = np.arange(N, dtype=np.int64)
         self.colors = self.avatars.phenotypes.shirt.astype(np.float32)
         self.vertex_colors = self.avatars.vertex_colors()   # (P, V, 3) shirt/trousers/skin/shoes
-        self.props = build_props(self.cfg)
+        self.props = build_props(self.cfg, self.seed)
         self.actions = list(LIBRARY_ACTIONS)
         self._clips = []
         self._action_weights = dict(self.motion_cfg.action_weights)

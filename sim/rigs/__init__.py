@@ -97,9 +97,11 @@ def build_lidars(rig, lidar_cfg) -> list:
 
 
 def scene_config_from_rig(rig, fps: float, frames: int):
-    """The scene part of a rig preset (bounds, people, props) as the scene module's config."""
+    """The scene part of a rig preset (bounds, people, props, clutter clear of the nodes) as the scene
+    module's config."""
     from sim.scene import SceneConfig
 
     xmin, xmax, ymin, ymax = rig.bounds
     return SceneConfig(num_people=rig.num_people, num_frames=frames, fps=fps, xmin=xmin, xmax=xmax,
-                       ymin=ymin, ymax=ymax, props=list(rig.props))
+                       ymin=ymin, ymax=ymax, props=list(rig.props), clutter=rig.clutter,
+                       clear_xy=[node.centre()[:2].tolist() for node in rig.nodes])
