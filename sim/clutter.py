@@ -23,7 +23,7 @@ class ClutterConfig:
     count: int = 0                              # objects per scene; 0 = no clutter
     kinds: list[str] = field(default_factory=lambda: list(CLUTTER_KINDS))   # drawn uniformly
     band: list[float] = field(default_factory=lambda: [0.3, 3.0])   # m beyond the bounds' edge
-    clear_radius: float = 0.8                   # m kept free around each sensor node (x/y)
+    clear_radius: float = 0.8                   # m from each sensor node (x/y) to any object's footprint
     seed_offset: int = 0                        # another clutter layout for the same sequence seed
 
     def validate(self):
@@ -44,9 +44,9 @@ class ClutterConfig:
         return self
 
 
-def _place(rng, bounds, band, clear_xy, clear_radius):
-    """A point in the band around the bounds (uniform over the band's area, by rejection), away from
-    the nodes, and the outward normal's yaw of the nearest side; None after 200 failed tries."""
+def _place(rng, bounds, band):
+    """A point in the band around the bounds (uniform over the band's area, by rejection), and the
+    outward normal's yaw of the nearest side; None after 200 failed tries."""
     xmin, xmax, ymin, ymax = bounds
     lo, hi = band
     for _ in range(200):
@@ -56,8 +56,6 @@ def _place(rng, bounds, band, clear_xy, clear_radius):
         dy = max(ymin - y, 0.0, y - ymax)
         d = float(np.hypot(dx, dy))
         if not lo <= d <= hi or d == 0.0:
-            continue
-        if len(clear_xy) and np.min(np.linalg.norm(np.asarray(clear_xy) - [x, y], axis=1)) < clear_radius:
             continue
         side = float(np.arctan2(np.sign(y - np.clip(y, ymin, ymax)), np.sign(x - np.clip(x, xmin, xmax))))
         return x, y, side
@@ -135,7 +133,7 @@ def build_clutter(cfg: ClutterConfig, bounds, seed: int, clear_xy=()) -> list:
         kind = cfg.kinds[int(rng.integers(len(cfg.kinds)))]
         mesh, color = _object(kind, rng)
         for _ in range(20):
-            spot = _place(rng, bounds, cfg.band, clear, cfg.clear_radius)
+            spot = _place(rng, bounds, cfg.band)
             if spot is None:
                 break
             x, y, side = spot
@@ -145,8 +143,11 @@ def build_clutter(cfg: ClutterConfig, bounds, seed: int, clear_xy=()) -> list:
             yaw = side + np.pi / 2 if along else rng.uniform(-np.pi, np.pi)
             posed = _posed(mesh.copy(), float(yaw), x, y)
             lo, hi = posed.bounds[0], posed.bounds[1]
-            # no part of it inside the walking area (people would walk through it)
-            if hi[0] <= xmin or lo[0] >= xmax or hi[1] <= ymin or lo[1] >= ymax:
+            # no part of it inside the walking area (people would walk through it) or within
+            # clear_radius of a node (x/y distance to its footprint box)
+            outside = hi[0] <= xmin or lo[0] >= xmax or hi[1] <= ymin or lo[1] >= ymax
+            if outside and all(np.hypot(max(lo[0] - cx, 0.0, cx - hi[0]), max(lo[1] - cy, 0.0, cy - hi[1]))
+                               >= cfg.clear_radius for cx, cy in clear):
                 out.append((f"clutter_{k}_{kind}", posed, color))
                 break
     return out
