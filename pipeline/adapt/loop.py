@@ -48,6 +48,14 @@ class AdaptConfig:
     progress: bool = True
     terms: list = field(default_factory=lambda: list(TERMS))   # ablation: a subset of TERMS
     loss: AdaptLossConfig = field(default_factory=AdaptLossConfig)
+    # test-time views (pipeline.pose.predict) of the bank's predictions: the pseudo-3D label is the
+    # model's own prediction, averaged over rotated / sub-voxel-shifted cubes, which is better than
+    # one view (the quantisation error differs from view to view); 1 = one plain view
+    bank_views: int = 1
+    # each training step sees every person in a random view (rotation about the vertical through
+    # the cube centre, sub-voxel shift; seeded per epoch and sample), its pseudo-label moved with
+    # it: L3D then asks every view to agree with the bank's consensus
+    augment: bool = False
 
     def __post_init__(self):
         if isinstance(self.loss, dict):
@@ -64,6 +72,8 @@ class AdaptConfig:
         bad = [t for t in self.terms if t not in TERMS]
         if bad or not self.terms:
             raise ValueError(f"terms: must be a non-empty subset of {list(TERMS)}, got {self.terms}")
+        if not (isinstance(self.bank_views, int) and self.bank_views >= 1):
+            raise ValueError(f"bank_views: must be an integer >= 1, got {self.bank_views!r}")
         self.loss.validate()
 
     def fingerprint(self) -> dict:
@@ -87,10 +97,28 @@ def _sample_keys(samples: Sequence[PersonSample]) -> list[list[int]]:
     return [[int(s.frame_index), int(s.person_id)] for s in samples]
 
 
-def pseudo_labels(estimator: PoseEstimator, samples: Sequence[PersonSample], batch_size: int = 16):
-    """The bank entries: joints (N, K, 3) and maximum joint entropy (N,) of every sample."""
-    joints, entropy = predict(estimator, list(samples), batch_size=batch_size)
+def pseudo_labels(estimator: PoseEstimator, samples: Sequence[PersonSample], batch_size: int = 16,
+                  views: int = 1):
+    """The bank entries: joints (N, K, 3) and maximum joint entropy (N,) of every sample, the mean
+    over `views` test-time views."""
+    joints, entropy = predict(estimator, list(samples), batch_size=batch_size, tta_views=views)
     return joints.astype(np.float32), entropy.max(-1).astype(np.float32)
+
+
+def _random_views(batch, pseudo, spacing: float, seed: int, epoch: int, idx):
+    """Each sample in a random view (angle uniform, shift up to one voxel; rng_for(seed,
+    "adapt_view", epoch, sample)) and its pseudo-label (K, 3) moved the same way."""
+    from pipeline.pose.predict import _view
+    from sim.geometry import rotation_z
+
+    views, labels = [], []
+    for s, label, i in zip(batch, pseudo, idx):
+        rng = rng_for(seed, "adapt_view", epoch, int(i))
+        angle, shift = float(rng.uniform(0, 2 * np.pi)), rng.uniform(0, 1, 3) * spacing
+        c = np.asarray(s.center, np.float64)
+        views.append(_view(s, angle, shift))
+        labels.append((np.asarray(label, np.float64) - c) @ rotation_z(angle).T + c)
+    return views, np.stack(labels)
 
 
 def save_adapt_checkpoint(path, est: PoseEstimator, opt, epoch: int, bank: dict, history: list,
@@ -139,7 +167,7 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
         start, history = int(ck["epoch"]) + 1, list(ck["history"])
         bank = {"joints": ck["bank_joints"].numpy(), "entropy": ck["bank_entropy"].numpy()}
     else:
-        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples)))
+        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples, views=cfg.bank_views)))
     lidar, camera = est.uses_lidar, est.uses_camera
     K = est.model_cfg.num_joints
     from tqdm import tqdm
@@ -154,11 +182,14 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
         for b0 in bar:
             idx = order[b0:b0 + cfg.batch_size]
             batch = [samples[i] for i in idx]
+            pseudo = bank["joints"][idx]
+            if cfg.augment:
+                batch, pseudo = _random_views(batch, pseudo, est.cube_cfg.spacing, cfg.seed, epoch, idx)
             t = encode_batch(batch, est.cube_cfg, lidar=lidar, camera=camera, num_joints=K)
             joints, _ = est(t["occupancy"].to(device), t["heatmaps"].to(device), t["center"].to(device))
             loss, parts = adaptation_loss(
                 joints, t["cameras"], t["det2d"].to(device),
-                torch.from_numpy(bank["joints"][idx]).to(device),
+                torch.from_numpy(np.ascontiguousarray(pseudo, np.float32)).to(device),
                 torch.from_numpy(bank["entropy"][idx]).to(device), cfg.loss, grid, terms=cfg.terms)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -167,7 +198,7 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
                 sums[k] = sums.get(k, 0.0) + v
             steps += 1
             bar.set_postfix(loss=f"{sums['total'] / steps:.3f}")
-        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples)))
+        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples, views=cfg.bank_views)))
         entry = {"epoch": epoch, "kept_pseudo_labels": kept, "persons": len(samples),
                  **{k: v / max(steps, 1) for k, v in sums.items() if k != "gated"},
                  "mean_max_entropy": float(bank["entropy"].mean())}

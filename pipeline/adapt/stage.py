@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +44,7 @@ from pipeline.adapt.loop import TERMS, AdaptConfig
 from pipeline.adapt.losses import AdaptLossConfig
 from sim.atomic import write_text_atomic
 from sim.errors import UserError, cli_entry
+from sim.typed_config import build_dataclass
 
 
 @dataclass
@@ -60,6 +61,8 @@ class AdaptStageConfig:
     progress: bool = True
     terms: list = field(default_factory=lambda: list(TERMS))
     loss: AdaptLossConfig = field(default_factory=AdaptLossConfig)
+    bank_views: int = 1        # test-time views of the pseudo-label bank (AdaptConfig.bank_views)
+    augment: bool = False      # random views in training steps (AdaptConfig.augment)
     association: AssociationConfig = field(default_factory=AssociationConfig)
     min_points: int = 1
     max_persons: int = 400
@@ -88,7 +91,8 @@ class AdaptStageConfig:
 
     def adapt_config(self) -> AdaptConfig:
         return AdaptConfig(epochs=self.epochs, batch_size=self.batch_size, lr=self.lr, seed=self.seed,
-                           progress=self.progress, terms=list(self.terms), loss=self.loss)
+                           progress=self.progress, terms=list(self.terms), loss=self.loss,
+                           bank_views=self.bank_views, augment=self.augment)
 
     def data_config(self, crop_enlarge: float) -> TargetDataConfig:
         return TargetDataConfig(crop_enlarge=crop_enlarge, min_points=self.min_points,
@@ -96,41 +100,17 @@ class AdaptStageConfig:
 
     @classmethod
     def from_dict(cls, d: dict | None, prefix: str = "pose.adapt") -> "AdaptStageConfig":
-        d = dict(d or {})
-        nested = {"loss": AdaptLossConfig, "association": AssociationConfig}
-        known = {f.name for f in fields(cls)}
-        kw = {}
-        for k, v in d.items():
-            if k not in known:
-                raise ValueError(f"{prefix}.{k}: unknown key (known: {sorted(known)})")
-            if k in nested:
-                sub = {f.name for f in fields(nested[k])}
-                for sk in (v or {}):
-                    if sk not in sub:
-                        raise ValueError(f"{prefix}.{k}.{sk}: unknown key (known: {sorted(sub)})")
-                try:
-                    kw[k] = nested[k](**(v or {}))
-                except ValueError as e:
-                    raise ValueError(f"{prefix}.{k}.{e}") from None
-            else:
-                kw[k] = list(v) if k in ("variants", "terms") else v
-        try:
-            return cls(**kw)
-        except ValueError as e:
-            raise ValueError(f"{prefix}.{e}") from None
+        """Build from the `pose.adapt` mapping with the project's typed loader (sim.typed_config):
+        each problem is one ConfigError (a ValueError) naming the key under `prefix`."""
+        return build_dataclass(cls, d, prefix)
 
 
 def load_configs(params_path):
     """(PoseStageConfig, AdaptStageConfig) from a params.yaml."""
-    import yaml
-
-    from pipeline.pose.stage import PoseStageConfig
+    from pipeline.pose.stage import PoseStageConfig, read_params
 
     p = Path(params_path)
-    if not p.is_file():
-        raise UserError(f"{p}: params file not found")
-    data = yaml.safe_load(p.read_text()) or {}
-    pose = dict(data.get("pose") or {})
+    pose = dict(read_params(p).get("pose") or {})   # read_params: missing/unreadable file named
     adapt_section = pose.pop("adapt", None)
     try:
         return PoseStageConfig.from_dict(pose), AdaptStageConfig.from_dict(adapt_section)
@@ -304,7 +284,7 @@ def entropy_analysis(joints, entropy, gt, grid: int, lambdas=(1, 2, 3, 4, 5, 6, 
 
 def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
     from pipeline.baselines.dlt import triangulate_joints
-    from pipeline.pose.predict import predict
+    from pipeline.pose.predict import predict_many
     from pipeline.pose.train import load_estimator
     from pipeline.threads import torch_threads
 
@@ -315,8 +295,8 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
         dlt = np.stack([triangulate_joints(s.cameras, s.det2d) for s in samples])
         variants, analysis, persons = {}, {}, ["variant,model,person,max_entropy,mpjpe"]
         per_person = lambda j: 1000 * np.nanmean(np.linalg.norm(j - gt, axis=-1), axis=-1)   # noqa: E731
+        models = {}   # (variant, name) -> checkpoint, every one checked before any work
         for v in cfg.variants:
-            rows = {"dlt": _report(dlt, gt)}
             for name, path in (("direct", Path(pose_cfg.out_dir) / f"{v}.pt"),
                                ("adapted", Path(cfg.out_dir) / f"{v}.pt"),
                                ("oracle", Path(cfg.oracle_dir or ".") / f"{v}.pt")):
@@ -327,9 +307,15 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
                            else "`python -m pipeline.adapt.stage adapt`")
                     raise UserError(f"{path}: checkpoint not found (run {how})")
                 check_checkpoint(path, pose_cfg, v)
-                # test-time views as in the pose stage's evaluation (pose.tta_views), so the
-                # target figures compare with the in-rig tables
-                joints, entropy = predict(load_estimator(path), samples, tta_views=pose_cfg.tta_views)
+                models[(v, name)] = load_estimator(path)
+        # test-time views as in the pose stage's evaluation (pose.tta_views), so the target figures
+        # compare with the in-rig tables; one encoding of each batch and view serves every model
+        preds = predict_many(models, samples, tta_views=pose_cfg.tta_views)
+        for v in cfg.variants:
+            rows = {"dlt": _report(dlt, gt)}
+            for (mv, name), (joints, entropy) in preds.items():
+                if mv != v:
+                    continue
                 rows[name] = {**_report(joints, gt), "mean_max_entropy": round(float(entropy.max(-1).mean()), 3)}
                 if name in ("direct", "adapted"):
                     analysis.setdefault(v, {})[name] = entropy_analysis(joints, entropy, gt, pose_cfg.cube.grid)
@@ -346,14 +332,17 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
         log = Path(cfg.out_dir) / "adapt_log.json"
         if log.is_file():   # per adaptation epoch: pseudo-labels kept (the bank's gate), test MPJPE
             hist = json.loads(log.read_text()).get("history", {})
+            snaps = {(v, h["epoch"]): epoch_snapshot_path(cfg, v, h["epoch"]) for v in analysis for h in hist.get(v, [])}
+            # the weights after each epoch on the test persons (one view), one encoding for all
+            snap_models = {k: load_estimator(p) for k, p in snaps.items() if p.is_file()}
+            snap_preds = predict_many(snap_models, samples) if snap_models else {}
             for v in analysis:
                 rows = []
                 for h in hist.get(v, []):
                     row = {"epoch": h["epoch"], "kept_pseudo_labels": h["kept_pseudo_labels"],
                            "persons": h["persons"], "mean_max_entropy": h["mean_max_entropy"]}
-                    snap = epoch_snapshot_path(cfg, v, h["epoch"])
-                    if snap.is_file():   # the weights after this epoch on the test persons (one view)
-                        row["test_mpjpe"] = _report(predict(load_estimator(snap), samples)[0], gt)["mpjpe"]
+                    if (v, h["epoch"]) in snap_preds:
+                        row["test_mpjpe"] = _report(snap_preds[(v, h["epoch"])][0], gt)["mpjpe"]
                     rows.append(row)
                 analysis[v]["epochs"] = rows
         write_text_atomic(entropy_metrics_path(cfg), json.dumps(analysis, indent=2) + "\n")
