@@ -10,6 +10,7 @@ from typing import Any
 from sim.config import ConfigError
 
 METHODS = ("pointpillars", "cluster")
+DENSITY_FEATURES = ("count", "relative")
 
 
 @dataclass
@@ -149,6 +150,10 @@ class DetectorConfig:
     pillar_size: float = 0.16
     ground_cut: float = 0.15            # m; lower points only feed the per-cell floor count
     use_intensity: bool = False         # simulated and real intensities differ
+    # point-density inputs: "count" = log point counts per pillar and per floor cell (they carry the
+    # training sensor's density); "relative" = each count over its local maximum (5 x 5 pillars,
+    # floor 9 x 9 cells), so a sparser or denser LiDAR gives the same inputs (docs/detection.md)
+    density_features: str = "count"
     ground_ransac_iters: int = 64
     ground_ransac_threshold: float = 0.05
     # --- network ---
@@ -217,6 +222,9 @@ class DetectorConfig:
             lo_hi = getattr(self, name)
             if len(lo_hi) != 2 or not lo_hi[0] < lo_hi[1]:
                 raise ConfigError(f"detect.{name}: must be [low, high] with low < high, got {lo_hi}")
+        if self.density_features not in DENSITY_FEATURES:
+            raise ConfigError(f"detect.density_features: must be one of {DENSITY_FEATURES}, "
+                              f"got {self.density_features!r}")
         if not 0.02 <= self.pillar_size <= 1.0:
             raise ConfigError(f"detect.pillar_size: must be in [0.02, 1.0] m, got {self.pillar_size}")
         if not self.z_range[0] <= self.ground_cut < self.z_range[1]:

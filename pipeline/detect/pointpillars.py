@@ -101,10 +101,17 @@ def point_features(clouds: list[PreparedCloud], cfg: DetectorConfig, device="cpu
     sums = torch.zeros(num_pillars, 3, device=device).index_add_(0, pillar_of_point, xyz_local)
     mean = sums / count[:, None]
     pillar_centre = (cell.to(xy.dtype) + 0.5) * cfg.pillar_size + origin
+    if cfg.density_features == "relative":
+        # occupancy relative to the densest pillar within 2 pillars: the same for a person seen by
+        # a dense LiDAR up close and by a sparse one far away
+        local = F.max_pool2d(cell_count.view(len(clouds), 1, ny, nx), 5, 1, 2).flatten()
+        occupancy = (count / local[pillar_cells])[pillar_of_point][:, None]
+    else:
+        occupancy = torch.log1p(count[pillar_of_point])[:, None] / 4.0
     features = [h[:, None] / 2.0,                                            # height above ground
                 (xyz_local - mean[pillar_of_point]) / cfg.pillar_size,       # offset to point mean
                 (xy - pillar_centre) / cfg.pillar_size,                      # offset to pillar centre
-                torch.log1p(count[pillar_of_point])[:, None] / 4.0]          # pillar occupancy
+                occupancy]                                                   # pillar occupancy
     if cfg.use_intensity:
         features.append(it[:, None])
     return PillarInput(torch.cat(features, dim=1), pillar_of_point, pillar_cells, ground_count)
@@ -146,7 +153,12 @@ class PointPillarsNet(nn.Module):
         canvas = torch.zeros(batch_size * ny * nx, pillars.shape[1], device=per_point.device,
                              dtype=pillars.dtype)
         canvas = canvas.index_copy(0, inputs.pillar_cells, pillars)
-        floor = torch.log1p(inputs.ground_count)[:, None] / 4.0
+        if self.cfg.density_features == "relative":
+            # floor count over the local maximum (9 x 9 cells): lit / shadowed, not how dense
+            g = inputs.ground_count.view(batch_size, 1, ny, nx)
+            floor = (g / F.max_pool2d(g, 9, 1, 4).clamp_min(1.0)).reshape(-1, 1)
+        else:
+            floor = torch.log1p(inputs.ground_count)[:, None] / 4.0
         canvas = torch.cat([canvas, floor.to(canvas.dtype)], dim=1)
         canvas = canvas.view(batch_size, ny, nx, -1).permute(0, 3, 1, 2)
         x1 = self.block1(canvas)
@@ -270,7 +282,7 @@ def build_model(cfg: DetectorConfig) -> PointPillarsNet:
 
 
 MODEL_SHAPE_KEYS = ("pillar_size", "ground_cut", "use_intensity", "pfn_channels", "backbone_channels", "head_channels",
-                    "z_range")
+                    "z_range", "density_features")
 
 
 def load_detector(path, device="cpu", **overrides) -> PointPillarsDetector:

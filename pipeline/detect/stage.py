@@ -8,6 +8,7 @@ Datasets are read through sim.dataset.SimDataset; tests inject another factory."
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import json
 import sys
@@ -30,7 +31,9 @@ from .track import Tracker, TrackerConfig, tracking_metrics
 from .train import FINAL_NAME, frame_arrays, train_detector
 
 
-def load_params(path) -> DetectorConfig:
+def load_params(path, sets=()) -> DetectorConfig:
+    """The `detect` section of a params file as a DetectorConfig; `sets`: "key=value" strings (a
+    dotted key of the section, a YAML value) applied first, as the command lines' --set."""
     path = Path(path)
     try:
         params = yaml.safe_load(path.read_text()) or {}
@@ -41,6 +44,18 @@ def load_params(path) -> DetectorConfig:
     section = params.get("detect") or {}
     if not isinstance(section, dict):
         raise ConfigError(f"{path}: detect: must be a mapping of DetectorConfig fields")
+    if sets:
+        from sim.stage import set_dotted
+        section = copy.deepcopy(section)
+        for item in sets:
+            key, sep, value = item.partition("=")
+            if not sep or not key.strip():
+                raise ConfigError(f"--set {item}: expected key=value (a key of the detect section)")
+            try:
+                parsed = yaml.safe_load(value)
+            except yaml.YAMLError:
+                raise ConfigError(f"--set {item}: the value is not valid YAML") from None
+            set_dotted({"detect": section}, f"detect.{key.strip()}", parsed, "--set")
     try:
         return DetectorConfig.from_dict(section)
     except TypeError as err:      # a value of the wrong kind, e.g. a string for a range
@@ -162,6 +177,8 @@ def main(argv=None) -> int:
     train.add_argument("--train", nargs="+", default=["data/sim/train"],
                        help="one or more split directories (several are concatenated)")
     train.add_argument("--out", default="data/detect")
+    train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="change a detect setting for this run (e.g. density_features=relative)")
     evaluate = sub.add_parser("eval", help="evaluate both methods on the simulated test split")
     evaluate.add_argument("--params", default="params.yaml")
     evaluate.add_argument("--test", default="data/sim/test")
@@ -169,7 +186,7 @@ def main(argv=None) -> int:
     evaluate.add_argument("--metrics", default="metrics/detect.json")
     evaluate.add_argument("--pr", default="metrics/detect_pr.csv")
     args = parser.parse_args(argv)
-    cfg = load_params(args.params)
+    cfg = load_params(args.params, getattr(args, "set", ()))
     if args.command == "train":
         if Path(args.out).exists() and not Path(args.out).is_dir():
             raise UserError(f"--out {args.out}: is a file, expected a folder")
