@@ -7,141 +7,15 @@ settings (avatars, motion, scene, lidar, render) defines its own dataclass; this
 """
 from __future__ import annotations
 
-import dataclasses
-import typing
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-
 from sim.clutter import ClutterConfig
-from sim.errors import UserError
-
-
-class ConfigError(UserError):
-    """A configuration problem, reported as one line naming the key."""
-
-
-# ---------------------------------------------------------------------------------------------
-# Generic builder: mapping -> dataclass, with unknown-key and type checks and per-class validate()
-# ---------------------------------------------------------------------------------------------
-def _type_name(tp) -> str:
-    return getattr(tp, "__name__", str(tp))
-
-
-def _coerce(value, tp, path: str):
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if tp is Any or tp is object:
-        return value
-    if origin is typing.Union or (origin is not None and str(origin) == "<class 'types.UnionType'>"):
-        if value is None and type(None) in args:
-            return None
-        errors = []
-        for a in args:
-            if a is type(None):
-                continue
-            try:
-                return _coerce(value, a, path)
-            except ConfigError as e:
-                errors.append(str(e))
-        raise ConfigError(errors[0] if errors else f"{path}: invalid value {value!r}")
-    if typing.get_origin(tp) is typing.Literal:
-        if value not in args:
-            raise ConfigError(f"{path}: must be one of {list(args)}, got {value!r}")
-        return value
-    if dataclasses.is_dataclass(tp):
-        return build_dataclass(tp, value, path)
-    if origin in (list, tuple) or tp in (list, tuple):
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{path}: expected a list, got {value!r}")
-        elem = args[0] if args else Any
-        if origin is tuple and args and args[-1] is not Ellipsis:
-            if len(args) != len(value):
-                raise ConfigError(f"{path}: expected {len(args)} values, got {len(value)}")
-            return tuple(_coerce(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
-        out = [_coerce(v, elem, f"{path}[{i}]") for i, v in enumerate(value)]
-        return tuple(out) if (origin is tuple or tp is tuple) else out
-    if origin is dict or tp is dict:
-        if not isinstance(value, dict):
-            raise ConfigError(f"{path}: expected a mapping, got {value!r}")
-        return dict(value)
-    if tp is bool:
-        if not isinstance(value, (bool, np.bool_)):
-            raise ConfigError(f"{path}: expected true/false, got {value!r}")
-        return bool(value)
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-            raise ConfigError(f"{path}: expected an integer, got {value!r}")
-        return int(value)
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-            raise ConfigError(f"{path}: expected a number, got {value!r}")
-        value = float(value)
-        if not np.isfinite(value):
-            raise ConfigError(f"{path}: must be finite, got {value}")
-        return value
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{path}: expected a string, got {value!r}")
-        return value
-    return value
-
-
-def _join(path: str, key: str) -> str:
-    return f"{path}.{key}" if path else key
-
-
-def build_dataclass(cls, data, path: str = ""):
-    """Build dataclass `cls` from a mapping, naming the dotted key of any problem."""
-    if isinstance(data, cls):
-        return data
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path or 'config'}: expected a mapping for {cls.__name__}, got {data!r}")
-    hints = typing.get_type_hints(cls)
-    known = {f.name for f in dataclasses.fields(cls) if f.init}
-    for key in data:
-        if key not in known:
-            raise ConfigError(f"{_join(path, key)}: unknown key (valid keys: {', '.join(sorted(known))})")
-    for f in dataclasses.fields(cls):
-        if f.init and f.name not in data and f.default is dataclasses.MISSING \
-                and f.default_factory is dataclasses.MISSING:
-            raise ConfigError(f"{_join(path, f.name)}: missing (required)")
-    kwargs = {k: _coerce(v, hints.get(k, Any), _join(path, k)) for k, v in data.items()}
-    try:
-        obj = cls(**kwargs)
-        validate = getattr(obj, "validate", None)
-        if callable(validate):
-            validate()
-    except ConfigError:
-        raise
-    except (ValueError, TypeError) as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        first = msg.split()[0] if msg.split() else ""
-        leaf = path.rsplit(".", 1)[-1]
-        if first.startswith(leaf + ".") or first == leaf + ":":  # message already names this section
-            parent = path.rsplit(".", 1)[0] if "." in path else ""
-            raise ConfigError(f"{parent}.{msg}" if parent else msg) from None
-        if not path:
-            raise ConfigError(msg) from None
-        raise ConfigError(f"{path}.{msg}" if first.endswith(":") else f"{path}: {msg}") from None
-    return obj
-
-
-def to_plain(obj):
-    """Dataclasses (nested) -> plain dicts/lists, for params.yaml and dataset metadata."""
-    if dataclasses.is_dataclass(obj):
-        return {f.name: to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, (list, tuple)):
-        return [to_plain(v) for v in obj]
-    if isinstance(obj, dict):
-        return {k: to_plain(v) for k, v in obj.items()}
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
+# The typed loader (mapping -> dataclass, unknown-key and type checks, per-class validate()) lives
+# in sim.typed_config so the pipeline's sections use the same one; re-exported here.
+from sim.typed_config import ConfigError, build_dataclass, to_plain  # noqa: F401
 
 
 # ---------------------------------------------------------------------------------------------
@@ -489,12 +363,15 @@ def check_group_overrides(overrides) -> None:
 
 # Sections of the composed config that belong to the pipeline, not the simulator.
 PIPELINE_SECTIONS = ("detect", "pose", "pose_runs")
+# Locations of datasets, checkpoints and metrics: the other sections (and dvc.yaml) interpolate
+# them (${paths.sim}/train); the simulator reads only the resolved values.
+PATHS_SECTION = "paths"
 
 
 def _simulator_key(key) -> bool:
-    """A top-level key the simulator validates: not a pipeline section, not Hydra's, and not an
-    experiment's own list of splits (`<name>_splits`, read by `python -m sim.stage --section`)."""
-    return key not in PIPELINE_SECTIONS and key != "hydra" and not str(key).endswith("_splits")
+    """A top-level key the simulator validates: not a pipeline section, not Hydra's or `paths`, and
+    not an experiment's own list of splits (`<name>_splits`, read by `python -m sim.stage --section`)."""
+    return key not in PIPELINE_SECTIONS and key not in ("hydra", PATHS_SECTION) and not str(key).endswith("_splits")
 
 
 def load_config(cfg) -> SimConfig:

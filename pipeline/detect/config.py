@@ -4,10 +4,10 @@ every field has a default and `validate()` raises sim.config.ConfigError("<key>:
 ValueError."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from sim.config import ConfigError
+from sim.typed_config import ConfigError, build_dataclass
 
 METHODS = ("pointpillars", "cluster")
 DENSITY_FEATURES = ("count", "relative")
@@ -266,20 +266,7 @@ class DetectorConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> "DetectorConfig":
-        """Build from a mapping (e.g. the `detect` section of params.yaml); unknown keys are an error."""
-        values = dict(values or {})
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ConfigError(f"detect.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})")
-        nested = {}
-        for key, kind in (("cluster", ClusterConfig), ("refiner", RefinerConfig),
-                          ("background", BackgroundConfig)):
-            section = values.pop(key, None) or {}
-            if not isinstance(section, dict):
-                raise ConfigError(f"detect.{key}: must be a mapping of {kind.__name__} fields")
-            bad = sorted(set(section) - {f.name for f in fields(kind)})
-            if bad:
-                raise ConfigError(f"detect.{key}.{bad[0]}: unknown key")
-            nested[key] = kind(**section)
-        return cls(**values, **nested).validate()
+        """Build from a mapping (e.g. the `detect` section of params.yaml) with the project's typed
+        loader (sim.typed_config): unknown keys, types, the nested sections and every validate()
+        are checked, each problem one ConfigError naming the key."""
+        return build_dataclass(cls, values, "detect")

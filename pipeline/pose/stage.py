@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +40,7 @@ from pipeline.pose.train import AugmentConfig, TrainConfig, fit_many, load_estim
 from pipeline.pose.volume import CubeConfig
 from pipeline.threads import torch_threads
 from sim.atomic import write_text_atomic
-from sim.config import ConfigError
+from sim.typed_config import ConfigError, build_dataclass
 from sim.dataset import DatasetError
 from sim.errors import cli_entry, one_line
 from sim.rng import rng_for
@@ -103,41 +103,12 @@ class PoseStageConfig:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "PoseStageConfig":
-        """Build from the `pose` mapping; every problem is a ConfigError naming the key."""
-        if d is not None and not isinstance(d, dict):
-            raise ConfigError(f"pose: must be a mapping of settings, got {type(d).__name__}")
-        d = dict(d or {})
-        d.pop("adapt", None)  # pose.adapt: the adaptation stage's own section (pipeline.adapt.stage validates it)
-        nested = {"cube": CubeConfig, "train": TrainConfig, "augment": AugmentConfig}
-        known = {f.name for f in fields(cls)}
-        for k in d:
-            if k not in known:
-                raise ConfigError(f"pose.{k}: unknown key (known: {sorted(known)})")
-        kw = {}
-        for k, v in d.items():
-            if k in nested:
-                if v is not None and not isinstance(v, dict):
-                    raise ConfigError(f"pose.{k}: must be a mapping, got {type(v).__name__}")
-                sub_known = {f.name for f in fields(nested[k])}
-                for sk in (v or {}):
-                    if sk not in sub_known:
-                        raise ConfigError(f"pose.{k}.{sk}: unknown key (known: {sorted(sub_known)})")
-                try:
-                    kw[k] = nested[k](**(v or {}))
-                except ValueError as err:     # messages start with the field's name
-                    raise ConfigError(f"pose.{k}.{one_line(err)}") from None
-                except TypeError as err:      # a value of the wrong kind (a string for a number)
-                    raise ConfigError(f"pose.{k}: a value of the wrong type ({one_line(err)})") from None
-            elif k == "variants" and not isinstance(v, (list, tuple)):
-                raise ConfigError(f"pose.variants: must be a list of {list(MODALITIES)}, got {v!r}")
-            else:
-                kw[k] = list(v) if k == "variants" or (k == "train_data" and isinstance(v, (list, tuple))) else v
-        try:
-            return cls(**kw)
-        except ValueError as err:
-            raise ConfigError(f"pose.{one_line(err)}") from None
-        except TypeError as err:
-            raise ConfigError(f"pose: a value of the wrong type ({one_line(err)})") from None
+        """Build from the `pose` mapping with the project's typed loader (sim.typed_config: unknown
+        keys, types, nested sections, validate()); every problem is a ConfigError naming the key."""
+        if isinstance(d, dict) and "adapt" in d:
+            # pose.adapt: the adaptation stage's own section (pipeline.adapt.stage validates it)
+            d = {k: v for k, v in d.items() if k != "adapt"}
+        return build_dataclass(cls, d, "pose")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -159,9 +130,9 @@ def run_section(data: dict, run: str | None, where) -> dict | None:
     return merge_mappings(pose if isinstance(pose, dict) else {}, over)
 
 
-def load_stage_config(params_path, run: str | None = None) -> PoseStageConfig:
-    """The `pose` section of a params.yaml (with `pose_runs.<run>` over it when `run` is given).
-    A missing file is an error; a missing section means all defaults."""
+def read_params(params_path) -> dict:
+    """A params.yaml as a mapping of sections; ConfigError naming the file when it is missing,
+    unreadable or not a mapping."""
     import yaml
 
     p = Path(params_path)
@@ -173,7 +144,14 @@ def load_stage_config(params_path, run: str | None = None) -> PoseStageConfig:
         raise ConfigError(f"{p}: cannot read parameters ({one_line(err)[:200]})") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: must be a YAML mapping of sections, got {type(data).__name__}")
-    section = run_section(data, run, p)
+    return data
+
+
+def load_stage_config(params_path, run: str | None = None) -> PoseStageConfig:
+    """The `pose` section of a params.yaml (with `pose_runs.<run>` over it when `run` is given).
+    A missing file is an error; a missing section means all defaults."""
+    p = Path(params_path)
+    section = run_section(read_params(p), run, p)
     try:
         return PoseStageConfig.from_dict(section)
     except ConfigError as err:

@@ -1,0 +1,198 @@
+"""The one typed loader: a plain mapping (a section of the composed config or of params.yaml) ->
+a dataclass, for every section of the project (the simulator's in sim/config.py, the pipeline's
+`detect`, `pose` and `pose.adapt`).
+
+`build_dataclass(schema, data, key)` checks, in this order, before any work starts:
+- `data` is a mapping (or None: every default);
+- every key is a field of the schema (else `<key>.<name>: unknown key (known: ...)`), every field
+  without a default is given;
+- each value has the field's type: nested dataclass fields are built the same way under their own
+  dotted key, lists/tuples are converted element by element, ints are accepted for floats; a
+  value of the wrong type is `<dotted.key>: expected ...`, unless the schema's own
+  `__post_init__` / `validate()` raises a ConfigError naming that key (then its wording is kept);
+- the schema's `__post_init__` and `validate()`: a ValueError / TypeError becomes one ConfigError
+  line with the dotted key in front (a message that starts with `<field>:` names that field).
+
+Section-specific rules (a subsection another stage reads, a field that is a path or a list of
+paths) stay with the caller, which hands the loader a plain mapping. This module imports nothing
+of the project but sim.errors, so every layer can use it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from typing import Any
+
+import numpy as np
+
+from sim.errors import UserError, one_line
+
+
+class ConfigError(UserError):
+    """A configuration problem, reported as one line naming the key."""
+
+
+def _is_union(tp) -> bool:
+    return typing.get_origin(tp) is typing.Union or isinstance(tp, types.UnionType)
+
+
+def _coerce(value, tp, path: str):
+    """`value` checked against the annotation `tp` (converted where the type says so)."""
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if tp is Any or tp is object:
+        return value
+    if _is_union(tp):
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _coerce(value, a, path)
+            except ConfigError as e:
+                errors.append(str(e))
+        expected = f"{path}: expected "
+        if len(errors) > 1 and all(e.startswith(expected) for e in errors):  # e.g. str | list
+            wanted = " or ".join(e[len(expected):].split(", got ")[0] for e in errors)
+            raise ConfigError(f"{expected}{wanted}, got {value!r}")
+        raise ConfigError(errors[0] if errors else f"{path}: invalid value {value!r}")
+    if origin is typing.Literal:
+        if value not in args:
+            raise ConfigError(f"{path}: must be one of {list(args)}, got {value!r}")
+        return value
+    if dataclasses.is_dataclass(tp):
+        return build_dataclass(tp, value, path)
+    if origin in (list, tuple) or tp in (list, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{path}: expected a list, got {value!r}")
+        elem = args[0] if args else Any
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(args) != len(value):
+                raise ConfigError(f"{path}: expected {len(args)} values, got {len(value)}")
+            return tuple(_coerce(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+        out = [_coerce(v, elem, f"{path}[{i}]") for i, v in enumerate(value)]
+        return tuple(out) if (origin is tuple or tp is tuple) else out
+    if origin is dict or tp is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{path}: expected a mapping, got {value!r}")
+        return dict(value)
+    if tp is bool:
+        if not isinstance(value, (bool, np.bool_)):
+            raise ConfigError(f"{path}: expected true/false, got {value!r}")
+        return bool(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ConfigError(f"{path}: expected an integer, got {value!r}")
+        return int(value)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+            raise ConfigError(f"{path}: expected a number, got {value!r}")
+        value = float(value)
+        if not np.isfinite(value):
+            raise ConfigError(f"{path}: must be finite, got {value}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{path}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def _holds_dataclass(tp) -> bool:
+    """A nested section (or an optional one): its own problems are reported under its own keys."""
+    return dataclasses.is_dataclass(tp) or (_is_union(tp) and any(map(dataclasses.is_dataclass, typing.get_args(tp))))
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def _keyed(err: Exception, path: str) -> ConfigError:
+    """An exception of a schema's __post_init__ / validate() as one ConfigError line naming the key.
+    A ConfigError is taken as it is (it names its key in full); any other message gets the
+    section's dotted key in front: `<path>.<msg>` when it starts with a field (`grid: ...`), else
+    `<path>: <msg>`, and a message that already starts with the section's own name is not named twice."""
+    if isinstance(err, ConfigError):
+        return err
+    msg = one_line(err)
+    first = msg.split()[0]
+    leaf = path.rsplit(".", 1)[-1]
+    if path and (first.startswith(leaf + ".") or first == leaf + ":"):
+        parent = path.rsplit(".", 1)[0] if "." in path else ""
+        return ConfigError(f"{parent}.{msg}" if parent else msg)
+    if not path:
+        return ConfigError(msg)
+    return ConfigError(f"{path}.{msg}" if first.endswith(":") else f"{path}: {msg}")
+
+
+def _construct(cls, kwargs: dict):
+    obj = cls(**kwargs)
+    validate = getattr(obj, "validate", None)
+    if callable(validate):
+        validate()
+    return obj
+
+
+def _own_message(cls, kwargs: dict, path: str, key: str) -> ConfigError | None:
+    """The ConfigError the schema itself raises for field `key` holding the value as given, or
+    None. A schema that raises ConfigError names its keys in full on purpose (detect.background
+    checks its own types), so its wording is kept over the loader's generic one."""
+    try:
+        _construct(cls, kwargs)
+    except ConfigError as e:
+        if str(e).startswith(_join(path, key) + ":"):
+            return e
+    except Exception:  # noqa: BLE001 - only asked for its wording; the caller raises anyway
+        pass
+    return None
+
+
+def build_dataclass(cls, data, path: str = ""):
+    """Build dataclass `cls` from a mapping (None: all defaults), naming the dotted key of any problem
+    (`path` is the section's key, e.g. "pose.adapt"; "" for the top level)."""
+    if isinstance(data, cls):
+        return data
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path or 'config'}: must be a mapping of {cls.__name__} keys, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = [f for f in dataclasses.fields(cls) if f.init]
+    known = {f.name for f in fields}
+    for key in data:
+        if key not in known:
+            raise ConfigError(f"{_join(path, key)}: unknown key (known: {', '.join(sorted(known))})")
+    for f in fields:
+        if f.name not in data and f.default is dataclasses.MISSING \
+                and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(f"{_join(path, f.name)}: missing (required)")
+    kwargs = {}
+    for key, value in data.items():
+        tp = hints.get(key, Any)
+        try:
+            kwargs[key] = _coerce(value, tp, _join(path, key))
+        except ConfigError as err:
+            if _holds_dataclass(tp):
+                raise
+            own = _own_message(cls, {**data, **kwargs}, path, key)
+            raise (own or err) from None
+    try:
+        return _construct(cls, kwargs)
+    except (ValueError, TypeError) as e:
+        raise _keyed(e, path) from None
+
+
+def to_plain(obj):
+    """Dataclasses (nested) -> plain dicts/lists, for params.yaml and dataset metadata."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [to_plain(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj

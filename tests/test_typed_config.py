@@ -1,0 +1,99 @@
+"""The one typed loader (sim.typed_config.build_dataclass) that every section goes through: the
+simulator's, detect, pose and pose.adapt."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import pytest
+
+from sim.typed_config import ConfigError, build_dataclass
+
+
+@dataclass
+class Inner:
+    size: int = 2
+    scale: float = 1.0
+
+    def validate(self):
+        if self.size < 1:
+            raise ValueError(f"size: must be >= 1, got {self.size}")
+
+
+@dataclass
+class Outer:
+    name: str = "a"
+    paths: str | list = "data/x"
+    ranges: tuple[float, float] = (0.0, 1.0)
+    tags: list = field(default_factory=list)
+    inner: Inner = field(default_factory=Inner)
+
+
+@dataclass
+class SelfChecked:
+    """Checks its own types with a ConfigError naming the full key (as detect.background does)."""
+    window: int = 3
+
+    def validate(self):
+        if not isinstance(self.window, int):
+            raise ConfigError(f"sec.window: must be an integer, got {self.window!r}")
+
+
+def test_nested_sections_lists_and_defaults():
+    cfg = build_dataclass(Outer, {"inner": {"size": 4}, "ranges": [1, 2], "tags": ("x", "y"),
+                                  "paths": ["a", "b"]}, "sec")
+    assert cfg.inner == Inner(size=4, scale=1.0)
+    assert cfg.ranges == (1.0, 2.0) and all(isinstance(v, float) for v in cfg.ranges)
+    assert cfg.tags == ["x", "y"] and isinstance(cfg.tags, list)
+    assert cfg.paths == ["a", "b"]
+    assert build_dataclass(Outer, None, "sec") == Outer()
+    assert build_dataclass(Outer, {"inner": None}, "sec").inner == Inner()
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"inner": {"foo": 1}}, "sec.inner.foo: unknown key (known: scale, size)"),
+    ({"bar": 1}, "sec.bar: unknown key (known: inner, name, paths, ranges, tags)"),
+    ({"inner": {"size": 0}}, "sec.inner.size: must be >= 1, got 0"),
+    ({"inner": {"size": "big"}}, "sec.inner.size: expected an integer, got 'big'"),
+    ({"inner": 3}, "sec.inner: must be a mapping of Inner keys, got 3"),
+    ({"ranges": [1, 2, 3]}, "sec.ranges: expected 2 values, got 3"),
+    ({"paths": 5}, "sec.paths: expected a string or a list, got 5"),
+    ({"inner": {"scale": float("nan")}}, "sec.inner.scale: must be finite"),
+])
+def test_problems_are_one_line_naming_the_dotted_key(data, message):
+    with pytest.raises(ConfigError) as err:
+        build_dataclass(Outer, data, "sec")
+    assert str(err.value).startswith(message) and "\n" not in str(err.value)
+
+
+def test_a_schema_that_names_its_own_keys_keeps_its_wording():
+    with pytest.raises(ConfigError, match=r"^sec\.window: must be an integer, got 'ten'$"):
+        build_dataclass(SelfChecked, {"window": "ten"}, "sec")
+
+
+def test_pipeline_sections_share_the_loader():
+    """detect, pose and pose.adapt name nested keys the same way and check types (a string for a
+    number was a TypeError traceback before the sections shared the loader)."""
+    from pipeline.adapt.stage import AdaptStageConfig
+    from pipeline.detect.config import DetectorConfig
+    from pipeline.pose.stage import PoseStageConfig
+
+    cases = [
+        (lambda: DetectorConfig.from_dict({"refiner": {"widht": 8}}), "detect.refiner.widht: unknown key (known: "),
+        (lambda: DetectorConfig.from_dict({"lr": "fast"}), "detect.lr: expected a number, got 'fast'"),
+        (lambda: PoseStageConfig.from_dict({"train": {"epochs": "x"}}), "pose.train.epochs: expected an integer"),
+        (lambda: PoseStageConfig.from_dict({"cube": {"grid": 1}}), "pose.cube.grid: must be >= 2"),
+        (lambda: AdaptStageConfig.from_dict({"association": {"foo": 1}}),
+         "pose.adapt.association.foo: unknown key (known: max_anchors, max_cost, "),
+        (lambda: AdaptStageConfig.from_dict({"epochs": "x"}), "pose.adapt.epochs: expected an integer, got 'x'"),
+    ]
+    for build, message in cases:
+        with pytest.raises(ConfigError) as err:
+            build()
+        assert str(err.value).startswith(message), str(err.value)
+    # the section-specific rules stay with the caller: pose ignores its `adapt` subsection,
+    # train_data is one path or a list of them
+    pose = PoseStageConfig.from_dict({"adapt": {"anything": 1}, "train_data": ["a", "b"]})
+    assert pose.train_paths() == ["a", "b"] and PoseStageConfig.from_dict({"train_data": "a"}).train_paths() == ["a"]
+    # ranges given as lists of ints come out as the float tuples the detector code expects
+    assert DetectorConfig.from_dict({"x_range": [-4, 4]}).x_range == (-4.0, 4.0)
+    assert DetectorConfig.from_dict(None) == DetectorConfig().validate()
