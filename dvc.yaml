@@ -1,8 +1,10 @@
 # The study. Stage commands read params.yaml (the composition of conf/, kept in sync by
 # `python -m sim.params`), because plain `dvc repro` does not compose Hydra configs.
+# ${paths.NAME}: the dataset, checkpoint and metrics locations of params.yaml's `paths` section
+# (DVC templating; a params.yaml beside dvc.yaml is loaded by default), written once in conf/config.yaml.
 stages:
   simulate:
-    cmd: python -m sim.stage --params params.yaml --out-root data/sim
+    cmd: python -m sim.stage --params params.yaml --out-root ${paths.sim}
     deps:
       - sim
       # a split may pick a group option (e.g. rig: panoptic), read from conf/ at run time
@@ -27,43 +29,43 @@ stages:
       - labels
       - output.shard_frames
     outs:
-      - data/sim/train
-      - data/sim/train_01
-      - data/sim/train_02
-      - data/sim/train_03
-      - data/sim/train_04
-      - data/sim/test
-      - data/sim/target_adapt
-      - data/sim/target_test
-      - data/sim/target_train
+      - ${paths.sim}/train
+      - ${paths.sim}/train_01
+      - ${paths.sim}/train_02
+      - ${paths.sim}/train_03
+      - ${paths.sim}/train_04
+      - ${paths.sim}/test
+      - ${paths.sim}/target_adapt
+      - ${paths.sim}/target_test
+      - ${paths.sim}/target_train
 
   detect_train:
-    cmd: python -m pipeline.detect.stage train --params params.yaml --train data/sim/train data/sim/train_01 data/sim/train_02 data/sim/train_03 data/sim/train_04 --out data/detect
+    cmd: python -m pipeline.detect.stage train --params params.yaml --train ${paths.sim}/train ${paths.sim}/train_01 ${paths.sim}/train_02 ${paths.sim}/train_03 ${paths.sim}/train_04 --out ${paths.detect}
     deps:
       - pipeline/detect
-      - data/sim/train
-      - data/sim/train_01
-      - data/sim/train_02
-      - data/sim/train_03
-      - data/sim/train_04
+      - ${paths.sim}/train
+      - ${paths.sim}/train_01
+      - ${paths.sim}/train_02
+      - ${paths.sim}/train_03
+      - ${paths.sim}/train_04
     params:
       - detect
     outs:
-      - data/detect
+      - ${paths.detect}
 
   detect_eval:
-    cmd: python -m pipeline.detect.stage eval --params params.yaml --test data/sim/test --checkpoint data/detect/pointpillars.pt --metrics metrics/detect.json --pr metrics/detect_pr.csv
+    cmd: python -m pipeline.detect.stage eval --params params.yaml --test ${paths.sim}/test --checkpoint ${paths.detect}/pointpillars.pt --metrics ${paths.metrics}/detect.json --pr ${paths.metrics}/detect_pr.csv
     deps:
       - pipeline/detect
-      - data/sim/test
-      - data/detect/pointpillars.pt
+      - ${paths.sim}/test
+      - ${paths.detect}/pointpillars.pt
     params:
       - detect
     metrics:
-      - metrics/detect.json:
+      - ${paths.metrics}/detect.json:
           cache: false
     plots:
-      - metrics/detect_pr.csv:
+      - ${paths.metrics}/detect_pr.csv:
           cache: false
           x: recall
           y: precision
@@ -74,11 +76,11 @@ stages:
     deps:
       - pipeline/pose
       - pipeline/crops.py
-      - data/sim/train
-      - data/sim/train_01
-      - data/sim/train_02
-      - data/sim/train_03
-      - data/sim/train_04
+      - ${paths.sim}/train
+      - ${paths.sim}/train_01
+      - ${paths.sim}/train_02
+      - ${paths.sim}/train_03
+      - ${paths.sim}/train_04
     params:
       # the pose section but its `adapt` subsection (which only the adaptation stages read)
       - pose.model
@@ -102,7 +104,7 @@ stages:
       - pose.detector_match_m
       - pose.torch_threads
     outs:
-      - data/pose
+      - ${paths.pose}
 
   evaluate:
     cmd: python -m pipeline.pose.stage evaluate --params params.yaml
@@ -112,9 +114,9 @@ stages:
       - pipeline/metrics.py
       - pipeline/crops.py
       - pipeline/detect
-      - data/pose
-      - data/sim/test
-      - data/detect/pointpillars.pt
+      - ${paths.pose}
+      - ${paths.sim}/test
+      - ${paths.detect}/pointpillars.pt
     params:
       # the pose section but its `adapt` subsection (which only the adaptation stages read)
       - pose.model
@@ -138,10 +140,10 @@ stages:
       - pose.detector_match_m
       - pose.torch_threads
     metrics:
-      - metrics/pose.json:
+      - ${paths.metrics}/pose.json:
           cache: false
     plots:
-      - metrics/pose_per_joint.csv:
+      - ${paths.metrics}/pose_per_joint.csv:
           cache: false
           x: joint
           y: mpjpe
@@ -154,7 +156,7 @@ stages:
     deps:
       - pipeline/pose
       - pipeline/crops.py
-      - data/sim/target_train
+      - ${paths.sim}/target_train
     params:
       # the pose section but its `adapt` subsection (which only the adaptation stages read)
       - pose.model
@@ -179,7 +181,7 @@ stages:
       - pose.torch_threads
       - pose_runs.panoptic
     outs:
-      - data/pose_panoptic
+      - ${paths.pose_panoptic}
 
   evaluate_panoptic:
     cmd: python -m pipeline.pose.stage evaluate --params params.yaml --run panoptic
@@ -189,9 +191,9 @@ stages:
       - pipeline/metrics.py
       - pipeline/crops.py
       - pipeline/detect
-      - data/pose_panoptic
-      - data/sim/target_test
-      - data/detect/pointpillars.pt
+      - ${paths.pose_panoptic}
+      - ${paths.sim}/target_test
+      - ${paths.detect}/pointpillars.pt
     params:
       # the pose section but its `adapt` subsection (which only the adaptation stages read)
       - pose.model
@@ -216,10 +218,10 @@ stages:
       - pose.torch_threads
       - pose_runs.panoptic
     metrics:
-      - metrics/pose_panoptic.json:
+      - ${paths.metrics}/pose_panoptic.json:
           cache: false
     plots:
-      - metrics/pose_panoptic_per_joint.csv:
+      - ${paths.metrics}/pose_panoptic_per_joint.csv:
           cache: false
           x: joint
           y: mpjpe
@@ -232,13 +234,13 @@ stages:
     deps:
       - pipeline/adapt
       - pipeline/pose
-      - data/pose
-      - data/detect/pointpillars.pt
-      - data/sim/target_adapt
+      - ${paths.pose}
+      - ${paths.detect}/pointpillars.pt
+      - ${paths.sim}/target_adapt
     params:
       - pose
     outs:
-      - data/adapt
+      - ${paths.adapt}
 
   evaluate_target:
     cmd: python -m pipeline.adapt.stage evaluate --params params.yaml
@@ -247,33 +249,33 @@ stages:
       - pipeline/pose
       - pipeline/baselines
       - pipeline/metrics.py
-      - data/pose
-      - data/adapt
-      - data/pose_panoptic
-      - data/detect/pointpillars.pt
-      - data/sim/target_test
+      - ${paths.pose}
+      - ${paths.adapt}
+      - ${paths.pose_panoptic}
+      - ${paths.detect}/pointpillars.pt
+      - ${paths.sim}/target_test
     params:
       - pose
     metrics:
-      - metrics/adapt.json:
+      - ${paths.metrics}/adapt.json:
           cache: false
-      - metrics/adapt_entropy.json:
+      - ${paths.metrics}/adapt_entropy.json:
           cache: false
     plots:
       # per test person: maximum joint entropy against MPJPE (direct transfer and adapted)
-      - metrics/adapt_persons.csv:
+      - ${paths.metrics}/adapt_persons.csv:
           cache: false
           x: max_entropy
           y: mpjpe
           template: scatter
       # per lambda: the fraction of persons whose max entropy passes the gate, and their MPJPE
-      - metrics/adapt_lambda.csv:
+      - ${paths.metrics}/adapt_lambda.csv:
           cache: false
           x: lambda
           y: kept_fraction
           template: linear
       # per adaptation epoch: pseudo-labels that passed the gate, and the test MPJPE of its weights
-      - metrics/adapt_epochs.csv:
+      - ${paths.metrics}/adapt_epochs.csv:
           cache: false
           x: epoch
           y: test_mpjpe
@@ -291,19 +293,19 @@ stages:
       - pipeline/report
       - pipeline/pose/infer.py
       - sim/preview.py
-      - metrics/detect.json
-      - metrics/detect_pr.csv
-      - metrics/pose.json
-      - metrics/pose_per_joint.csv
-      - metrics/pose_panoptic.json
-      - metrics/pose_panoptic_per_joint.csv
-      - metrics/adapt.json
-      - metrics/adapt_entropy.json
-      - metrics/adapt_persons.csv
-      - data/pose/fused.pt
-      - data/detect/pointpillars.pt
-      - data/sim/test
-      - data/sim/target_test
+      - ${paths.metrics}/detect.json
+      - ${paths.metrics}/detect_pr.csv
+      - ${paths.metrics}/pose.json
+      - ${paths.metrics}/pose_per_joint.csv
+      - ${paths.metrics}/pose_panoptic.json
+      - ${paths.metrics}/pose_panoptic_per_joint.csv
+      - ${paths.metrics}/adapt.json
+      - ${paths.metrics}/adapt_entropy.json
+      - ${paths.metrics}/adapt_persons.csv
+      - ${paths.pose}/fused.pt
+      - ${paths.detect}/pointpillars.pt
+      - ${paths.sim}/test
+      - ${paths.sim}/target_test
     params:
       - pose
       - pose_runs

@@ -339,6 +339,16 @@ pose:
     max_persons: 400
     max_test_persons: 400
     oracle_dir: data/pose_panoptic
+paths:
+  sim: data/sim
+  detect: data/detect
+  pose: data/pose
+  pose_panoptic: data/pose_panoptic
+  adapt: data/adapt
+  metrics: metrics
+  sim_random: data/sim_random
+  pose_random_rigs: data/pose_random_rigs
+  sim_detect_rigs: data/sim_detect_rigs
 seed: 0
 frames: 20
 fps: 10.0

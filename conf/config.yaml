@@ -25,10 +25,26 @@ hydra:
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
 
+# Where datasets, checkpoints and metrics live. Each location is written once, here: the sections
+# below refer to it as ${paths.NAME}, and so do dvc.yaml and experiments/*/dvc.yaml (DVC templating
+# from params.yaml): `dvc exp run -S paths.sim=/scratch/sim` moves the study's datasets for every
+# stage at once. Resolved in params.yaml, so the stages read plain paths.
+paths:
+  sim: data/sim                        # the default study's simulated splits: <sim>/<split>
+  detect: data/detect                  # detect_train: <detect>/pointpillars.pt
+  pose: data/pose                      # pretrain: <pose>/<variant>.pt
+  pose_panoptic: data/pose_panoptic    # pose_runs.panoptic (the adaptation's supervised oracle)
+  adapt: data/adapt                    # adapt: <adapt>/<variant>.pt (the ablation: <adapt>_ablation/)
+  metrics: metrics                     # every stage's metrics and plot tables
+  # the experiments beside the study (experiments/*/dvc.yaml)
+  sim_random: data/sim_random          # random_rig_splits
+  pose_random_rigs: data/pose_random_rigs   # pose_runs.random_rigs*
+  sim_detect_rigs: data/sim_detect_rigs     # detect_rig_splits
+
 seed: 0
 frames: 20
 fps: 10.0
-out: data/sim/${rig.name}_s${seed}
+out: ${paths.sim}/${rig.name}_s${seed}
 raycaster: open3d        # ray casting backend: open3d (default, fastest measured) | embree
 lidar_sampling: raycast  # raycast (rays from each LiDAR) | depth_image (the paper's: rosette samples of a depth image)
 raycast_faces: 4000      # triangles of each body's ray-casting proxy (0 = the full 27,420-face mesh)
@@ -88,11 +104,12 @@ pose:
     no_lidar: 0.05
   # 400 persons drawn from all five basketball sequences (3,000 persons, 50 avatars): more bodies
   # at the same number of steps
-  train_data: [data/sim/train, data/sim/train_01, data/sim/train_02, data/sim/train_03, data/sim/train_04]
-  test_data: data/sim/test
-  out_dir: data/pose
-  metrics: metrics/pose.json
-  per_joint_csv: metrics/pose_per_joint.csv
+  train_data: ["${paths.sim}/train", "${paths.sim}/train_01", "${paths.sim}/train_02", "${paths.sim}/train_03",
+               "${paths.sim}/train_04"]
+  test_data: ${paths.sim}/test
+  out_dir: ${paths.pose}
+  metrics: ${paths.metrics}/pose.json
+  per_joint_csv: ${paths.metrics}/pose_per_joint.csv
   max_train_persons: 400
   max_test_persons: 400
   box_jitter: 0.05
@@ -101,17 +118,17 @@ pose:
   # pipeline/pose/predict.py); 1 = one forward pass. Metrics keep the one-view MPJPE beside it.
   tta_views: 8
   # evaluation crops: the detect_train stage's PointPillars ("" = ground-truth boxes + box_jitter)
-  detector_checkpoint: data/detect/pointpillars.pt
+  detector_checkpoint: ${paths.detect}/pointpillars.pt
   detector_match_m: 0.5
   torch_threads: 2                 # pinned: training results differ between thread counts
   # Unsupervised adaptation to a target rig (pipeline.adapt.stage; DESIGN.md section 7):
   # L = w2d L2D + w3d 1(H_max < lambda) L3D + wprior Lprior on the unlabelled target split.
   adapt:
-    target_data: data/sim/target_adapt   # unlabelled adaptation split (read with labels=False)
-    test_data: data/sim/target_test      # labelled test split of the same rig
+    target_data: ${paths.sim}/target_adapt   # unlabelled adaptation split (read with labels=False)
+    test_data: ${paths.sim}/target_test      # labelled test split of the same rig
     variants: [fused, camera_only]       # the 2D loss needs camera input: no lidar_only
-    out_dir: data/adapt
-    metrics: metrics/adapt.json
+    out_dir: ${paths.adapt}
+    metrics: ${paths.metrics}/adapt.json
     epochs: 8
     batch_size: 8
     lr: 0.0001
@@ -134,7 +151,7 @@ pose:
     min_points: 1                        # boxes with fewer LiDAR points are skipped (counted)
     max_persons: 400
     max_test_persons: 400
-    oracle_dir: data/pose_panoptic       # the supervised oracle: the in-rig run pose_runs.panoptic
+    oracle_dir: ${paths.pose_panoptic}   # the supervised oracle: the in-rig run pose_runs.panoptic
 
 # Further runs of the pose stage (`python -m pipeline.pose.stage pretrain|evaluate --run NAME`):
 # each is the `pose` section above with these keys replaced (nested sections key by key).
@@ -142,31 +159,31 @@ pose_runs:
   # the panoptic rig trained and tested in-rig (its own labelled split; test = the adaptation
   # study's target test split): the second in-rig row, and the adaptation's supervised oracle
   panoptic:
-    train_data: data/sim/target_train
-    test_data: data/sim/target_test
-    out_dir: data/pose_panoptic
-    metrics: metrics/pose_panoptic.json
-    per_joint_csv: metrics/pose_panoptic_per_joint.csv
+    train_data: ${paths.sim}/target_train
+    test_data: ${paths.sim}/target_test
+    out_dir: ${paths.pose_panoptic}
+    metrics: ${paths.metrics}/pose_panoptic.json
+    per_joint_csv: ${paths.metrics}/pose_panoptic_per_joint.csv
   # Experiment "pretrain on randomised rigs" (experiments/random_rigs/dvc.yaml, not part of the
   # default `dvc repro`): the same networks trained only on random_rig_splits (a new rig per
   # sequence, none of them a preset), tested on rigs they never saw
   random_rigs:
     variants: [fused, camera_only]
-    train_data: [data/sim_random/random_00, data/sim_random/random_01, data/sim_random/random_02,
-                 data/sim_random/random_03, data/sim_random/random_04, data/sim_random/random_05,
-                 data/sim_random/random_06, data/sim_random/random_07]
+    train_data: ["${paths.sim_random}/random_00", "${paths.sim_random}/random_01", "${paths.sim_random}/random_02",
+                 "${paths.sim_random}/random_03", "${paths.sim_random}/random_04", "${paths.sim_random}/random_05",
+                 "${paths.sim_random}/random_06", "${paths.sim_random}/random_07"]
     max_train_persons: 960
     train: {epochs: 6}
-    test_data: data/sim/target_test
-    out_dir: data/pose_random_rigs
-    metrics: metrics/pose_random_rigs_panoptic.json
-    per_joint_csv: metrics/pose_random_rigs_panoptic_per_joint.csv
+    test_data: ${paths.sim}/target_test
+    out_dir: ${paths.pose_random_rigs}
+    metrics: ${paths.metrics}/pose_random_rigs_panoptic.json
+    per_joint_csv: ${paths.metrics}/pose_random_rigs_panoptic_per_joint.csv
   random_rigs_on_basketball:        # the same checkpoints, tested on the basketball test split
     variants: [fused, camera_only]
-    test_data: data/sim/test
-    out_dir: data/pose_random_rigs
-    metrics: metrics/pose_random_rigs_basketball.json
-    per_joint_csv: metrics/pose_random_rigs_basketball_per_joint.csv
+    test_data: ${paths.sim}/test
+    out_dir: ${paths.pose_random_rigs}
+    metrics: ${paths.metrics}/pose_random_rigs_basketball.json
+    per_joint_csv: ${paths.metrics}/pose_random_rigs_basketball_per_joint.csv
 
 # The random-rig experiment's sequences (python -m sim.stage --section random_rig_splits): rig=random
 # draws each sequence's own node count, layout, cameras and LiDAR models from its seed

@@ -97,3 +97,29 @@ def test_pipeline_sections_share_the_loader():
     # ranges given as lists of ints come out as the float tuples the detector code expects
     assert DetectorConfig.from_dict({"x_range": [-4, 4]}).x_range == (-4.0, 4.0)
     assert DetectorConfig.from_dict(None) == DetectorConfig().validate()
+
+
+def test_paths_section_moves_every_location_at_once():
+    """conf/ writes each dataset / checkpoint / metrics location once (`paths`); one override moves
+    it in every section, and the DVC pipelines name locations only through ${paths.*}."""
+    import re
+    from pathlib import Path
+
+    import yaml
+
+    from sim.params import compose_params
+
+    moved = compose_params(["paths.sim=/x/sim", "paths.detect=/x/det", "paths.pose=/x/pose",
+                            "paths.pose_panoptic=/x/pan", "paths.adapt=/x/adapt", "paths.metrics=/x/m",
+                            "paths.sim_random=/x/rand", "paths.pose_random_rigs=/x/prr"])
+    data = yaml.safe_load(moved)
+    body = yaml.safe_dump({k: v for k, v in data.items() if k != "paths"})
+    assert not re.search(r"(?<![\w/])(data/|metrics/)", body), "a location not written through paths"
+    pose = data["pose"]
+    assert pose["train_data"][0] == "/x/sim/train" and pose["detector_checkpoint"] == "/x/det/pointpillars.pt"
+    assert pose["adapt"]["oracle_dir"] == "/x/pan" and pose["adapt"]["metrics"] == "/x/m/adapt.json"
+    assert data["out"].startswith("/x/sim/") and data["pose_runs"]["random_rigs"]["train_data"][0] == "/x/rand/random_00"
+    root = Path(__file__).resolve().parents[1]
+    for dvc in [root / "dvc.yaml", *sorted((root / "experiments").glob("*/dvc.yaml"))]:
+        code = "\n".join(line for line in dvc.read_text().splitlines() if not line.lstrip().startswith("#"))
+        assert not re.search(r"(?<![\w/])data/|(?<![\w/])metrics/", code), dvc

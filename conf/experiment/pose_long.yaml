@@ -20,15 +20,19 @@ splits:
   train_09: {seed: 9, frames: 60}
   test: {seed: 1000, frames: 40}
 
+paths:
+  sim_long: data/sim_long      # this run's splits (scripts/pose_long.sh, scripts/detect_long.sh simulate them)
+  pose_long: data/pose_long
+
 pose:
-  train_data: [data/sim_long/train, data/sim_long/train_01, data/sim_long/train_02,
-               data/sim_long/train_03, data/sim_long/train_04, data/sim_long/train_05,
-               data/sim_long/train_06, data/sim_long/train_07, data/sim_long/train_08,
-               data/sim_long/train_09]
-  test_data: data/sim_long/test
-  out_dir: data/pose_long
-  metrics: metrics/pose_long.json
-  per_joint_csv: metrics/pose_long_per_joint.csv
+  train_data: ["${paths.sim_long}/train", "${paths.sim_long}/train_01", "${paths.sim_long}/train_02",
+               "${paths.sim_long}/train_03", "${paths.sim_long}/train_04", "${paths.sim_long}/train_05",
+               "${paths.sim_long}/train_06", "${paths.sim_long}/train_07", "${paths.sim_long}/train_08",
+               "${paths.sim_long}/train_09"]
+  test_data: ${paths.sim_long}/test
+  out_dir: ${paths.pose_long}
+  metrics: ${paths.metrics}/pose_long.json
+  per_joint_csv: ${paths.metrics}/pose_long_per_joint.csv
   max_train_persons: 100000
   max_test_persons: 1000
   train:

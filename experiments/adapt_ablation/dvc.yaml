@@ -1,5 +1,9 @@
 # The adaptation's loss ablation (issue 10): not part of the default study (four more adaptations).
 #   dvc repro experiments/adapt_ablation/dvc.yaml   (runs the default study's stages it needs first)
+# ${paths.*}: the locations in the root params.yaml (DVC loads a params.yaml by default only beside
+# dvc.yaml)
+vars:
+  - ../../params.yaml:paths
 stages:
   adapt_ablation:
     wdir: ../..
@@ -7,15 +11,15 @@ stages:
     deps:
       - pipeline/adapt
       - pipeline/pose
-      - data/pose
-      - data/detect/pointpillars.pt
-      - data/sim/target_adapt
-      - data/sim/target_test
+      - ${paths.pose}
+      - ${paths.detect}/pointpillars.pt
+      - ${paths.sim}/target_adapt
+      - ${paths.sim}/target_test
     params:
       - params.yaml:
           - pose
     outs:
-      - data/adapt_ablation
+      - ${paths.adapt}_ablation
     metrics:
-      - metrics/adapt_ablation.json:
+      - ${paths.metrics}/adapt_ablation.json:
           cache: false

@@ -2,10 +2,14 @@
 #   dvc repro experiments/detect_rigs/dvc.yaml      (runs the default study's detect_train first)
 # Parameters: params.yaml at the repository root (detect, detect_rig_splits). The figures are in
 # docs/detection.md ("Across rigs").
+# ${paths.*}: the locations in the root params.yaml (DVC loads a params.yaml by default only beside
+# dvc.yaml)
+vars:
+  - ../../params.yaml:paths
 stages:
   simulate_detect_rigs:
     wdir: ../..
-    cmd: python -m sim.stage --params params.yaml --section detect_rig_splits --out-root data/sim_detect_rigs
+    cmd: python -m sim.stage --params params.yaml --section detect_rig_splits --out-root ${paths.sim_detect_rigs}
     deps:
       - sim
       - conf/rig
@@ -23,19 +27,19 @@ stages:
           - motion
           - labels
     outs:
-      - data/sim_detect_rigs
+      - ${paths.sim_detect_rigs}
 
   evaluate_detect_rigs:
     wdir: ../..
-    cmd: python -m pipeline.detect.rigs --params params.yaml --data-root data/sim_detect_rigs --checkpoint data/detect/pointpillars.pt --out metrics/detect_rigs.json
+    cmd: python -m pipeline.detect.rigs --params params.yaml --data-root ${paths.sim_detect_rigs} --checkpoint ${paths.detect}/pointpillars.pt --out ${paths.metrics}/detect_rigs.json
     deps:
       - pipeline/detect
-      - data/sim_detect_rigs
-      - data/detect/pointpillars.pt
+      - ${paths.sim_detect_rigs}
+      - ${paths.detect}/pointpillars.pt
     params:
       - params.yaml:
           - detect
           - detect_rig_splits
     metrics:
-      - metrics/detect_rigs.json:
+      - ${paths.metrics}/detect_rigs.json:
           cache: false

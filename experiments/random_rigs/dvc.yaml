@@ -1,10 +1,14 @@
 # Experiment "pretrain on randomised rigs" (issue 11): not part of the default study.
 #   dvc repro experiments/random_rigs/dvc.yaml      (runs the default study's stages it needs first)
 # Parameters: params.yaml at the repository root (random_rig_splits, pose_runs.random_rigs*).
+# ${paths.*}: the locations in the root params.yaml (DVC loads a params.yaml by default only beside
+# dvc.yaml)
+vars:
+  - ../../params.yaml:paths
 stages:
   simulate_random_rigs:
     wdir: ../..
-    cmd: python -m sim.stage --params params.yaml --section random_rig_splits --out-root data/sim_random
+    cmd: python -m sim.stage --params params.yaml --section random_rig_splits --out-root ${paths.sim_random}
     deps:
       - sim
       - conf/rig/random.yaml
@@ -22,7 +26,7 @@ stages:
           - motion
           - labels
     outs:
-      - data/sim_random
+      - ${paths.sim_random}
 
   pretrain_random_rigs:
     wdir: ../..
@@ -30,7 +34,7 @@ stages:
     deps:
       - pipeline/pose
       - pipeline/crops.py
-      - data/sim_random
+      - ${paths.sim_random}
     params:
       - params.yaml:
           - pose.model
@@ -55,7 +59,7 @@ stages:
           - pose.torch_threads
           - pose_runs.random_rigs
     outs:
-      - data/pose_random_rigs
+      - ${paths.pose_random_rigs}
 
   evaluate_random_rigs:
     wdir: ../..
@@ -66,10 +70,10 @@ stages:
       - pipeline/pose
       - pipeline/baselines
       - pipeline/metrics.py
-      - data/pose_random_rigs
-      - data/sim/target_test
-      - data/sim/test
-      - data/detect/pointpillars.pt
+      - ${paths.pose_random_rigs}
+      - ${paths.sim}/target_test
+      - ${paths.sim}/test
+      - ${paths.detect}/pointpillars.pt
     params:
       - params.yaml:
           - pose.model
@@ -95,7 +99,7 @@ stages:
           - pose_runs.random_rigs
           - pose_runs.random_rigs_on_basketball
     metrics:
-      - metrics/pose_random_rigs_panoptic.json:
+      - ${paths.metrics}/pose_random_rigs_panoptic.json:
           cache: false
-      - metrics/pose_random_rigs_basketball.json:
+      - ${paths.metrics}/pose_random_rigs_basketball.json:
           cache: false
