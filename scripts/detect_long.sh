@@ -7,9 +7,9 @@
 source "$(dirname "$0")/experiment.sh"
 P=data/params_detect_long.yaml
 require data/sim/test detect_long
-compose_and_simulate detect_long "$P" data/sim_long "$@"
+compose_and_simulate detect_long "$P" paths.sim_long "$@"
 # every split of the experiment but its test split is training data
-mapfile -t TRAIN < <(training_splits "$P" data/sim_long)
+mapfile -t TRAIN < <(training_splits "$P" "$(param "$P" paths.sim_long)")
 start=$(date +%s)
 $PY -m pipeline.detect.stage train --params "$P" --train "${TRAIN[@]}" --out data/detect_long
 echo "detect_long: training took $(( $(date +%s) - start )) s"

@@ -4,7 +4,10 @@
 #   compose_and_simulate EXPERIMENT PARAMS SIM_ROOT [overrides...]
 #                                 compose +experiment=EXPERIMENT with the user's Hydra overrides
 #                                 into PARAMS and simulate its splits under SIM_ROOT (finished
-#                                 shards are skipped, so reruns resume)
+#                                 shards are skipped, so reruns resume); SIM_ROOT may be a key of
+#                                 PARAMS' paths section (paths.sim_long), read after composing, so a
+#                                 paths.sim_long=... override moves the data and what reads it
+#   param PARAMS KEY              print the value of the dotted KEY of PARAMS (paths.sim_long)
 #   training_splits PARAMS SIM_ROOT  print SIM_ROOT/<split> for every split of PARAMS but `test`
 #                                 and the adaptation study's target rig (`target_*`), sorted by
 #                                 name (a stable training order)
@@ -20,7 +23,18 @@ compose_and_simulate() {
   local experiment=$1 params=$2 sim_root=$3
   shift 3
   $PY -m sim.params --out "$params" +experiment="$experiment" "$@"
+  case "$sim_root" in paths.*) sim_root=$(param "$params" "$sim_root") ;; esac
   $PY -m sim.stage --params "$params" --out-root "$sim_root"
+}
+
+param() {
+  $PY -c '
+import sys, yaml
+value = yaml.safe_load(open(sys.argv[1]))
+for key in sys.argv[2].split("."):
+    value = value[key]
+print(value)
+' "$1" "$2"
 }
 
 training_splits() {

@@ -7,7 +7,7 @@
 source "$(dirname "$0")/experiment.sh"
 P=data/params_pose_long.yaml
 require data/detect/pointpillars.pt pose_long
-compose_and_simulate pose_long "$P" data/sim_long "$@"
+compose_and_simulate pose_long "$P" paths.sim_long "$@"
 start=$(date +%s)
 $PY -m pipeline.pose.stage pretrain --params "$P"
 echo "pose_long: pretrain took $(( $(date +%s) - start )) s"

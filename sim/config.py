@@ -306,6 +306,11 @@ def _section_schemas() -> dict[str, type]:
     return {"avatars": AvatarConfig, "motion": MotionConfig, "lidar": LidarModelConfig, "render": RenderConfig}
 
 
+# Where the study's simulated splits live unless told otherwise (conf/config.yaml: paths.sim): the
+# default of the code (python -m sim.stage --out-root, the pose stage's datasets).
+SIM_ROOT = "data/sim"
+
+
 @dataclass
 class SimConfig:
     rig: RigConfig
@@ -318,7 +323,7 @@ class SimConfig:
     seed: int = 0
     frames: int = 20
     fps: float = 10.0
-    out: str = "data/sim/default"
+    out: str = f"{SIM_ROOT}/default"
     raycaster: str = "open3d"
     raycast_faces: int = 4000
     lidar_sampling: str = "raycast"

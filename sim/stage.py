@@ -135,9 +135,11 @@ def split_configs(params: dict, out_root, section: str = "splits") -> list:
 
 @cli_entry
 def main(argv=None) -> None:
+    from sim.config import SIM_ROOT
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--params", default="params.yaml")
-    ap.add_argument("--out-root", default="data/sim")
+    ap.add_argument("--out-root", default=SIM_ROOT)
     ap.add_argument("--section", default="splits",
                     help="the params key that lists the splits (an experiment's own, e.g. random_rig_splits)")
     args = ap.parse_args(argv)

@@ -40,6 +40,7 @@ from pipeline.pose.train import AugmentConfig, TrainConfig, fit_many, load_estim
 from pipeline.pose.volume import CubeConfig
 from pipeline.threads import torch_threads
 from sim.atomic import write_text_atomic
+from sim.config import SIM_ROOT
 from sim.typed_config import ConfigError, build_dataclass
 from sim.dataset import DatasetError
 from sim.errors import cli_entry, one_line
@@ -57,8 +58,8 @@ class PoseStageConfig:
     cube: CubeConfig = field(default_factory=CubeConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
-    train_data: str | list = "data/sim/train"   # one dataset directory or a list of them
-    test_data: str = "data/sim/test"
+    train_data: str | list = f"{SIM_ROOT}/train"   # one dataset directory or a list of them
+    test_data: str = f"{SIM_ROOT}/test"
     out_dir: str = "data/pose"
     metrics: str = "metrics/pose.json"
     per_joint_csv: str = "metrics/pose_per_joint.csv"
