@@ -349,6 +349,7 @@ paths:
   sim_random: data/sim_random
   pose_random_rigs: data/pose_random_rigs
   sim_detect_rigs: data/sim_detect_rigs
+  sim_detect_train_rigs: data/sim_detect_train_rigs
 seed: 0
 frames: 20
 fps: 10.0

@@ -40,6 +40,7 @@ paths:
   sim_random: data/sim_random          # random_rig_splits
   pose_random_rigs: data/pose_random_rigs   # pose_runs.random_rigs*
   sim_detect_rigs: data/sim_detect_rigs     # detect_rig_splits
+  sim_detect_train_rigs: data/sim_detect_train_rigs   # detect_train_rig_splits
 
 seed: 0
 frames: 20
@@ -216,7 +217,7 @@ detect_rig_splits:
 # other section uses them; the test rigs are detect_rig_splits' 900-902 / 910-913), about half
 # with seeded static clutter (rig.clutter: walls, poles, benches, chairs, hoops, cabinets around
 # the walking area, sim/clutter.py). 30 frames each (360 in all): more rigs, fewer frames per rig.
-# `python -m sim.stage --params params.yaml --section detect_train_rig_splits --out-root data/sim_detect_train_rigs`
+# `python -m sim.stage --params params.yaml --section detect_train_rig_splits --out-root <paths.sim_detect_train_rigs>`
 detect_train_rig_splits:
   basketball_a: {seed: 1400, frames: 30, rig: basketball, images: false}
   basketball_b: {seed: 1401, frames: 30, rig: basketball, images: false, set: {rig.clutter.count: 12}}

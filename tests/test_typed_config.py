@@ -121,5 +121,7 @@ def test_paths_section_moves_every_location_at_once():
     assert data["out"].startswith("/x/sim/") and data["pose_runs"]["random_rigs"]["train_data"][0] == "/x/rand/random_00"
     root = Path(__file__).resolve().parents[1]
     for dvc in [root / "dvc.yaml", *sorted((root / "experiments").glob("*/dvc.yaml"))]:
-        code = "\n".join(line for line in dvc.read_text().splitlines() if not line.lstrip().startswith("#"))
-        assert not re.search(r"(?<![\w/])data/|(?<![\w/])metrics/", code), dvc
+        literal = [line.strip() for line in dvc.read_text().splitlines() if not line.lstrip().startswith("#")
+                   and re.search(r"(?<![\w/])(data|metrics)/", line)]
+        assert not literal, (f"{dvc}: a location written out; add it to `paths` in conf/config.yaml and "
+                             f"write ${{paths.NAME}} (docs/configs.md, Paths): {literal[:3]}")
