@@ -119,3 +119,29 @@ def test_bad_input(pretrained, tmp_path):
         adapt(target(4), pretrained, tmp_path / "y.pt", AdaptConfig(**CFG))
     with pytest.raises(ValueError, match="terms"):
         AdaptConfig(terms=["2d", "depth"])
+
+
+def test_random_views_move_the_pseudo_label_with_the_cameras():
+    """An augmented view's pseudo-label projects to the same pixels in the re-posed cameras as the
+    original label in the original ones, so the 2D and 3D terms stay consistent."""
+    from pipeline.adapt.loop import _random_views
+
+    batch = target(3, labels=True)
+    labels = np.stack([s.joints15 for s in batch])
+    views, moved = _random_views(batch, labels, CUBE.spacing, seed=0, epoch=1, idx=[0, 1, 2])
+    assert not np.allclose(moved, labels)
+    for s, v, a, b in zip(batch, views, labels, moved):
+        for cam0, cam1 in zip(s.cameras, v.cameras):
+            assert np.allclose(cam0.project(a)[0], cam1.project(b)[0], atol=1e-6)
+    again, moved2 = _random_views(batch, labels, CUBE.spacing, seed=0, epoch=1, idx=[0, 1, 2])
+    assert np.array_equal(moved, moved2)   # seeded per (epoch, sample)
+
+
+def test_augment_changes_the_run_and_resumes(pretrained, tmp_path):
+    plain, _ = adapt(target(), pretrained, tmp_path / "plain.pt", AdaptConfig(**CFG, augment=False))
+    cfg = AdaptConfig(**CFG, augment=True)
+    full, hist = adapt(target(), pretrained, tmp_path / "aug.pt", cfg)
+    assert digest(full.state_dict()) != digest(plain.state_dict())
+    adapt(target(), pretrained, tmp_path / "aug2.pt", dataclasses.replace(cfg, epochs=1))
+    resumed, _ = adapt(target(), pretrained, tmp_path / "aug2.pt", cfg)
+    assert digest(resumed.state_dict()) == digest(full.state_dict())

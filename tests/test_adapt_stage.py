@@ -112,6 +112,20 @@ def test_committed_params_hold_the_adapt_section():
     assert cfg.variants == ["fused", "camera_only"]
 
 
+def test_a_run_replaces_pose_and_adapt_keys(tmp_path):
+    """--run NAME: pose_runs.NAME over the pose section, its adapt subsection merged key by key
+    (the reverse study adapts the panoptic run to the basketball rig)."""
+    pose, cfg = load_configs("params.yaml", run="adapt_to_basketball")
+    base_pose, base = load_configs("params.yaml")
+    assert pose.out_dir == "data/pose_panoptic" and base_pose.out_dir == "data/pose"
+    assert (cfg.target_data, cfg.test_data, cfg.oracle_dir) == ("data/sim/train_04", "data/sim/test", "data/pose")
+    assert cfg.metrics == "metrics/adapt_basketball.json" and cfg.out_dir == "data/adapt_basketball"
+    assert cfg.loss == base.loss and cfg.association == base.association and cfg.epochs == base.epochs
+    r = subprocess.run([sys.executable, "-m", "pipeline.adapt.stage", "evaluate", "--params", "params.yaml",
+                        "--run", "nosuch"], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "pose_runs.nosuch: no such run" in r.stderr
+
+
 def test_loss_ablation_writes_every_term_subset_and_all_equals_the_stage(study):
     from pipeline.adapt.ablation import ABLATIONS
     from pipeline.adapt.ablation import main as ablation_main

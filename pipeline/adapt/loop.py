@@ -11,6 +11,10 @@ no augmentation); after every epoch the adapted model predicts them again. Each 
 its joints (K, 3) and its maximum joint entropy; the L3D term of epoch e uses the bank written at
 the end of epoch e-1 (the pretrained model's predictions for epoch 0), gated by
 max entropy < lambda scaled to the cube's grid (pipeline.adapt.losses.entropy_threshold).
+With `augment` (default), each step sees every person in a random view of its cube (rotated about
+the vertical, sub-voxel shift) with its pseudo-label moved alike: without it, L3D compares a
+prediction with itself (the bank is the same network's last output), gives unit-size L1 gradients
+of no direction and, measured, walks the network away from its start.
 
 Determinism and resume: the batch order of epoch e is rng_for(seed, "adapt_shuffle", e); the
 weights, optimizer state, bank and history are checkpointed atomically after every epoch, so a
@@ -48,14 +52,13 @@ class AdaptConfig:
     progress: bool = True
     terms: list = field(default_factory=lambda: list(TERMS))   # ablation: a subset of TERMS
     loss: AdaptLossConfig = field(default_factory=AdaptLossConfig)
-    # test-time views (pipeline.pose.predict) of the bank's predictions: the pseudo-3D label is the
-    # model's own prediction, averaged over rotated / sub-voxel-shifted cubes, which is better than
-    # one view (the quantisation error differs from view to view); 1 = one plain view
-    bank_views: int = 1
     # each training step sees every person in a random view (rotation about the vertical through
     # the cube centre, sub-voxel shift; seeded per epoch and sample), its pseudo-label moved with
-    # it: L3D then asks every view to agree with the bank's consensus
-    augment: bool = False
+    # it. Measured (docs/adapt.md): with plain views the fused network ends 3 mm worse than direct
+    # transfer; with random views it ends level with it. Also measured and dropped: pseudo-labels
+    # from 8 test-time views (no gain at 8x the bank's cost) and BatchNorm statistics frozen at the
+    # pretrained ones (2.6 mm worse than updating them from the target batches)
+    augment: bool = True
 
     def __post_init__(self):
         if isinstance(self.loss, dict):
@@ -72,8 +75,6 @@ class AdaptConfig:
         bad = [t for t in self.terms if t not in TERMS]
         if bad or not self.terms:
             raise ValueError(f"terms: must be a non-empty subset of {list(TERMS)}, got {self.terms}")
-        if not (isinstance(self.bank_views, int) and self.bank_views >= 1):
-            raise ValueError(f"bank_views: must be an integer >= 1, got {self.bank_views!r}")
         self.loss.validate()
 
     def fingerprint(self) -> dict:
@@ -97,11 +98,9 @@ def _sample_keys(samples: Sequence[PersonSample]) -> list[list[int]]:
     return [[int(s.frame_index), int(s.person_id)] for s in samples]
 
 
-def pseudo_labels(estimator: PoseEstimator, samples: Sequence[PersonSample], batch_size: int = 16,
-                  views: int = 1):
-    """The bank entries: joints (N, K, 3) and maximum joint entropy (N,) of every sample, the mean
-    over `views` test-time views."""
-    joints, entropy = predict(estimator, list(samples), batch_size=batch_size, tta_views=views)
+def pseudo_labels(estimator: PoseEstimator, samples: Sequence[PersonSample], batch_size: int = 16):
+    """The bank entries: joints (N, K, 3) and maximum joint entropy (N,) of every sample."""
+    joints, entropy = predict(estimator, list(samples), batch_size=batch_size)
     return joints.astype(np.float32), entropy.max(-1).astype(np.float32)
 
 
@@ -167,7 +166,7 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
         start, history = int(ck["epoch"]) + 1, list(ck["history"])
         bank = {"joints": ck["bank_joints"].numpy(), "entropy": ck["bank_entropy"].numpy()}
     else:
-        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples, views=cfg.bank_views)))
+        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples)))
     lidar, camera = est.uses_lidar, est.uses_camera
     K = est.model_cfg.num_joints
     from tqdm import tqdm
@@ -198,7 +197,7 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
                 sums[k] = sums.get(k, 0.0) + v
             steps += 1
             bar.set_postfix(loss=f"{sums['total'] / steps:.3f}")
-        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples, views=cfg.bank_views)))
+        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples)))
         entry = {"epoch": epoch, "kept_pseudo_labels": kept, "persons": len(samples),
                  **{k: v / max(steps, 1) for k, v in sums.items() if k != "gated"},
                  "mean_max_entropy": float(bank["entropy"].mean())}

@@ -61,8 +61,7 @@ class AdaptStageConfig:
     progress: bool = True
     terms: list = field(default_factory=lambda: list(TERMS))
     loss: AdaptLossConfig = field(default_factory=AdaptLossConfig)
-    bank_views: int = 1        # test-time views of the pseudo-label bank (AdaptConfig.bank_views)
-    augment: bool = False      # random views in training steps (AdaptConfig.augment)
+    augment: bool = True       # random views in the training steps (AdaptConfig.augment)
     association: AssociationConfig = field(default_factory=AssociationConfig)
     min_points: int = 1
     max_persons: int = 400
@@ -92,7 +91,7 @@ class AdaptStageConfig:
     def adapt_config(self) -> AdaptConfig:
         return AdaptConfig(epochs=self.epochs, batch_size=self.batch_size, lr=self.lr, seed=self.seed,
                            progress=self.progress, terms=list(self.terms), loss=self.loss,
-                           bank_views=self.bank_views, augment=self.augment)
+                           augment=self.augment)
 
     def data_config(self, crop_enlarge: float) -> TargetDataConfig:
         return TargetDataConfig(crop_enlarge=crop_enlarge, min_points=self.min_points,
@@ -105,17 +104,20 @@ class AdaptStageConfig:
         return build_dataclass(cls, d, prefix)
 
 
-def load_configs(params_path):
-    """(PoseStageConfig, AdaptStageConfig) from a params.yaml."""
-    from pipeline.pose.stage import PoseStageConfig, read_params
+def load_configs(params_path, run: str | None = None):
+    """(PoseStageConfig, AdaptStageConfig) from a params.yaml; with `run`, the `pose` section with
+    `pose_runs.<run>` merged over it (as the pose stage's --run), its `adapt` subsection included:
+    e.g. the reverse study, another pretrained run adapted to another target rig."""
+    from pipeline.pose.stage import PoseStageConfig, read_params, run_section
 
     p = Path(params_path)
-    pose = dict(read_params(p).get("pose") or {})   # read_params: missing/unreadable file named
+    # read_params: missing/unreadable file named; run_section: an unknown run named
+    pose = dict(run_section(read_params(p), run, p) or {})
     adapt_section = pose.pop("adapt", None)
     try:
         return PoseStageConfig.from_dict(pose), AdaptStageConfig.from_dict(adapt_section)
     except ValueError as e:
-        raise UserError(f"{p}: {e}") from None
+        raise UserError(f"{p}: {e}" + (f" (run {run})" if run else "")) from None
 
 
 def _detector(pose_cfg):
@@ -389,8 +391,9 @@ def main(argv=None):
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("command", choices=["adapt", "evaluate"])
     ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--run", default=None, help="pose_runs.<RUN> over the pose section (as the pose stage's --run)")
     args = ap.parse_args(argv)
-    pose_cfg, cfg = load_configs(args.params)
+    pose_cfg, cfg = load_configs(args.params, args.run)
     if args.command == "adapt":
         summary = run_adapt(pose_cfg, cfg)
         print(f"adapt: {summary['used']} target persons ({summary['boxes']} boxes; "

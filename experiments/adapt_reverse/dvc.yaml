@@ -1,0 +1,63 @@
+# Experiment "adaptation the other way round" (issue 10): not part of the default study.
+#   dvc repro experiments/adapt_reverse/dvc.yaml   (runs the default study's stages it needs first)
+# The panoptic in-rig networks (the default study's pretrain_panoptic) adapted without labels to the
+# basketball rig (a basketball training sequence read with labels=False), then scored on the
+# basketball test split against DLT, direct transfer and the basketball in-rig oracle (the study's
+# pretrain). Parameters: pose_runs.adapt_to_basketball over the pose section; docs/adapt.md.
+vars:
+  - ../../params.yaml:paths
+stages:
+  adapt_reverse:
+    wdir: ../..
+    cmd: python -m pipeline.adapt.stage adapt --params params.yaml --run adapt_to_basketball
+    deps:
+      - pipeline/adapt
+      - pipeline/pose
+      - ${paths.pose_panoptic}
+      - ${paths.detect}/pointpillars.pt
+      - ${paths.sim}/train_04
+    params:
+      - params.yaml:
+          - pose
+          - pose_runs.adapt_to_basketball
+    outs:
+      - ${paths.adapt}_basketball
+
+  evaluate_reverse:
+    wdir: ../..
+    cmd: python -m pipeline.adapt.stage evaluate --params params.yaml --run adapt_to_basketball
+    deps:
+      - pipeline/adapt
+      - pipeline/pose
+      - pipeline/baselines
+      - pipeline/metrics.py
+      - ${paths.pose_panoptic}
+      - ${paths.adapt}_basketball
+      - ${paths.pose}
+      - ${paths.detect}/pointpillars.pt
+      - ${paths.sim}/test
+    params:
+      - params.yaml:
+          - pose
+          - pose_runs.adapt_to_basketball
+    metrics:
+      - ${paths.metrics}/adapt_basketball.json:
+          cache: false
+      - ${paths.metrics}/adapt_basketball_entropy.json:
+          cache: false
+    plots:
+      - ${paths.metrics}/adapt_basketball_persons.csv:
+          cache: false
+          x: max_entropy
+          y: mpjpe
+          template: scatter
+      - ${paths.metrics}/adapt_basketball_lambda.csv:
+          cache: false
+          x: lambda
+          y: kept_fraction
+          template: linear
+      - ${paths.metrics}/adapt_basketball_epochs.csv:
+          cache: false
+          x: epoch
+          y: test_mpjpe
+          template: linear
