@@ -13,6 +13,7 @@ stages:
       - conf/avatars
       - conf/motion
       - conf/render
+      - conf/defaults/render.yaml   # the render options' defaults (generated from sim/render.py)
       - conf/labels
     params:
       - seed

@@ -189,6 +189,7 @@ detect:
   pillar_size: 0.16
   ground_cut: 0.15
   use_intensity: false
+  density_features: count
   ground_ransac_iters: 64
   ground_ransac_threshold: 0.05
   pfn_channels: 32
@@ -249,13 +250,17 @@ detect:
     window: 20
     min_frames: 3
     min_fraction: 0.5
+    floor_margin: 0.2
     min_extent: 2.0
     grow: 1
-    floor_margin: 0.2
 pose:
   model: fast
   width: 16
   beta: 100.0
+  variants:
+  - fused
+  - lidar_only
+  - camera_only
   cube:
     edge: 2.0
     grid: 32
@@ -263,10 +268,6 @@ pose:
     sigma: 2.0
     sigma_m: 0.08
     lidar_features: occupancy
-  variants:
-  - fused
-  - lidar_only
-  - camera_only
   train:
     epochs: 12
     batch_size: 8
@@ -300,10 +301,10 @@ pose:
   max_train_persons: 400
   max_test_persons: 400
   box_jitter: 0.05
-  crop_enlarge: 0.2
-  tta_views: 8
   detector_checkpoint: data/detect/pointpillars.pt
   detector_match_m: 0.5
+  crop_enlarge: 0.2
+  tta_views: 8
   torch_threads: 2
   adapt:
     target_data: data/sim/target_adapt
@@ -329,6 +330,7 @@ pose:
       entropy_lambda: 6.0
       bone_min: 0.05
       bone_max: 0.7
+    augment: true
     association:
       max_cost: 0.25
       min_points: 5

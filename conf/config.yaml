@@ -1,14 +1,21 @@
 # The default config: `python -m sim` writes a dataset of the basketball rig; `dvc repro` runs the
 # study (params.yaml is the composition of this file: regenerate it with `python -m sim.params`).
+# defaults/*: every key of a section at its default, generated from the section's dataclass by
+# `python -m sim.params` (the one place a default is written); the groups and sections below set
+# only the study's choices over them.
 defaults:
   - lidar: mid100         # before rig: a rig preset may pick its LiDAR model (override /lidar)
   - rig: basketball
   - avatars: default
   - motion: library
+  - defaults/render          # sim.render.RenderConfig
   - render: default
   - labels: default
   - output: default
+  - defaults/detect          # pipeline.detect.config.DetectorConfig
   - detector: pointpillars   # -> section `detect` (pipeline/detect, docs/detection.md)
+  - defaults/pose            # pipeline.pose.stage.PoseStageConfig
+  - defaults/pose_adapt      # pipeline.adapt.stage.AdaptStageConfig (pose.adapt)
   - model: fast              # -> section `pose` (network + cube; pipeline/pose, docs/pose.md)
   - override hydra/job_logging: stdout   # messages to the console, no <job>.log file
   - _self_
@@ -80,78 +87,33 @@ detect:
     epochs: 16
 
 # Pose pretraining and evaluation (pipeline.pose.stage.PoseStageConfig; the network and cube come
-# from the `model` group). Sized for the ~20-minute CPU budget of the default study.
+# from the `model` group). Sized for the ~20-minute CPU budget of the default study. The other
+# keys (variants, augmentation, batch size, lr schedule, ...) are the dataclasses' defaults.
 pose:
-  variants: [fused, lidar_only, camera_only]
   train:
     epochs: 12           # 600 optimiser steps: batched torch encoding made them ~4x cheaper (session 5)
-    batch_size: 8
-    lr: 0.001
-    seed: 0
-    num_workers: 0
-    progress: true
-    lr_schedule: cosine     # constant | cosine (per step down to lr * lr_min_factor)
-    lr_min_factor: 0.05
-  augment:
-    enabled: true
-    center_jitter: 0.05
-    rotate_z: 180.0
-    point_dropout: 0.3
-    point_noise: 0.01
-    det_noise_px: 2.0
-    keypoint_drop: 0.05
-    view_drop: 0.15
-    no_camera: 0.05
-    no_lidar: 0.05
-  # 400 persons drawn from all five basketball sequences (3,000 persons, 50 avatars): more bodies
-  # at the same number of steps
+  # max_train_persons (400) drawn from all five basketball sequences (3,000 persons, 50 avatars):
+  # more bodies at the same number of steps
   train_data: ["${paths.sim}/train", "${paths.sim}/train_01", "${paths.sim}/train_02", "${paths.sim}/train_03",
                "${paths.sim}/train_04"]
   test_data: ${paths.sim}/test
   out_dir: ${paths.pose}
   metrics: ${paths.metrics}/pose.json
   per_joint_csv: ${paths.metrics}/pose_per_joint.csv
-  max_train_persons: 400
-  max_test_persons: 400
-  box_jitter: 0.05
-  crop_enlarge: 0.2
   # evaluate: test-time views averaged per person (rotations about z + sub-voxel shifts,
   # pipeline/pose/predict.py); 1 = one forward pass. Metrics keep the one-view MPJPE beside it.
   tta_views: 8
   # evaluation crops: the detect_train stage's PointPillars ("" = ground-truth boxes + box_jitter)
   detector_checkpoint: ${paths.detect}/pointpillars.pt
-  detector_match_m: 0.5
   torch_threads: 2                 # pinned: training results differ between thread counts
   # Unsupervised adaptation to a target rig (pipeline.adapt.stage; DESIGN.md section 7):
   # L = w2d L2D + w3d 1(H_max < lambda) L3D + wprior Lprior on the unlabelled target split.
   adapt:
     target_data: ${paths.sim}/target_adapt   # unlabelled adaptation split (read with labels=False)
     test_data: ${paths.sim}/target_test      # labelled test split of the same rig
-    variants: [fused, camera_only]       # the 2D loss needs camera input: no lidar_only
     out_dir: ${paths.adapt}
     metrics: ${paths.metrics}/adapt.json
     epochs: 8
-    batch_size: 8
-    lr: 0.0001
-    seed: 0
-    progress: true
-    terms: [2d, 3d, prior]               # ablation: any non-empty subset
-    loss:
-      w2d: 0.02
-      w3d: 1.0
-      wprior: 10.0
-      entropy_lambda: 6.0                # nats at 64^3; scaled to the grid: 6 ln G / ln 64 (5.0 at 32^3)
-      bone_min: 0.05
-      bone_max: 0.7
-    association:                         # box <-> unordered 2D detections, per view (Hungarian)
-      max_cost: 0.25                     # median keypoint distance to the box's projected points / its height
-      min_points: 5
-      max_anchors: 256
-      min_keypoints: 4
-      refine_passes: 2                   # re-link views by the leave-one-out triangulated skeleton
-    min_points: 1                        # boxes with fewer LiDAR points are skipped (counted)
-    max_persons: 400
-    max_test_persons: 400
     oracle_dir: ${paths.pose_panoptic}   # the supervised oracle: the in-rig run pose_runs.panoptic
 
 # Further runs of the pose stage (`python -m pipeline.pose.stage pretrain|evaluate --run NAME`):

@@ -14,8 +14,9 @@ a dataclass, for every section of the project (the simulator's in sim/config.py,
   line with the dotted key in front (a message that starts with `<field>:` names that field).
 
 Section-specific rules (a subsection another stage reads, a field that is a path or a list of
-paths) stay with the caller, which hands the loader a plain mapping. This module imports nothing
-of the project but sim.errors, so every layer can use it.
+paths) stay with the caller, which hands the loader a plain mapping. `read_params(path)` reads a
+params file (params.yaml or a composed variant) as a mapping of sections for every stage. This
+module imports nothing of the project but sim.errors, so every layer can use it.
 """
 from __future__ import annotations
 
@@ -196,3 +197,22 @@ def to_plain(obj):
     if isinstance(obj, np.generic):
         return obj.item()
     return obj
+
+
+def read_params(params_path) -> dict:
+    """A params file (params.yaml, or one composed by `python -m sim.params --out`) as a mapping of
+    sections; ConfigError naming the file when it is missing, unreadable or not a mapping."""
+    from pathlib import Path
+
+    import yaml
+
+    p = Path(params_path)
+    if not p.is_file():
+        raise ConfigError(f"{p}: params file not found")
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise ConfigError(f"{p}: cannot read parameters ({one_line(err)[:200]})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: must be a YAML mapping of sections, got {type(data).__name__}")
+    return data

@@ -125,3 +125,25 @@ def test_paths_section_moves_every_location_at_once():
                    and re.search(r"(?<![\w/])(data|metrics)/", line)]
         assert not literal, (f"{dvc}: a location written out; add it to `paths` in conf/config.yaml and "
                              f"write ${{paths.NAME}} (docs/configs.md, Paths): {literal[:3]}")
+
+
+@pytest.mark.parametrize("text, message", [
+    (None, "params file not found"),
+    ("detect: [1\n", "cannot read parameters"),
+    ("- a\n- b\n", "must be a YAML mapping of sections, got list"),
+])
+def test_every_stage_reads_params_through_one_reader(tmp_path, text, message):
+    """sim.typed_config.read_params: the pose, adapt and detect stages report a bad params file the
+    same way, one line naming it."""
+    from pipeline.adapt.stage import load_configs
+    from pipeline.detect.stage import load_params
+    from pipeline.pose.stage import load_stage_config
+    from sim.typed_config import read_params
+
+    p = tmp_path / "params.yaml"
+    if text is not None:
+        p.write_text(text)
+    for read in (read_params, load_params, load_stage_config, load_configs):
+        with pytest.raises(ConfigError) as e:
+            read(p)
+        assert str(e.value).startswith(f"{p}: {message}") and "\n" not in str(e.value)

@@ -1,16 +1,10 @@
 # @package pose
 # CPU-efficient default pose network (pipeline.pose.nets.FastV2V): early fusion, strided 3^3 stem,
 # work at G/2 and G/4, transposed-conv scores at G for the sub-voxel soft-argmax. docs/pose.md.
+# Composed under `pose`, over the generated defaults (conf/defaults/pose.yaml: 32^3 cube of 2 m).
 model: fast
-width: 16
-beta: 100.0
 cube:
-  edge: 2.0
-  grid: 32
-  heatmap_scale: 0.25
-  sigma: 2.0       # heatmap pixels, used only when sigma_m is 0
   # Gaussian sigma in metres at the cube centre's depth, per view: the same evidence width in the
   # cube on every rig (a fixed pixel sigma is 3x wider on the far basketball rig than on the near
   # panoptic one: a shift of the input between rigs; measured effect in docs/pose.md)
   sigma_m: 0.08
-  lidar_features: occupancy   # occupancy (1 channel) | stats (+ point count, mean offset; docs/pose.md)

@@ -1,13 +1,3 @@
-# Camera images (pyrender offscreen). enabled=false writes no images (labels are unaffected).
-enabled: true
-backend: egl
+# Camera images (pyrender offscreen), over the generated defaults (conf/defaults/render.yaml:
+# sim.render.RenderConfig). enabled=false writes no images (labels are unaffected).
 scale: 0.25
-width: null
-height: null
-ambient: 0.35
-light_intensity: 3.0
-background: [0.0, 0.0, 0.0]
-znear: 0.05
-zfar: 500.0
-distortion: true
-antialias: false

@@ -1,13 +1,3 @@
-# No camera images: LiDAR, labels and simulated 2D detections only (fastest).
+# No camera images: LiDAR, labels and simulated 2D detections only (fastest). Over the generated
+# defaults (conf/defaults/render.yaml: sim.render.RenderConfig).
 enabled: false
-backend: egl
-scale: 1.0
-width: null
-height: null
-ambient: 0.35
-light_intensity: 3.0
-background: [0.0, 0.0, 0.0]
-znear: 0.05
-zfar: 500.0
-distortion: true
-antialias: false

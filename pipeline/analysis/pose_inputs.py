@@ -21,8 +21,10 @@ from pathlib import Path
 
 import yaml
 
+from sim.config import SIM_ROOT
 from sim.errors import UserError, cli_entry
 from sim.stage import set_dotted
+from sim.typed_config import read_params
 
 
 def _parse_value(text: str):
@@ -39,9 +41,7 @@ def run(params: str, name: str, sets: list[str], train: list[str], tests: list[s
     from pipeline.pose.stage import PoseStageConfig, evaluate, pretrain
 
     p = Path(params)
-    if not p.is_file():
-        raise UserError(f"{p}: params file not found")
-    pose = dict((yaml.safe_load(p.read_text()) or {}).get("pose") or {})
+    pose = dict(read_params(p).get("pose") or {})   # a missing/unreadable file: one line naming it
     pose.pop("adapt", None)
     for item in sets:
         if "=" not in item:
@@ -71,8 +71,8 @@ def main(argv=None):
     ap.add_argument("--name", required=True, help="output folder under --out-root")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a key of the pose section, e.g. cube.sigma_m=0 or cube.lidar_features=stats")
-    ap.add_argument("--train", nargs="+", default=["data/sim/train"])
-    ap.add_argument("--test", nargs="+", default=["data/sim/test", "data/sim/target_test"])
+    ap.add_argument("--train", nargs="+", default=[f"{SIM_ROOT}/train"])
+    ap.add_argument("--test", nargs="+", default=[f"{SIM_ROOT}/test", f"{SIM_ROOT}/target_test"])
     ap.add_argument("--variants", nargs="+", default=["fused", "camera_only"])
     ap.add_argument("--out-root", default="data/analysis/pose_inputs")
     args = ap.parse_args(argv)

@@ -24,6 +24,7 @@ from sim.atomic import atomic_path, write_text_atomic
 from sim.config import ConfigError
 from sim.dataset import DatasetError
 from sim.errors import UserError, cli_entry, one_line
+from sim.typed_config import read_params
 
 from .config import DetectorConfig
 from .evaluate import evaluate_detections
@@ -35,12 +36,7 @@ def load_params(path, sets=()) -> DetectorConfig:
     """The `detect` section of a params file as a DetectorConfig; `sets`: "key=value" strings (a
     dotted key of the section, a YAML value) applied first, as the command lines' --set."""
     path = Path(path)
-    try:
-        params = yaml.safe_load(path.read_text()) or {}
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        raise ConfigError(f"{path}: cannot read parameters ({str(err).splitlines()[0]})") from None
-    if not isinstance(params, dict):
-        raise ConfigError(f"{path}: must be a YAML mapping of sections, got {type(params).__name__}")
+    params = read_params(path)   # a missing, unreadable or non-mapping file: one line naming it
     section = params.get("detect") or {}
     if not isinstance(section, dict):
         raise ConfigError(f"{path}: detect: must be a mapping of DetectorConfig fields")

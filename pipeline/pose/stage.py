@@ -41,7 +41,7 @@ from pipeline.pose.volume import CubeConfig
 from pipeline.threads import torch_threads
 from sim.atomic import write_text_atomic
 from sim.config import SIM_ROOT
-from sim.typed_config import ConfigError, build_dataclass
+from sim.typed_config import ConfigError, build_dataclass, read_params
 from sim.dataset import DatasetError
 from sim.errors import cli_entry, one_line
 from sim.rng import rng_for
@@ -129,23 +129,6 @@ def run_section(data: dict, run: str | None, where) -> dict | None:
     if not isinstance(over, dict):
         raise ConfigError(f"{where}: pose_runs.{run}: must be a mapping of pose keys, got {type(over).__name__}")
     return merge_mappings(pose if isinstance(pose, dict) else {}, over)
-
-
-def read_params(params_path) -> dict:
-    """A params.yaml as a mapping of sections; ConfigError naming the file when it is missing,
-    unreadable or not a mapping."""
-    import yaml
-
-    p = Path(params_path)
-    if not p.is_file():
-        raise ConfigError(f"{p}: params file not found")
-    try:
-        data = yaml.safe_load(p.read_text()) or {}
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        raise ConfigError(f"{p}: cannot read parameters ({one_line(err)[:200]})") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{p}: must be a YAML mapping of sections, got {type(data).__name__}")
-    return data
 
 
 def load_stage_config(params_path, run: str | None = None) -> PoseStageConfig:

@@ -62,13 +62,12 @@ def _run_paths(params: Path, runs: dict, run: str):
 
 def resolve_inputs(params_path, detect_metrics="metrics/detect.json", detect_pr="metrics/detect_pr.csv",
                    licampose_examples=None) -> Inputs:
-    import yaml
-
     from pipeline.adapt.stage import entropy_metrics_path, load_configs
+    from sim.typed_config import read_params
 
     params = Path(params_path)
     pose_cfg, adapt_cfg = load_configs(params)   # errors name the file and key
-    data = yaml.safe_load(params.read_text()) or {}
+    data = read_params(params)
     runs = data.get("pose_runs") or {}
     runs = runs if isinstance(runs, dict) else {}
     pan, pan_joint = _run_paths(params, runs, "panoptic")
