@@ -13,7 +13,11 @@ stages:
       - conf/avatars
       - conf/motion
       - conf/render
-      - conf/defaults/render.yaml   # the render options' defaults (generated from sim/render.py)
+      # the simulator groups' defaults (generated from their dataclasses in sim/ by python -m sim.params)
+      - conf/defaults/avatars.yaml
+      - conf/defaults/motion.yaml
+      - conf/defaults/render.yaml
+      - conf/defaults/labels.yaml
       - conf/labels
     params:
       - seed

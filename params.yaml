@@ -169,8 +169,8 @@ labels:
   det2d_miss_prob: 0.001
   det2d_false_positive_rate: 0.2
   occlusion_tolerance_m: 0.05
-  det2d_source: noise_model
   box_margin_m: 0.0
+  det2d_source: noise_model
 output:
   shard_frames: 10
   workers: 1

@@ -6,11 +6,15 @@
 defaults:
   - lidar: mid100         # before rig: a rig preset may pick its LiDAR model (override /lidar)
   - rig: basketball
+  - defaults/avatars         # sim.avatars.AvatarConfig
   - avatars: default
+  - defaults/motion          # sim.motion.clip.MotionConfig
   - motion: library
   - defaults/render          # sim.render.RenderConfig
   - render: default
+  - defaults/labels          # sim.config.LabelConfig
   - labels: default
+  - defaults/output          # sim.config.OutputConfig
   - output: default
   - defaults/detect          # pipeline.detect.config.DetectorConfig
   - detector: pointpillars   # -> section `detect` (pipeline/detect, docs/detection.md)

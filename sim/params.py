@@ -32,7 +32,11 @@ DEFAULTS = {
     "detect": ("detect", "pipeline.detect.config:DetectorConfig"),
     "pose": ("pose", "pipeline.pose.stage:PoseStageConfig"),
     "pose_adapt": ("pose.adapt", "pipeline.adapt.stage:AdaptStageConfig"),
+    "avatars": ("avatars", "sim.avatars:AvatarConfig"),
+    "motion": ("motion", "sim.motion.clip:MotionConfig"),
     "render": ("render", "sim.render:RenderConfig"),
+    "labels": ("labels", "sim.config:LabelConfig"),
+    "output": ("output", "sim.config:OutputConfig"),
 }
 
 

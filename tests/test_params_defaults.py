@@ -10,7 +10,7 @@ from sim.typed_config import build_dataclass, to_plain
 
 ROOT = Path(__file__).resolve().parents[1]
 # option-identity keys: a group option names itself even where that is the default
-IDENTITY = {"detect.method", "pose.model"}
+IDENTITY = {"detect.method", "pose.model", "motion.source"}
 
 
 def _leaves(d, pre=""):
@@ -72,7 +72,8 @@ def test_params_yaml_holds_every_key_of_the_generated_sections():
 
 def test_conf_sets_only_choices_over_the_defaults():
     defaults = _defaults()
-    files = {"detector": "detect", "model": "pose", "render": "render"}
+    files = {"detector": "detect", "model": "pose", "render": "render", "avatars": "avatars",
+             "motion": "motion", "labels": "labels", "output": "output"}
     found = []
     for group, package in files.items():
         for f in sorted((ROOT / "conf" / group).glob("*.yaml")):

@@ -1,21 +1,3 @@
-# The embedded procedural motion library (no download): see docs/motion.md.
+# The embedded procedural motion library (no download): see docs/motion.md. Its action weights,
+# speeds and blending: the generated defaults (conf/defaults/motion.yaml: sim.motion.clip.MotionConfig).
 source: library
-amass_files: []
-action_weights:
-  walk: 3.0
-  run: 2.0
-  dribble: 2.0
-  idle: 1.0
-  turn: 0.5
-  jump: 0.5
-  shoot: 0.7
-  defend: 1.0
-  wave: 0.3
-  reach: 0.3
-  squat: 0.2
-walk_speed: [0.9, 1.6]
-run_speed: [2.5, 4.0]
-dribble_speed: [1.0, 2.5]
-action_duration: [3.0, 8.0]
-blend_time: 0.5
-amass_pelvis_height: 0.93

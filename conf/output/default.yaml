@@ -1,3 +1,2 @@
-shard_frames: 10
-workers: 1
-progress: true
+# Dataset output (shard size, parallel shard processes, progress): every key at its default
+# (conf/defaults/output.yaml, generated from sim.config.OutputConfig).
