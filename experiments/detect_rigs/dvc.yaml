@@ -1,7 +1,9 @@
 # Experiment "detection on rigs it was not trained on" (issue 14): not part of the default study.
 #   dvc repro experiments/detect_rigs/dvc.yaml      (runs the default study's detect_train first)
-# Parameters: params.yaml at the repository root (detect, detect_rig_splits). The figures are in
-# docs/detection.md ("Across rigs").
+# Parameters: params.yaml at the repository root (detect, detect_rig_splits, detect_train_rig_splits).
+# Two detectors are scored on the same test rigs: the study's (trained on the basketball rig only:
+# metrics/detect_rigs.json) and one trained across rigs and clutter (detect_train_rig_splits:
+# metrics/detect_rigs_multirig.json). The figures are in docs/detection.md ("Across rigs").
 # ${paths.*}: the locations in the root params.yaml (DVC loads a params.yaml by default only beside
 # dvc.yaml)
 vars:
@@ -42,4 +44,62 @@ stages:
           - detect_rig_splits
     metrics:
       - ${paths.metrics}/detect_rigs.json:
+          cache: false
+
+  # training data across rigs: the presets and randomised rigs, about half with static clutter
+  simulate_detect_train_rigs:
+    wdir: ../..
+    cmd: python -m sim.stage --params params.yaml --section detect_train_rig_splits --out-root data/sim_detect_train_rigs
+    deps:
+      - sim
+      - conf/rig
+      - conf/lidar
+    params:
+      - params.yaml:
+          - seed
+          - fps
+          - raycaster
+          - raycast_faces
+          - lidar_sampling
+          - detect_train_rig_splits
+          - lidar
+          - avatars
+          - motion
+          - labels
+    outs:
+      - data/sim_detect_train_rigs
+
+  # PointPillars and its box refiner on all twelve training sequences (the study's detect settings)
+  detect_train_multirig:
+    wdir: ../..
+    cmd: >-
+      python -m pipeline.detect.stage train --params params.yaml --out data/detect_multirig
+      --train data/sim_detect_train_rigs/basketball_a data/sim_detect_train_rigs/basketball_b
+      data/sim_detect_train_rigs/heterogeneous data/sim_detect_train_rigs/mvor
+      data/sim_detect_train_rigs/panoptic_a data/sim_detect_train_rigs/panoptic_b
+      data/sim_detect_train_rigs/random_1406 data/sim_detect_train_rigs/random_1407
+      data/sim_detect_train_rigs/random_1408 data/sim_detect_train_rigs/random_1409
+      data/sim_detect_train_rigs/random_1410 data/sim_detect_train_rigs/random_1411
+    deps:
+      - pipeline/detect
+      - data/sim_detect_train_rigs
+    params:
+      - params.yaml:
+          - detect
+    outs:
+      - data/detect_multirig
+
+  evaluate_detect_rigs_multirig:
+    wdir: ../..
+    cmd: python -m pipeline.detect.rigs --params params.yaml --data-root data/sim_detect_rigs --checkpoint data/detect_multirig/pointpillars.pt --out metrics/detect_rigs_multirig.json
+    deps:
+      - pipeline/detect
+      - data/sim_detect_rigs
+      - data/detect_multirig/pointpillars.pt
+    params:
+      - params.yaml:
+          - detect
+          - detect_rig_splits
+    metrics:
+      - metrics/detect_rigs_multirig.json:
           cache: false
