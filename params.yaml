@@ -432,6 +432,15 @@ pose_runs:
     out_dir: data/pose_random_rigs
     metrics: metrics/pose_random_rigs_basketball.json
     per_joint_csv: metrics/pose_random_rigs_basketball_per_joint.csv
+  adapt_to_basketball:
+    out_dir: data/pose_panoptic
+    adapt:
+      target_data: data/sim/train_04
+      max_persons: 160
+      test_data: data/sim/test
+      out_dir: data/adapt_basketball
+      metrics: metrics/adapt_basketball.json
+      oracle_dir: data/pose
 random_rig_splits:
   random_00:
     seed: 100

@@ -151,6 +151,20 @@ pose_runs:
     out_dir: ${paths.pose_random_rigs}
     metrics: ${paths.metrics}/pose_random_rigs_basketball.json
     per_joint_csv: ${paths.metrics}/pose_random_rigs_basketball_per_joint.csv
+  # Experiment "adaptation the other way round" (experiments/adapt_reverse/dvc.yaml, not part of
+  # the default `dvc repro`; `python -m pipeline.adapt.stage adapt|evaluate --run NAME`): the
+  # panoptic in-rig networks (pose_runs.panoptic) adapted to the basketball rig from a basketball
+  # sequence read without labels, tested on the basketball test split; the oracle is the
+  # basketball in-rig run (the default study's pretrain)
+  adapt_to_basketball:
+    out_dir: ${paths.pose_panoptic}
+    adapt:
+      target_data: ${paths.sim}/train_04
+      max_persons: 160                   # of its 600 (CPU budget; the forward study adapts on 80)
+      test_data: ${paths.sim}/test
+      out_dir: ${paths.adapt}_basketball
+      metrics: ${paths.metrics}/adapt_basketball.json
+      oracle_dir: ${paths.pose}
 
 # The random-rig experiment's sequences (python -m sim.stage --section random_rig_splits): rig=random
 # draws each sequence's own node count, layout, cameras and LiDAR models from its seed

@@ -4,7 +4,7 @@
 # rerun `python -m sim.params`); conf/ sets only the study's choices over these.
 target_data: data/sim/target_adapt      # unlabelled adaptation split of the target rig
 test_data: data/sim/target_test         # labelled test split of the same rig
-variants: [fused, camera_only]
+variants: [fused, camera_only]          # the 2D loss needs camera input: no lidar_only
 out_dir: data/adapt
 metrics: metrics/adapt.json
 epochs: 4
@@ -12,7 +12,7 @@ batch_size: 8
 lr: 0.0001
 seed: 0
 progress: true
-terms: [2d, 3d, prior]
+terms: [2d, 3d, prior]                  # ablation: any non-empty subset of 2d, 3d, prior
 loss:
   w2d: 0.02                             # w1 (the authors' code uses 0.1)
   w3d: 1.0                              # w2
@@ -30,7 +30,7 @@ association:
   # views (leave-one-out), `refine_passes` times: two persons side by side have overlapping LiDAR
   # crops, so the anchor cost alone swaps their detections in ~10 % of the panoptic rig's views
   refine_passes: 2
-min_points: 1
-max_persons: 400
+min_points: 1                           # boxes with fewer LiDAR points are skipped (counted)
+max_persons: 400                        # seeded subset of the adaptation persons (CPU budget)
 max_test_persons: 400
 oracle_dir: ''                          # <oracle_dir>/<variant>.pt: supervised in-rig checkpoints ("" = no oracle row)

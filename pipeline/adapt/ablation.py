@@ -4,11 +4,12 @@
 
 adapts the pretrained `variant` to the target rig with each subset of the loss terms, exactly as
 the adapt stage does with `pose.adapt.terms` set to that subset (same target persons, seed, epochs
-and weights), into <pose.adapt.out_dir>_ablation/<name>/, scores each on the target test split
-like evaluate_target (same persons, detector crops) and writes metrics/adapt_ablation.json:
+and weights), and once more with all terms but plain views in the steps (`augment` off), into
+<pose.adapt.out_dir>_ablation/<name>/, scores each on the target test split like evaluate_target
+(same persons, detector crops; the samples are built once) and writes metrics/adapt_ablation.json:
 
     {"2d": {"mpjpe", "pa_mpjpe", "mean_max_entropy"}, "2d_3d": ..., "2d_prior": ..., "all": ...,
-     "config": {...}}
+     "all_plain_views": ..., "direct": ..., "dlt": ..., "config": {...}}
 
 Run by experiments/adapt_ablation/dvc.yaml (not part of the default `dvc repro`: four more
 adaptations). Each adaptation resumes per epoch like the stage's.
@@ -23,28 +24,38 @@ from pathlib import Path
 from sim.atomic import write_text_atomic
 from sim.errors import cli_entry
 
-ABLATIONS = {"2d": ["2d"], "2d_3d": ["2d", "3d"], "2d_prior": ["2d", "prior"], "all": ["2d", "3d", "prior"]}
+# name -> the adapt stage's settings that differ: the loss-term subsets (the paper's ablation), and
+# the stage's loss without random views in the steps (pose.adapt.augment, on in the stage)
+ABLATIONS = {"2d": {"terms": ["2d"]}, "2d_3d": {"terms": ["2d", "3d"]}, "2d_prior": {"terms": ["2d", "prior"]},
+             "all": {"terms": ["2d", "3d", "prior"]},
+             "all_plain_views": {"terms": ["2d", "3d", "prior"], "augment": False}}
 
 
 def ablation_configs(cfg, variant: str) -> dict:
-    """name -> the adapt stage's config with only those terms, its own out_dir and metrics."""
+    """name -> the adapt stage's config with those settings, its own out_dir and metrics."""
     root = Path(cfg.out_dir + "_ablation")
-    return {name: replace(cfg, terms=list(terms), variants=[variant], out_dir=str(root / name),
+    return {name: replace(cfg, **{k: list(v) if isinstance(v, list) else v for k, v in over.items()},
+                          variants=[variant], out_dir=str(root / name),
                           metrics=str(root / name / "adapt.json"), oracle_dir="")
-            for name, terms in ABLATIONS.items()}
+            for name, over in ABLATIONS.items()}
 
 
 def run_ablation(pose_cfg, cfg, variant: str = "fused", out: str | None = None, detector=None) -> dict:
-    from pipeline.adapt.stage import run_adapt, run_evaluate
+    from pipeline.adapt.stage import _detector, _open, adapt_data, run_adapt, run_evaluate, test_samples
+    from pipeline.threads import torch_threads
 
+    with torch_threads(pose_cfg.torch_threads):   # the samples are built once and shared by every row
+        det = detector if detector is not None else _detector(pose_cfg)[0]
+        train = adapt_data(pose_cfg, cfg, det)
+        test = test_samples(_open(cfg.test_data, "test_data"), det, pose_cfg, cfg)
     table = {}
     for name, c in ablation_configs(cfg, variant).items():
-        run_adapt(pose_cfg, c, detector=detector)
-        r = run_evaluate(pose_cfg, c, detector=detector)
+        run_adapt(pose_cfg, c, detector=det, data=train)
+        r = run_evaluate(pose_cfg, c, detector=det, data=test)
         table[name] = r["target"]["adapted"]
         if name == "all":
             table["direct"], table["dlt"] = r["target"]["direct"], r["target"]["dlt"]
-            table["config"] = {**r["config"], "variant": variant, "terms": {k: v for k, v in ABLATIONS.items()}}
+            table["config"] = {**r["config"], "variant": variant, "settings": ABLATIONS}
     out = Path(out or Path(cfg.metrics).with_name(Path(cfg.metrics).stem + "_ablation.json"))
     out.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out, json.dumps(table, indent=2) + "\n")

@@ -51,7 +51,7 @@ from sim.typed_config import build_dataclass
 class AdaptStageConfig:
     target_data: str = "data/sim/target_adapt"   # unlabelled adaptation split of the target rig
     test_data: str = "data/sim/target_test"      # labelled test split of the same rig
-    variants: list = field(default_factory=lambda: ["fused", "camera_only"])
+    variants: list = field(default_factory=lambda: ["fused", "camera_only"])   # the 2D loss needs camera input: no lidar_only
     out_dir: str = "data/adapt"
     metrics: str = "metrics/adapt.json"
     epochs: int = 4
@@ -59,12 +59,12 @@ class AdaptStageConfig:
     lr: float = 1e-4
     seed: int = 0
     progress: bool = True
-    terms: list = field(default_factory=lambda: list(TERMS))
+    terms: list = field(default_factory=lambda: list(TERMS))   # ablation: any non-empty subset of 2d, 3d, prior
     loss: AdaptLossConfig = field(default_factory=AdaptLossConfig)
     augment: bool = True       # random views in the training steps (AdaptConfig.augment)
     association: AssociationConfig = field(default_factory=AssociationConfig)
-    min_points: int = 1
-    max_persons: int = 400
+    min_points: int = 1          # boxes with fewer LiDAR points are skipped (counted)
+    max_persons: int = 400       # seeded subset of the adaptation persons (CPU budget)
     max_test_persons: int = 400
     oracle_dir: str = ""   # <oracle_dir>/<variant>.pt: supervised in-rig checkpoints ("" = no oracle row)
 
@@ -147,8 +147,16 @@ def check_checkpoint(path, pose_cfg, variant: str) -> None:
     load_estimator(path, model_cfg=pose_cfg.model_config(variant), cube_cfg=pose_cfg.cube)
 
 
-def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
-    """Adapt every variant (and train the oracles); returns {variant: history}."""
+def adapt_data(pose_cfg, cfg: AdaptStageConfig, detector) -> tuple[list, dict]:
+    """(label-free samples, counts) of `target_data`: the detector's boxes behind its background
+    model, linked to the unordered 2D detections; what run_adapt trains on."""
+    return target_samples(_open(cfg.target_data, "target_data"), detector_boxes(detector),
+                          cfg.data_config(pose_cfg.crop_enlarge), seed=cfg.seed)
+
+
+def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> dict:
+    """Adapt every variant; returns the summary with {variant: history}. `data`: the result of
+    adapt_data for this config, when the caller built it already (the ablation shares it)."""
     from pipeline.adapt.loop import adapt
     from pipeline.threads import torch_threads
 
@@ -159,9 +167,7 @@ def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
                 raise UserError(f"{pre}: pretrained checkpoint not found (run the pose pretrain stage)")
             check_checkpoint(pre, pose_cfg, v)
         det, source = (detector, "given") if detector is not None else _detector(pose_cfg)
-        ds = _open(cfg.target_data, "target_data")
-        samples, counts = target_samples(ds, detector_boxes(det), cfg.data_config(pose_cfg.crop_enlarge),
-                                         seed=cfg.seed)
+        samples, counts = data if data is not None else adapt_data(pose_cfg, cfg, det)
         out = {}
         for v in cfg.variants:
             pre = Path(pose_cfg.out_dir) / f"{v}.pt"
@@ -284,7 +290,9 @@ def entropy_analysis(joints, entropy, gt, grid: int, lambdas=(1, 2, 3, 4, 5, 6, 
             "by_lambda": rows}
 
 
-def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
+def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> dict:
+    """Score DLT, direct, adapted and oracle on `test_data` (see the module docstring). `data`:
+    (samples, counts) of test_samples for this config, when the caller built them already."""
     from pipeline.baselines.dlt import triangulate_joints
     from pipeline.pose.predict import predict_many
     from pipeline.pose.train import load_estimator
@@ -292,7 +300,8 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None) -> dict:
 
     with torch_threads(pose_cfg.torch_threads):
         det, source = (detector, "given") if detector is not None else _detector(pose_cfg)
-        samples, counts = test_samples(_open(cfg.test_data, "test_data"), det, pose_cfg, cfg)
+        samples, counts = data if data is not None else test_samples(_open(cfg.test_data, "test_data"),
+                                                                      det, pose_cfg, cfg)
         gt = np.stack([s.joints15 for s in samples])
         dlt = np.stack([triangulate_joints(s.cameras, s.det2d) for s in samples])
         variants, analysis, persons = {}, {}, ["variant,model,person,max_entropy,mpjpe"]
