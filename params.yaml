@@ -352,6 +352,7 @@ paths:
   pose_random_rigs: data/pose_random_rigs
   sim_detect_rigs: data/sim_detect_rigs
   sim_detect_train_rigs: data/sim_detect_train_rigs
+  detect_multirig: data/detect_multirig
 seed: 0
 frames: 20
 fps: 10.0

@@ -52,6 +52,7 @@ paths:
   pose_random_rigs: data/pose_random_rigs   # pose_runs.random_rigs*
   sim_detect_rigs: data/sim_detect_rigs     # detect_rig_splits
   sim_detect_train_rigs: data/sim_detect_train_rigs   # detect_train_rig_splits
+  detect_multirig: data/detect_multirig     # detect_train_multirig: <detect_multirig>/pointpillars.pt
 
 seed: 0
 frames: 20

@@ -49,7 +49,7 @@ stages:
   # training data across rigs: the presets and randomised rigs, about half with static clutter
   simulate_detect_train_rigs:
     wdir: ../..
-    cmd: python -m sim.stage --params params.yaml --section detect_train_rig_splits --out-root data/sim_detect_train_rigs
+    cmd: python -m sim.stage --params params.yaml --section detect_train_rig_splits --out-root ${paths.sim_detect_train_rigs}
     deps:
       - sim
       - conf/rig
@@ -67,39 +67,39 @@ stages:
           - motion
           - labels
     outs:
-      - data/sim_detect_train_rigs
+      - ${paths.sim_detect_train_rigs}
 
   # PointPillars and its box refiner on all twelve training sequences (the study's detect settings)
   detect_train_multirig:
     wdir: ../..
     cmd: >-
-      python -m pipeline.detect.stage train --params params.yaml --out data/detect_multirig
-      --train data/sim_detect_train_rigs/basketball_a data/sim_detect_train_rigs/basketball_b
-      data/sim_detect_train_rigs/heterogeneous data/sim_detect_train_rigs/mvor
-      data/sim_detect_train_rigs/panoptic_a data/sim_detect_train_rigs/panoptic_b
-      data/sim_detect_train_rigs/random_1406 data/sim_detect_train_rigs/random_1407
-      data/sim_detect_train_rigs/random_1408 data/sim_detect_train_rigs/random_1409
-      data/sim_detect_train_rigs/random_1410 data/sim_detect_train_rigs/random_1411
+      python -m pipeline.detect.stage train --params params.yaml --out ${paths.detect_multirig}
+      --train ${paths.sim_detect_train_rigs}/basketball_a ${paths.sim_detect_train_rigs}/basketball_b
+      ${paths.sim_detect_train_rigs}/heterogeneous ${paths.sim_detect_train_rigs}/mvor
+      ${paths.sim_detect_train_rigs}/panoptic_a ${paths.sim_detect_train_rigs}/panoptic_b
+      ${paths.sim_detect_train_rigs}/random_1406 ${paths.sim_detect_train_rigs}/random_1407
+      ${paths.sim_detect_train_rigs}/random_1408 ${paths.sim_detect_train_rigs}/random_1409
+      ${paths.sim_detect_train_rigs}/random_1410 ${paths.sim_detect_train_rigs}/random_1411
     deps:
       - pipeline/detect
-      - data/sim_detect_train_rigs
+      - ${paths.sim_detect_train_rigs}
     params:
       - params.yaml:
           - detect
     outs:
-      - data/detect_multirig
+      - ${paths.detect_multirig}
 
   evaluate_detect_rigs_multirig:
     wdir: ../..
-    cmd: python -m pipeline.detect.rigs --params params.yaml --data-root data/sim_detect_rigs --checkpoint data/detect_multirig/pointpillars.pt --out metrics/detect_rigs_multirig.json
+    cmd: python -m pipeline.detect.rigs --params params.yaml --data-root ${paths.sim_detect_rigs} --checkpoint ${paths.detect_multirig}/pointpillars.pt --out ${paths.metrics}/detect_rigs_multirig.json
     deps:
       - pipeline/detect
-      - data/sim_detect_rigs
-      - data/detect_multirig/pointpillars.pt
+      - ${paths.sim_detect_rigs}
+      - ${paths.detect_multirig}/pointpillars.pt
     params:
       - params.yaml:
           - detect
           - detect_rig_splits
     metrics:
-      - metrics/detect_rigs_multirig.json:
+      - ${paths.metrics}/detect_rigs_multirig.json:
           cache: false
