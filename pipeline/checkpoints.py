@@ -1,5 +1,6 @@
-"""Reading checkpoint files written by this project (detector and pose estimator): one place that
-turns a missing, empty, truncated or foreign file into a one-line sim.errors.UserError naming it.
+"""Checkpoint files of this project (detector and pose estimator): one writer, atomic and
+byte-deterministic, and one reader that turns a missing, empty, truncated or foreign file into a
+one-line sim.errors.UserError naming it.
 
 torch.load always runs with weights_only=True: a checkpoint holding pickled code is refused."""
 from __future__ import annotations
@@ -7,6 +8,20 @@ from __future__ import annotations
 from pathlib import Path
 
 from sim.errors import UserError
+
+
+def save_checkpoint_file(obj, path) -> None:
+    """torch.save `obj` to `path` atomically (a temporary file in the same folder, then
+    os.replace: a crash leaves the previous file intact) and with the same bytes for the same
+    content. Why through a file object: given a path, torch names the records inside the zip after
+    the file (here the temporary name, which holds the process id), so every run wrote other bytes
+    and DVC saw a changed output, rerunning every stage downstream."""
+    import torch
+
+    from sim.atomic import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        torch.save(obj, f)
 
 
 def load_checkpoint_file(path, kind: str, required=(), map_location="cpu") -> dict:

@@ -37,7 +37,7 @@ from pipeline.pose.predict import predict
 from pipeline.pose.samples import PersonSample, encode_batch
 from pipeline.pose.train import load_checkpoint
 from pipeline.pose.volume import CubeConfig
-from sim.atomic import atomic_path
+from pipeline.checkpoints import save_checkpoint_file
 from sim.rng import rng_for
 
 TERMS = ("2d", "3d", "prior")
@@ -122,13 +122,12 @@ def _random_views(batch, pseudo, spacing: float, seed: int, epoch: int, idx):
 
 def save_adapt_checkpoint(path, est: PoseEstimator, opt, epoch: int, bank: dict, history: list,
                           cfg: AdaptConfig, pretrained: str, keys: list):
-    with atomic_path(path) as tmp:
-        torch.save({"model": est.state_dict(), "optimizer": opt.state_dict(), "epoch": int(epoch),
-                    "model_cfg": asdict(est.model_cfg), "cube_cfg": asdict(est.cube_cfg),
-                    "bank_joints": torch.from_numpy(bank["joints"]),
-                    "bank_entropy": torch.from_numpy(bank["entropy"]),
-                    "history": history, "adapt_cfg": cfg.fingerprint(), "pretrained": str(pretrained),
-                    "sample_keys": keys}, tmp)
+    save_checkpoint_file({"model": est.state_dict(), "optimizer": opt.state_dict(), "epoch": int(epoch),
+                          "model_cfg": asdict(est.model_cfg), "cube_cfg": asdict(est.cube_cfg),
+                          "bank_joints": torch.from_numpy(bank["joints"]),
+                          "bank_entropy": torch.from_numpy(bank["entropy"]),
+                          "history": history, "adapt_cfg": cfg.fingerprint(), "pretrained": str(pretrained),
+                          "sample_keys": keys}, path)
 
 
 def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfig | None = None,

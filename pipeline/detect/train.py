@@ -16,8 +16,8 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
+from pipeline.checkpoints import save_checkpoint_file
 from pipeline.threads import torch_threads
-from sim.atomic import atomic_path
 from sim.errors import UserError
 from sim.rng import rng_for
 
@@ -141,8 +141,7 @@ def detection_loss(heat_logits, reg_pred, heat_target, reg_target, mask):
 def save_atomic(obj: dict[str, Any], path: Path) -> None:
     """Write to a temporary file in the same folder, then os.replace: a crash never leaves a
     half-written checkpoint under the real name."""
-    with atomic_path(path) as tmp:
-        torch.save(obj, tmp)
+    save_checkpoint_file(obj, path)
 
 
 def _check_resumable(state, cfg: DetectorConfig, path: Path):

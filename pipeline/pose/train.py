@@ -20,12 +20,12 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader, Dataset
 
+from pipeline.checkpoints import save_checkpoint_file
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.samples import PersonSample, encode_batch, rotate_sample_z  # noqa: F401 (re-export)
 from pipeline.pose.volume import CubeConfig
 from sim.geometry import rotation_z
-from sim.atomic import atomic_path
 from sim.errors import UserError, one_line
 from sim.rng import rng_for
 
@@ -190,11 +190,11 @@ def batch_to(batch: dict, device) -> dict:
 # --- checkpoints --------------------------------------------------------------------------------
 def save_checkpoint(path, estimator: PoseEstimator, optimizer, epoch: int, history: list[float],
                     logs: list[dict] | None = None):
-    with atomic_path(path) as tmp:  # a crash leaves the previous checkpoint intact
-        torch.save({"model": estimator.state_dict(), "optimizer": optimizer.state_dict() if optimizer else {},
-                    "epoch": int(epoch), "history": [float(h) for h in history],
-                    "logs": [{str(k): float(v) for k, v in d.items()} for d in (logs or [])],
-                    "model_cfg": asdict(estimator.model_cfg), "cube_cfg": asdict(estimator.cube_cfg)}, tmp)
+    # atomic: a crash leaves the previous checkpoint intact
+    save_checkpoint_file({"model": estimator.state_dict(), "optimizer": optimizer.state_dict() if optimizer else {},
+                          "epoch": int(epoch), "history": [float(h) for h in history],
+                          "logs": [{str(k): float(v) for k, v in d.items()} for d in (logs or [])],
+                          "model_cfg": asdict(estimator.model_cfg), "cube_cfg": asdict(estimator.cube_cfg)}, path)
 
 
 CHECKPOINT_KEYS = ("model", "model_cfg", "cube_cfg")
