@@ -82,6 +82,24 @@ def set_dotted(cfg: dict, key: str, value, where: str) -> None:
         node[last] = value
 
 
+def apply_sets(section: dict, name: str, sets) -> dict:
+    """A copy of config section `name` with each "key=value" of `sets` set (a dotted key of the
+    section, a YAML value), as the command lines' --set; a ConfigError naming the item."""
+    from sim.config import ConfigError
+
+    out = copy.deepcopy(section)
+    for item in sets:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {item}: expected key=value (a key of the {name} section)")
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise ConfigError(f"--set {item}: the value is not valid YAML") from None
+        set_dotted({name: out}, f"{name}.{key.strip()}", parsed, "--set")
+    return out
+
+
 def split_params(params: dict, name: str, split: dict, out_root) -> dict:
     """The simulator's settings for one split: `params` with the split's seed, frame count, output
     directory and whatever else it sets (see the module doc; its keys are validated with the rest

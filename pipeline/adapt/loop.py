@@ -12,9 +12,9 @@ its joints (K, 3) and its maximum joint entropy; the L3D term of epoch e uses th
 the end of epoch e-1 (the pretrained model's predictions for epoch 0), gated by
 max entropy < lambda scaled to the cube's grid (pipeline.adapt.losses.entropy_threshold).
 With `augment` (default), each step sees every person in a random view of its cube (rotated about
-the vertical, sub-voxel shift) with its pseudo-label moved alike: without it, L3D compares a
-prediction with itself (the bank is the same network's last output), gives unit-size L1 gradients
-of no direction and, measured, walks the network away from its start.
+the vertical, sub-voxel shift) with its pseudo-label moved alike, so the terms never see the same
+quantisation of a person twice; measured, the full loss ends 2.2 mm better than in plain views
+(docs/adapt.md, the ablation's all_plain_views row).
 
 Determinism and resume: the batch order of epoch e is rng_for(seed, "adapt_shuffle", e); the
 weights, optimizer state, bank and history are checkpointed atomically after every epoch, so a
@@ -54,8 +54,8 @@ class AdaptConfig:
     loss: AdaptLossConfig = field(default_factory=AdaptLossConfig)
     # each training step sees every person in a random view (rotation about the vertical through
     # the cube centre, sub-voxel shift; seeded per epoch and sample), its pseudo-label moved with
-    # it. Measured (docs/adapt.md): with plain views the fused network ends 3 mm worse than direct
-    # transfer; with random views it ends level with it. Also measured and dropped: pseudo-labels
+    # it. Measured (docs/adapt.md): with plain views the fused network ends 2-3 mm worse than
+    # direct transfer; with random views it ends level with it. Also measured and dropped: pseudo-labels
     # from 8 test-time views (no gain at 8x the bank's cost) and BatchNorm statistics frozen at the
     # pretrained ones (2.6 mm worse than updating them from the target batches)
     augment: bool = True

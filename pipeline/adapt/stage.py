@@ -16,11 +16,12 @@ The supervised oracle is not trained here: it is the in-rig run of the pose stag
 rig's labelled training split (`pose_runs.panoptic` of the default study, its checkpoints in
 `oracle_dir`), so the adaptation study and the in-rig table share one model.
 
-evaluate: on the labelled `test_data` (same rig), the persons the detector finds with their associated 2D
-detections (each matched to a labelled person, for the error only, by the bird's-eye distance
-between the skeleton triangulated from its linked detections and the person's joints, <=
-pose.detector_match_m: a box straddling two persons is scored as the one its links show), so every method sees the same persons and inputs: DLT triangulation, direct transfer
-(pretrained), adapted and oracle; MPJPE and PA-MPJPE (mm) to `metrics` as
+evaluate: on the labelled `test_data` (same rig), the persons the detector finds with their
+associated 2D detections (each matched to a labelled person, for the error only, by the bird's-eye
+distance between the skeleton triangulated from its linked detections and the person's joints, <=
+pose.detector_match_m: a box straddling two persons is scored as the one its links show), so every
+method sees the same persons and inputs: DLT triangulation, direct transfer (pretrained), adapted
+and oracle; MPJPE and PA-MPJPE (mm) to `metrics` as
 {"target": {"dlt", "direct", "adapted", "oracle"}, "variants": {...}, "config": ...}; the top-level
 entries are those of the first variant (the fused model by default). Beside it,
 <metrics stem>_entropy.json: per variant, for direct and adapted, the Spearman correlation of the

@@ -19,21 +19,11 @@ import json
 import time
 from pathlib import Path
 
-import yaml
 
 from sim.config import SIM_ROOT
-from sim.errors import UserError, cli_entry
-from sim.stage import set_dotted
+from sim.errors import cli_entry
+from sim.stage import apply_sets
 from sim.typed_config import read_params
-
-
-def _parse_value(text: str):
-    return yaml.safe_load(text)
-
-
-def _set_dotted(section: dict, key: str, value) -> None:
-    """pose[a][b]... = value for --set "a.b...=value" (sim.stage.set_dotted: the splits' `set`)."""
-    set_dotted({"pose": section}, f"pose.{key}", value, "--set")
 
 
 def run(params: str, name: str, sets: list[str], train: list[str], tests: list[str], variants: list[str],
@@ -43,11 +33,7 @@ def run(params: str, name: str, sets: list[str], train: list[str], tests: list[s
     p = Path(params)
     pose = dict(read_params(p).get("pose") or {})   # a missing/unreadable file: one line naming it
     pose.pop("adapt", None)
-    for item in sets:
-        if "=" not in item:
-            raise UserError(f"--set {item}: expected key=value (a key of the pose section)")
-        k, v = item.split("=", 1)
-        _set_dotted(pose, k.strip(), _parse_value(v))
+    pose = apply_sets(pose, "pose", sets)
     out = Path(out_root) / name
     pose.update(variants=list(variants), train_data=list(train), out_dir=str(out), detector_checkpoint="")
     base = PoseStageConfig.from_dict({**pose, "test_data": tests[0]})

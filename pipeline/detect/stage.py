@@ -8,7 +8,6 @@ Datasets are read through sim.dataset.SimDataset; tests inject another factory."
 from __future__ import annotations
 
 import argparse
-import copy
 import csv
 import json
 import sys
@@ -17,7 +16,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import yaml
 
 from pipeline.cli import check_output_path
 from sim.atomic import atomic_path, write_text_atomic
@@ -41,17 +39,8 @@ def load_params(path, sets=()) -> DetectorConfig:
     if not isinstance(section, dict):
         raise ConfigError(f"{path}: detect: must be a mapping of DetectorConfig fields")
     if sets:
-        from sim.stage import set_dotted
-        section = copy.deepcopy(section)
-        for item in sets:
-            key, sep, value = item.partition("=")
-            if not sep or not key.strip():
-                raise ConfigError(f"--set {item}: expected key=value (a key of the detect section)")
-            try:
-                parsed = yaml.safe_load(value)
-            except yaml.YAMLError:
-                raise ConfigError(f"--set {item}: the value is not valid YAML") from None
-            set_dotted({"detect": section}, f"detect.{key.strip()}", parsed, "--set")
+        from sim.stage import apply_sets
+        section = apply_sets(section, "detect", sets)
     try:
         return DetectorConfig.from_dict(section)
     except TypeError as err:      # a value of the wrong kind, e.g. a string for a range
