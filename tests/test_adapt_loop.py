@@ -128,12 +128,12 @@ def test_random_views_move_the_pseudo_label_with_the_cameras():
 
     batch = target(3, labels=True)
     labels = np.stack([s.joints15 for s in batch])
-    views, moved = _random_views(batch, labels, CUBE.spacing, seed=0, epoch=1, idx=[0, 1, 2])
+    views, moved = _random_views(batch, labels, CUBE, seed=0, epoch=1, idx=[0, 1, 2])
     assert not np.allclose(moved, labels)
     for s, v, a, b in zip(batch, views, labels, moved):
         for cam0, cam1 in zip(s.cameras, v.cameras):
             assert np.allclose(cam0.project(a)[0], cam1.project(b)[0], atol=1e-6)
-    again, moved2 = _random_views(batch, labels, CUBE.spacing, seed=0, epoch=1, idx=[0, 1, 2])
+    again, moved2 = _random_views(batch, labels, CUBE, seed=0, epoch=1, idx=[0, 1, 2])
     assert np.array_equal(moved, moved2)   # seeded per (epoch, sample)
 
 

@@ -38,16 +38,24 @@ def triangulate_dlt(projections: np.ndarray, uv: np.ndarray, weights: np.ndarray
     return X[:3] / X[3]
 
 
-def triangulate_joints(cameras: list[Camera], det2d: np.ndarray, min_views: int = 2) -> np.ndarray:
+def triangulate_joints(cameras: list[Camera], det2d: np.ndarray, min_views: int = 2,
+                       origin=None) -> np.ndarray:
     """Triangulate every joint of one person. det2d (V, J, 3) [u, v, score] -> (J, 3), NaN rows
-    for joints seen in fewer than `min_views` views."""
+    for joints seen in fewer than `min_views` views. `origin` (3,): solve in coordinates relative
+    to this point (e.g. the person's cube centre); the algebraic error depends on where the world
+    origin lies, so only then does the result move exactly with a rigid motion of the world about
+    that point."""
     det2d = np.asarray(det2d, dtype=np.float64)
     if det2d.ndim != 3 or det2d.shape[0] != len(cameras) or det2d.shape[2] != 3:
         raise ValueError(f"det2d: expected ({len(cameras)}, J, 3), got {det2d.shape}")
     P = np.stack([c.projection_matrix() for c in cameras])
+    o = np.zeros(3) if origin is None else np.asarray(origin, dtype=np.float64).reshape(3)
+    if origin is not None:
+        P = P.copy()
+        P[:, :, 3] += P[:, :, :3] @ o          # P @ [[I, o], [0, 1]]
     uv = np.stack([undistort_pixels(c, det2d[v, :, :2]) for v, c in enumerate(cameras)])
     return np.stack([triangulate_dlt(P, uv[:, j], det2d[:, j, 2], min_views)
-                     for j in range(det2d.shape[1])])
+                     for j in range(det2d.shape[1])]) + o
 
 
 def undistort_pixels(camera: Camera, uv: np.ndarray) -> np.ndarray:

@@ -22,7 +22,8 @@ from torch.utils.data import DataLoader, Dataset
 
 from pipeline.checkpoints import save_checkpoint_file
 from pipeline.pose.estimator import PoseEstimator
-from pipeline.pose.nets import PoseModelConfig
+from pipeline.pose.nets import PoseModelConfig, input_channels
+from pipeline.pose.orient import reference_rotation
 from pipeline.pose.samples import PersonSample, encode_batch, rotate_sample_z  # noqa: F401 (re-export)
 from pipeline.pose.volume import CubeConfig
 from sim.geometry import rotation_z
@@ -98,15 +99,21 @@ LR_SCHEDULES = ("constant", "cosine")
 
 
 # --- augmentation -------------------------------------------------------------------------------
-def augment(sample: PersonSample, cfg: AugmentConfig, rng: np.random.Generator) -> PersonSample:
-    """One random training view of a sample (see AugmentConfig)."""
+def augment(sample: PersonSample, cfg: AugmentConfig, rng: np.random.Generator,
+            cube: CubeConfig | None = None) -> PersonSample:
+    """One random training view of a sample (see AugmentConfig). With `cube.orient: facing` the
+    rotation is drawn around the person's facing, estimated from the augmented 2D detections the
+    network will see (pipeline.pose.orient), within +-cube.orient_jitter."""
     if not cfg.enabled:
         return sample
-    angle = np.radians(rng.uniform(-cfg.rotate_z, cfg.rotate_z))
-    s = rotate_sample_z(sample, angle)
-    # the world change, so a loss can map labels of the original world into this one
-    s.meta["world_rotation"] = rotation_z(angle)
-    s.meta["world_pivot"] = np.asarray(sample.center, np.float64).reshape(3)
+    draw = rng.uniform(-cfg.rotate_z, cfg.rotate_z)
+    facing = cube is not None and cube.orient == "facing"
+    angle = np.radians(draw)
+    s = sample if facing else rotate_sample_z(sample, angle)
+    if not facing:
+        # the world change, so a loss can map labels of the original world into this one
+        s.meta["world_rotation"] = rotation_z(angle)
+        s.meta["world_pivot"] = np.asarray(sample.center, np.float64).reshape(3)
     pts = np.asarray(s.points, dtype=np.float64).reshape(-1, 3)
     if len(pts):
         keep = rng.uniform(size=len(pts)) >= rng.uniform(0, cfg.point_dropout)
@@ -127,8 +134,18 @@ def augment(sample: PersonSample, cfg: AugmentConfig, rng: np.random.Generator) 
     miss |= drop_view[:, None]
     det[miss] = [np.nan, np.nan, 0.0]
     center = np.asarray(s.center) + rng.normal(0, cfg.center_jitter, 3)
-    return PersonSample(points=pts, center=center, cameras=s.cameras, det2d=det, joints15=s.joints15,
-                        person_id=s.person_id, frame_index=s.frame_index, meta=s.meta)
+    out = PersonSample(points=pts, center=center, cameras=s.cameras, det2d=det, joints15=s.joints15,
+                       person_id=s.person_id, frame_index=s.frame_index, meta=dict(s.meta))
+    if facing:
+        # the same draw, as a turn within the jitter around the facing (full circle if unknown);
+        # rotated last, about the unjittered centre, so the facing is read from the final 2D
+        ref = reference_rotation(out, cube)
+        if ref is not None:
+            angle = ref[0] + ref[1] * (draw / cfg.rotate_z if cfg.rotate_z > 0 else 0.0)
+        out = rotate_sample_z(out, angle, pivot=sample.center)
+        out.meta["world_rotation"] = rotation_z(angle)
+        out.meta["world_pivot"] = np.asarray(sample.center, np.float64).reshape(3)
+    return out
 
 
 class AugmentedSamples(Dataset):
@@ -137,8 +154,9 @@ class AugmentedSamples(Dataset):
     arrays (points, 2D detections, re-posed cameras); the expensive encoding runs once per batch
     in torch (`BatchEncoder`)."""
 
-    def __init__(self, samples: Sequence[PersonSample], aug: AugmentConfig | None = None, seed: int = 0):
-        self.samples, self.aug, self.seed = samples, aug, seed
+    def __init__(self, samples: Sequence[PersonSample], aug: AugmentConfig | None = None, seed: int = 0,
+                 cube: CubeConfig | None = None):
+        self.samples, self.aug, self.seed, self.cube = samples, aug, seed, cube
         self.epoch = 0
 
     def set_epoch(self, epoch: int):
@@ -150,7 +168,7 @@ class AugmentedSamples(Dataset):
     def __getitem__(self, i):
         s = self.samples[i]
         if self.aug is not None:
-            s = augment(s, self.aug, rng_for(self.seed, "pose_aug", self.epoch, i))
+            s = augment(s, self.aug, rng_for(self.seed, "pose_aug", self.epoch, i), self.cube)
         return int(i), s
 
 
@@ -302,6 +320,16 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
         raise UserError("samples: the training set is empty")
     if not models:
         raise ValueError("models: nothing to train")
+    blind = {k: v for k, v in models.items() if not input_channels(v[0].modality, v[0].num_joints)[1]}
+    if cube_cfg.orient == "facing" and blind and len(blind) < len(models):
+        # a model without camera input cannot be told the facing (it comes from the 2D detections):
+        # it trains in world axes, so on its own augmented batches
+        kw = dict(cube_cfg=cube_cfg, train_cfg=train_cfg, aug_cfg=aug_cfg, rank=rank, world_size=world_size,
+                  device=device, on_epoch_end=on_epoch_end, loss_fn=loss_fn)
+        out = fit_many(samples, {k: v for k, v in models.items() if k not in blind},
+                       init={k: v for k, v in init.items() if k not in blind}, **kw)
+        out.update(fit_many(samples, blind, init={k: v for k, v in init.items() if k in blind}, **kw))
+        return {k: out[k] for k in models}
     state = {}
     for key, (model_cfg, out_path) in models.items():
         out_path = Path(out_path)
@@ -330,7 +358,7 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
                 est, device_ids=None if str(device) == "cpu" else [device])
         state[key] = {"est": est, "net": net, "opt": opt, "start": start, "history": history,
                       "path": out_path, "cfg": model_cfg, "logs": logs}
-    data = AugmentedSamples(samples, aug_cfg, seed=train_cfg.seed)
+    data = AugmentedSamples(samples, aug_cfg, seed=train_cfg.seed, cube=None if blind else cube_cfg)
     encoder = BatchEncoder(cube_cfg, lidar=any(st["est"].uses_lidar for st in state.values()),
                            camera=any(st["est"].uses_camera for st in state.values()),
                            num_joints=next(iter(models.values()))[0].num_joints)

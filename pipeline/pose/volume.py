@@ -47,6 +47,8 @@ class CubeConfig:
     sigma: float = 2.0             # Gaussian sigma of 2D heatmaps, heatmap pixels (when sigma_m is 0)
     sigma_m: float = 0.0           # > 0: sigma in metres at the cube centre's depth, per view (rig-invariant)
     lidar_features: str = "occupancy"   # occupancy (1 channel) | stats (5: occupancy, point count, mean offset)
+    orient: str = "world"          # cube axes about the vertical: world | facing (the person's, pipeline.pose.orient)
+    orient_jitter: float = 30.0    # deg, facing: turns drawn (training) and spread (test views) around the facing
 
     def __post_init__(self):
         self.validate()
@@ -62,6 +64,10 @@ class CubeConfig:
             raise ValueError(f"sigma: must be > 0 heatmap pixels, got {self.sigma}")
         if self.lidar_features not in LIDAR_FEATURES:
             raise ValueError(f"lidar_features: must be one of {list(LIDAR_FEATURES)}, got {self.lidar_features!r}")
+        if self.orient not in ("world", "facing"):
+            raise ValueError(f"orient: must be one of ['world', 'facing'], got {self.orient!r}")
+        if not (np.isfinite(self.orient_jitter) and 0 <= self.orient_jitter <= 180):
+            raise ValueError(f"orient_jitter: must be in [0, 180] degrees, got {self.orient_jitter}")
         if not (np.isfinite(self.sigma_m) and self.sigma_m >= 0):
             raise ValueError(f"sigma_m: must be >= 0 m (0: use sigma in pixels), got {self.sigma_m}")
 
