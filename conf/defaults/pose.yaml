@@ -13,6 +13,8 @@ cube:
   sigma: 2.0                            # Gaussian sigma of 2D heatmaps, heatmap pixels (when sigma_m is 0)
   sigma_m: 0.0                          # > 0: sigma in metres at the cube centre's depth, per view (rig-invariant)
   lidar_features: occupancy             # occupancy (1 channel) | stats (5: occupancy, point count, mean offset)
+  orient: world                         # cube axes about the vertical: world | facing (the person's, pipeline.pose.orient)
+  orient_jitter: 30.0                   # deg, facing: turns drawn (training) and spread (test views) around the facing
 train:
   epochs: 4
   batch_size: 8
