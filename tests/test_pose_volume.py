@@ -271,3 +271,37 @@ def test_lidar_stats_features_count_points_and_keep_their_sub_voxel_offset():
     assert j.shape == (2, 15, 3)
     with pytest.raises(ValueError, match="lidar_features"):
         CubeConfig(lidar_features="intensity")
+
+
+def test_lidar_coords_features_carry_each_nodes_place_in_the_cube():
+    import torch
+
+    from pipeline.pose.estimator import PoseEstimator
+    from pipeline.pose.nets import PoseModelConfig
+    from pipeline.pose.volume import cube_offsets, occupancy_volumes
+
+    cube = CubeConfig(grid=8, lidar_features="coords")
+    assert cube.lidar_channels == 4
+    s = _noiseless()
+    centers = torch.tensor(np.stack([s.center, s.center + [5.0, -3.0, 0.2]]))
+    pts = np.concatenate([s.points, s.points + [5.0, -3.0, 0.2]])        # the same person, moved
+    bidx = torch.tensor(np.repeat([0, 1], len(s.points)))
+    vol = occupancy_volumes(torch.tensor(pts), bidx, centers, cube).numpy()
+    assert vol.shape == (2, 4, 8, 8, 8)
+    np.testing.assert_array_equal(vol[0, 0], lidar_occupancy(s.points, s.center, CubeConfig(grid=8)))
+    # moving the person and its cube together changes nothing (the position is the cube's)
+    np.testing.assert_array_equal(vol[0], vol[1])
+    pos = np.moveaxis(cube_offsets(cube), -1, 0) / (cube.edge / 2)
+    np.testing.assert_allclose(vol[0, 1:], pos, atol=1e-6)
+    assert vol[0, 1:].min() == -1.0 and vol[0, 1:].max() == 1.0 and vol[0, 1, 0, 5, 7] == -1.0
+    # no points: empty occupancy, the node positions still there
+    empty = occupancy_volumes(torch.zeros((0, 3), dtype=torch.float64), torch.zeros(0, dtype=torch.int64),
+                              centers[:1], cube).numpy()
+    assert empty[0, 0].sum() == 0
+    np.testing.assert_array_equal(empty[0, 1:], vol[0, 1:])
+    # deterministic, and the network takes the four channels
+    again = occupancy_volumes(torch.tensor(pts), bidx, centers, cube).numpy()
+    np.testing.assert_array_equal(vol, again)
+    est = PoseEstimator(PoseModelConfig(width=4, modality="lidar_only"), cube)
+    j, _ = est(torch.from_numpy(vol), torch.zeros(2, 15, 8, 8, 8), centers.float())
+    assert j.shape == (2, 15, 3)

@@ -12,7 +12,7 @@ cube:
   heatmap_scale: 0.25                   # heatmap resolution relative to the image (paper: 1/4)
   sigma: 2.0                            # Gaussian sigma of 2D heatmaps, heatmap pixels (when sigma_m is 0)
   sigma_m: 0.0                          # > 0: sigma in metres at the cube centre's depth, per view (rig-invariant)
-  lidar_features: occupancy             # occupancy (1 channel) | stats (5: occupancy, point count, mean offset)
+  lidar_features: occupancy             # occupancy (1 ch) | stats (5: + count, mean offset) | coords (4: + node position)
   orient: world                         # cube axes about the vertical: world | facing (the person's, pipeline.pose.orient)
   orient_jitter: 30.0                   # deg, facing: turns drawn (training) and spread (test views) around the facing
 train:

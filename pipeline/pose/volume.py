@@ -46,7 +46,7 @@ class CubeConfig:
     heatmap_scale: float = 0.25    # heatmap resolution relative to the image (paper: 1/4)
     sigma: float = 2.0             # Gaussian sigma of 2D heatmaps, heatmap pixels (when sigma_m is 0)
     sigma_m: float = 0.0           # > 0: sigma in metres at the cube centre's depth, per view (rig-invariant)
-    lidar_features: str = "occupancy"   # occupancy (1 channel) | stats (5: occupancy, point count, mean offset)
+    lidar_features: str = "occupancy"   # occupancy (1 ch) | stats (5: + count, mean offset) | coords (4: + node position)
     orient: str = "world"          # cube axes about the vertical: world | facing (the person's, pipeline.pose.orient)
     orient_jitter: float = 30.0    # deg, facing: turns drawn (training) and spread (test views) around the facing
 
@@ -83,8 +83,12 @@ class CubeConfig:
 # LiDAR voxel features -> channel count. `stats`: binary occupancy, log(1 + points) / log(1 + 16)
 # (how much of the surface the voxel holds: dense near sensors, sparse far away), and the mean
 # offset of the voxel's points from its node in voxel units (-0.5..0.5 per axis: the sub-voxel
-# position that binary occupancy throws away at 6 cm voxels).
-LIDAR_FEATURES = {"occupancy": 1, "stats": 5}
+# position that binary occupancy throws away at 6 cm voxels). `coords`: binary occupancy and the
+# node's position in the cube (x, y, z over half the edge, -1..1; CoordConv). The cube is centred
+# on the person's points, so this is each node's place relative to them: a fully convolutional
+# network sees only local patterns of sparse points and cannot otherwise tell where in the body an
+# empty node lies (the hip is inside the body, where no point falls). Measured in docs/pose.md.
+LIDAR_FEATURES = {"occupancy": 1, "stats": 5, "coords": 4}
 
 
 @lru_cache(maxsize=8)
@@ -122,10 +126,10 @@ def occupancy_volumes(points: torch.Tensor, batch_index: torch.Tensor, centers: 
                       cfg: CubeConfig) -> torch.Tensor:
     """LiDAR volumes (B, C, G, G, G) float32, C = cfg.lidar_channels. Channel 0 is the binary
     occupancy: 1 at the node nearest to each point inside its sample's cube; `stats` adds the
-    point count and mean offset (LIDAR_FEATURES). points (M, 3) float64 of all samples,
-    batch_index (M,) the sample of each, centers (B, 3). Points outside the cube and non-finite
-    points are ignored; a sample with no points gets an empty volume (the network then relies on
-    camera evidence)."""
+    point count and mean offset, `coords` the node positions (LIDAR_FEATURES). points (M, 3)
+    float64 of all samples, batch_index (M,) the sample of each, centers (B, 3). Points outside
+    the cube and non-finite points are ignored; a sample with no points gets an empty occupancy
+    (the network then relies on camera evidence)."""
     B, G, C = int(centers.shape[0]), int(cfg.grid), cfg.lidar_channels
     out = torch.zeros((C, B * G ** 3), dtype=torch.float32, device=centers.device)
     pts = points.to(torch.float64)
@@ -139,12 +143,18 @@ def occupancy_volumes(points: torch.Tensor, batch_index: torch.Tensor, centers: 
         idx, bi, rel = idx[ok], bi[ok], rel[ok]
         flat = ((bi * G + idx[:, 0]) * G + idx[:, 1]) * G + idx[:, 2]
         out[0, flat] = 1.0
-        if C > 1:
+        if cfg.lidar_features == "stats":
             count = torch.zeros(B * G ** 3, dtype=torch.float64).index_add_(0, flat, torch.ones(len(flat), dtype=torch.float64))
             offset = torch.zeros((B * G ** 3, 3), dtype=torch.float64).index_add_(0, flat, rel - idx)
             out[1] = (torch.log1p(count) / np.log1p(16.0)).to(torch.float32)
             out[2:5] = (offset / count.clamp(min=1.0)[:, None]).T.to(torch.float32)
-    return out.reshape(C, B, G, G, G).transpose(0, 1).contiguous()
+    out = out.reshape(C, B, G, G, G).transpose(0, 1).contiguous()
+    if cfg.lidar_features == "coords":
+        # the same for every sample and set with or without points (a crop with no points still
+        # has its cube, placed at the box centre)
+        pos = _offsets_torch(float(cfg.edge), G).T.reshape(3, G, G, G) / (cfg.edge / 2)
+        out[:, 1:4] = pos.to(device=out.device, dtype=out.dtype)
+    return out
 
 
 def _valid_keypoints(cams: CameraTensors, det2d: torch.Tensor) -> torch.Tensor:
