@@ -235,6 +235,8 @@ detect:
     width: 64
     num_points: 256
     crop_margin: 0.25
+    crop_top: null
+    split_neighbours: false
     min_points: 5
     refine_height: true
     passes: 2

@@ -168,3 +168,72 @@ def test_refiner_settings_are_validated():
     with pytest.raises(ValueError, match="detect.refiner: must be a mapping"):
         DetectorConfig.from_dict({"refiner": 3})
     assert iou_matrix(np.zeros((0, 7)), np.zeros((0, 7))).shape == (0, 0)
+
+
+def test_crop_top_leaves_overhead_structure_out_of_the_crop_and_the_refined_box():
+    # a person under a lamp (mvor): with crop_top the lamp's points are not read, so the refined
+    # box is the one the person alone gives; without it they change the box
+    rng = np.random.default_rng(5)
+    body = np.c_[rng.normal(2.0, 0.15, 400), rng.normal(1.0, 0.1, 400), rng.uniform(0.2, 1.75, 400)]
+    lamp = np.c_[rng.uniform(1.7, 2.3, 150), rng.uniform(0.7, 1.3, 150), rng.uniform(2.05, 2.15, 150)]
+    box = np.array([2.0, 1.0, 0.9, 0.5, 0.4, 1.8, 0.2])                # top 1.8 m above the floor
+    pts = proposal_frame_points(np.r_[body, lamp], np.r_[body, lamp][:, 2], box, 0.25, max_height=2.1)
+    assert len(pts) == 400 + int((lamp[:, 2] <= 2.1).sum()) and pts[:, 2].max() <= 2.1 - 0.9 + 1e-6
+    torch.manual_seed(0)
+    net = BoxRefinerNet(RefinerConfig(width=8, num_points=64)).eval()
+    for p in net.parameters():
+        p.data.normal_(0.0, 0.3)
+    cut = RefinerConfig(width=8, num_points=64, crop_top=0.2)
+    assert RefinerConfig(crop_top=None).validate().crop_top is None
+    ground = lambda x, y: 0.0                                           # noqa: E731
+    alone = refine_with_net(net, cut, box[None], SortedPoints.of(body, body[:, 2].copy()), ground)
+    both = np.r_[body, lamp]
+    under_lamp = refine_with_net(net, cut, box[None], SortedPoints.of(both, both[:, 2].copy()), ground)
+    np.testing.assert_allclose(under_lamp, alone)
+    read_all = refine_with_net(net, RefinerConfig(width=8, num_points=64), box[None],
+                               SortedPoints.of(both, both[:, 2].copy()), ground)
+    assert not np.allclose(read_all, alone)
+    with pytest.raises(ValueError, match="detect.refiner.crop_top"):
+        DetectorConfig.from_dict({"refiner": {"crop_top": -0.1}})
+
+
+def test_refiner_checkpoints_written_before_crop_top_existed_still_resume(tmp_path):
+    # a refiner_last.pt saved without the crop_top key reads as crop_top: null (the default), so
+    # the default study's interrupted training resumes instead of failing on "other settings"
+    from dataclasses import asdict
+    from pipeline.detect.refine_net import training_settings
+    old = {k: v for k, v in asdict(RefinerConfig()).items() if k != "crop_top"}
+    assert training_settings(old) == training_settings(asdict(RefinerConfig()))
+    assert training_settings(old) != training_settings(asdict(RefinerConfig(crop_top=0.3)))
+
+
+def test_split_neighbours_keeps_a_close_neighbour_out_of_the_crop_in_inference_and_training():
+    # two people 0.7 m apart (crowded rigs): with split_neighbours the refined box of one is what
+    # that person alone gives, since every point nearer the other's centre is left out
+    rng = np.random.default_rng(7)
+
+    def person(x, y, n=300):
+        return np.c_[rng.normal(x, 0.1, n), rng.normal(y, 0.1, n), rng.uniform(0.2, 1.7, n)]
+
+    a, b = person(2.0, 1.0), person(2.7, 1.0)
+    box_a = np.array([2.0, 1.0, 0.9, 0.5, 0.5, 1.8, 0.0])
+    box_b = np.array([2.7, 1.0, 0.9, 0.5, 0.5, 1.8, 0.0])
+    torch.manual_seed(0)
+    net = BoxRefinerNet(RefinerConfig(width=8, num_points=64)).eval()
+    for p in net.parameters():
+        p.data.normal_(0.0, 0.3)
+    ground = lambda x, y: 0.0                                           # noqa: E731
+    split = RefinerConfig(width=8, num_points=64, split_neighbours=True)
+    both = np.r_[a, b]
+    alone = refine_with_net(net, split, box_a[None], SortedPoints.of(a, a[:, 2].copy()), ground)[0]
+    crowded = refine_with_net(net, split, np.stack([box_a, box_b]), SortedPoints.of(both, both[:, 2].copy()), ground)
+    np.testing.assert_allclose(crowded[0], alone)
+    mixed = refine_with_net(net, RefinerConfig(width=8, num_points=64), np.stack([box_a, box_b]),
+                            SortedPoints.of(both, both[:, 2].copy()), ground)
+    assert not np.allclose(mixed[0], alone)
+    # training crops are split the same way (between the labelled people of a frame)
+    from pipeline.detect.ground import GroundPlane
+    frame = [(both, both[:, 2].copy(), np.stack([box_a, box_b]), GroundPlane())]
+    kept = collect_persons(frame, split_neighbours=True)
+    assert [len(p[0]) for p in kept] == [300, 300]
+    assert all(len(p[0]) > 300 for p in collect_persons(frame))          # default: the neighbour's too

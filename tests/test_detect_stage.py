@@ -138,3 +138,19 @@ def test_long_run_experiment_composes_to_a_valid_detector_config():
     # the held-out split (the default study's test seed) is in no training sequence
     default = yaml.safe_load(compose_params([]))
     assert all(params["splits"][k]["seed"] != default["splits"]["test"]["seed"] for k in train)
+
+
+def test_the_refiner_can_train_on_more_splits_than_pointpillars(tmp_path):
+    # --refiner-train: PointPillars on s1 only, the box refiner (and its keep-or-drop check) on
+    # s1 + s2; PointPillars' weights do not depend on the refiner's splits
+    import torch
+    a, b = SyntheticDataset(11, 3, **FRAME), SyntheticDataset(13, 2, **FRAME)
+    factory = {"s1": a, "s2": b}.__getitem__
+    cfg = DetectorConfig.from_dict({**DETECT, "epochs": 1,
+                                    "refiner": {"epochs": 1, "width": 8, "num_points": 32}})
+    same = torch.load(run_train(cfg, ["s1"], tmp_path / "same", dataset_factory=factory, progress=False),
+                      weights_only=True)
+    more = torch.load(run_train(cfg, ["s1"], tmp_path / "more", dataset_factory=factory, progress=False,
+                                refiner_dir=["s1", "s2"]), weights_only=True)
+    assert same["refiner_check"]["frames"] == 3 and more["refiner_check"]["frames"] == 5
+    assert all(torch.equal(same["model"][k], more["model"][k]) for k in same["model"])

@@ -61,6 +61,14 @@ refiner:                                # second stage (PointPillars)
   width: 64                             # PointNet channels: width, 2 width, 4 width
   num_points: 256
   crop_margin: 0.25                     # m around the proposal's footprint
+  # m above the proposal's top beyond which points are left out of its crop; null = none (the
+  # default study). Why: overhead structure inside the footprint (an operating-room lamp, ~half
+  # the people of the mvor rig) otherwise reads as a taller person (docs/detection.md, Across rigs)
+  crop_top: null
+  # leave out of a proposal's crop the points nearer (bird's-eye) another detection's centre (in
+  # training: another person's); false = keep them (the default study). Why: a neighbour within
+  # ~1 m pulls the box towards itself and widens it (docs/detection.md, Across rigs)
+  split_neighbours: false
   min_points: 5                         # fewer points: the box is kept as it is
   refine_height: true                   # z and h from the network (false: the point-based ones)
   passes: 2                             # inference: each pass refines the previous one's boxes

@@ -56,6 +56,14 @@ class RefinerConfig:
     width: int = 64                 # PointNet channels: width, 2 width, 4 width
     num_points: int = 256
     crop_margin: float = 0.25       # m around the proposal's footprint
+    # m above the proposal's top beyond which points are left out of its crop; null = none (the
+    # default study). Why: overhead structure inside the footprint (an operating-room lamp, ~half
+    # the people of the mvor rig) otherwise reads as a taller person (docs/detection.md, Across rigs)
+    crop_top: float | None = None
+    # leave out of a proposal's crop the points nearer (bird's-eye) another detection's centre (in
+    # training: another person's); false = keep them (the default study). Why: a neighbour within
+    # ~1 m pulls the box towards itself and widens it (docs/detection.md, Across rigs)
+    split_neighbours: bool = False
     min_points: int = 5             # fewer points: the box is kept as it is
     refine_height: bool = True      # z and h from the network (false: the point-based ones)
     passes: int = 2                 # inference: each pass refines the previous one's boxes
@@ -74,6 +82,8 @@ class RefinerConfig:
         for name in ("lr", "crop_margin"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"detect.refiner.{name}: must be > 0, got {getattr(self, name)}")
+        if self.crop_top is not None and not self.crop_top >= 0:
+            raise ConfigError(f"detect.refiner.crop_top: must be >= 0 m or null, got {self.crop_top}")
         for name in ("center_sigma", "yaw_sigma", "size_sigma"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"detect.refiner.{name}: must be >= 0, got {getattr(self, name)}")

@@ -90,12 +90,16 @@ def build_refiner(cfg: RefinerConfig, seed: int) -> BoxRefinerNet:
 
 
 # ------------------------------------------------------------------------------ the one geometry
-def proposal_frame_points(xyz: np.ndarray, height: np.ndarray, box, margin: float) -> np.ndarray:
+def proposal_frame_points(xyz: np.ndarray, height: np.ndarray, box, margin: float,
+                          max_height: float | None = None) -> np.ndarray:
     """Points (n, 3) [u, v, height - HEIGHT_OFFSET] inside `box`'s footprint grown by `margin`,
-    in the box's frame (u along its yaw). xyz (N, 3) world, height (N,) above ground."""
+    in the box's frame (u along its yaw). xyz (N, 3) world, height (N,) above ground; with
+    `max_height`, points higher than it above the ground are left out."""
     local = to_box_frame(xyz[:, :2], box[6], box[:2])
     u, v = local[:, 0], local[:, 1]
     keep = (np.abs(u) <= box[3] / 2 + margin) & (np.abs(v) <= box[4] / 2 + margin)
+    if max_height is not None:
+        keep &= height <= max_height
     return np.stack([u[keep], v[keep], height[keep] - HEIGHT_OFFSET], axis=1).astype(np.float32)
 
 
@@ -128,6 +132,27 @@ def apply_refinement(proposal, out, ground_z: float, height: bool = True) -> np.
     return box
 
 
+def own_points(xyz: np.ndarray, height: np.ndarray, centre, others, reach: float):
+    """(xyz, height) without the points nearer (bird's-eye) one of the `others` centres (M, 2)
+    than `centre`: a neighbour's body is not read as part of this person. Only the others within
+    2 `reach` of the centre can own a point of its crop."""
+    others = np.asarray(others, dtype=np.float64).reshape(-1, 2)
+    others = others[np.hypot(*(others - np.asarray(centre)[:2]).T) < 2 * reach] if len(others) else others
+    if not len(others) or not len(xyz):
+        return xyz, height
+    xy = xyz[:, :2].astype(np.float64)
+    mine = ((xy - np.asarray(centre)[:2]) ** 2).sum(1) <= ((xy[:, None] - others[None]) ** 2).sum(2).min(1)
+    return xyz[mine], height[mine]
+
+
+def crop_height(cfg: RefinerConfig, box, ground_z: float) -> float | None:
+    """The highest point (above the ground) a proposal's crop keeps: cfg.crop_top above the box's
+    top, or None (no limit) when crop_top is unset."""
+    if cfg.crop_top is None:
+        return None
+    return float(box[2] + box[5] / 2 - ground_z + cfg.crop_top)
+
+
 # -------------------------------------------------------------------------------------- inference
 def average_views(out: np.ndarray, turned: np.ndarray) -> np.ndarray:
     """One prediction from the network's outputs for a box's frame (`out`) and for the same frame
@@ -151,8 +176,12 @@ def refine_with_net(net: BoxRefinerNet | PointwiseRefiner, cfg: RefinerConfig, b
         return boxes.copy()
     inputs, which = [], []
     for k, box in enumerate(boxes):
-        xyz, height = points.near(box[0], 0.5 * math.hypot(box[3], box[4]) + cfg.crop_margin)
-        pts = proposal_frame_points(xyz, height, box, cfg.crop_margin)
+        reach = 0.5 * math.hypot(box[3], box[4]) + cfg.crop_margin
+        xyz, height = points.near(box[0], reach)
+        if cfg.split_neighbours:
+            xyz, height = own_points(xyz, height, box[:2], np.delete(boxes[:, :2], k, axis=0), reach)
+        pts = proposal_frame_points(xyz, height, box, cfg.crop_margin,
+                                    crop_height(cfg, box, float(ground_z(box[0], box[1]))))
         if len(pts) >= cfg.min_points:
             inputs.append(sample_points(pts, cfg.num_points))
             which.append(k)
@@ -180,15 +209,20 @@ def perturb_box(box, cfg: RefinerConfig, rng: np.random.Generator) -> np.ndarray
     return p
 
 
-def collect_persons(clouds_and_boxes) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
+def collect_persons(clouds_and_boxes, split_neighbours: bool = False) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
     """(xy relative to the box centre (n, 2), heights (n,), box, ground z under it) per labelled
     person, from (body xyz, body heights, boxes, ground plane) per frame: the points within
-    REACH of each person."""
+    REACH of each person (with `split_neighbours`, without those nearer another person's centre,
+    as the refiner reads detections with `detect.refiner.split_neighbours`)."""
     persons = []
     for xyz, height, boxes, ground in clouds_and_boxes:
-        for box in np.asarray(boxes, dtype=np.float64).reshape(-1, 7):
+        boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
+        for k, box in enumerate(boxes):
             near = (np.abs(xyz[:, 0] - box[0]) < REACH) & (np.abs(xyz[:, 1] - box[1]) < REACH)
-            persons.append(((xyz[near, :2] - box[:2]).astype(np.float32), height[near].astype(np.float32),
+            pts, hts = xyz[near], height[near]
+            if split_neighbours:
+                pts, hts = own_points(pts, hts, box[:2], np.delete(boxes[:, :2], k, axis=0), REACH)
+            persons.append(((pts[:, :2] - box[:2]).astype(np.float32), hts.astype(np.float32),
                             box.copy(), float(ground.z_at(box[0], box[1]))))
     return persons
 
@@ -208,7 +242,8 @@ def training_batch(persons, indices, cfg: RefinerConfig, rng: np.random.Generato
         truth = box.copy()
         truth[:2], truth[6] = 0.0, box[6] + angle               # person at the origin
         proposal = perturb_box(truth, cfg, rng)
-        pts = proposal_frame_points(rot[keep], height[keep], proposal, cfg.crop_margin)
+        pts = proposal_frame_points(rot[keep], height[keep], proposal, cfg.crop_margin,
+                                    crop_height(cfg, proposal, ground_z))
         if len(pts) == 0:
             pts = np.zeros((1, 3), np.float32)
         xs.append(sample_points(pts, cfg.num_points, rng))
@@ -225,6 +260,8 @@ def training_settings(settings: dict | None) -> dict | None:
     and `views` only matter at inference)."""
     if settings is None:
         return None
+    # keys added since a checkpoint was written read as their defaults (crop_top: None)
+    settings = {**asdict(RefinerConfig()), **settings}
     return {k: v for k, v in settings.items() if k not in ("enabled", "passes", "views")}
 
 

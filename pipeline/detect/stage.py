@@ -56,11 +56,17 @@ def _sim_dataset(path):
 
 
 def run_train(cfg: DetectorConfig, train_dir, out_dir, *, dataset_factory: Callable = _sim_dataset,
-              progress: bool = True) -> Path:
-    """Train on one split directory or a list of them (concatenated: several sequences)."""
-    dirs = [train_dir] if isinstance(train_dir, (str, Path)) else list(train_dir)
-    datasets = [dataset_factory(d) for d in dirs]
-    return train_detector(datasets[0] if len(datasets) == 1 else datasets, cfg, out_dir, progress=progress)
+              progress: bool = True, refiner_dir=None) -> Path:
+    """Train on one split directory or a list of them (concatenated: several sequences);
+    `refiner_dir` (one or several; None: the same): the box refiner's training sequences."""
+    def read(where):
+        dirs = [where] if isinstance(where, (str, Path)) else list(where)
+        datasets = [dataset_factory(d) for d in dirs]
+        return datasets[0] if len(datasets) == 1 else datasets
+
+    frames = read(train_dir)
+    refiner_frames = None if refiner_dir is None else read(refiner_dir)
+    return train_detector(frames, cfg, out_dir, progress=progress, refiner_frames=refiner_frames)
 
 
 def _thin(recall, precision, max_points: int = 200):
@@ -162,6 +168,8 @@ def main(argv=None) -> int:
     train.add_argument("--train", nargs="+", default=["data/sim/train"],
                        help="one or more split directories (several are concatenated)")
     train.add_argument("--out", default="data/detect")
+    train.add_argument("--refiner-train", nargs="+", default=None, metavar="DIR",
+                       help="the box refiner's training splits (default: the --train splits)")
     train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="change a detect setting for this run (e.g. density_features=relative)")
     evaluate = sub.add_parser("eval", help="evaluate both methods on the simulated test split")
@@ -175,7 +183,7 @@ def main(argv=None) -> int:
     if args.command == "train":
         if Path(args.out).exists() and not Path(args.out).is_dir():
             raise UserError(f"--out {args.out}: is a file, expected a folder")
-        path = run_train(cfg, args.train, args.out)
+        path = run_train(cfg, args.train, args.out, refiner_dir=args.refiner_train)
         print(f"detect train: wrote {path}")
     else:
         check_output_path(args.metrics, "--metrics")

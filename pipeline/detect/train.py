@@ -156,24 +156,27 @@ def _check_resumable(state, cfg: DetectorConfig, path: Path):
 # ------------------------------------------------------------------------------------- training
 def train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool = True,
                    progress: bool = True, device: str = "cpu",
-                   after_step: Callable[[int, int], None] | None = None) -> Path:
+                   after_step: Callable[[int, int], None] | None = None, refiner_frames=None) -> Path:
     """Train on `frames` (SimDataset-like, sequence or iterable of frames with points, boxes and
     optionally point_intensity) for cfg.epochs epochs; returns the path of the final weights
     `out_dir/pointpillars.pt`. Checkpoints: `out_dir/checkpoints/epoch_XXX.pt` and `last.pt`.
     With `resume`, training continues after the last completed epoch found there.
     `after_step(epoch, step)` is called after every optimiser step (used to test interruptions).
-    Runs with cfg.num_threads torch threads (0: the caller's count), restored afterwards."""
+    Runs with cfg.num_threads torch threads (0: the caller's count), restored afterwards.
+    `refiner_frames` (same kinds as `frames`; None: `frames`): the frames the box refiner trains and
+    is checked on, e.g. more sequences than PointPillars sees (the refiner is cheap to train)."""
     cfg = cfg.validate()
     with torch_threads(cfg.num_threads):
         return _train_detector(frames, cfg, out_dir, resume=resume, progress=progress, device=device,
-                               after_step=after_step)
+                               after_step=after_step, refiner_frames=refiner_frames)
 
 
 def _train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool, progress: bool, device: str,
-                    after_step: Callable[[int, int], None] | None) -> Path:
+                    after_step: Callable[[int, int], None] | None, refiner_frames=None) -> Path:
     out_dir = Path(out_dir)
     ckpt_dir = out_dir / CHECKPOINT_DIR
     source = FrameSource(frames)
+    refiner_source = source if refiner_frames is None else FrameSource(refiner_frames)
     model: PointPillarsNet = build_model(cfg).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(source) / cfg.batch_size)
@@ -245,14 +248,15 @@ def _train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool, progr
         save_atomic(state, last)
     final_state = {"model": model.state_dict(), "config": cfg.to_dict(), "history": history}
     if cfg.refiner.enabled:    # the second stage, on every labelled person of the training frames
-        persons = collect_persons(_body_points(source.arrays(i), cfg) for i in range(len(source)))
+        persons = collect_persons((_body_points(refiner_source.arrays(i), cfg) for i in range(len(refiner_source))),
+                                  split_neighbours=cfg.refiner.split_neighbours)
         weights = train_refiner(persons, cfg.refiner, cfg.seed, ckpt_dir, save=save_atomic,
                                 load=lambda p: torch.load(p, map_location="cpu", weights_only=True),
                                 progress=progress)
         net = BoxRefinerNet(cfg.refiner)
         net.load_state_dict(weights)
         check = refinement_check(net, persons, cfg.refiner, cfg.seed)
-        check.update(_detector_check(model, net, source, cfg))
+        check.update(_detector_check(model, net, refiner_source, cfg))
         final_state["refiner_check"] = check
         # kept only when it helps both perturbed training boxes and the detector's own boxes on
         # the training frames (AP70 up, AP50 not down by more than a point): too few persons, or
