@@ -2,8 +2,9 @@
 
 Both map the per-person input volumes to K joint score volumes on the input grid; the read-out
 (soft-argmax with entropy) is shared (pipeline.pose.softargmax). Modalities:
-  fused        LiDAR occupancy (1 ch) + back-projected heatmaps (K ch)
-  lidar_only   occupancy only
+  fused        LiDAR features (cube.lidar_features: occupancy 1 ch, coords 4, stats 5) + back-projected
+               heatmaps (K ch)
+  lidar_only   LiDAR features only
   camera_only  heatmaps only
 
 `paper` (PaperV2VFusion): faithful to LiCamPose / VoxelPose's V2V: a heatmap branch V2V(K->32),
