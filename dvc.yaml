@@ -43,6 +43,7 @@ stages:
       - ${paths.sim}/target_adapt
       - ${paths.sim}/target_test
       - ${paths.sim}/target_train
+      - ${paths.sim}/target_train_01
 
   detect_train:
     cmd: python -m pipeline.detect.stage train --params params.yaml --train ${paths.sim}/train ${paths.sim}/train_01 ${paths.sim}/train_02 ${paths.sim}/train_03 ${paths.sim}/train_04 --out ${paths.detect}
@@ -80,6 +81,7 @@ stages:
     cmd: python -m pipeline.pose.stage pretrain --params params.yaml
     deps:
       - pipeline/pose
+      - pipeline/baselines
       - pipeline/crops.py
       - ${paths.sim}/train
       - ${paths.sim}/train_01
@@ -160,8 +162,10 @@ stages:
     cmd: python -m pipeline.pose.stage pretrain --params params.yaml --run panoptic
     deps:
       - pipeline/pose
+      - pipeline/baselines
       - pipeline/crops.py
       - ${paths.sim}/target_train
+      - ${paths.sim}/target_train_01
     params:
       # the pose section but its `adapt` subsection (which only the adaptation stages read)
       - pose.model
@@ -239,6 +243,7 @@ stages:
     deps:
       - pipeline/adapt
       - pipeline/pose
+      - pipeline/baselines
       - ${paths.pose}
       - ${paths.detect}/pointpillars.pt
       - ${paths.sim}/target_adapt

@@ -270,6 +270,8 @@ pose:
     sigma: 2.0
     sigma_m: 0.08
     lidar_features: occupancy
+    orient: facing
+    orient_jitter: 30.0
   train:
     epochs: 12
     batch_size: 8
@@ -400,9 +402,16 @@ splits:
     frames: 60
     rig: panoptic
     images: false
+  target_train_01:
+    seed: 6
+    frames: 60
+    rig: panoptic
+    images: false
 pose_runs:
   panoptic:
-    train_data: data/sim/target_train
+    train_data:
+    - data/sim/target_train
+    - data/sim/target_train_01
     test_data: data/sim/target_test
     out_dir: data/pose_panoptic
     metrics: metrics/pose_panoptic.json

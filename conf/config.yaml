@@ -79,9 +79,12 @@ splits:
   # target_adapt is read without labels, target_test is its labelled test split
   target_adapt: {seed: 2000, frames: 20, rig: panoptic, images: false}
   target_test: {seed: 3000, frames: 20, rig: panoptic, images: false}
-  # labelled training split of the target rig (seed 5): the in-rig panoptic row of the pose table, which is
-  # also the adaptation study's supervised oracle (pose_runs.panoptic)
+  # labelled training splits of the target rig (seeds 5, 6): the in-rig panoptic row of the pose table,
+  # which is also the adaptation study's supervised oracle (pose_runs.panoptic); the panoptic rig has ~4
+  # persons a frame, so one 60-frame sequence gives only 228 (measured, docs/pose.md: fused 32.8 mm on
+  # one, 28.5 on two)
   target_train: {seed: 5, frames: 60, rig: panoptic, images: false}
+  target_train_01: {seed: 6, frames: 60, rig: panoptic, images: false}
 
 # The default study must finish in ~20 minutes on 2 CPU cores: the detector sees 300 frames
 # (train + train_01..04) for 8 epochs (600 steps) and its box refiner their 3,000 persons for 16
@@ -127,7 +130,7 @@ pose_runs:
   # the panoptic rig trained and tested in-rig (its own labelled split; test = the adaptation
   # study's target test split): the second in-rig row, and the adaptation's supervised oracle
   panoptic:
-    train_data: ${paths.sim}/target_train
+    train_data: ["${paths.sim}/target_train", "${paths.sim}/target_train_01"]
     test_data: ${paths.sim}/target_test
     out_dir: ${paths.pose_panoptic}
     metrics: ${paths.metrics}/pose_panoptic.json

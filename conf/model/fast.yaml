@@ -8,3 +8,7 @@ cube:
   # cube on every rig (a fixed pixel sigma is 3x wider on the far basketball rig than on the near
   # panoptic one: a shift of the input between rigs; measured effect in docs/pose.md)
   sigma_m: 0.08
+  # the cube turned to each person's facing, triangulated from its 2D detections
+  # (pipeline/pose/orient.py; LiDAR-only keeps world axes): measured in docs/pose.md ("Person-facing
+  # cube"), in-rig fused 38.2 -> 37.7 mm on basketball and 34.8 -> 32.8 on panoptic
+  orient: facing

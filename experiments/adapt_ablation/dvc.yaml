@@ -11,6 +11,7 @@ stages:
     deps:
       - pipeline/adapt
       - pipeline/pose
+      - pipeline/baselines
       - ${paths.pose}
       - ${paths.detect}/pointpillars.pt
       - ${paths.sim}/target_adapt

@@ -13,6 +13,7 @@ stages:
     deps:
       - pipeline/adapt
       - pipeline/pose
+      - pipeline/baselines
       - ${paths.pose_panoptic}
       - ${paths.detect}/pointpillars.pt
       - ${paths.sim}/train_04

@@ -33,6 +33,7 @@ stages:
     cmd: python -m pipeline.pose.stage pretrain --params params.yaml --run random_rigs
     deps:
       - pipeline/pose
+      - pipeline/baselines
       - pipeline/crops.py
       - ${paths.sim_random}
     params:
