@@ -9,7 +9,7 @@ from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.orient import facing_yaw, view_angles
 from pipeline.pose.predict import predict, predict_many
-from pipeline.pose.samples import rotate_sample_z, synthetic_sample
+from pipeline.pose.samples import PersonSample, rotate_sample_z, synthetic_sample
 from pipeline.pose.train import AugmentConfig, TrainConfig, augment, fit_many
 from pipeline.pose.volume import CubeConfig
 from sim.rng import rng_for
@@ -111,18 +111,37 @@ def test_tta_views_spread_over_the_jitter_around_the_facing():
     assert np.allclose(view_angles(samples, CubeConfig(grid=8), 4)[:, 0], np.arange(4) * np.pi / 2)
 
 
-def test_a_lidar_only_model_keeps_world_axes_under_facing(tmp_path):
-    """The facing comes from the 2D detections: a LiDAR-only model trained beside a fused one must
-    get exactly the weights (and predictions) it gets in world axes on its own."""
+def test_a_lidar_only_model_takes_its_facing_from_the_points_not_the_2d(tmp_path):
+    """A LiDAR-only model trained beside a fused one under `facing` must get exactly the weights it
+    gets alone (its views come from its points: no 2D detection leaks into it), and the 2D
+    detections must not change them."""
     samples = [synthetic_sample(seed=5, index=i, n_points=80) for i in range(8)]
     cfg = TrainConfig(epochs=1, batch_size=4, seed=1, progress=False)
     lid = PoseModelConfig(name="fast", width=4, modality="lidar_only")
-    facing, world = CubeConfig(grid=8, orient="facing"), CubeConfig(grid=8)
+    facing = CubeConfig(grid=8, orient="facing")
     both = fit_many(samples, {"fused": (PoseModelConfig(name="fast", width=4), tmp_path / "f.pt"),
                               "lidar": (lid, tmp_path / "l.pt")}, facing, cfg)
-    alone = fit_many(samples, {"lidar": (lid, tmp_path / "l_world.pt")}, world, cfg)
-    for a, b in zip(both["lidar"][0].state_dict().values(), alone["lidar"][0].state_dict().values()):
-        assert torch.equal(a, b)
+    blinded = [PersonSample(points=s.points, center=s.center, cameras=s.cameras,
+                            det2d=np.full_like(s.det2d, np.nan), joints15=s.joints15) for s in samples]
+    alone = fit_many(blinded, {"lidar": (lid, tmp_path / "l_alone.pt")}, facing, cfg)
+    world = fit_many(samples, {"lidar": (lid, tmp_path / "l_world.pt")}, CubeConfig(grid=8), cfg)
+    same = [torch.equal(a, b) for a, b in zip(both["lidar"][0].state_dict().values(),
+                                               alone["lidar"][0].state_dict().values())]
+    assert all(same)
+    assert not all(torch.equal(a, b) for a, b in zip(both["lidar"][0].state_dict().values(),
+                                                      world["lidar"][0].state_dict().values()))
     p = predict_many({"fused": both["fused"][0].eval(), "lidar": both["lidar"][0].eval()}, samples[:3], tta_views=2)
-    q = predict(alone["lidar"][0].eval(), samples[:3], tta_views=2)
+    q = predict(alone["lidar"][0].eval(), blinded[:3], tta_views=2)
     assert np.allclose(p["lidar"][0], q[0], atol=1e-6)
+
+
+def test_lidar_only_predictions_turn_with_the_world_under_facing():
+    s = synthetic_sample(seed=4, index=2, n_points=300)
+    angle = -2.1
+    r = rotate_sample_z(s, angle)
+    c = np.asarray(s.center)
+    Rz = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    est = _random_net(CubeConfig(grid=16, orient="facing"), modality="lidar_only")
+    j0, _ = predict(est, [s])
+    j1, _ = predict(est, [r])
+    assert np.abs((j0[0] - c) @ Rz.T + c - j1[0]).max() < 2e-3

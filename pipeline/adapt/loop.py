@@ -23,7 +23,7 @@ the same machine and thread count).
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -33,6 +33,7 @@ import torch
 from pipeline.adapt.losses import AdaptLossConfig, adaptation_loss, entropy_threshold
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig
+from pipeline.pose.orient import facing_source
 from pipeline.pose.predict import predict
 from pipeline.pose.samples import PersonSample, encode_batch
 from pipeline.pose.train import load_checkpoint
@@ -104,7 +105,8 @@ def pseudo_labels(estimator: PoseEstimator, samples: Sequence[PersonSample], bat
     return joints.astype(np.float32), entropy.max(-1).astype(np.float32)
 
 
-def _random_views(batch, pseudo, cube: CubeConfig, seed: int, epoch: int, idx):
+def _random_views(batch, pseudo, cube: CubeConfig, seed: int, epoch: int, idx,
+                  source: str = "detections"):
     """Each sample in a random view (angle uniform, or with cube.orient facing a turn within
     +-orient_jitter of the person's facing; shift up to one voxel; rng_for(seed, "adapt_view",
     epoch, sample)) and its pseudo-label (K, 3) moved the same way."""
@@ -116,7 +118,7 @@ def _random_views(batch, pseudo, cube: CubeConfig, seed: int, epoch: int, idx):
     for s, label, i in zip(batch, pseudo, idx):
         rng = rng_for(seed, "adapt_view", epoch, int(i))
         angle, shift = float(rng.uniform(0, 2 * np.pi)), rng.uniform(0, 1, 3) * cube.spacing
-        ref = reference_rotation(s, cube)
+        ref = reference_rotation(s, cube, source)
         if ref is not None:
             angle = ref[0] + ref[1] * (angle / np.pi - 1)
         c = np.asarray(s.center, np.float64)
@@ -172,8 +174,6 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
     else:
         bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples)))
     lidar, camera = est.uses_lidar, est.uses_camera
-    # the facing comes from the 2D detections: a model without camera input keeps world axes
-    view_cube = est.cube_cfg if camera else replace(est.cube_cfg, orient="world")
     K = est.model_cfg.num_joints
     from tqdm import tqdm
 
@@ -189,7 +189,8 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
             batch = [samples[i] for i in idx]
             pseudo = bank["joints"][idx]
             if cfg.augment:
-                batch, pseudo = _random_views(batch, pseudo, view_cube, cfg.seed, epoch, idx)
+                batch, pseudo = _random_views(batch, pseudo, est.cube_cfg, cfg.seed, epoch, idx,
+                                              facing_source(camera))
             t = encode_batch(batch, est.cube_cfg, lidar=lidar, camera=camera, num_joints=K)
             joints, _ = est(t["occupancy"].to(device), t["heatmaps"].to(device), t["center"].to(device))
             loss, parts = adaptation_loss(

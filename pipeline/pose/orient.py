@@ -13,8 +13,10 @@ error, and what training draws; test-time views spread over the same range). Why
 trained for a few hundred steps spends much of its capacity on orientation; a person-centred frame
 is the usual normalisation in 3D pose estimation, and the 2D detections are already an input, so it
 costs nothing at run time but four triangulations. A person whose shoulders and hips are seen in
-fewer than two views (a LiDAR-only sample, a person hidden from the cameras) keeps the world axes
-and the full-circle rotation, as before, in training and at test alike.
+fewer than two views (a person hidden from the cameras) keeps the world axes and the full-circle
+rotation, as before, in training and at test alike. A model without camera input (LiDAR only)
+takes the facing from its points instead (pipeline.pose.point_facing: the torso band's principal
+axis, front by the head band), so each modality's input alone decides its frame.
 
 Forward direction: the same as DESIGN.md's cross(neck -> mid_hip, neck -> l_shoulder), taken from
 the left-right vectors of shoulders and hips (forward = left x up), which two views suffice for.
@@ -57,20 +59,38 @@ def facing_yaw(cameras, det2d, origin=None) -> float:
     return math.atan2(-lx, ly)
 
 
-def reference_rotation(sample, cube) -> tuple[float, float] | None:
+SOURCES = ("detections", "points")
+
+
+def facing_source(uses_camera: bool) -> str:
+    """Where a model's facing comes from: its 2D detections if it reads the cameras (fused and
+    camera-only alike, so they share batches), else its LiDAR points (a camera-only model never
+    sees the points, a LiDAR-only one never the 2D)."""
+    return "detections" if uses_camera else "points"
+
+
+def reference_rotation(sample, cube, source: str = "detections") -> tuple[float, float] | None:
     """(angle, spread), radians, for `cube.orient: facing`: the rotation about the vertical that
     turns the person to face +x (-yaw) and the half-range of the turns drawn around it
     (cube.orient_jitter); None for `orient: world` or when the facing cannot be told (the caller
-    then uses world axes and the full circle)."""
+    then uses world axes and the full circle). `source`: "detections" (facing_yaw of the 2D) or
+    "points" (pipeline.pose.point_facing, for models without camera input)."""
     if getattr(cube, "orient", "world") != "facing":
         return None
-    yaw = facing_yaw(sample.cameras, sample.det2d, origin=sample.center)
+    if source == "detections":
+        yaw = facing_yaw(sample.cameras, sample.det2d, origin=sample.center)
+    elif source == "points":
+        from pipeline.pose.point_facing import points_facing_yaw
+
+        yaw = points_facing_yaw(sample.points) if sample.points is not None else math.nan
+    else:
+        raise ValueError(f"source: must be one of {list(SOURCES)}, got {source!r}")
     if not math.isfinite(yaw):
         return None
     return -yaw, math.radians(cube.orient_jitter)
 
 
-def view_angles(samples, cube, n: int) -> np.ndarray:
+def view_angles(samples, cube, n: int, source: str = "detections") -> np.ndarray:
     """(n, N) rotation angles of the n test-time views of each sample: world axes (or an unknown
     facing) k * 2 pi / n; facing: -yaw + the k-th of n turns spread evenly over +-orient_jitter,
     view 0 being the plain facing frame."""
@@ -78,6 +98,6 @@ def view_angles(samples, cube, n: int) -> np.ndarray:
     world = 2 * np.pi * k / n
     out = np.empty((int(n), len(samples)))
     for i, s in enumerate(samples):
-        ref = reference_rotation(s, cube)
+        ref = reference_rotation(s, cube, source)
         out[:, i] = world if ref is None else ref[0] + ref[1] * (np.mod(2 * k / n + 1, 2) - 1)
     return out

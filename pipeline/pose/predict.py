@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 import torch
 
-from pipeline.pose.orient import view_angles
+from pipeline.pose.orient import facing_source, view_angles
 from pipeline.pose.samples import PersonSample, encode_batch, rotate_sample_z
 from sim.geometry import rotation_z
 
@@ -62,13 +62,12 @@ def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int 
         raise ValueError("estimators: all must use the same cube config to share encodings")
     blind = [k for k, e in estimators.items() if not e.uses_camera]
     if cube.orient == "facing" and blind and len(blind) < len(estimators):
-        # without camera input a model works in world axes (pipeline.pose.orient): its own views
+        # without camera input a model takes the facing from its points (pipeline.pose.orient)
         out = predict_many({k: e for k, e in estimators.items() if k not in blind}, samples, batch_size, tta_views)
         out.update(predict_many({k: estimators[k] for k in blind}, samples, batch_size, tta_views))
         return {k: out[k] for k in estimators}
     lidar = any(e.uses_lidar for e in ests)
     camera = any(e.uses_camera for e in ests)
-    angle_cube = cube if camera else dataclasses.replace(cube, orient="world")
     K = ests[0].model_cfg.num_joints
     views = tta_transforms(tta_views)
     out = {k: ([], []) for k in estimators}
@@ -78,7 +77,7 @@ def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int 
             sums = {k: (np.zeros((len(batch), K, 3)), np.zeros((len(batch), K))) for k in estimators}
             pivots = np.stack([np.asarray(s.center, np.float64) for s in batch])[:, None, :]
             # per sample: world axes -> the views' own angles; cube.orient facing -> around the facing
-            angles = view_angles(batch, angle_cube, len(views))
+            angles = view_angles(batch, cube, len(views), facing_source(camera))
             for (_, shift), view_angle in zip(views, angles):
                 t = encode_batch([_view(s, a, shift * cube.spacing) for s, a in zip(batch, view_angle)],
                                  cube, lidar=lidar, camera=camera, num_joints=K)

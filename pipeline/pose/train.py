@@ -23,7 +23,7 @@ from torch.utils.data import DataLoader, Dataset
 from pipeline.checkpoints import save_checkpoint_file
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig, input_channels
-from pipeline.pose.orient import reference_rotation
+from pipeline.pose.orient import facing_source, reference_rotation
 from pipeline.pose.samples import PersonSample, encode_batch, rotate_sample_z  # noqa: F401 (re-export)
 from pipeline.pose.volume import CubeConfig
 from sim.geometry import rotation_z
@@ -100,10 +100,11 @@ LR_SCHEDULES = ("constant", "cosine")
 
 # --- augmentation -------------------------------------------------------------------------------
 def augment(sample: PersonSample, cfg: AugmentConfig, rng: np.random.Generator,
-            cube: CubeConfig | None = None) -> PersonSample:
+            cube: CubeConfig | None = None, facing_source: str = "detections") -> PersonSample:
     """One random training view of a sample (see AugmentConfig). With `cube.orient: facing` the
-    rotation is drawn around the person's facing, estimated from the augmented 2D detections the
-    network will see (pipeline.pose.orient), within +-cube.orient_jitter."""
+    rotation is drawn around the person's facing, estimated from what the network will see (the
+    augmented 2D detections, or with facing_source "points" the augmented points;
+    pipeline.pose.orient), within +-cube.orient_jitter."""
     if not cfg.enabled:
         return sample
     draw = rng.uniform(-cfg.rotate_z, cfg.rotate_z)
@@ -139,7 +140,7 @@ def augment(sample: PersonSample, cfg: AugmentConfig, rng: np.random.Generator,
     if facing:
         # the same draw, as a turn within the jitter around the facing (full circle if unknown);
         # rotated last, about the unjittered centre, so the facing is read from the final 2D
-        ref = reference_rotation(out, cube)
+        ref = reference_rotation(out, cube, facing_source)
         if ref is not None:
             angle = ref[0] + ref[1] * (draw / cfg.rotate_z if cfg.rotate_z > 0 else 0.0)
         out = rotate_sample_z(out, angle, pivot=sample.center)
@@ -155,8 +156,9 @@ class AugmentedSamples(Dataset):
     in torch (`BatchEncoder`)."""
 
     def __init__(self, samples: Sequence[PersonSample], aug: AugmentConfig | None = None, seed: int = 0,
-                 cube: CubeConfig | None = None):
+                 cube: CubeConfig | None = None, facing_source: str = "detections"):
         self.samples, self.aug, self.seed, self.cube = samples, aug, seed, cube
+        self.facing_source = facing_source
         self.epoch = 0
 
     def set_epoch(self, epoch: int):
@@ -168,7 +170,8 @@ class AugmentedSamples(Dataset):
     def __getitem__(self, i):
         s = self.samples[i]
         if self.aug is not None:
-            s = augment(s, self.aug, rng_for(self.seed, "pose_aug", self.epoch, i), self.cube)
+            s = augment(s, self.aug, rng_for(self.seed, "pose_aug", self.epoch, i), self.cube,
+                        self.facing_source)
         return int(i), s
 
 
@@ -322,8 +325,8 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
         raise ValueError("models: nothing to train")
     blind = {k: v for k, v in models.items() if not input_channels(v[0].modality, v[0].num_joints)[1]}
     if cube_cfg.orient == "facing" and blind and len(blind) < len(models):
-        # a model without camera input cannot be told the facing (it comes from the 2D detections):
-        # it trains in world axes, so on its own augmented batches
+        # a model without camera input takes the facing from its points, not from the 2D
+        # detections (pipeline.pose.orient.facing_source): other views, so its own batches
         kw = dict(cube_cfg=cube_cfg, train_cfg=train_cfg, aug_cfg=aug_cfg, rank=rank, world_size=world_size,
                   device=device, on_epoch_end=on_epoch_end, loss_fn=loss_fn)
         out = fit_many(samples, {k: v for k, v in models.items() if k not in blind},
@@ -358,7 +361,8 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
                 est, device_ids=None if str(device) == "cpu" else [device])
         state[key] = {"est": est, "net": net, "opt": opt, "start": start, "history": history,
                       "path": out_path, "cfg": model_cfg, "logs": logs}
-    data = AugmentedSamples(samples, aug_cfg, seed=train_cfg.seed, cube=None if blind else cube_cfg)
+    data = AugmentedSamples(samples, aug_cfg, seed=train_cfg.seed, cube=cube_cfg,
+                            facing_source=facing_source(not blind))
     encoder = BatchEncoder(cube_cfg, lidar=any(st["est"].uses_lidar for st in state.values()),
                            camera=any(st["est"].uses_camera for st in state.values()),
                            num_joints=next(iter(models.values()))[0].num_joints)
