@@ -269,7 +269,7 @@ pose:
     heatmap_scale: 0.25
     sigma: 2.0
     sigma_m: 0.08
-    lidar_features: occupancy
+    lidar_features: coords
     orient: facing
     orient_jitter: 30.0
   train:

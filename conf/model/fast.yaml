@@ -12,3 +12,7 @@ cube:
   # (pipeline/pose/orient.py; LiDAR-only keeps world axes): measured in docs/pose.md ("Person-facing
   # cube"), in-rig fused 38.2 -> 37.7 mm on basketball and 34.8 -> 32.8 on panoptic
   orient: facing
+  # LiDAR input: occupancy + each node's position in the cube (CoordConv): an empty node's place
+  # relative to the points, which a fully convolutional net cannot tell (the LiDAR-only hip error
+  # was the cube centre's); measured in docs/pose.md ("LiDAR only"): better for every variant
+  lidar_features: coords
