@@ -69,7 +69,10 @@ stages:
     outs:
       - ${paths.sim_detect_train_rigs}
 
-  # PointPillars and its box refiner on all twelve training sequences (the study's detect settings)
+  # PointPillars on all twelve training sequences (the study's detect settings); its box refiner
+  # on those and the default study's five basketball sequences (~5,000 persons; the refiner is
+  # cheap to train), for 32 epochs, its crops cut 0.3 m above the proposal's top (overhead
+  # lamps) and split between neighbouring detections (docs/detection.md, "Across rigs")
   detect_train_multirig:
     wdir: ../..
     cmd: >-
@@ -80,9 +83,22 @@ stages:
       ${paths.sim_detect_train_rigs}/random_1406 ${paths.sim_detect_train_rigs}/random_1407
       ${paths.sim_detect_train_rigs}/random_1408 ${paths.sim_detect_train_rigs}/random_1409
       ${paths.sim_detect_train_rigs}/random_1410 ${paths.sim_detect_train_rigs}/random_1411
+      --refiner-train ${paths.sim_detect_train_rigs}/basketball_a ${paths.sim_detect_train_rigs}/basketball_b
+      ${paths.sim_detect_train_rigs}/heterogeneous ${paths.sim_detect_train_rigs}/mvor
+      ${paths.sim_detect_train_rigs}/panoptic_a ${paths.sim_detect_train_rigs}/panoptic_b
+      ${paths.sim_detect_train_rigs}/random_1406 ${paths.sim_detect_train_rigs}/random_1407
+      ${paths.sim_detect_train_rigs}/random_1408 ${paths.sim_detect_train_rigs}/random_1409
+      ${paths.sim_detect_train_rigs}/random_1410 ${paths.sim_detect_train_rigs}/random_1411
+      ${paths.sim}/train ${paths.sim}/train_01 ${paths.sim}/train_02 ${paths.sim}/train_03 ${paths.sim}/train_04
+      --set refiner.epochs=32 --set refiner.crop_top=0.3 --set refiner.split_neighbours=true
     deps:
       - pipeline/detect
       - ${paths.sim_detect_train_rigs}
+      - ${paths.sim}/train
+      - ${paths.sim}/train_01
+      - ${paths.sim}/train_02
+      - ${paths.sim}/train_03
+      - ${paths.sim}/train_04
     params:
       - params.yaml:
           - detect
