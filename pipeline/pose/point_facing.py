@@ -6,9 +6,10 @@
 Why: a LiDAR-only network trained in world axes must learn every facing direction from sparse
 points (~300 per person on the basketball rig, 1-2 per 6 cm voxel) and, in the default study's
 600 steps, does not: its yaw error is uniform (median ~90 deg), so under the L1 loss it hedges and
-pulls the limbs onto the body axis (docs/pose.md, LiDAR section). `pipeline.pose.orient` turns the
-cube to the person's facing from the 2D detections, which a LiDAR-only model does not have. The
-points carry the facing too:
+pulls the limbs onto the body axis (docs/pose.md, "LiDAR only"). `pipeline.pose.orient` turns the
+cube to the person's facing (`cube.orient: facing`): from the 2D detections for models that read
+the cameras, from this estimate for a LiDAR-only model, which has no 2D. The points carry the
+facing too:
 
 - axis: the principal horizontal direction of the torso band (points between 45 % and 85 % of the
   crop's height range, hips to shoulders) is the shoulder line: a body is wider than deep. Measured
