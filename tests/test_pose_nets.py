@@ -51,6 +51,19 @@ def test_config_validation():
         PoseEstimator(PoseModelConfig(), CubeConfig(grid=10))
 
 
+def test_bench_uses_the_study_cube(tmp_path):
+    """The bench's figures are the default model's: its cube is params.yaml's pose.cube (the fast
+    model's orientation and LiDAR features) at the bench grid; without params.yaml the defaults."""
+    import yaml
+
+    from pipeline.pose.bench import study_cube
+    p = tmp_path / "params.yaml"
+    p.write_text(yaml.safe_dump({"pose": {"cube": {"grid": 32, "lidar_features": "coords", "orient": "facing"}}}))
+    cube = study_cube(8, str(p))
+    assert (cube.grid, cube.lidar_features, cube.orient) == (8, "coords", "facing")
+    assert study_cube(8, str(tmp_path / "none.yaml")) == CubeConfig(grid=8)
+
+
 def test_bench_reports_every_figure_at_a_tiny_grid():
     from pipeline.pose.bench import run
     out = run(threads=1, paper_steps=1, fast_steps=1, grid=8)

@@ -5,6 +5,8 @@
 pose_train_speedup_vs_paper_net  default (fast, fused) training samples/s over the paper network's,
                                  both built here at the same grid (BENCH_GRID = 32, batch 4), on the
                                  same pre-encoded input volumes (network forward + backward + Adam)
+(the cube is the default study's, params.yaml `pose.cube`, at the bench grid: heatmap sigma, LiDAR
+features, person-facing orientation)
 pose_train_samples_per_s         default model (fast, fused) at the default grid, end to end through
                                  the training loop's own parts: augmentation (AugmentedSamples),
                                  batched input encoding (BatchEncoder), forward, backward, Adam step;
@@ -36,6 +38,20 @@ BENCH_GRID = 32
 BATCH = 4
 
 
+def study_cube(grid: int = BENCH_GRID, params: str = "params.yaml") -> CubeConfig:
+    """The default study's cube (params.yaml `pose.cube`: the fast model's heatmap sigma, LiDAR
+    features and orientation) at `grid`, so the figures are the default model's; the dataclass
+    default where params.yaml is absent (e.g. outside the repository)."""
+    from pathlib import Path
+
+    from sim.typed_config import read_params
+
+    if not Path(params).is_file():
+        return CubeConfig(grid=grid)
+    cube = dict((read_params(params).get("pose") or {}).get("cube") or {})
+    return CubeConfig(**{**cube, "grid": int(grid)})
+
+
 def _batch(cube: CubeConfig, n: int, seed: int = 0) -> dict[str, torch.Tensor]:
     return encode_batch([synthetic_sample(seed, i) for i in range(n)], cube)
 
@@ -64,10 +80,12 @@ def train_end_to_end(cube: CubeConfig, est: PoseEstimator, batches: int = 4, bat
     training loop's parts (augmentation, batched encoding, forward, backward, Adam step)."""
     from torch.utils.data import DataLoader
 
+    from pipeline.pose.orient import facing_source
     from pipeline.pose.train import AugmentConfig, AugmentedSamples, BatchEncoder, supervised_l1
 
     samples = [synthetic_sample(1, i) for i in range(batch_size * (batches + 1))]
-    data = AugmentedSamples(samples, AugmentConfig(), seed=0)
+    data = AugmentedSamples(samples, AugmentConfig(), seed=0, cube=cube,
+                            facing_source=facing_source(est.uses_camera))
     loader = DataLoader(data, batch_size=batch_size, shuffle=False, num_workers=num_workers,
                         collate_fn=BatchEncoder(cube, lidar=est.uses_lidar, camera=est.uses_camera))
     opt = torch.optim.Adam(est.parameters(), lr=1e-3)
@@ -101,7 +119,7 @@ def run(threads: int = 2, paper_steps: int = 1, fast_steps: int = 10, grid: int 
 
 def _run(paper_steps: int, fast_steps: int, grid: int) -> dict[str, float]:
     torch.manual_seed(0)
-    cube = CubeConfig(grid=grid)
+    cube = study_cube(grid)
     batch = _batch(cube, BATCH)
     fast = PoseEstimator(PoseModelConfig(name="fast", modality="fused"), cube)
     paper = PoseEstimator(PoseModelConfig(name="paper", modality="fused"), cube)
