@@ -137,6 +137,27 @@ def test_random_views_move_the_pseudo_label_with_the_cameras():
     assert np.array_equal(moved, moved2)   # seeded per (epoch, sample)
 
 
+def test_plain_views_are_the_facing_frame_under_facing():
+    """augment off: world axes give the samples unchanged; under cube.orient facing each person is
+    still turned to its facing (the frame the network was trained in), its label moved with it."""
+    import dataclasses as dc
+
+    from pipeline.adapt.loop import _random_views
+    from pipeline.pose.orient import facing_yaw
+
+    batch = target(3, labels=True)
+    labels = np.stack([s.joints15 for s in batch])
+    views, same = _random_views(batch, labels, CUBE, seed=0, epoch=1, idx=[0, 1, 2], random=False)
+    assert all(v is s for v, s in zip(views, batch)) and np.array_equal(same, labels)
+    facing = dc.replace(CUBE, orient="facing")
+    views, moved = _random_views(batch, labels, facing, seed=0, epoch=1, idx=[0, 1, 2], random=False)
+    for s, v, a, b in zip(batch, views, labels, moved):
+        if np.isfinite(facing_yaw(s.cameras, s.det2d, origin=s.center)):
+            assert abs(facing_yaw(v.cameras, v.det2d, origin=v.center)) < 1e-6
+        for cam0, cam1 in zip(s.cameras, v.cameras):
+            assert np.allclose(cam0.project(a)[0], cam1.project(b)[0], atol=1e-6)
+
+
 def test_augment_changes_the_run_and_resumes(pretrained, tmp_path):
     plain, _ = adapt(target(), pretrained, tmp_path / "plain.pt", AdaptConfig(**CFG, augment=False))
     cfg = AdaptConfig(**CFG, augment=True)

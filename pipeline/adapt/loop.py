@@ -106,10 +106,12 @@ def pseudo_labels(estimator: PoseEstimator, samples: Sequence[PersonSample], bat
 
 
 def _random_views(batch, pseudo, cube: CubeConfig, seed: int, epoch: int, idx,
-                  source: str = "detections"):
+                  source: str = "detections", random: bool = True):
     """Each sample in a random view (angle uniform, or with cube.orient facing a turn within
     +-orient_jitter of the person's facing; shift up to one voxel; rng_for(seed, "adapt_view",
-    epoch, sample)) and its pseudo-label (K, 3) moved the same way."""
+    epoch, sample)) and its pseudo-label (K, 3) moved the same way. `random=False` (augment off):
+    the plain view, which under cube.orient facing is still the facing frame (the network was
+    trained in it; the world axes would show it persons in orientations it never saw)."""
     from pipeline.pose.orient import reference_rotation
     from pipeline.pose.predict import _view
     from sim.geometry import rotation_z
@@ -119,7 +121,13 @@ def _random_views(batch, pseudo, cube: CubeConfig, seed: int, epoch: int, idx,
         rng = rng_for(seed, "adapt_view", epoch, int(i))
         angle, shift = float(rng.uniform(0, 2 * np.pi)), rng.uniform(0, 1, 3) * cube.spacing
         ref = reference_rotation(s, cube, source)
-        if ref is not None:
+        if not random:
+            angle, shift = (0.0 if ref is None else ref[0]), np.zeros(3)
+            if angle == 0.0:
+                views.append(s)
+                labels.append(np.asarray(label, np.float64))
+                continue
+        elif ref is not None:
             angle = ref[0] + ref[1] * (angle / np.pi - 1)
         c = np.asarray(s.center, np.float64)
         views.append(_view(s, angle, shift))
@@ -188,9 +196,9 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
             idx = order[b0:b0 + cfg.batch_size]
             batch = [samples[i] for i in idx]
             pseudo = bank["joints"][idx]
-            if cfg.augment:
+            if cfg.augment or est.cube_cfg.orient != "world":
                 batch, pseudo = _random_views(batch, pseudo, est.cube_cfg, cfg.seed, epoch, idx,
-                                              facing_source(camera))
+                                              facing_source(camera), random=cfg.augment)
             t = encode_batch(batch, est.cube_cfg, lidar=lidar, camera=camera, num_joints=K)
             joints, _ = est(t["occupancy"].to(device), t["heatmaps"].to(device), t["center"].to(device))
             loss, parts = adaptation_loss(
