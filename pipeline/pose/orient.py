@@ -32,7 +32,6 @@ from sim.skeleton import J15
 
 # shoulders and hips, left then right
 FACING_JOINTS = (J15["l_shoulder"], J15["r_shoulder"], J15["l_hip"], J15["r_hip"])
-ORIENTS = ("world", "facing")
 MIN_LATERAL_M = 0.05   # a shoulder or hip pair closer than this in x-y (bad triangulation) says nothing
 
 
@@ -69,13 +68,25 @@ def facing_source(uses_camera: bool) -> str:
     return "detections" if uses_camera else "points"
 
 
+def facing_groups(cube, uses_camera: dict) -> list[list]:
+    """The names of `uses_camera` ({name: whether that model reads the cameras}) split into groups
+    that can share augmented batches or test-time views: one group, unless `cube.orient: facing`
+    mixes models with and without camera input, whose facings come from different inputs
+    (facing_source), so they are turned differently: camera models first, then the others."""
+    names = list(uses_camera)
+    if cube.orient != "facing":
+        return [names]
+    groups = [[k for k in names if uses_camera[k]], [k for k in names if not uses_camera[k]]]
+    return [g for g in groups if g]
+
+
 def reference_rotation(sample, cube, source: str = "detections") -> tuple[float, float] | None:
     """(angle, spread), radians, for `cube.orient: facing`: the rotation about the vertical that
     turns the person to face +x (-yaw) and the half-range of the turns drawn around it
     (cube.orient_jitter); None for `orient: world` or when the facing cannot be told (the caller
     then uses world axes and the full circle). `source`: "detections" (facing_yaw of the 2D) or
     "points" (pipeline.pose.point_facing, for models without camera input)."""
-    if getattr(cube, "orient", "world") != "facing":
+    if cube.orient != "facing":
         return None
     if source == "detections":
         yaw = facing_yaw(sample.cameras, sample.det2d, origin=sample.center)

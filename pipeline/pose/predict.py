@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 import torch
 
-from pipeline.pose.orient import facing_source, view_angles
+from pipeline.pose.orient import facing_groups, facing_source, view_angles
 from pipeline.pose.samples import PersonSample, encode_batch, rotate_sample_z
 from sim.geometry import rotation_z
 
@@ -60,11 +60,12 @@ def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int 
     cube = ests[0].cube_cfg
     if any(e.cube_cfg != cube for e in ests):
         raise ValueError("estimators: all must use the same cube config to share encodings")
-    blind = [k for k, e in estimators.items() if not e.uses_camera]
-    if cube.orient == "facing" and blind and len(blind) < len(estimators):
-        # without camera input a model takes the facing from its points (pipeline.pose.orient)
-        out = predict_many({k: e for k, e in estimators.items() if k not in blind}, samples, batch_size, tta_views)
-        out.update(predict_many({k: estimators[k] for k in blind}, samples, batch_size, tta_views))
+    groups = facing_groups(cube, {k: e.uses_camera for k, e in estimators.items()})
+    if len(groups) > 1:
+        # models whose facings come from different inputs are turned differently: their own views
+        out = {}
+        for group in groups:
+            out.update(predict_many({k: estimators[k] for k in group}, samples, batch_size, tta_views))
         return {k: out[k] for k in estimators}
     lidar = any(e.uses_lidar for e in ests)
     camera = any(e.uses_camera for e in ests)

@@ -23,7 +23,7 @@ from torch.utils.data import DataLoader, Dataset
 from pipeline.checkpoints import save_checkpoint_file
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig, input_channels
-from pipeline.pose.orient import facing_source, reference_rotation
+from pipeline.pose.orient import facing_groups, facing_source, reference_rotation
 from pipeline.pose.samples import PersonSample, encode_batch, rotate_sample_z  # noqa: F401 (re-export)
 from pipeline.pose.volume import CubeConfig
 from sim.geometry import rotation_z
@@ -323,15 +323,16 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
         raise UserError("samples: the training set is empty")
     if not models:
         raise ValueError("models: nothing to train")
-    blind = {k: v for k, v in models.items() if not input_channels(v[0].modality, v[0].num_joints)[1]}
-    if cube_cfg.orient == "facing" and blind and len(blind) < len(models):
-        # a model without camera input takes the facing from its points, not from the 2D
-        # detections (pipeline.pose.orient.facing_source): other views, so its own batches
+    uses_camera = {k: bool(input_channels(v[0].modality, v[0].num_joints)[1]) for k, v in models.items()}
+    groups = facing_groups(cube_cfg, uses_camera)
+    if len(groups) > 1:
+        # models whose facings come from different inputs see other views: their own batches
         kw = dict(cube_cfg=cube_cfg, train_cfg=train_cfg, aug_cfg=aug_cfg, rank=rank, world_size=world_size,
                   device=device, on_epoch_end=on_epoch_end, loss_fn=loss_fn)
-        out = fit_many(samples, {k: v for k, v in models.items() if k not in blind},
-                       init={k: v for k, v in init.items() if k not in blind}, **kw)
-        out.update(fit_many(samples, blind, init={k: v for k, v in init.items() if k in blind}, **kw))
+        out = {}
+        for group in groups:
+            out.update(fit_many(samples, {k: models[k] for k in group},
+                                init={k: v for k, v in init.items() if k in group}, **kw))
         return {k: out[k] for k in models}
     state = {}
     for key, (model_cfg, out_path) in models.items():
@@ -362,7 +363,7 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
         state[key] = {"est": est, "net": net, "opt": opt, "start": start, "history": history,
                       "path": out_path, "cfg": model_cfg, "logs": logs}
     data = AugmentedSamples(samples, aug_cfg, seed=train_cfg.seed, cube=cube_cfg,
-                            facing_source=facing_source(not blind))
+                            facing_source=facing_source(any(uses_camera.values())))
     encoder = BatchEncoder(cube_cfg, lidar=any(st["est"].uses_lidar for st in state.values()),
                            camera=any(st["est"].uses_camera for st in state.values()),
                            num_joints=next(iter(models.values()))[0].num_joints)

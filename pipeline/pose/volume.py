@@ -64,8 +64,8 @@ class CubeConfig:
             raise ValueError(f"sigma: must be > 0 heatmap pixels, got {self.sigma}")
         if self.lidar_features not in LIDAR_FEATURES:
             raise ValueError(f"lidar_features: must be one of {list(LIDAR_FEATURES)}, got {self.lidar_features!r}")
-        if self.orient not in ("world", "facing"):
-            raise ValueError(f"orient: must be one of ['world', 'facing'], got {self.orient!r}")
+        if self.orient not in ORIENTS:
+            raise ValueError(f"orient: must be one of {list(ORIENTS)}, got {self.orient!r}")
         if not (np.isfinite(self.orient_jitter) and 0 <= self.orient_jitter <= 180):
             raise ValueError(f"orient_jitter: must be in [0, 180] degrees, got {self.orient_jitter}")
         if not (np.isfinite(self.sigma_m) and self.sigma_m >= 0):
@@ -89,6 +89,8 @@ class CubeConfig:
 # network sees only local patterns of sparse points and cannot otherwise tell where in the body an
 # empty node lies (the hip is inside the body, where no point falls). Measured in docs/pose.md.
 LIDAR_FEATURES = {"occupancy": 1, "stats": 5, "coords": 4}
+# the cube's axes about the vertical (pipeline/pose/orient.py): the world's, or the person's facing
+ORIENTS = ("world", "facing")
 
 
 @lru_cache(maxsize=8)
