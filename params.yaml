@@ -255,6 +255,15 @@ detect:
     floor_margin: 0.2
     min_extent: 2.0
     grow: 1
+  support:
+    enabled: true
+    min_points: 5
+    leg_band:
+    - 0.3
+    - 1.0
+    leg_min_points: 10
+    min_leg_width: 0.12
+    margin: 0.05
 pose:
   model: fast
   width: 16

@@ -93,3 +93,11 @@ background:                             # sequences only
                                         # still (0 = remove every background voxel)
   grow: 1                               # voxels a removed structure is grown by: its sparsely seen
                                         # fringe would otherwise be left as person-sized fragments
+support:                                # PointPillars boxes' point support
+  enabled: true                         # on: no labelled person of the study's or the rig sequences is
+                                        # dropped, the study's figures are unchanged (docs/detection.md)
+  min_points: 5                         # body points inside the box (its footprint, bottom to top)
+  leg_band: [0.3, 1.0]                  # m above the ground: legs and hips
+  leg_min_points: 10                    # fewer points in the band: no decision (legs hidden)
+  min_leg_width: 0.12                   # m; the band's 5-95 % extent along its main axis
+  margin: 0.05                          # m added to the box on every side for both counts

@@ -147,6 +147,57 @@ class BackgroundConfig:
 
 
 @dataclass
+class SupportConfig:
+    """Point support of each PointPillars box (pipeline.detect.support); composed under
+    detect.support. A box is dropped when the sensor sees (almost) nothing inside it (a lamp above
+    read as a head, the box put under it), or when its points between `leg_band` heights above the
+    floor are a visible stem thinner than any person's legs and hips under a fuller, wider top (a
+    monitor on a pole); a box whose band holds fewer than `leg_min_points` points (legs hidden by a
+    table, a bench, another person) is not judged by its legs. An inference setting, applied to
+    PointPillars' final boxes (docs/detection.md, "Across rigs")."""
+    enabled: bool = True            # on: no labelled person of the study's or the rig sequences is
+                                    # dropped, the study's figures are unchanged (docs/detection.md)
+    min_points: int = 5             # body points inside the box (its footprint, bottom to top)
+    leg_band: tuple[float, float] = (0.3, 1.0)   # m above the ground: legs and hips
+    leg_min_points: int = 10        # fewer points in the band: no decision (legs hidden)
+    min_leg_width: float = 0.12     # m; the band's 5-95 % extent along its main axis
+    margin: float = 0.05            # m added to the box on every side for both counts
+
+    def __post_init__(self):
+        value = self.leg_band
+        try:
+            if isinstance(value, (str, bytes)):
+                raise TypeError
+            self.leg_band = tuple(float(v) for v in value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"detect.support.leg_band: must be a list of two numbers, got {value!r}") from None
+
+    def validate(self) -> "SupportConfig":
+        if not isinstance(self.enabled, bool):
+            raise ConfigError(f"detect.support.enabled: must be true or false, got {self.enabled!r}")
+        for name, kind in (("min_points", int), ("leg_min_points", int), ("min_leg_width", float),
+                           ("margin", float)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+                    kind is int and not float(value).is_integer()):
+                raise ConfigError(f"detect.support.{name}: must be a{'n integer' if kind is int else ' number'}, "
+                                  f"got {value!r}")
+        if self.min_points < 0:
+            raise ConfigError(f"detect.support.min_points: must be >= 0, got {self.min_points}")
+        if self.leg_min_points < 3:
+            raise ConfigError(f"detect.support.leg_min_points: must be >= 3, got {self.leg_min_points}")
+        if not 0.0 <= self.min_leg_width < 1.0:
+            raise ConfigError(f"detect.support.min_leg_width: must be in [0, 1) m, got {self.min_leg_width}")
+        if not 0.0 <= self.margin <= 0.5:
+            raise ConfigError(f"detect.support.margin: must be in [0, 0.5] m, got {self.margin}")
+        lo_hi = self.leg_band
+        if len(lo_hi) != 2 or not 0.0 <= lo_hi[0] < lo_hi[1] <= 2.5:
+            raise ConfigError(f"detect.support.leg_band: must be [low, high] m with 0 <= low < high <= 2.5, "
+                              f"got {list(lo_hi)}")
+        return self
+
+
+@dataclass
 class DetectorConfig:
     """PointPillars (centre-based head) for the person class, its training and post-processing.
 
@@ -194,6 +245,7 @@ class DetectorConfig:
     cluster: ClusterConfig = field(default_factory=ClusterConfig)
     refiner: RefinerConfig = field(default_factory=RefinerConfig)   # second stage (PointPillars)
     background: BackgroundConfig = field(default_factory=BackgroundConfig)   # sequences only
+    support: SupportConfig = field(default_factory=SupportConfig)   # PointPillars boxes' point support
 
     def __post_init__(self):
         if isinstance(self.cluster, dict):
@@ -202,6 +254,8 @@ class DetectorConfig:
             self.refiner = RefinerConfig(**self.refiner)
         if isinstance(self.background, dict):
             self.background = BackgroundConfig(**self.background)
+        if isinstance(self.support, dict):
+            self.support = SupportConfig(**self.support)
         for name in ("x_range", "y_range", "z_range", "aug_scale", "backbone_channels"):
             value = getattr(self, name)
             kind = int if name == "backbone_channels" else float
@@ -265,14 +319,15 @@ class DetectorConfig:
         self.cluster.validate()
         self.refiner.validate()
         self.background.validate()
+        self.support.validate()
         return self
 
     def to_dict(self) -> dict[str, Any]:
-        out = asdict(self)
-        for key, value in out.items():
-            if isinstance(value, tuple):
-                out[key] = list(value)
-        return out
+        def plain(value):          # tuples as lists, nested sections too (YAML, checkpoints)
+            if isinstance(value, dict):
+                return {k: plain(v) for k, v in value.items()}
+            return list(value) if isinstance(value, tuple) else value
+        return plain(asdict(self))
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> "DetectorConfig":

@@ -5,8 +5,9 @@ shared linear + BN + ReLU -> max per pillar (scatter_reduce) -> scatter to a BEV
 2-stage 2D backbone (strides 2 and 4, upsampled and concatenated at stride 2) -> heads:
 a person-centre heatmap and per-cell box regression (sub-cell offset, centre height above ground,
 log l/w/h, sin/cos of 2*yaw) -> peak picking -> rotated-BEV NMS -> point-based box refinement
-(refine.py: centre, bottom and top) -> the second-stage PointNet (refine_net.py: the whole box)
-when the checkpoint holds one.
+(refine.py: centre, bottom and top) -> the point-support check (support.py, `detect.support`:
+boxes with nothing inside, or on a thin stem under a wide top, are dropped) -> the second-stage
+PointNet (refine_net.py: the whole box) when the checkpoint holds one.
 
 Translation invariance (a choice, see docs/detection.md): the per-point features are the height
 above the estimated ground and offsets to the pillar's centre and point mean, never absolute x/y,
@@ -25,6 +26,7 @@ from torch.nn import functional as F
 from .boxes import rotated_nms
 from .refine import SortedPoints, refine_boxes
 from .refine_net import BoxRefinerNet, PointwiseRefiner, refine_with_net
+from .support import supported
 from .config import DetectorConfig
 from .ground import GroundPlane, estimate_ground, sanitize_points
 from sim.config import ConfigError
@@ -237,13 +239,18 @@ class PointPillarsDetector:
             return empty_detections()
         heatmap, regression = self.model(point_features([cloud], self.cfg, self.device), 1)
         found = decode(heatmap, regression, self.cfg, [cloud.ground])[0]
-        if not len(found) or not (self.cfg.refine_boxes or self.refiner is not None):
+        if not len(found) or not (self.cfg.refine_boxes or self.refiner is not None or self.cfg.support.enabled):
             return found
         body = cloud.height >= self.cfg.ground_cut
         body_points = SortedPoints.of(cloud.xyz[body], cloud.height[body])   # once for every refinement
         if self.cfg.refine_boxes:
             found = refine_boxes(found, cloud, self.cfg.ground_cut, self.cfg.refine_margin, points=body_points)
-        if self.refiner is not None:
+        if self.cfg.support.enabled:
+            # before the second stage: the refiner changes boxes, never which ones there are (and
+            # spends nothing on the dropped ones)
+            keep = supported(found.boxes, body_points, cloud.ground.z_at, self.cfg.support)
+            found = Detections(found.boxes[keep], found.scores[keep])
+        if self.refiner is not None and len(found):
             boxes = found.boxes
             for _ in range(self.cfg.refiner.passes):
                 boxes = refine_with_net(self.refiner, self.cfg.refiner, boxes, body_points, cloud.ground.z_at)

@@ -124,8 +124,11 @@ def score_sequence(dataset, detectors: dict, cfg: DetectorConfig, name) -> tuple
 
 def eval_detectors(cfg: DetectorConfig, checkpoint, methods=("pointpillars", "cluster")) -> dict:
     """The detectors `detect_eval` scores, by method name: PointPillars from `checkpoint` with the
-    params' x/y range and a low score threshold (AP ranks all detections; tracking applies
-    cfg.score_threshold), the clustering baseline from `cfg`. A missing checkpoint is a UserError."""
+    params' x/y range, the params' box support check (`detect.support`, an inference setting) and
+    a low score threshold (AP ranks all detections; tracking applies cfg.score_threshold), the
+    clustering baseline from `cfg`. A missing checkpoint is a UserError."""
+    from dataclasses import asdict
+
     from . import make_detector
     detectors = {}
     for method in methods:
@@ -133,7 +136,8 @@ def eval_detectors(cfg: DetectorConfig, checkpoint, methods=("pointpillars", "cl
             if not Path(checkpoint).is_file():
                 raise UserError(f"{checkpoint}: no trained detector (run the detect_train stage)")
             detectors[method] = make_detector(method, checkpoint=checkpoint, x_range=cfg.x_range,
-                                              y_range=cfg.y_range, score_threshold=AP_SCORE_THRESHOLD)
+                                              y_range=cfg.y_range, score_threshold=AP_SCORE_THRESHOLD,
+                                              support=asdict(cfg.support))
         else:
             detectors[method] = make_detector(method, cfg)
     return detectors
