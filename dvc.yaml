@@ -164,6 +164,8 @@ stages:
       - pipeline/pose
       - pipeline/baselines
       - pipeline/crops.py
+      # pose_runs.panoptic.init_dir: fine-tuned from the basketball run's weights
+      - ${paths.pose}
       - ${paths.sim}/target_train
       - ${paths.sim}/target_train_01
     params:

@@ -319,6 +319,7 @@ pose:
   crop_enlarge: 0.2
   tta_views: 8
   torch_threads: 2
+  init_dir: ''
   adapt:
     target_data: data/sim/target_adapt
     test_data: data/sim/target_test
@@ -327,7 +328,7 @@ pose:
     - camera_only
     out_dir: data/adapt
     metrics: metrics/adapt.json
-    epochs: 8
+    epochs: 4
     batch_size: 8
     lr: 0.0001
     seed: 0
@@ -398,7 +399,7 @@ splits:
     frames: 20
   target_adapt:
     seed: 2000
-    frames: 20
+    frames: 100
     rig: panoptic
     images: false
   target_test:
@@ -418,6 +419,10 @@ splits:
     images: false
 pose_runs:
   panoptic:
+    init_dir: data/pose
+    train:
+      epochs: 4
+      lr: 0.0003
     train_data:
     - data/sim/target_train
     - data/sim/target_train_01
@@ -453,11 +458,19 @@ pose_runs:
     out_dir: data/pose_random_rigs
     metrics: metrics/pose_random_rigs_basketball.json
     per_joint_csv: metrics/pose_random_rigs_basketball_per_joint.csv
+  panoptic_scratch:
+    train_data:
+    - data/sim/target_train
+    - data/sim/target_train_01
+    test_data: data/sim/target_test
+    out_dir: data/pose_panoptic_scratch
+    metrics: metrics/pose_panoptic_scratch.json
+    per_joint_csv: metrics/pose_panoptic_scratch_per_joint.csv
   adapt_to_basketball:
-    out_dir: data/pose_panoptic
+    out_dir: data/pose_panoptic_scratch
     adapt:
       target_data: data/sim/train_04
-      max_persons: 160
+      max_persons: 400
       test_data: data/sim/test
       out_dir: data/adapt_basketball
       metrics: metrics/adapt_basketball.json

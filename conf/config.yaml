@@ -77,7 +77,10 @@ splits:
   test: {seed: 1000, frames: 20}
   # target rig of the adaptation study (pipeline.adapt.stage): the panoptic preset, unseen seeds;
   # target_adapt is read without labels, target_test is its labelled test split
-  target_adapt: {seed: 2000, frames: 20, rig: panoptic, images: false}
+  # 100 frames (~400 persons): adapted on 20 (80 persons) the network fit those persons (40.4 ->
+  # 29.7 mm on them) and lost on the test persons (37.3 -> 44.8); unlabelled frames are cheap
+  # (docs/adapt.md, "How much target data")
+  target_adapt: {seed: 2000, frames: 100, rig: panoptic, images: false}
   target_test: {seed: 3000, frames: 20, rig: panoptic, images: false}
   # labelled training splits of the target rig (seeds 5, 6): the in-rig panoptic row of the pose table,
   # which is also the adaptation study's supervised oracle (pose_runs.panoptic); the panoptic rig has ~4
@@ -121,15 +124,19 @@ pose:
     test_data: ${paths.sim}/target_test      # labelled test split of the same rig
     out_dir: ${paths.adapt}
     metrics: ${paths.metrics}/adapt.json
-    epochs: 8
     oracle_dir: ${paths.pose_panoptic}   # the supervised oracle: the in-rig run pose_runs.panoptic
 
 # Further runs of the pose stage (`python -m pipeline.pose.stage pretrain|evaluate --run NAME`):
 # each is the `pose` section above with these keys replaced (nested sections key by key).
 pose_runs:
   # the panoptic rig trained and tested in-rig (its own labelled split; test = the adaptation
-  # study's target test split): the second in-rig row, and the adaptation's supervised oracle
+  # study's target test split): the second in-rig row, and the adaptation's supervised oracle.
+  # Fine-tuned from the basketball run (the adaptation's starting point: the oracle is the same
+  # start with the target's labels instead of none): 4 epochs at lr 3e-4 give fused 29.2 mm where
+  # 12 epochs from scratch gave 32.2, in a third of the time (docs/pose.md)
   panoptic:
+    init_dir: ${paths.pose}
+    train: {epochs: 4, lr: 0.0003}
     train_data: ["${paths.sim}/target_train", "${paths.sim}/target_train_01"]
     test_data: ${paths.sim}/target_test
     out_dir: ${paths.pose_panoptic}
@@ -156,15 +163,22 @@ pose_runs:
     metrics: ${paths.metrics}/pose_random_rigs_basketball.json
     per_joint_csv: ${paths.metrics}/pose_random_rigs_basketball_per_joint.csv
   # Experiment "adaptation the other way round" (experiments/adapt_reverse/dvc.yaml, not part of
-  # the default `dvc repro`; `python -m pipeline.adapt.stage adapt|evaluate --run NAME`): the
-  # panoptic in-rig networks (pose_runs.panoptic) adapted to the basketball rig from a basketball
-  # sequence read without labels, tested on the basketball test split; the oracle is the
-  # basketball in-rig run (the default study's pretrain)
+  # the default `dvc repro`; `python -m pipeline.adapt.stage adapt|evaluate --run NAME`): panoptic
+  # in-rig networks adapted to the basketball rig from a basketball sequence read without labels,
+  # tested on the basketball test split; the oracle is the basketball in-rig run (the default
+  # study's pretrain). Its networks are trained on panoptic only, from scratch (the study's
+  # pose_runs.panoptic starts from the basketball weights, which would leak the target's labels)
+  panoptic_scratch:
+    train_data: ["${paths.sim}/target_train", "${paths.sim}/target_train_01"]
+    test_data: ${paths.sim}/target_test
+    out_dir: ${paths.pose_panoptic}_scratch
+    metrics: ${paths.metrics}/pose_panoptic_scratch.json
+    per_joint_csv: ${paths.metrics}/pose_panoptic_scratch_per_joint.csv
   adapt_to_basketball:
-    out_dir: ${paths.pose_panoptic}
+    out_dir: ${paths.pose_panoptic}_scratch
     adapt:
       target_data: ${paths.sim}/train_04
-      max_persons: 160                   # of its 600 (CPU budget; the forward study adapts on 80)
+      max_persons: 400                   # of its 600 (CPU budget), as many as the forward study adapts on
       test_data: ${paths.sim}/test
       out_dir: ${paths.adapt}_basketball
       metrics: ${paths.metrics}/adapt_basketball.json

@@ -214,3 +214,35 @@ def test_long_run_experiment_composes_to_a_valid_pose_config():
     assert params["render"]["enabled"] is False
     # unseen test seed: no training split shares it
     assert all(s["seed"] != 1000 for k, s in params["splits"].items() if k != "test")
+
+
+def test_init_dir_fine_tunes_from_another_runs_checkpoints(tmp_path):
+    """pose.init_dir: each variant starts from <init_dir>/<variant>.pt (the panoptic in-rig run
+    starts from the basketball weights); a missing file is one line naming it, before training."""
+    import torch
+
+    from pipeline.pose.train import load_estimator
+    from sim.typed_config import ConfigError
+
+    base = _cfg(tmp_path / "base")
+    base.variants = ["fused"]
+    pretrain(base, FakeDataset(3, seed=0))
+    base_w = load_estimator(tmp_path / "base/pose/fused.pt").state_dict()
+
+    def run(init_dir, lr):
+        cfg = _cfg(tmp_path / f"ft_{bool(init_dir)}_{lr}")
+        cfg.variants, cfg.init_dir, cfg.train.lr = ["fused"], init_dir, lr
+        pretrain(cfg, FakeDataset(3, seed=2))
+        return load_estimator(cfg.out_dir + "/fused.pt").state_dict()
+
+    # a vanishing learning rate leaves the start weights: they were the base run's, not fresh ones
+    tuned = run(str(tmp_path / "base/pose"), 1e-12)
+    scratch = run("", 1e-12)
+    weights = [k for k in base_w if k.endswith("weight")]
+
+    def gap(w):
+        return max(float((w[k] - base_w[k]).abs().max()) for k in weights)
+    assert gap(tuned) < 1e-6
+    assert gap(scratch) > 1e-4   # the base run moved away from the seeded fresh weights
+    with pytest.raises(ConfigError, match="init_dir.*nowhere/fused.pt not found"):
+        run(str(tmp_path / "nowhere"), 1e-3)

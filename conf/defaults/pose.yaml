@@ -51,3 +51,7 @@ crop_enlarge: 0.2                       # m, box enlargement when cropping point
 # evaluate: test-time views per person averaged (pipeline.pose.predict; 1 = plain prediction)
 tta_views: 1
 torch_threads: 0                        # 0 = the caller's count (the default study pins 2)
+# pretrain: start each variant from <init_dir>/<variant>.pt (fine-tuning, e.g. an in-rig run
+# started from the weights trained on another rig); "" = from scratch. A checkpoint of another
+# model, grid or variant is refused with one line naming the file
+init_dir: ''

@@ -1,12 +1,30 @@
 # Experiment "adaptation the other way round" (issue 10): not part of the default study.
 #   dvc repro experiments/adapt_reverse/dvc.yaml   (runs the default study's stages it needs first)
-# The panoptic in-rig networks (the default study's pretrain_panoptic) adapted without labels to the
+# Panoptic in-rig networks trained from scratch on the panoptic rig's labelled splits
+# (pose_runs.panoptic_scratch: the study's pretrain_panoptic starts from the basketball weights,
+# so it cannot be the start of an adaptation TO basketball) adapted without labels to the
 # basketball rig (a basketball training sequence read with labels=False), then scored on the
 # basketball test split against DLT, direct transfer and the basketball in-rig oracle (the study's
 # pretrain). Parameters: pose_runs.adapt_to_basketball over the pose section; docs/adapt.md.
 vars:
   - ../../params.yaml:paths
 stages:
+  pretrain_panoptic_scratch:
+    wdir: ../..
+    cmd: python -m pipeline.pose.stage pretrain --params params.yaml --run panoptic_scratch
+    deps:
+      - pipeline/pose
+      - pipeline/baselines
+      - pipeline/crops.py
+      - ${paths.sim}/target_train
+      - ${paths.sim}/target_train_01
+    params:
+      - params.yaml:
+          - pose
+          - pose_runs.panoptic_scratch
+    outs:
+      - ${paths.pose_panoptic}_scratch
+
   adapt_reverse:
     wdir: ../..
     cmd: python -m pipeline.adapt.stage adapt --params params.yaml --run adapt_to_basketball
@@ -14,7 +32,7 @@ stages:
       - pipeline/adapt
       - pipeline/pose
       - pipeline/baselines
-      - ${paths.pose_panoptic}
+      - ${paths.pose_panoptic}_scratch
       - ${paths.detect}/pointpillars.pt
       - ${paths.sim}/train_04
     params:
@@ -32,7 +50,7 @@ stages:
       - pipeline/pose
       - pipeline/baselines
       - pipeline/metrics.py
-      - ${paths.pose_panoptic}
+      - ${paths.pose_panoptic}_scratch
       - ${paths.adapt}_basketball
       - ${paths.pose}
       - ${paths.detect}/pointpillars.pt

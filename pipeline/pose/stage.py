@@ -74,6 +74,10 @@ class PoseStageConfig:
     # evaluate: test-time views per person averaged (pipeline.pose.predict; 1 = plain prediction)
     tta_views: int = 1
     torch_threads: int = 0                   # 0 = the caller's count (the default study pins 2)
+    # pretrain: start each variant from <init_dir>/<variant>.pt (fine-tuning, e.g. an in-rig run
+    # started from the weights trained on another rig); "" = from scratch. A checkpoint of another
+    # model, grid or variant is refused with one line naming the file
+    init_dir: str = ""
 
     def __post_init__(self):
         self.validate()
@@ -95,6 +99,8 @@ class PoseStageConfig:
             raise ValueError(f"tta_views: must be an integer >= 1, got {self.tta_views!r}")
         if self.box_jitter < 0 or self.crop_enlarge < 0:
             raise ValueError("box_jitter/crop_enlarge: must be >= 0")
+        if not isinstance(self.init_dir, str):
+            raise ValueError(f"init_dir: must be a folder of checkpoints or '' (from scratch), got {self.init_dir!r}")
 
     def train_paths(self) -> list:
         return list(self.train_data) if isinstance(self.train_data, (list, tuple)) else [self.train_data]
@@ -225,8 +231,20 @@ def _pretrain(cfg: PoseStageConfig, ds) -> dict[str, list[float]]:
     samples = training_samples(cfg, ds)
     # all variants in lockstep: each augmented batch is encoded once (encoding dominates on CPU)
     models = {v: (cfg.model_config(v), Path(cfg.out_dir) / f"{v}.pt") for v in cfg.variants}
-    out = fit_many(samples, models, cfg.cube, cfg.train, cfg.augment)
+    out = fit_many(samples, models, cfg.cube, cfg.train, cfg.augment, init=init_checkpoints(cfg))
     return {v: hist for v, (_, hist) in out.items()}
+
+
+def init_checkpoints(cfg: PoseStageConfig) -> dict:
+    """{variant: <init_dir>/<variant>.pt} for fine-tuning (empty without init_dir); every file
+    checked before any training (a missing one named)."""
+    if not cfg.init_dir:
+        return {}
+    init = {v: Path(cfg.init_dir) / f"{v}.pt" for v in cfg.variants}
+    for v, path in init.items():
+        if not path.is_file():
+            raise ConfigError(f"pose.init_dir: {path} not found (the {v} checkpoint to start from)")
+    return init
 
 
 def evaluate(cfg: PoseStageConfig, ds=None) -> dict:
