@@ -140,3 +140,22 @@ def test_loss_ablation_writes_every_term_subset_and_all_equals_the_stage(study):
     # `all` is the stage's configuration: the same target persons, seed and terms -> the same model
     assert t["all"]["mpjpe"] == stage["adapted"]["mpjpe"] and t["direct"] == stage["direct"]
     assert len({t[k]["mpjpe"] for k in ABLATIONS}) > 1    # the terms change the result
+
+
+def test_adapt_fit_scores_the_adaptation_persons_and_the_test_persons_per_epoch(study, tmp_path):
+    """pipeline.analysis.adapt_fit (docs/adapt.md, "How much target data"): per epoch the MPJPE on
+    the persons adapted on and on the test persons; epoch 0 is direct transfer."""
+    from pipeline.analysis.adapt_fit import run
+
+    root, params = study
+    r = run(str(params), persons=[2, 4], epochs=[2, 1], out_root=str(tmp_path / "fit"))
+    assert r["pool_persons"] >= 4 and set(r["runs"]) == {"2", "4"}
+    assert [row["epoch"] for row in r["runs"]["2"]] == [0, 1, 2] and len(r["runs"]["4"]) == 2
+    for rows in r["runs"].values():
+        assert rows[0]["test_mpjpe"] == r["direct_test_mpjpe"]
+        assert all(row["adapt_mpjpe"] > 0 and row["test_mpjpe"] > 0 for row in rows)
+        assert rows[-1]["test_mpjpe"] != rows[0]["test_mpjpe"]   # the weights moved
+    # resumed (the checkpoints exist): the same figures from the stored history
+    assert run(str(params), persons=[2, 4], epochs=[2, 1], out_root=str(tmp_path / "fit")) == r
+    with pytest.raises(Exception, match="--persons"):
+        run(str(params), persons=[10 ** 6], epochs=[1], out_root=str(tmp_path / "fit"))
