@@ -41,6 +41,10 @@ stages:
       - ${paths.sim}/train_04
       - ${paths.sim}/test
       - ${paths.sim}/target_adapt
+      - ${paths.sim}/target_adapt_01
+      - ${paths.sim}/target_adapt_02
+      - ${paths.sim}/target_adapt_03
+      - ${paths.sim}/target_adapt_04
       - ${paths.sim}/target_test
       - ${paths.sim}/target_train
       - ${paths.sim}/target_train_01
@@ -249,6 +253,10 @@ stages:
       - ${paths.pose}
       - ${paths.detect}/pointpillars.pt
       - ${paths.sim}/target_adapt
+      - ${paths.sim}/target_adapt_01
+      - ${paths.sim}/target_adapt_02
+      - ${paths.sim}/target_adapt_03
+      - ${paths.sim}/target_adapt_04
     params:
       - pose
     outs:

@@ -321,7 +321,12 @@ pose:
   torch_threads: 2
   init_dir: ''
   adapt:
-    target_data: data/sim/target_adapt
+    target_data:
+    - data/sim/target_adapt
+    - data/sim/target_adapt_01
+    - data/sim/target_adapt_02
+    - data/sim/target_adapt_03
+    - data/sim/target_adapt_04
     test_data: data/sim/target_test
     variants:
     - fused
@@ -399,7 +404,27 @@ splits:
     frames: 20
   target_adapt:
     seed: 2000
-    frames: 100
+    frames: 20
+    rig: panoptic
+    images: false
+  target_adapt_01:
+    seed: 2001
+    frames: 20
+    rig: panoptic
+    images: false
+  target_adapt_02:
+    seed: 2002
+    frames: 20
+    rig: panoptic
+    images: false
+  target_adapt_03:
+    seed: 2003
+    frames: 20
+    rig: panoptic
+    images: false
+  target_adapt_04:
+    seed: 2004
+    frames: 20
     rig: panoptic
     images: false
   target_test:

@@ -77,10 +77,14 @@ splits:
   test: {seed: 1000, frames: 20}
   # target rig of the adaptation study (pipeline.adapt.stage): the panoptic preset, unseen seeds;
   # target_adapt is read without labels, target_test is its labelled test split
-  # 100 frames (~400 persons): adapted on 20 (80 persons) the network fit those persons (40.4 ->
-  # 29.7 mm on them) and lost on the test persons (37.3 -> 44.8); unlabelled frames are cheap
-  # (docs/adapt.md, "How much target data")
-  target_adapt: {seed: 2000, frames: 100, rig: panoptic, images: false}
+  # five 20-frame sequences (~400 persons, ~20 bodies): adapted on one (80 persons) the network fit
+  # those persons and lost on the test persons, and one 100-frame sequence (400 persons, the same
+  # 4 bodies) gained little; unlabelled sequences are cheap (docs/adapt.md, "How much target data")
+  target_adapt: {seed: 2000, frames: 20, rig: panoptic, images: false}
+  target_adapt_01: {seed: 2001, frames: 20, rig: panoptic, images: false}
+  target_adapt_02: {seed: 2002, frames: 20, rig: panoptic, images: false}
+  target_adapt_03: {seed: 2003, frames: 20, rig: panoptic, images: false}
+  target_adapt_04: {seed: 2004, frames: 20, rig: panoptic, images: false}
   target_test: {seed: 3000, frames: 20, rig: panoptic, images: false}
   # labelled training splits of the target rig (seeds 5, 6): the in-rig panoptic row of the pose table,
   # which is also the adaptation study's supervised oracle (pose_runs.panoptic); the panoptic rig has ~4
@@ -120,7 +124,9 @@ pose:
   # Unsupervised adaptation to a target rig (pipeline.adapt.stage; DESIGN.md section 7):
   # L = w2d L2D + w3d 1(H_max < lambda) L3D + wprior Lprior on the unlabelled target split.
   adapt:
-    target_data: ${paths.sim}/target_adapt   # unlabelled adaptation split (read with labels=False)
+    # unlabelled adaptation splits (read with labels=False)
+    target_data: ["${paths.sim}/target_adapt", "${paths.sim}/target_adapt_01", "${paths.sim}/target_adapt_02",
+                  "${paths.sim}/target_adapt_03", "${paths.sim}/target_adapt_04"]
     test_data: ${paths.sim}/target_test      # labelled test split of the same rig
     out_dir: ${paths.adapt}
     metrics: ${paths.metrics}/adapt.json

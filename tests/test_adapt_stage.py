@@ -159,3 +159,24 @@ def test_adapt_fit_scores_the_adaptation_persons_and_the_test_persons_per_epoch(
     assert run(str(params), persons=[2, 4], epochs=[2, 1], out_root=str(tmp_path / "fit")) == r
     with pytest.raises(Exception, match="--persons"):
         run(str(params), persons=[10 ** 6], epochs=[1], out_root=str(tmp_path / "fit"))
+
+
+def test_target_data_may_be_several_sequences(study):
+    """pose.adapt.target_data: a list of sequences, each behind its own background model, pooled,
+    then the seeded max_persons subset; a bad entry is one line naming the key."""
+    from pipeline.adapt.stage import _detector, adapt_data
+
+    root, params = study
+    pose, cfg = load_configs(params)
+    one, c1 = adapt_data(pose, cfg, _detector(pose)[0])
+    cfg.target_data = [cfg.target_data, cfg.target_data]
+    two, c2 = adapt_data(pose, cfg, _detector(pose)[0])
+    assert len(two) == 2 * len(one) and c2["sequences"] == 2 and c2["boxes"] == 2 * c1["boxes"]
+    assert [s.frame_index for s in two] == 2 * [s.frame_index for s in one]
+    cfg.max_persons = len(one)
+    sub, c3 = adapt_data(pose, cfg, _detector(pose)[0])
+    assert len(sub) == len(one) == c3["used"]
+    with pytest.raises(ValueError, match="target_data"):
+        AdaptStageConfig(target_data=[])
+    with pytest.raises(ValueError, match="target_data"):
+        AdaptStageConfig(target_data=["data/x", ""])

@@ -15,6 +15,10 @@ stages:
       - ${paths.pose}
       - ${paths.detect}/pointpillars.pt
       - ${paths.sim}/target_adapt
+      - ${paths.sim}/target_adapt_01
+      - ${paths.sim}/target_adapt_02
+      - ${paths.sim}/target_adapt_03
+      - ${paths.sim}/target_adapt_04
       - ${paths.sim}/target_test
     params:
       - params.yaml:

@@ -81,8 +81,6 @@ def target_samples(ds, boxes_fn: Callable, cfg: TargetDataConfig | None = None, 
     """Label-free samples of every frame of `ds` (a sim.dataset.SimDataset, read with
     labels=False), boxes from `boxes_fn(frame) -> (P, 7)` (e.g. a detector on frame.points), then a
     seeded subset of at most cfg.max_persons (in frame order). Returns (samples, counts)."""
-    from sim.rng import rng_for
-
     cfg = cfg or TargetDataConfig()
     counts: dict = {"frames": len(ds)}
     samples = []
@@ -93,11 +91,19 @@ def target_samples(ds, boxes_fn: Callable, cfg: TargetDataConfig | None = None, 
     if not samples:
         raise UserError(f"{getattr(ds, 'root', 'target')}: no person box was linked to a 2D detection "
                         f"(counts {counts})")
-    if len(samples) > cfg.max_persons:
-        keep = np.sort(rng_for(seed, "adapt_target_subset").choice(len(samples), cfg.max_persons, replace=False))
-        samples = [samples[k] for k in keep]
+    samples = seeded_subset(samples, cfg.max_persons, seed)
     counts["used"] = len(samples)
     return samples, counts
+
+
+def seeded_subset(samples: list, max_persons: int, seed: int) -> list:
+    """At most max_persons of `samples` (a seeded draw, kept in order): the CPU budget."""
+    from sim.rng import rng_for
+
+    if len(samples) <= max_persons:
+        return samples
+    keep = np.sort(rng_for(seed, "adapt_target_subset").choice(len(samples), max_persons, replace=False))
+    return [samples[k] for k in keep]
 
 
 def detector_boxes(detector) -> Callable:

@@ -50,7 +50,9 @@ from sim.typed_config import build_dataclass
 
 @dataclass
 class AdaptStageConfig:
-    target_data: str = "data/sim/target_adapt"   # unlabelled adaptation split of the target rig
+    # unlabelled adaptation split(s) of the target rig: one dataset directory or a list of them
+    # (several short sequences: more bodies and motions than one long one)
+    target_data: str | list = "data/sim/target_adapt"
     test_data: str = "data/sim/target_test"      # labelled test split of the same rig
     variants: list = field(default_factory=lambda: ["fused", "camera_only"])   # the 2D loss needs camera input: no lidar_only
     out_dir: str = "data/adapt"
@@ -79,7 +81,10 @@ class AdaptStageConfig:
         if bad or not self.variants:
             raise ValueError(f"variants: a non-empty subset of ['fused', 'camera_only'] (the 2D loss needs "
                              f"camera evidence), got {self.variants}")
-        for k in ("target_data", "test_data", "out_dir", "metrics"):
+        paths = self.target_paths()
+        if not paths or not all(isinstance(p, str) and p for p in paths):
+            raise ValueError(f"target_data: must be a dataset path or a non-empty list of paths, got {self.target_data!r}")
+        for k in ("test_data", "out_dir", "metrics"):
             if not isinstance(getattr(self, k), str) or not getattr(self, k):
                 raise ValueError(f"{k}: must be a non-empty path, got {getattr(self, k)!r}")
         if not isinstance(self.oracle_dir, str):
@@ -88,6 +93,9 @@ class AdaptStageConfig:
             raise ValueError(f"max_test_persons: must be >= 1, got {self.max_test_persons}")
         self.adapt_config()
         self.data_config(0.2)
+
+    def target_paths(self) -> list:
+        return list(self.target_data) if isinstance(self.target_data, (list, tuple)) else [self.target_data]
 
     def adapt_config(self) -> AdaptConfig:
         return AdaptConfig(epochs=self.epochs, batch_size=self.batch_size, lr=self.lr, seed=self.seed,
@@ -150,9 +158,25 @@ def check_checkpoint(path, pose_cfg, variant: str) -> None:
 
 def adapt_data(pose_cfg, cfg: AdaptStageConfig, detector) -> tuple[list, dict]:
     """(label-free samples, counts) of `target_data`: the detector's boxes behind its background
-    model, linked to the unordered 2D detections; what run_adapt trains on."""
-    return target_samples(_open(cfg.target_data, "target_data"), detector_boxes(detector),
-                          cfg.data_config(pose_cfg.crop_enlarge), seed=cfg.seed)
+    model (a fresh one per sequence), linked to the unordered 2D detections, every sequence's
+    persons pooled, then a seeded subset of at most max_persons; what run_adapt trains on."""
+    from dataclasses import replace
+
+    from pipeline.adapt.data import seeded_subset
+
+    datasets = [_open(p, "target_data") for p in cfg.target_paths()]   # every path checked first
+    dcfg = cfg.data_config(pose_cfg.crop_enlarge)
+    if len(datasets) == 1:
+        return target_samples(datasets[0], detector_boxes(detector), dcfg, seed=cfg.seed)
+    samples, counts = [], {}
+    for ds in datasets:
+        s, c = target_samples(ds, detector_boxes(detector), replace(dcfg, max_persons=10 ** 9), seed=cfg.seed)
+        samples += s
+        for k, v in c.items():
+            counts[k] = counts.get(k, 0) + v
+    samples = seeded_subset(samples, cfg.max_persons, cfg.seed)
+    counts["used"], counts["sequences"] = len(samples), len(datasets)
+    return samples, counts
 
 
 def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> dict:

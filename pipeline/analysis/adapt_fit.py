@@ -47,8 +47,8 @@ def run(params: str, persons: list[int], epochs: list[int], variant: str = "fuse
         raise UserError(f"{pretrained}: pretrained checkpoint not found (run the pose pretrain stage)")
     with torch_threads(pose_cfg.torch_threads):
         det, _ = _detector(pose_cfg)
-        pool, _ = test_samples(_open(cfg.target_data, "target_data"), det, pose_cfg,
-                               _with(cfg, max_test_persons=10 ** 9))
+        pool = [s for path in cfg.target_paths() for s in
+                test_samples(_open(path, "target_data"), det, pose_cfg, _with(cfg, max_test_persons=10 ** 9))[0]]
         test, _ = test_samples(_open(cfg.test_data, "test_data"), det, pose_cfg, cfg)
         order = rng_for(cfg.seed, "adapt_fit_subset").permutation(len(pool))
         direct = load_estimator(pretrained)
