@@ -149,8 +149,8 @@ def test_adapt_fit_scores_the_adaptation_persons_and_the_test_persons_per_epoch(
 
     root, params = study
     r = run(str(params), persons=[2, 4], epochs=[2, 1], out_root=str(tmp_path / "fit"))
-    assert r["pool_persons"] >= 4 and set(r["runs"]) == {"2", "4"}
-    assert [row["epoch"] for row in r["runs"]["2"]] == [0, 1, 2] and len(r["runs"]["4"]) == 2
+    assert r["pool_persons"][0] >= 4 and set(r["runs"]) == {"1x2", "1x4"}
+    assert [row["epoch"] for row in r["runs"]["1x2"]] == [0, 1, 2] and len(r["runs"]["1x4"]) == 2
     for rows in r["runs"].values():
         assert rows[0]["test_mpjpe"] == r["direct_test_mpjpe"]
         assert all(row["adapt_mpjpe"] > 0 and row["test_mpjpe"] > 0 for row in rows)
@@ -159,6 +159,8 @@ def test_adapt_fit_scores_the_adaptation_persons_and_the_test_persons_per_epoch(
     assert run(str(params), persons=[2, 4], epochs=[2, 1], out_root=str(tmp_path / "fit")) == r
     with pytest.raises(Exception, match="--persons"):
         run(str(params), persons=[10 ** 6], epochs=[1], out_root=str(tmp_path / "fit"))
+    with pytest.raises(Exception, match="--sequences"):
+        run(str(params), persons=[2], epochs=[1], sequences=[3], out_root=str(tmp_path / "fit"))
 
 
 def test_target_data_may_be_several_sequences(study):

@@ -1,11 +1,11 @@
 """Does the adaptation generalise, or fit the persons it adapts on? Adapt on N target persons,
 score every epoch on those persons and on the held-out test persons.
 
-    python -m pipeline.analysis.adapt_fit --params params.yaml --persons 80 400 --epochs 8 4
+    python -m pipeline.analysis.adapt_fit --params params.yaml --sequences 1 5 --persons 80 400 --epochs 8 4
 
-For each N (with its epoch count), adapts the study's pretrained fused network (pose.out_dir) with
-the study's adaptation settings (pose.adapt) on the first N persons of a seeded draw from the
-adaptation split (pose.adapt.target_data), then after every epoch predicts (one view) both those N
+For each run (S sequences, N persons, E epochs), adapts the study's pretrained fused network
+(pose.out_dir) with the study's adaptation settings (pose.adapt) on the first N persons of a
+seeded draw from the first S adaptation sequences (pose.adapt.target_data), then after every epoch predicts (one view) both those N
 persons and the target test persons (pose.adapt.test_data) and prints / writes the MPJPE (mm) of
 each. The adaptation never reads labels (pipeline.adapt.loop reads no joints15); the adaptation
 persons' labels are read here only to score them: they are the detector's boxes matched to
@@ -31,7 +31,7 @@ def _mpjpe(joints, samples) -> float:
 
 
 def run(params: str, persons: list[int], epochs: list[int], variant: str = "fused",
-        out_root: str = "data/analysis/adapt_fit") -> dict:
+        out_root: str = "data/analysis/adapt_fit", sequences: list[int] | None = None) -> dict:
     from pipeline.adapt.loop import adapt
     from pipeline.adapt.stage import _detector, _open, load_configs, test_samples
     from pipeline.pose.predict import predict_many
@@ -42,24 +42,31 @@ def run(params: str, persons: list[int], epochs: list[int], variant: str = "fuse
     if len(epochs) not in (1, len(persons)):
         raise UserError(f"--epochs: one count, or one per --persons entry ({len(persons)}), got {len(epochs)}")
     pose_cfg, cfg = load_configs(params)
+    paths = cfg.target_paths()
+    sequences = list(sequences or [len(paths)])
+    if len(sequences) not in (1, len(persons)) or not all(1 <= k <= len(paths) for k in sequences):
+        raise UserError(f"--sequences: one count or one per --persons entry, each in 1..{len(paths)} "
+                        f"(pose.adapt.target_data), got {sequences}")
     pretrained = Path(pose_cfg.out_dir) / f"{variant}.pt"
     if not pretrained.is_file():
         raise UserError(f"{pretrained}: pretrained checkpoint not found (run the pose pretrain stage)")
     with torch_threads(pose_cfg.torch_threads):
         det, _ = _detector(pose_cfg)
-        pool = [s for path in cfg.target_paths() for s in
-                test_samples(_open(path, "target_data"), det, pose_cfg, _with(cfg, max_test_persons=10 ** 9))[0]]
+        pools = [test_samples(_open(path, "target_data"), det, pose_cfg, _with(cfg, max_test_persons=10 ** 9))[0]
+                 for path in paths[:max(sequences)]]
         test, _ = test_samples(_open(cfg.test_data, "test_data"), det, pose_cfg, cfg)
-        order = rng_for(cfg.seed, "adapt_fit_subset").permutation(len(pool))
         direct = load_estimator(pretrained)
         base = predict_many({"d": direct}, test)["d"][0]
-        result = {"variant": variant, "pool_persons": len(pool), "test_persons": len(test),
+        result = {"variant": variant, "pool_persons": [len(p) for p in pools], "test_persons": len(test),
                   "direct_test_mpjpe": _mpjpe(base, test), "runs": {}}
-        print(f"adapt_fit: {len(pool)} labelled adaptation persons, {len(test)} test persons; "
+        print(f"adapt_fit: {[len(p) for p in pools]} labelled adaptation persons, {len(test)} test persons; "
               f"direct transfer on the test persons {result['direct_test_mpjpe']} mm (one view)")
-        for n, ep in zip(persons, epochs * len(persons) if len(epochs) == 1 else epochs):
+        per = lambda v: v * len(persons) if len(v) == 1 else v   # noqa: E731
+        for n, ep, k in zip(persons, per(list(epochs)), per(sequences)):
+            pool = [s for p in pools[:k] for s in p]
             if not 1 <= n <= len(pool):
-                raise UserError(f"--persons: {n} is outside 1..{len(pool)} (the adaptation split's persons)")
+                raise UserError(f"--persons: {n} is outside 1..{len(pool)} (the first {k} sequences' persons)")
+            order = rng_for(cfg.seed, "adapt_fit_subset").permutation(len(pool))
             subset = [pool[i] for i in np.sort(order[:n])]
             rows = [{"epoch": 0, "adapt_mpjpe": _mpjpe(predict_many({"d": direct}, subset)["d"][0], subset),
                      "test_mpjpe": result["direct_test_mpjpe"]}]
@@ -73,13 +80,13 @@ def run(params: str, persons: list[int], epochs: list[int], variant: str = "fuse
                       f"on the test persons {rows[-1]['test_mpjpe']} mm", flush=True)
                 return {k: rows[-1][k] for k in ("adapt_mpjpe", "test_mpjpe")}
 
-            out = Path(out_root) / f"{variant}_{n}.pt"
+            out = Path(out_root) / f"{variant}_{k}seq_{n}.pt"
             out.parent.mkdir(parents=True, exist_ok=True)
             acfg = cfg.adapt_config()
             acfg.epochs = int(ep)
             _, hist = adapt(subset, pretrained, out, acfg, on_epoch_end=score)
             # a resumed run scored its earlier epochs before: take them from its history
-            result["runs"][str(n)] = [rows[0]] + [{"epoch": h["epoch"] + 1, "adapt_mpjpe": h.get("adapt_mpjpe"),
+            result["runs"][f"{k}x{n}"] = [rows[0]] + [{"epoch": h["epoch"] + 1, "adapt_mpjpe": h.get("adapt_mpjpe"),
                                                    "test_mpjpe": h.get("test_mpjpe")} for h in hist]
     return result
 
@@ -96,11 +103,13 @@ def main(argv=None):
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--persons", type=int, nargs="+", default=[80, 400])
+    ap.add_argument("--sequences", type=int, nargs="+", default=None,
+                    help="per run, how many of target_data's sequences to draw from (default all)")
     ap.add_argument("--epochs", type=int, nargs="+", default=[4])
     ap.add_argument("--variant", default="fused", choices=["fused", "camera_only"])
     ap.add_argument("--out", default="metrics/adapt_fit.json")
     a = ap.parse_args(argv)
-    result = run(a.params, a.persons, a.epochs, a.variant)
+    result = run(a.params, a.persons, a.epochs, a.variant, sequences=a.sequences)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(a.out, json.dumps(result, indent=2) + "\n")
     print(json.dumps(result))
