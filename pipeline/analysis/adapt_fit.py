@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -52,7 +53,7 @@ def run(params: str, persons: list[int], epochs: list[int], variant: str = "fuse
         raise UserError(f"{pretrained}: pretrained checkpoint not found (run the pose pretrain stage)")
     with torch_threads(pose_cfg.torch_threads):
         det, _ = _detector(pose_cfg)
-        pools = [test_samples(_open(path, "target_data"), det, pose_cfg, _with(cfg, max_test_persons=10 ** 9))[0]
+        pools = [test_samples(_open(path, "target_data"), det, pose_cfg, replace(cfg, max_test_persons=10 ** 9))[0]
                  for path in paths[:max(sequences)]]
         test, _ = test_samples(_open(cfg.test_data, "test_data"), det, pose_cfg, cfg)
         direct = load_estimator(pretrained)
@@ -89,12 +90,6 @@ def run(params: str, persons: list[int], epochs: list[int], variant: str = "fuse
             result["runs"][f"{k}x{n}"] = [rows[0]] + [{"epoch": h["epoch"] + 1, "adapt_mpjpe": h.get("adapt_mpjpe"),
                                                    "test_mpjpe": h.get("test_mpjpe")} for h in hist]
     return result
-
-
-def _with(cfg, **kw):
-    from dataclasses import replace
-
-    return replace(cfg, **kw)
 
 
 @cli_entry
