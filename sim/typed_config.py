@@ -13,8 +13,8 @@ a dataclass, for every section of the project (the simulator's in sim/config.py,
 - the schema's `__post_init__` and `validate()`: a ValueError / TypeError becomes one ConfigError
   line with the dotted key in front (a message that starts with `<field>:` names that field).
 
-Section-specific rules (a subsection another stage reads, a field that is a path or a list of
-paths) stay with the caller, which hands the loader a plain mapping. `read_params(path)` reads a
+Section-specific rules (a subsection another stage reads) stay with the caller, which hands the
+loader a plain mapping; `path_list` reads a field that is one path or a list of paths. `read_params(path)` reads a
 params file (params.yaml or a composed variant) as a mapping of sections for every stage. This
 module imports nothing of the project but sim.errors, so every layer can use it.
 """
@@ -184,6 +184,15 @@ def build_dataclass(cls, data, path: str = ""):
         return _construct(cls, kwargs)
     except (ValueError, TypeError) as e:
         raise _keyed(e, path) from None
+
+
+def path_list(value, key: str) -> list:
+    """A field that is one dataset path or a list of them (pose.train_data, pose.adapt.target_data)
+    as a list of paths; ValueError naming `key` when it is empty or holds a non-path."""
+    paths = list(value) if isinstance(value, (list, tuple)) else [value]
+    if not paths or not all(isinstance(p, str) and p for p in paths):
+        raise ValueError(f"{key}: must be a dataset path or a non-empty list of paths, got {value!r}")
+    return paths
 
 
 def to_plain(obj):

@@ -147,3 +147,20 @@ def test_every_stage_reads_params_through_one_reader(tmp_path, text, message):
         with pytest.raises(ConfigError) as e:
             read(p)
         assert str(e.value).startswith(f"{p}: {message}") and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("section, key, value", [
+    ("pose", "train_data", []), ("pose", "train_data", ["data/sim/train", ""]),
+    ("pose.adapt", "target_data", []), ("pose.adapt", "target_data", ["data/a", 3]),
+])
+def test_a_path_list_field_names_its_key_when_it_holds_no_path(section, key, value):
+    """pose.train_data and pose.adapt.target_data take one path or a list of paths (one reader,
+    sim.typed_config.path_list); an empty list or a non-path is one line naming the key."""
+    from pipeline.adapt.stage import AdaptStageConfig
+    from pipeline.pose.stage import PoseStageConfig
+
+    schema = {"pose": PoseStageConfig, "pose.adapt": AdaptStageConfig}[section]
+    with pytest.raises(ConfigError, match=f"^{section}.{key}: must be a dataset path or a non-empty list"):
+        schema.from_dict({key: value})
+    paths = {"train_data": "train_paths", "target_data": "target_paths"}[key]
+    assert getattr(schema.from_dict({key: "data/x"}), paths)() == ["data/x"]

@@ -45,7 +45,7 @@ from pipeline.adapt.loop import TERMS, AdaptConfig
 from pipeline.adapt.losses import AdaptLossConfig
 from sim.atomic import write_text_atomic
 from sim.errors import UserError, cli_entry
-from sim.typed_config import build_dataclass
+from sim.typed_config import build_dataclass, path_list
 
 
 @dataclass
@@ -81,9 +81,7 @@ class AdaptStageConfig:
         if bad or not self.variants:
             raise ValueError(f"variants: a non-empty subset of ['fused', 'camera_only'] (the 2D loss needs "
                              f"camera evidence), got {self.variants}")
-        paths = self.target_paths()
-        if not paths or not all(isinstance(p, str) and p for p in paths):
-            raise ValueError(f"target_data: must be a dataset path or a non-empty list of paths, got {self.target_data!r}")
+        self.target_paths()
         for k in ("test_data", "out_dir", "metrics"):
             if not isinstance(getattr(self, k), str) or not getattr(self, k):
                 raise ValueError(f"{k}: must be a non-empty path, got {getattr(self, k)!r}")
@@ -95,7 +93,7 @@ class AdaptStageConfig:
         self.data_config(0.2)
 
     def target_paths(self) -> list:
-        return list(self.target_data) if isinstance(self.target_data, (list, tuple)) else [self.target_data]
+        return path_list(self.target_data, "target_data")
 
     def adapt_config(self) -> AdaptConfig:
         return AdaptConfig(epochs=self.epochs, batch_size=self.batch_size, lr=self.lr, seed=self.seed,
@@ -166,8 +164,6 @@ def adapt_data(pose_cfg, cfg: AdaptStageConfig, detector) -> tuple[list, dict]:
 
     datasets = [_open(p, "target_data") for p in cfg.target_paths()]   # every path checked first
     dcfg = cfg.data_config(pose_cfg.crop_enlarge)
-    if len(datasets) == 1:
-        return target_samples(datasets[0], detector_boxes(detector), dcfg, seed=cfg.seed)
     samples, counts = [], {}
     for ds in datasets:
         s, c = target_samples(ds, detector_boxes(detector), replace(dcfg, max_persons=10 ** 9), seed=cfg.seed)

@@ -41,7 +41,7 @@ from pipeline.pose.volume import CubeConfig
 from pipeline.threads import torch_threads
 from sim.atomic import write_text_atomic
 from sim.config import SIM_ROOT
-from sim.typed_config import ConfigError, build_dataclass, read_params
+from sim.typed_config import ConfigError, build_dataclass, path_list, read_params
 from sim.dataset import DatasetError
 from sim.errors import cli_entry, one_line
 from sim.rng import rng_for
@@ -90,9 +90,7 @@ class PoseStageConfig:
         for k in ("max_train_persons", "max_test_persons"):
             if getattr(self, k) < 1:
                 raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)}")
-        paths = self.train_paths()
-        if not paths or not all(isinstance(p, str) and p for p in paths):
-            raise ValueError(f"train_data: must be a dataset path or a non-empty list of paths, got {self.train_data!r}")
+        self.train_paths()
         if not self.detector_match_m > 0:
             raise ValueError(f"detector_match_m: must be > 0, got {self.detector_match_m}")
         if not isinstance(self.tta_views, int) or self.tta_views < 1:
@@ -103,7 +101,7 @@ class PoseStageConfig:
             raise ValueError(f"init_dir: must be a folder of checkpoints or '' (from scratch), got {self.init_dir!r}")
 
     def train_paths(self) -> list:
-        return list(self.train_data) if isinstance(self.train_data, (list, tuple)) else [self.train_data]
+        return path_list(self.train_data, "train_data")
 
     def model_config(self, variant: str) -> PoseModelConfig:
         return PoseModelConfig(name=self.model, modality=variant, width=self.width, beta=self.beta)
