@@ -336,6 +336,8 @@ pose:
     epochs: 4
     batch_size: 8
     lr: 0.0001
+    lr_schedule: constant
+    lr_min_factor: 0.05
     seed: 0
     progress: true
     terms:
@@ -494,7 +496,11 @@ pose_runs:
   adapt_to_basketball:
     out_dir: data/pose_panoptic_scratch
     adapt:
-      target_data: data/sim/train_04
+      target_data:
+      - data/sim/train_01
+      - data/sim/train_02
+      - data/sim/train_03
+      - data/sim/train_04
       max_persons: 400
       test_data: data/sim/test
       out_dir: data/adapt_basketball

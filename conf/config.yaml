@@ -183,8 +183,11 @@ pose_runs:
   adapt_to_basketball:
     out_dir: ${paths.pose_panoptic}_scratch
     adapt:
-      target_data: ${paths.sim}/train_04
-      max_persons: 400                   # of its 600 (CPU budget), as many as the forward study adapts on
+      # four basketball sequences read without labels (40 bodies; the forward study's lesson: more
+      # bodies, not more frames of the same ones), 400 of their 2,400 persons (CPU budget, as
+      # many as the forward study adapts on)
+      target_data: ["${paths.sim}/train_01", "${paths.sim}/train_02", "${paths.sim}/train_03", "${paths.sim}/train_04"]
+      max_persons: 400
       test_data: ${paths.sim}/test
       out_dir: ${paths.adapt}_basketball
       metrics: ${paths.metrics}/adapt_basketball.json

@@ -166,3 +166,32 @@ def test_augment_changes_the_run_and_resumes(pretrained, tmp_path):
     adapt(target(), pretrained, tmp_path / "aug2.pt", dataclasses.replace(cfg, epochs=1))
     resumed, _ = adapt(target(), pretrained, tmp_path / "aug2.pt", cfg)
     assert digest(resumed.state_dict()) == digest(full.state_dict())
+
+
+def test_cosine_schedule_decays_and_resumes_mid_run(pretrained, tmp_path):
+    """pose.adapt.lr_schedule cosine: the lr falls per step over the run's epochs (the last step's
+    is the schedule's), a run interrupted after an epoch resumes to the uninterrupted weights, and
+    a checkpoint of another epoch count (another schedule) is refused."""
+    from pipeline.pose.train import load_checkpoint
+
+    cfg = AdaptConfig(**CFG, lr_schedule="cosine")
+    full, _ = adapt(target(), pretrained, tmp_path / "cos.pt", cfg)
+    const, _ = adapt(target(), pretrained, tmp_path / "const.pt", AdaptConfig(**CFG))
+    assert digest(full.state_dict()) != digest(const.state_dict())
+    steps = 3   # 5 persons, batches of 2
+    last = load_checkpoint(tmp_path / "cos.pt")["optimizer"]["param_groups"][0]["lr"]
+    assert last == pytest.approx(cfg.lr_at((1 + (steps - 1) / steps) / 2)) and last < 0.2 * cfg.lr
+
+    class Stop(Exception):
+        pass
+
+    def stop_at_second_epoch(epoch, est, bank):
+        if epoch == 1:
+            raise Stop
+
+    with pytest.raises(Stop):
+        adapt(target(), pretrained, tmp_path / "cut.pt", cfg, on_epoch_end=stop_at_second_epoch)
+    resumed, hist = adapt(target(), pretrained, tmp_path / "cut.pt", cfg)
+    assert len(hist) == 2 and digest(resumed.state_dict()) == digest(full.state_dict())
+    with pytest.raises(ValueError, match="another adaptation config"):
+        adapt(target(), pretrained, tmp_path / "cos.pt", dataclasses.replace(cfg, epochs=3))

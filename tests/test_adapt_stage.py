@@ -118,7 +118,8 @@ def test_a_run_replaces_pose_and_adapt_keys(tmp_path):
     pose, cfg = load_configs("params.yaml", run="adapt_to_basketball")
     base_pose, base = load_configs("params.yaml")
     assert pose.out_dir == "data/pose_panoptic_scratch" and base_pose.out_dir == "data/pose"
-    assert (cfg.target_data, cfg.test_data, cfg.oracle_dir) == ("data/sim/train_04", "data/sim/test", "data/pose")
+    assert cfg.target_paths() == [f"data/sim/train_0{k}" for k in (1, 2, 3, 4)]
+    assert (cfg.test_data, cfg.oracle_dir) == ("data/sim/test", "data/pose")
     assert cfg.metrics == "metrics/adapt_basketball.json" and cfg.out_dir == "data/adapt_basketball"
     assert cfg.loss == base.loss and cfg.association == base.association and cfg.epochs == base.epochs
     r = subprocess.run([sys.executable, "-m", "pipeline.adapt.stage", "evaluate", "--params", "params.yaml",

@@ -10,6 +10,8 @@ metrics: metrics/adapt.json
 epochs: 4
 batch_size: 8
 lr: 0.0001
+lr_schedule: constant                   # constant | cosine (per step over epochs, down to lr * lr_min_factor)
+lr_min_factor: 0.05
 seed: 0
 progress: true
 terms: [2d, 3d, prior]                  # ablation: any non-empty subset of 2d, 3d, prior

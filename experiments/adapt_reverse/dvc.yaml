@@ -3,7 +3,7 @@
 # Panoptic in-rig networks trained from scratch on the panoptic rig's labelled splits
 # (pose_runs.panoptic_scratch: the study's pretrain_panoptic starts from the basketball weights,
 # so it cannot be the start of an adaptation TO basketball) adapted without labels to the
-# basketball rig (a basketball training sequence read with labels=False), then scored on the
+# basketball rig (four basketball training sequences read with labels=False), then scored on the
 # basketball test split against DLT, direct transfer and the basketball in-rig oracle (the study's
 # pretrain). Parameters: pose_runs.adapt_to_basketball over the pose section; docs/adapt.md.
 vars:
@@ -34,6 +34,9 @@ stages:
       - pipeline/baselines
       - ${paths.pose_panoptic}_scratch
       - ${paths.detect}/pointpillars.pt
+      - ${paths.sim}/train_01
+      - ${paths.sim}/train_02
+      - ${paths.sim}/train_03
       - ${paths.sim}/train_04
     params:
       - params.yaml:

@@ -36,7 +36,7 @@ from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.orient import facing_source
 from pipeline.pose.predict import predict
 from pipeline.pose.samples import PersonSample, encode_batch
-from pipeline.pose.train import load_checkpoint
+from pipeline.pose.train import LR_SCHEDULES, load_checkpoint, scheduled_lr
 from pipeline.pose.volume import CubeConfig
 from pipeline.checkpoints import save_checkpoint_file
 from sim.rng import rng_for
@@ -60,6 +60,10 @@ class AdaptConfig:
     # from 8 test-time views (no gain at 8x the bank's cost) and BatchNorm statistics frozen at the
     # pretrained ones (2.6 mm worse than updating them from the target batches)
     augment: bool = True
+    # constant | cosine (per step over `epochs`, from lr down to lr * lr_min_factor; the pose
+    # training's schedule, pipeline.pose.train.scheduled_lr)
+    lr_schedule: str = "constant"
+    lr_min_factor: float = 0.05
 
     def __post_init__(self):
         if isinstance(self.loss, dict):
@@ -76,13 +80,21 @@ class AdaptConfig:
         bad = [t for t in self.terms if t not in TERMS]
         if bad or not self.terms:
             raise ValueError(f"terms: must be a non-empty subset of {list(TERMS)}, got {self.terms}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule: must be one of {list(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+        if not 0 <= self.lr_min_factor <= 1:
+            raise ValueError(f"lr_min_factor: must be in [0, 1], got {self.lr_min_factor}")
         self.loss.validate()
+
+    def lr_at(self, progress: float) -> float:
+        return scheduled_lr(self.lr, self.lr_schedule, self.lr_min_factor, progress)
 
     def fingerprint(self) -> dict:
         """What a resumed run must share with the run that wrote the checkpoint."""
         d = asdict(self)
         d.pop("progress")
-        d.pop("epochs")   # more epochs may be added to a finished run
+        if self.lr_schedule == "constant":
+            d.pop("epochs")   # more epochs may be added to a finished run (a schedule over epochs: not)
         return d
 
 
@@ -192,7 +204,10 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
         est.train()
         bar = tqdm(range(0, len(order), cfg.batch_size), desc=f"adapt {est.model_cfg.modality} "
                    f"epoch {epoch + 1}/{cfg.epochs}", disable=not cfg.progress, leave=False)
+        steps_per_epoch = len(bar)
         for b0 in bar:
+            for group in opt.param_groups:
+                group["lr"] = cfg.lr_at((epoch + steps / steps_per_epoch) / cfg.epochs)
             idx = order[b0:b0 + cfg.batch_size]
             batch = [samples[i] for i in idx]
             pseudo = bank["joints"][idx]

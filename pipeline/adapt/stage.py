@@ -60,6 +60,8 @@ class AdaptStageConfig:
     epochs: int = 4
     batch_size: int = 8
     lr: float = 1e-4
+    lr_schedule: str = "constant"   # constant | cosine (per step over epochs, down to lr * lr_min_factor)
+    lr_min_factor: float = 0.05
     seed: int = 0
     progress: bool = True
     terms: list = field(default_factory=lambda: list(TERMS))   # ablation: any non-empty subset of 2d, 3d, prior
@@ -98,7 +100,8 @@ class AdaptStageConfig:
     def adapt_config(self) -> AdaptConfig:
         return AdaptConfig(epochs=self.epochs, batch_size=self.batch_size, lr=self.lr, seed=self.seed,
                            progress=self.progress, terms=list(self.terms), loss=self.loss,
-                           augment=self.augment)
+                           augment=self.augment, lr_schedule=self.lr_schedule,
+                           lr_min_factor=self.lr_min_factor)
 
     def data_config(self, crop_enlarge: float) -> TargetDataConfig:
         return TargetDataConfig(crop_enlarge=crop_enlarge, min_points=self.min_points,

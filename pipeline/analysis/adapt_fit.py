@@ -11,11 +11,14 @@ each. The adaptation never reads labels (pipeline.adapt.loop reads no joints15);
 persons' labels are read here only to score them: they are the detector's boxes matched to
 labelled persons, as the test persons are (pipeline.adapt.stage.test_samples), so boxes on no
 person are left out of this analysis where the stage keeps them. It is the command behind
-docs/adapt.md's "How much target data". Checkpoints go to data/analysis/adapt_fit/ (resumable).
+docs/adapt.md's "How much target data". Checkpoints go to data/analysis/adapt_fit/ (resumable;
+one per adaptation config). Another config: a params file composed with overrides, e.g.
+`python -m sim.params --out /tmp/p.yaml pose.adapt.lr=3e-4`, then `--params /tmp/p.yaml`.
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -81,10 +84,13 @@ def run(params: str, persons: list[int], epochs: list[int], variant: str = "fuse
                       f"on the test persons {rows[-1]['test_mpjpe']} mm", flush=True)
                 return {k: rows[-1][k] for k in ("adapt_mpjpe", "test_mpjpe")}
 
-            out = Path(out_root) / f"{variant}_{k}seq_{n}.pt"
-            out.parent.mkdir(parents=True, exist_ok=True)
             acfg = cfg.adapt_config()
             acfg.epochs = int(ep)
+            # one checkpoint per adaptation config (a params file with another lr or loss resumes
+            # its own run, not another's): the config's fingerprint in the name
+            tag = hashlib.sha1(json.dumps(acfg.fingerprint(), sort_keys=True).encode()).hexdigest()[:8]
+            out = Path(out_root) / f"{variant}_{k}seq_{n}_{tag}.pt"
+            out.parent.mkdir(parents=True, exist_ok=True)
             _, hist = adapt(subset, pretrained, out, acfg, on_epoch_end=score)
             # a resumed run scored its earlier epochs before: take them from its history
             result["runs"][f"{k}x{n}"] = [rows[0]] + [{"epoch": h["epoch"] + 1, "adapt_mpjpe": h.get("adapt_mpjpe"),

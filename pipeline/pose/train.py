@@ -87,15 +87,20 @@ class TrainConfig:
             raise ValueError(f"lr_min_factor: must be in [0, 1], got {self.lr_min_factor}")
 
     def lr_at(self, progress: float) -> float:
-        """Learning rate at `progress` in [0, 1] of the whole run (a function of the step only, so
-        a resumed run follows the same schedule)."""
-        if self.lr_schedule == "constant":
-            return self.lr
-        low = self.lr * self.lr_min_factor
-        return low + (self.lr - low) * 0.5 * (1 + math.cos(math.pi * min(max(progress, 0.0), 1.0)))
+        return scheduled_lr(self.lr, self.lr_schedule, self.lr_min_factor, progress)
 
 
 LR_SCHEDULES = ("constant", "cosine")
+
+
+def scheduled_lr(lr: float, schedule: str, min_factor: float, progress: float) -> float:
+    """Learning rate at `progress` in [0, 1] of the whole run (a function of the step only, so
+    a resumed run follows the same schedule): constant, or cosine from lr down to lr * min_factor.
+    Shared by supervised training (TrainConfig) and adaptation (pipeline.adapt.loop.AdaptConfig)."""
+    if schedule == "constant":
+        return lr
+    low = lr * min_factor
+    return low + (lr - low) * 0.5 * (1 + math.cos(math.pi * min(max(progress, 0.0), 1.0)))
 
 
 # --- augmentation -------------------------------------------------------------------------------
