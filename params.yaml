@@ -335,8 +335,8 @@ pose:
     metrics: metrics/adapt.json
     epochs: 4
     batch_size: 8
-    lr: 0.0001
-    lr_schedule: constant
+    lr: 0.0003
+    lr_schedule: cosine
     lr_min_factor: 0.05
     seed: 0
     progress: true

@@ -40,7 +40,9 @@ def digest(state: dict) -> str:
     return h.hexdigest()
 
 
-CFG = dict(epochs=2, batch_size=2, lr=1e-3, progress=False)
+# constant lr: these tests also add epochs to a finished run (a cosine schedule spans the run's
+# epochs, so it refuses that; test_cosine_schedule_decays_and_resumes_mid_run)
+CFG = dict(epochs=2, batch_size=2, lr=1e-3, progress=False, lr_schedule="constant")
 
 
 def test_adapt_writes_checkpoint_bank_and_history(pretrained, tmp_path):
@@ -174,9 +176,9 @@ def test_cosine_schedule_decays_and_resumes_mid_run(pretrained, tmp_path):
     a checkpoint of another epoch count (another schedule) is refused."""
     from pipeline.pose.train import load_checkpoint
 
-    cfg = AdaptConfig(**CFG, lr_schedule="cosine")
+    cfg = AdaptConfig(**{**CFG, "lr_schedule": "cosine"})
     full, _ = adapt(target(), pretrained, tmp_path / "cos.pt", cfg)
-    const, _ = adapt(target(), pretrained, tmp_path / "const.pt", AdaptConfig(**CFG))
+    const, _ = adapt(target(), pretrained, tmp_path / "const.pt", AdaptConfig(**CFG))   # constant
     assert digest(full.state_dict()) != digest(const.state_dict())
     steps = 3   # 5 persons, batches of 2
     last = load_checkpoint(tmp_path / "cos.pt")["optimizer"]["param_groups"][0]["lr"]

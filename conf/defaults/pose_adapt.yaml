@@ -9,8 +9,8 @@ out_dir: data/adapt
 metrics: metrics/adapt.json
 epochs: 4
 batch_size: 8
-lr: 0.0001
-lr_schedule: constant                   # constant | cosine (per step over epochs, down to lr * lr_min_factor)
+lr: 0.0003
+lr_schedule: cosine                     # constant | cosine (per step over epochs, down to lr * lr_min_factor)
 lr_min_factor: 0.05
 seed: 0
 progress: true

@@ -48,7 +48,7 @@ TERMS = ("2d", "3d", "prior")
 class AdaptConfig:
     epochs: int = 4
     batch_size: int = 8
-    lr: float = 1e-4
+    lr: float = 3e-4
     seed: int = 0
     progress: bool = True
     terms: list = field(default_factory=lambda: list(TERMS))   # ablation: a subset of TERMS
@@ -61,8 +61,10 @@ class AdaptConfig:
     # pretrained ones (2.6 mm worse than updating them from the target batches)
     augment: bool = True
     # constant | cosine (per step over `epochs`, from lr down to lr * lr_min_factor; the pose
-    # training's schedule, pipeline.pose.train.scheduled_lr)
-    lr_schedule: str = "constant"
+    # training's schedule, pipeline.pose.train.scheduled_lr). Measured on the default study's
+    # target (pipeline.analysis.adapt_fit, fused, one view, 76 test persons; docs/adapt.md): after
+    # 4 epochs 30.9 mm at constant 1e-4, 29.7 at 3e-4 cosine; 28.2 after 12 epochs at constant 3e-4
+    lr_schedule: str = "cosine"
     lr_min_factor: float = 0.05
 
     def __post_init__(self):

@@ -59,8 +59,8 @@ class AdaptStageConfig:
     metrics: str = "metrics/adapt.json"
     epochs: int = 4
     batch_size: int = 8
-    lr: float = 1e-4
-    lr_schedule: str = "constant"   # constant | cosine (per step over epochs, down to lr * lr_min_factor)
+    lr: float = 3e-4
+    lr_schedule: str = "cosine"   # constant | cosine (per step over epochs, down to lr * lr_min_factor)
     lr_min_factor: float = 0.05
     seed: int = 0
     progress: bool = True

@@ -69,6 +69,8 @@ def main(argv=None):
     ap.add_argument("--epochs", type=int, default=6)
     ap.add_argument("--lr", type=float, default=1e-4)
     ap.add_argument("--modality", default="fused")
+    ap.add_argument("--lr-schedule", default="constant", choices=["constant", "cosine"],
+                    help="constant: the figures in docs/adapt.md (measured before the stage's default became cosine)")
     ap.add_argument("--terms", default="2d,3d,prior")
     ap.add_argument("--oracle", action="store_true", help="also train a supervised oracle on the target")
     args = ap.parse_args(argv)
@@ -103,7 +105,8 @@ def main(argv=None):
     result["target"]["dlt"] = {"mpjpe": round(mpjpe(dlt, gt), 2), "pa_mpjpe": round(pa_mpjpe(dlt, gt), 2)}
     result["target"]["direct"] = score(load_estimator(out / "pretrained.pt"), "direct")
     t1 = time.time()
-    acfg = AdaptConfig(epochs=args.epochs, lr=args.lr, terms=args.terms.split(","), progress=False)
+    acfg = AdaptConfig(epochs=args.epochs, lr=args.lr, lr_schedule=args.lr_schedule, terms=args.terms.split(","),
+                       progress=False)
     est, hist = adapt(tgt_unlabelled, out / "pretrained.pt", out / "adapted.pt", acfg, on_epoch_end=per_epoch)
     t_adapt = time.time() - t1
     result["target"]["adapted"] = score(est, "adapted")
