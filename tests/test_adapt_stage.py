@@ -63,6 +63,10 @@ def test_adapt_then_evaluate_writes_the_metrics(study):
     # the association scored against the simulator's grouping (evaluation only)
     assert m["config"]["links"] >= 1 and 0 <= m["config"].get("wrong_links", 0) <= m["config"]["links"]
     assert m["target"]["direct"]["mpjpe"] != m["target"]["adapted"]["mpjpe"]
+    # the second figure: the same persons on ground-truth-box crops (DLT reads the 2D detections only)
+    g = m["gt_boxes"]
+    assert set(g["target"]) == {"dlt", "direct", "adapted", "oracle"} and set(g["variants"]) == {"fused", "camera_only"}
+    assert g["target"]["dlt"] == m["target"]["dlt"] and all(r["mpjpe"] > 0 for r in g["target"].values())
     e = json.loads((root / "metrics" / "adapt_entropy.json").read_text())
     lam = e["fused"]["direct"]["by_lambda"]
     assert [r["kept_fraction"] for r in lam] == sorted(r["kept_fraction"] for r in lam)   # more kept as lambda grows
@@ -183,3 +187,28 @@ def test_target_data_may_be_several_sequences(study):
         AdaptStageConfig(target_data=[])
     with pytest.raises(ValueError, match="target_data"):
         AdaptStageConfig(target_data=["data/x", ""])
+
+
+def test_gt_box_twins_differ_from_the_detector_samples_by_the_crop_only(study):
+    """gt_box_samples: each evaluated person again, cropped by its own ground-truth box, with the
+    same linked 2D detections, cameras, label and order."""
+    import numpy as np
+
+    from pipeline.adapt.stage import _detector, _open, gt_box_samples, test_samples
+
+    root, params = study
+    pose, cfg = load_configs(params)
+    ds = _open(cfg.test_data, "test_data")
+    det, _ = _detector(pose)
+    samples, _ = test_samples(ds, det, pose, cfg)
+    twins = gt_box_samples(ds, samples, pose)
+    assert len(twins) == len(samples) >= 1
+    for s, t in zip(samples, twins):
+        lab = ds.frame(int(s.frame_index), labels=True)
+        box = lab.boxes[s.meta["label_index"]]
+        np.testing.assert_array_equal(t.meta["box"], box)
+        np.testing.assert_array_equal(t.det2d, s.det2d)
+        np.testing.assert_array_equal(t.joints15, s.joints15)
+        assert (t.frame_index, t.person_id) == (s.frame_index, s.person_id)
+        # the twin's points are those inside the ground-truth box
+        assert len(t.points) >= 1 and np.abs(t.points[:, :2] - box[:2]).max() < max(box[3:5]) + 0.5

@@ -60,7 +60,10 @@ def write_fixture(root: Path, ablation=True, random_rigs=True):
             "oracle": {"mpjpe": 30.01, "pa_mpjpe": 28.0, "mean_max_entropy": 2.0}}
     cam = {k: dict(v, mpjpe=v["mpjpe"] + 5) for k, v in rows.items()}
     cam["dlt"] = rows["dlt"]
+    gt = {k: {"mpjpe": v["mpjpe"] - 2, "pa_mpjpe": v["pa_mpjpe"] - 1} for k, v in rows.items()}
+    gt["dlt"] = rows["dlt"]
     (m / "adapt.json").write_text(json.dumps({"target": rows, "variants": {"fused": rows, "camera_only": cam},
+                                              "gt_boxes": {"target": gt, "variants": {"fused": gt, "camera_only": gt}},
                                               "config": {"test_persons": 3, "epochs": 2, "terms": ["2d"]}}))
     (m / "adapt_entropy.json").write_text(json.dumps({
         v: {"direct": _entropy_rows(0.5612), "adapted": _entropy_rows(0.1234),
@@ -108,9 +111,10 @@ def test_tables_hold_the_numbers_of_the_metrics_files(study):
     assert table_row(md, "paper: LiCamPose (RGB + LiDAR)")[2:5] == ["31.84 / 27.36", "", "14.44 / 11.61"]
     assert table_row(md, "ours: dlt")[2] == "44.0 / 43.7"
     assert table_row(md, "fused", "adapted")[3] == "33.3 / 30.0"
-    assert table_row(md, "fused", "adapted")[5].startswith("22.00 / 15.96")
+    assert table_row(md, "fused", "adapted")[4] == "31.3 / 29.0"     # ground-truth-box crops
+    assert table_row(md, "fused", "adapted")[6].startswith("22.00 / 15.96")
     assert table_row(md, "camera_only", "direct")[3] == "163.8 / 150.0"
-    assert table_row(md, "DLT triangulation")[3] == "56.7 / 52.2"
+    assert table_row(md, "DLT triangulation")[3:5] == ["56.7 / 52.2", "56.7 / 52.2"]
     assert "adapted / DLT 0.59 (target <= 0.6)" in md
     pp = table_row(md, "ours (4 simulated basketball test frames)")
     assert pp[1:4] == ["PointPillars", "91.2", "55.7"]

@@ -22,8 +22,10 @@ distance between the skeleton triangulated from its linked detections and the pe
 pose.detector_match_m: a box straddling two persons is scored as the one its links show), so every
 method sees the same persons and inputs: DLT triangulation, direct transfer (pretrained), adapted
 and oracle; MPJPE and PA-MPJPE (mm) to `metrics` as
-{"target": {"dlt", "direct", "adapted", "oracle"}, "variants": {...}, "config": ...}; the top-level
-entries are those of the first variant (the fused model by default). Beside it,
+{"target": {"dlt", "direct", "adapted", "oracle"}, "variants": {...}, "gt_boxes": {"target", "variants"},
+"config": ...}; the top-level entries are those of the first variant (the fused model by default);
+`gt_boxes` is the second figure: the same persons, models and 2D detections on cubes cropped by
+their ground-truth boxes instead of the detector's (gt_box_samples). Beside it,
 <metrics stem>_entropy.json: per variant, for direct and adapted, the Spearman correlation of the
 per-person maximum joint entropy with the per-person MPJPE and, per lambda, the fraction of persons
 kept and their MPJPE; and per adaptation epoch the number of pseudo-labels that passed the gate and
@@ -248,6 +250,7 @@ def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
         for s_idx, g in pairs:
             s = samples[s_idx]
             s.joints15 = np.asarray(lab.joints15[labelled[g]], np.float64)
+            s.meta["label_index"] = int(labelled[g])   # for the ground-truth-box twin (gt_box_samples)
             _count_links(s.det2d, lab.det2d[labelled[g]], counts)
             out.append(s)
     counts["matched"] = len(out)
@@ -259,6 +262,27 @@ def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
         keep = np.sort(rng_for(cfg.seed, "adapt_test_subset").choice(len(out), cfg.max_test_persons, replace=False))
         out = [out[k] for k in keep]
     return out, counts
+
+
+def gt_box_samples(ds, samples, pose_cfg) -> list:
+    """The second figure's inputs: each test sample of test_samples again, with the cube and LiDAR
+    crop of its labelled person's ground-truth box instead of the detector's, and the same linked
+    2D detections, cameras and label; so the two figures differ by the crops only (DLT, which reads
+    the 2D detections alone, is the same on both)."""
+    from sim.persons import build_person_samples
+
+    out, frames = [], {}
+    for s in samples:
+        fi = int(s.frame_index)
+        if fi not in frames:
+            frames = {fi: ds.frame(fi, labels=True)}   # samples come in frame order: one frame held
+        lab = frames[fi]
+        twin, _ = build_person_samples(list(lab.cameras), s.det2d[None], points=lab.points,
+                                       boxes=lab.boxes[[s.meta["label_index"]]], joints15=s.joints15[None],
+                                       person_ids=[s.person_id], frame_index=fi, enlarge=pose_cfg.crop_enlarge)
+        twin[0].meta = {**twin[0].meta, "views": s.meta.get("views")}
+        out.append(twin[0])
+    return out
 
 
 def linked_position(sample) -> np.ndarray:
@@ -314,9 +338,11 @@ def entropy_analysis(joints, entropy, gt, grid: int, lambdas=(1, 2, 3, 4, 5, 6, 
             "by_lambda": rows}
 
 
-def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> dict:
-    """Score DLT, direct, adapted and oracle on `test_data` (see the module docstring). `data`:
-    (samples, counts) of test_samples for this config, when the caller built them already."""
+def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_data=None) -> dict:
+    """Score DLT, direct, adapted and oracle on `test_data` (see the module docstring), on the
+    detector's crops and, as a second figure (`gt_boxes`), on the same persons' ground-truth-box
+    crops. `data`: (samples, counts) of test_samples for this config, when the caller built them
+    already; `gt_data`: their gt_box_samples then (None: no second figure)."""
     from pipeline.baselines.dlt import triangulate_joints
     from pipeline.pose.predict import predict_many
     from pipeline.pose.train import load_estimator
@@ -324,8 +350,12 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> d
 
     with torch_threads(pose_cfg.torch_threads):
         det, source = (detector, "given") if detector is not None else _detector(pose_cfg)
-        samples, counts = data if data is not None else test_samples(_open(cfg.test_data, "test_data"),
-                                                                      det, pose_cfg, cfg)
+        if data is None:
+            ds = _open(cfg.test_data, "test_data")
+            samples, counts = test_samples(ds, det, pose_cfg, cfg)
+            gt_data = gt_box_samples(ds, samples, pose_cfg)
+        else:
+            samples, counts = data
         gt = np.stack([s.joints15 for s in samples])
         dlt = np.stack([triangulate_joints(s.cameras, s.det2d) for s in samples])
         variants, analysis, persons = {}, {}, ["variant,model,person,max_entropy,mpjpe"]
@@ -357,11 +387,19 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> d
                     persons += [f"{v},{name},{i},{h:.4f},{e:.2f}" for i, (h, e) in
                                 enumerate(zip(entropy.max(-1), per_person(joints)))]
             variants[v] = rows
-        table = {"target": variants[cfg.variants[0]], "variants": variants,
+        table = {"target": variants[cfg.variants[0]], "variants": variants}
+        if gt_data is not None:
+            # the same persons, models and test-time views on ground-truth-box crops
+            gt_preds = predict_many(models, gt_data, tta_views=pose_cfg.tta_views)
+            gt_rows = {v: {"dlt": variants[v]["dlt"],
+                           **{name: _report(joints, gt) for (mv, name), (joints, _) in gt_preds.items() if mv == v}}
+                       for v in cfg.variants}
+            table["gt_boxes"] = {"target": gt_rows[cfg.variants[0]], "variants": gt_rows}
+        table.update({
                  "config": {"variant": cfg.variants[0], "test_persons": len(samples), "crops": source,
                             **counts, "epochs": cfg.epochs, "terms": list(cfg.terms),
                             "tta_views": pose_cfg.tta_views,
-                            "grid": pose_cfg.cube.grid}}
+                            "grid": pose_cfg.cube.grid}})
         Path(cfg.metrics).parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(cfg.metrics, json.dumps(table, indent=2) + "\n")
         log = Path(cfg.out_dir) / "adapt_log.json"

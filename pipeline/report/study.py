@@ -140,6 +140,15 @@ def adapted_section(d: Document, inp: Inputs, adapt):
         d.add(Note(not_run(inp.adapt, RUN["adapt"])))
         return
     variants = _adapt_variants(adapt, inp.adapt)
+    # the second figure (evaluate_target since session 10): the same persons on ground-truth-box crops
+    with_gt = "gt_boxes" in adapt
+
+    def gt_pair(v, m):
+        if not with_gt or m not in section(adapt, inp.adapt, f"gt_boxes.variants.{v}"):
+            return ["-"] if with_gt else []
+        return [pair(get(adapt, inp.adapt, f"gt_boxes.variants.{v}.{m}.mpjpe"),
+                     get(adapt, inp.adapt, f"gt_boxes.variants.{v}.{m}.pa_mpjpe"))]
+
     rows = []
     first = next(iter(variants), None)
     if first is not None and "dlt" in variants[first]:
@@ -149,7 +158,7 @@ def adapted_section(d: Document, inp: Inputs, adapt):
                           get(adapt, inp.adapt, "target.dlt.mpjpe"),
                           get(adapt, inp.adapt, f"variants.{first}.dlt.pa_mpjpe") if "variants" in adapt else
                           get(adapt, inp.adapt, "target.dlt.pa_mpjpe")),
-                     "-", f"{quoted(*p)} (paper {paper.TABLE1})"])
+                     *gt_pair(first, "dlt"), "-", f"{quoted(*p)} (paper {paper.TABLE1})"])
     refs = {("fused", "adapted"): (paper.ADAPTED["fused"][1]["panoptic"], "paper " + paper.TABLE1),
             ("camera_only", "adapted"): (paper.ADAPTED["camera_only"][1]["panoptic"], "paper " + paper.TABLE1),
             ("fused", "direct"): ((paper.SCENE["basketball"][1],), "paper, " + paper.SCENE_SOURCE + ", BasketBall rig"),
@@ -170,14 +179,17 @@ def adapted_section(d: Document, inp: Inputs, adapt):
             h = rowsv[m].get("mean_max_entropy") if isinstance(rowsv[m], dict) else None
             rows.append([v, m, training[m], pair(get(adapt, inp.adapt, key(v, m) + ".mpjpe"),
                                                  get(adapt, inp.adapt, key(v, m) + ".pa_mpjpe")),
-                         "-" if h is None else f"{number(h, f'{inp.adapt}: {key(v, m)}.mean_max_entropy'):.2f}",
+                         *gt_pair(v, m), "-" if h is None else f"{number(h, f'{inp.adapt}: {key(v, m)}.mean_max_entropy'):.2f}",
                          "-" if ref is None else f"{quoted(*ref[0])} ({ref[1]})"])
     cfg = adapt.get("config") if isinstance(adapt.get("config"), dict) else {}
-    d.add(Table(["variant", "model", "training", "ours: panoptic target rig", "mean max entropy (nats)",
+    d.add(Table(["variant", "model", "training", "ours: panoptic target rig (detector crops)",
+                 *(["ours: ground-truth-box crops"] if with_gt else []), "mean max entropy (nats)",
                  "paper: Panoptic"], rows,
                 caption=f"ours: {inp.adapt}, {cfg.get('test_persons', '?')} persons of the target test split, "
-                        "the same persons and inputs for every row; paper: pretrained on BasketBall, adapted to "
-                        "Panoptic (the same direction as ours)."))
+                        "the same persons and inputs for every row"
+                        + (" (ground-truth-box crops: the same persons and 2D detections, cubes cropped by their "
+                           "labelled boxes)" if with_gt else "")
+                        + "; paper: pretrained on BasketBall, adapted to Panoptic (the same direction as ours)."))
     fused = variants.get("fused")
     if isinstance(fused, dict) and all(m in fused for m in ("adapted", "direct", "dlt")):
         a = get(adapt, inp.adapt, key("fused", "adapted") + ".mpjpe")
