@@ -120,6 +120,8 @@ def test_tables_hold_the_numbers_of_the_metrics_files(study):
     assert pp[1:4] == ["PointPillars", "91.2", "55.7"]
     assert table_row(md, "2D only")[1:] == ["90.1 / 80.0", "84.49"]
     assert "Ordering (best first) differs from the paper's" in md
+    assert "ours span 20.1 mm MPJPE, best to worst" in md    # 90.12 - 70.0
+    assert "By PA-MPJPE, ours: 2D + prior < 2D + 3D + prior (all) < 2D + 3D < 2D only." in md
     assert table_row(md, "matched: simulated panoptic rig")[3:6] == ["23.0 / 22.7", "37", "23.15"]
     assert table_row(md, "randomised simulated rigs", "panoptic")[3] == "64.0 / 63.7"
     entropy = "## Entropy"

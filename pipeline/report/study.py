@@ -249,10 +249,11 @@ def ablation_section(d: Document, inp: Inputs, abl):
     if abl is None:
         d.add(Note(not_run(inp.adapt_ablation, RUN["adapt_ablation"])))
         return
-    rows, ours = [], {}
+    rows, ours, ours_pa = [], {}, {}
     for k, (name, ref) in paper.ABLATION.items():
         if k in abl:
             ours[k] = get(abl, inp.adapt_ablation, f"{k}.mpjpe")
+            ours_pa[k] = get(abl, inp.adapt_ablation, f"{k}.pa_mpjpe")
             cell = pair(ours[k], get(abl, inp.adapt_ablation, f"{k}.pa_mpjpe"))
         else:
             cell = "-"
@@ -263,11 +264,14 @@ def ablation_section(d: Document, inp: Inputs, abl):
         theirs = {k: paper.ABLATION[k][1] for k in ours}
         mine, ref = _rank(ours), _rank(theirs)
         names = lambda order: " < ".join(paper.ABLATION[k][0] for k in order)  # noqa: E731
+        # the spread says whether an ordering means anything at this test size
+        spread = f"ours span {max(ours.values()) - min(ours.values()):.1f} mm MPJPE, best to worst"
         if mine == ref:
-            d.add(Para(f"Ordering (best first) matches the paper's: {names(mine)}."))
+            d.add(Para(f"Ordering (best first) matches the paper's: {names(mine)} ({spread})."))
         else:
             d.add(Para(f"Ordering (best first) differs from the paper's: ours {names(mine)}; paper {names(ref)} "
-                       "(see docs/adapt.md for why)."))
+                       f"({spread}; see docs/adapt.md for why)."))
+        d.add(Para(f"By PA-MPJPE, ours: {names(_rank(ours_pa))}."))
 
 
 def scene_section(d: Document, inp: Inputs, pan, adapt, rr_pan, rr_bb, pose):
