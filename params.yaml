@@ -362,6 +362,7 @@ pose:
     max_persons: 400
     max_test_persons: 400
     oracle_dir: data/pose_panoptic
+    gt_boxes: first
 paths:
   sim: data/sim
   detect: data/detect
@@ -506,6 +507,7 @@ pose_runs:
       out_dir: data/adapt_basketball
       metrics: metrics/adapt_basketball.json
       oracle_dir: data/pose
+      gt_boxes: all
 random_rig_splits:
   random_00:
     seed: 100

@@ -192,6 +192,7 @@ pose_runs:
       out_dir: ${paths.adapt}_basketball
       metrics: ${paths.metrics}/adapt_basketball.json
       oracle_dir: ${paths.pose}
+      gt_boxes: all                      # the second figure for both variants (not in the study's budget)
 
 # The random-rig experiment's sequences (python -m sim.stage --section random_rig_splits): rig=random
 # draws each sequence's own node count, layout, cameras and LiDAR models from its seed

@@ -64,9 +64,16 @@ def test_adapt_then_evaluate_writes_the_metrics(study):
     assert m["config"]["links"] >= 1 and 0 <= m["config"].get("wrong_links", 0) <= m["config"]["links"]
     assert m["target"]["direct"]["mpjpe"] != m["target"]["adapted"]["mpjpe"]
     # the second figure: the same persons on ground-truth-box crops (DLT reads the 2D detections only)
-    g = m["gt_boxes"]
-    assert set(g["target"]) == {"dlt", "direct", "adapted", "oracle"} and set(g["variants"]) == {"fused", "camera_only"}
+    g = m["gt_boxes"]   # pose.adapt.gt_boxes: the first variant by default
+    assert set(g["target"]) == {"dlt", "direct", "adapted", "oracle"} and set(g["variants"]) == {"fused"}
     assert g["target"]["dlt"] == m["target"]["dlt"] and all(r["mpjpe"] > 0 for r in g["target"].values())
+    every = yaml.safe_load(params.read_text())
+    every["pose"]["adapt"].update(gt_boxes="all", metrics=str(root / "metrics_all" / "adapt.json"))
+    (root / "params_all.yaml").write_text(yaml.safe_dump(every))
+    main(["evaluate", "--params", str(root / "params_all.yaml")])
+    m_all = json.loads((root / "metrics_all" / "adapt.json").read_text())
+    assert set(m_all["gt_boxes"]["variants"]) == {"fused", "camera_only"} and m_all["gt_boxes"]["target"] == g["target"]
+    assert m_all["variants"] == m["variants"]     # the detector-crop figures do not depend on it
     e = json.loads((root / "metrics" / "adapt_entropy.json").read_text())
     lam = e["fused"]["direct"]["by_lambda"]
     assert [r["kept_fraction"] for r in lam] == sorted(r["kept_fraction"] for r in lam)   # more kept as lambda grows
@@ -93,6 +100,8 @@ def test_bad_config_is_one_line(study, tmp_path):
     assert r.stderr.strip().count("\n") == 0 and "pose.adapt.loss.entropy_lamda: unknown key" in r.stderr
     with pytest.raises(ValueError, match="lidar_only"):
         AdaptStageConfig(variants=["lidar_only"])
+    with pytest.raises(ValueError, match="gt_boxes: must be one of"):
+        AdaptStageConfig(gt_boxes="both")
     data = yaml.safe_load(params.read_text())
     data["pose"]["adapt"]["target_data"] = str(tmp_path / "nowhere")
     bad.write_text(yaml.safe_dump(data))

@@ -78,3 +78,26 @@ def test_tta_with_a_real_network_keeps_shapes_and_one_view_equals_plain_predicti
     assert np.array_equal(j1, plain[0]) and np.array_equal(h1, plain[1])
     empty = predict(est, [], tta_views=4)
     assert empty[0].shape == (0, 15, 3)
+
+
+@pytest.mark.parametrize("orient", ["world", "facing"])
+def test_the_first_view_of_an_averaged_pass_is_the_one_view_prediction_bit_for_bit(orient):
+    """predict_many_views: the evaluations take their one-view figure from the averaged pass's
+    first view, so it must be exactly what a one-view pass gives (per model, any mix of inputs)."""
+    from pipeline.pose.estimator import PoseEstimator
+    from pipeline.pose.predict import predict_many_views
+
+    torch.manual_seed(0)
+    cube = CubeConfig(grid=8, orient=orient)
+    ests = {m: PoseEstimator(PoseModelConfig(width=4, modality=m), cube).eval()
+            for m in ("fused", "camera_only", "lidar_only")}
+    for e in ests.values():
+        torch.nn.init.normal_(e.net.out.weight)
+    samples = [synthetic_sample(3, i, n_points=50) for i in range(5)]
+    averaged, first = predict_many_views(ests, samples, batch_size=2, tta_views=4)
+    one = predict_many(ests, samples, batch_size=2)
+    again = predict_many(ests, samples, batch_size=2, tta_views=4)
+    for m in ests:
+        assert np.array_equal(first[m][0], one[m][0]) and np.array_equal(first[m][1], one[m][1])
+        assert first[m][1].dtype == one[m][1].dtype == np.float32
+        assert np.array_equal(averaged[m][0], again[m][0]) and not np.array_equal(averaged[m][0], one[m][0])

@@ -36,3 +36,7 @@ min_points: 1                           # boxes with fewer LiDAR points are skip
 max_persons: 400                        # seeded subset of the adaptation persons (CPU budget)
 max_test_persons: 400
 oracle_dir: ''                          # <oracle_dir>/<variant>.pt: supervised in-rig checkpoints ("" = no oracle row)
+# evaluate's second figure, the test persons on ground-truth-box crops: for the first variant
+# (the headline `target`), every variant, or none; each variant costs its models one more pass
+# of the test-time views (~18 s of the default study per variant, measured)
+gt_boxes: first

@@ -25,7 +25,8 @@ and oracle; MPJPE and PA-MPJPE (mm) to `metrics` as
 {"target": {"dlt", "direct", "adapted", "oracle"}, "variants": {...}, "gt_boxes": {"target", "variants"},
 "config": ...}; the top-level entries are those of the first variant (the fused model by default);
 `gt_boxes` is the second figure: the same persons, models and 2D detections on cubes cropped by
-their ground-truth boxes instead of the detector's (gt_box_samples). Beside it,
+their ground-truth boxes instead of the detector's (gt_box_samples), for the variants `gt_boxes`
+names (the first by default). Beside it,
 <metrics stem>_entropy.json: per variant, for direct and adapted, the Spearman correlation of the
 per-person maximum joint entropy with the per-person MPJPE and, per lambda, the fraction of persons
 kept and their MPJPE; and per adaptation epoch the number of pseudo-labels that passed the gate and
@@ -48,6 +49,9 @@ from pipeline.adapt.losses import AdaptLossConfig
 from sim.atomic import write_text_atomic
 from sim.errors import UserError, cli_entry
 from sim.typed_config import build_dataclass, path_list
+
+
+GT_BOXES = ("first", "all", "none")
 
 
 @dataclass
@@ -74,6 +78,10 @@ class AdaptStageConfig:
     max_persons: int = 400       # seeded subset of the adaptation persons (CPU budget)
     max_test_persons: int = 400
     oracle_dir: str = ""   # <oracle_dir>/<variant>.pt: supervised in-rig checkpoints ("" = no oracle row)
+    # evaluate's second figure, the test persons on ground-truth-box crops: for the first variant
+    # (the headline `target`), every variant, or none; each variant costs its models one more pass
+    # of the test-time views (~18 s of the default study per variant, measured)
+    gt_boxes: str = "first"
 
     def __post_init__(self):
         self.validate()
@@ -91,6 +99,8 @@ class AdaptStageConfig:
                 raise ValueError(f"{k}: must be a non-empty path, got {getattr(self, k)!r}")
         if not isinstance(self.oracle_dir, str):
             raise ValueError(f"oracle_dir: must be a path or '' (no oracle), got {self.oracle_dir!r}")
+        if self.gt_boxes not in GT_BOXES:
+            raise ValueError(f"gt_boxes: must be one of {list(GT_BOXES)}, got {self.gt_boxes!r}")
         if self.max_test_persons < 1:
             raise ValueError(f"max_test_persons: must be >= 1, got {self.max_test_persons}")
         self.adapt_config()
@@ -353,7 +363,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
         if data is None:
             ds = _open(cfg.test_data, "test_data")
             samples, counts = test_samples(ds, det, pose_cfg, cfg)
-            gt_data = gt_box_samples(ds, samples, pose_cfg)
+            gt_data = gt_box_samples(ds, samples, pose_cfg) if cfg.gt_boxes != "none" else None
         else:
             samples, counts = data
         gt = np.stack([s.joints15 for s in samples])
@@ -390,10 +400,12 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
         table = {"target": variants[cfg.variants[0]], "variants": variants}
         if gt_data is not None:
             # the same persons, models and test-time views on ground-truth-box crops
-            gt_preds = predict_many(models, gt_data, tta_views=pose_cfg.tta_views)
+            gt_variants = cfg.variants[:1] if cfg.gt_boxes == "first" else cfg.variants
+            gt_preds = predict_many({k: m for k, m in models.items() if k[0] in gt_variants}, gt_data,
+                                    tta_views=pose_cfg.tta_views)
             gt_rows = {v: {"dlt": variants[v]["dlt"],
                            **{name: _report(joints, gt) for (mv, name), (joints, _) in gt_preds.items() if mv == v}}
-                       for v in cfg.variants}
+                       for v in gt_variants}
             table["gt_boxes"] = {"target": gt_rows[cfg.variants[0]], "variants": gt_rows}
         table.update({
                  "config": {"variant": cfg.variants[0], "test_persons": len(samples), "crops": source,

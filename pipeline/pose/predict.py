@@ -56,6 +56,14 @@ def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int 
                  tta_views: int = 1) -> dict:
     """{name: (joints (N, K, 3) world metres, entropy (N, K))} for several estimators sharing one
     cube config: each batch (and TTA view) is encoded once, with the inputs any of them needs."""
+    return predict_many_views(estimators, samples, batch_size, tta_views)[0]
+
+
+def predict_many_views(estimators: dict, samples: list[PersonSample], batch_size: int = 16,
+                       tta_views: int = 1) -> tuple[dict, dict]:
+    """(the tta_views average, the first view alone), each as predict_many's. The first view is
+    the plain one, so it equals predict_many(..., tta_views=1) bit for bit: evaluations report the
+    one-view figure beside the averaged one without a second pass (tested)."""
     ests = list(estimators.values())
     cube = ests[0].cube_cfg
     if any(e.cube_cfg != cube for e in ests):
@@ -63,15 +71,18 @@ def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int 
     groups = facing_groups(cube, {k: e.uses_camera for k, e in estimators.items()})
     if len(groups) > 1:
         # models whose facings come from different inputs are turned differently: their own views
-        out = {}
+        out, first = {}, {}
         for group in groups:
-            out.update(predict_many({k: estimators[k] for k in group}, samples, batch_size, tta_views))
-        return {k: out[k] for k in estimators}
+            o, f = predict_many_views({k: estimators[k] for k in group}, samples, batch_size, tta_views)
+            out.update(o)
+            first.update(f)
+        return {k: out[k] for k in estimators}, {k: first[k] for k in estimators}
     lidar = any(e.uses_lidar for e in ests)
     camera = any(e.uses_camera for e in ests)
     K = ests[0].model_cfg.num_joints
     views = tta_transforms(tta_views)
     out = {k: ([], []) for k in estimators}
+    first = {k: ([], []) for k in estimators}
     with torch.no_grad():
         for b in range(0, len(samples), batch_size):
             batch = samples[b:b + batch_size]
@@ -79,7 +90,7 @@ def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int 
             pivots = np.stack([np.asarray(s.center, np.float64) for s in batch])[:, None, :]
             # per sample: world axes -> the views' own angles; cube.orient facing -> around the facing
             angles = view_angles(batch, cube, len(views), facing_source(camera))
-            for (_, shift), view_angle in zip(views, angles):
+            for view, ((_, shift), view_angle) in enumerate(zip(views, angles)):
                 t = encode_batch([_view(s, a, shift * cube.spacing) for s, a in zip(batch, view_angle)],
                                  cube, lidar=lidar, camera=camera, num_joints=K)
                 Rz = np.stack([rotation_z(a) for a in view_angle])
@@ -89,12 +100,17 @@ def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int 
                     back = (j.numpy().astype(np.float64) - pivots) @ Rz + pivots
                     sums[name][0][:] += back
                     sums[name][1][:] += h.numpy()
+                    if view == 0:   # what a one-view pass computes: 0 + back, divided by 1
+                        first[name][0].append(np.zeros_like(back) + back)
+                        first[name][1].append((np.zeros(h.shape) + h.numpy()).astype(np.float32))
             for name in estimators:
                 out[name][0].append(sums[name][0] / len(views))
                 out[name][1].append((sums[name][1] / len(views)).astype(np.float32))
     if not samples:
-        return {k: (np.zeros((0, K, 3)), np.zeros((0, K), np.float32)) for k in estimators}
-    return {k: (np.concatenate(j), np.concatenate(h)) for k, (j, h) in out.items()}
+        empty = {k: (np.zeros((0, K, 3)), np.zeros((0, K), np.float32)) for k in estimators}
+        return empty, dict(empty)
+    join = lambda d: {k: (np.concatenate(j), np.concatenate(h)) for k, (j, h) in d.items()}   # noqa: E731
+    return join(out), join(first)
 
 
 def predict(estimator, samples: list[PersonSample], batch_size: int = 16, tta_views: int = 1):

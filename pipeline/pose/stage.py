@@ -34,7 +34,7 @@ from pipeline.cli import check_output_path
 from pipeline.detect.track import match_boxes
 from pipeline.metrics import pose_report
 from pipeline.pose.nets import MODALITIES, PoseModelConfig
-from pipeline.pose.predict import predict_many
+from pipeline.pose.predict import predict_many_views
 from pipeline.pose.samples import PersonSample, samples_from_frame
 from pipeline.pose.train import AugmentConfig, TrainConfig, fit_many, load_estimator
 from pipeline.pose.volume import CubeConfig
@@ -276,8 +276,8 @@ def _evaluate(cfg: PoseStageConfig, ds) -> dict:
                                   cfg.crop_enlarge, "pose_test_crops")
     gt = np.stack([s.joints15 for s in samples])
     results, per_joint = {}, []
-    predictions = predict_many(estimators, samples, tta_views=cfg.tta_views)
-    single = predict_many(estimators, samples) if cfg.tta_views > 1 else predictions
+    # the one-view figure is the averaged pass's first view (no second pass)
+    predictions, single = predict_many_views(estimators, samples, tta_views=cfg.tta_views)
     for variant in cfg.variants:
         pred, ent = predictions[variant]
         rep = pose_report(pred, gt)

@@ -143,9 +143,11 @@ def adapted_section(d: Document, inp: Inputs, adapt):
     # the second figure (evaluate_target since session 10): the same persons on ground-truth-box crops
     with_gt = "gt_boxes" in adapt
 
-    def gt_pair(v, m):
-        if not with_gt or m not in section(adapt, inp.adapt, f"gt_boxes.variants.{v}"):
-            return ["-"] if with_gt else []
+    def gt_pair(v, m):   # evaluate_target writes it for the first variant by default (pose.adapt.gt_boxes)
+        if not with_gt:
+            return []
+        if m not in section(adapt, inp.adapt, "gt_boxes.variants").get(v, {}):
+            return ["-"]
         return [pair(get(adapt, inp.adapt, f"gt_boxes.variants.{v}.{m}.mpjpe"),
                      get(adapt, inp.adapt, f"gt_boxes.variants.{v}.{m}.pa_mpjpe"))]
 
