@@ -486,6 +486,14 @@ pose_runs:
     out_dir: data/pose_random_rigs
     metrics: metrics/pose_random_rigs_basketball.json
     per_joint_csv: metrics/pose_random_rigs_basketball_per_joint.csv
+  adapt_random_rigs_to_panoptic:
+    variants:
+    - fused
+    - camera_only
+    out_dir: data/pose_random_rigs
+    adapt:
+      out_dir: data/adapt_random_rigs
+      metrics: metrics/adapt_random_rigs.json
   panoptic_scratch:
     train_data:
     - data/sim/target_train

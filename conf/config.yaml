@@ -168,6 +168,15 @@ pose_runs:
     out_dir: ${paths.pose_random_rigs}
     metrics: ${paths.metrics}/pose_random_rigs_basketball.json
     per_joint_csv: ${paths.metrics}/pose_random_rigs_basketball_per_joint.csv
+  # Experiment "randomised-rig pretraining + adaptation" (experiments/random_rigs/dvc.yaml, not
+  # part of the default `dvc repro`): the random_rigs networks adapted to the panoptic rig with the
+  # study's pose.adapt (same target sequences, test split and oracle), into their own folder
+  adapt_random_rigs_to_panoptic:
+    variants: [fused, camera_only]
+    out_dir: ${paths.pose_random_rigs}
+    adapt:
+      out_dir: ${paths.adapt}_random_rigs
+      metrics: ${paths.metrics}/adapt_random_rigs.json
   # Experiment "adaptation the other way round" (experiments/adapt_reverse/dvc.yaml, not part of
   # the default `dvc repro`; `python -m pipeline.adapt.stage adapt|evaluate --run NAME`): panoptic
   # in-rig networks adapted to the basketball rig from a basketball sequence read without labels,

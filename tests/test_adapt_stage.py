@@ -135,6 +135,11 @@ def test_a_run_replaces_pose_and_adapt_keys(tmp_path):
     assert (cfg.test_data, cfg.oracle_dir) == ("data/sim/test", "data/pose")
     assert cfg.metrics == "metrics/adapt_basketball.json" and cfg.out_dir == "data/adapt_basketball"
     assert cfg.loss == base.loss and cfg.association == base.association and cfg.epochs == base.epochs
+    # the random-rig networks adapted like the study's: its target, test split and oracle, own outputs
+    pose, cfg = load_configs("params.yaml", run="adapt_random_rigs_to_panoptic")
+    assert pose.out_dir == "data/pose_random_rigs" and cfg.out_dir == "data/adapt_random_rigs"
+    assert (cfg.target_paths(), cfg.test_data, cfg.oracle_dir) == (base.target_paths(), base.test_data, base.oracle_dir)
+    assert cfg.metrics == "metrics/adapt_random_rigs.json" and cfg.out_dir != base.out_dir
     r = subprocess.run([sys.executable, "-m", "pipeline.adapt.stage", "evaluate", "--params", "params.yaml",
                         "--run", "nosuch"], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "pose_runs.nosuch: no such run" in r.stderr
@@ -221,3 +226,18 @@ def test_gt_box_twins_differ_from_the_detector_samples_by_the_crop_only(study):
         assert (t.frame_index, t.person_id) == (s.frame_index, s.person_id)
         # the twin's points are those inside the ground-truth box
         assert len(t.points) >= 1 and np.abs(t.points[:, :2] - box[:2]).max() < max(box[3:5]) + 0.5
+
+
+def test_label_free_crops_pairs_the_two_test_paths(study):
+    """pipeline.analysis.label_free_crops: the evaluate_target samples and the pose stage's
+    box-centre-matched samples of the same persons, compared pair by pair."""
+    from pipeline.analysis.label_free_crops import run
+
+    root, params = study
+    r = run(str(params))
+    assert 1 <= r["pairs"] <= min(r["label_free_persons"], r["box_centre_persons"])
+    assert 0 <= r["pairs_cube_centre_differs"] == len(r["cube_centre_shift_m"]) <= r["pairs"]
+    m = r["mpjpe_one_view"]
+    assert m["label_free"] > 0 and m["box_centre"] > 0
+    if r["pairs_cube_centre_differs"] == 0:   # same crops and detections: the same prediction
+        assert r["pairs_det2d_differs"] > 0 or m["label_free"] == m["box_centre"]

@@ -104,3 +104,57 @@ stages:
           cache: false
       - ${paths.metrics}/pose_random_rigs_basketball.json:
           cache: false
+
+  # The random-rig networks adapted without labels to the panoptic rig exactly as the default
+  # study adapts the basketball ones (pose_runs.adapt_random_rigs_to_panoptic: the study's
+  # pose.adapt with its own out_dir and metrics), scored on the study's target test split
+  # against the same DLT and oracle: does label-free adaptation add to randomised-rig pretraining?
+  adapt_random_rigs:
+    wdir: ../..
+    cmd: python -m pipeline.adapt.stage adapt --params params.yaml --run adapt_random_rigs_to_panoptic
+    deps:
+      - pipeline/adapt
+      - pipeline/pose
+      - pipeline/baselines
+      - ${paths.pose_random_rigs}
+      - ${paths.detect}/pointpillars.pt
+      - ${paths.sim}/target_adapt
+      - ${paths.sim}/target_adapt_01
+      - ${paths.sim}/target_adapt_02
+      - ${paths.sim}/target_adapt_03
+      - ${paths.sim}/target_adapt_04
+    params:
+      - params.yaml:
+          - pose
+          - pose_runs.adapt_random_rigs_to_panoptic
+    outs:
+      - ${paths.adapt}_random_rigs
+
+  evaluate_adapt_random_rigs:
+    wdir: ../..
+    cmd: python -m pipeline.adapt.stage evaluate --params params.yaml --run adapt_random_rigs_to_panoptic
+    deps:
+      - pipeline/adapt
+      - pipeline/pose
+      - pipeline/baselines
+      - pipeline/metrics.py
+      - ${paths.pose_random_rigs}
+      - ${paths.adapt}_random_rigs
+      - ${paths.pose_panoptic}
+      - ${paths.detect}/pointpillars.pt
+      - ${paths.sim}/target_test
+    params:
+      - params.yaml:
+          - pose
+          - pose_runs.adapt_random_rigs_to_panoptic
+    metrics:
+      - ${paths.metrics}/adapt_random_rigs.json:
+          cache: false
+      - ${paths.metrics}/adapt_random_rigs_entropy.json:
+          cache: false
+    plots:
+      - ${paths.metrics}/adapt_random_rigs_epochs.csv:
+          cache: false
+          x: epoch
+          y: test_mpjpe
+          template: linear
