@@ -358,6 +358,8 @@ pose:
       max_anchors: 256
       min_keypoints: 4
       refine_passes: 2
+      place_by_skeleton: true
+      place_margin_m: 0.05
     min_points: 1
     max_persons: 400
     max_test_persons: 400

@@ -119,3 +119,31 @@ def test_a_view_linked_to_the_wrong_person_is_relinked_by_the_triangulated_skele
     assert (link[:, 1] == [1, 0]).all()
     with pytest.raises(ValueError, match="refine_passes"):
         AssociationConfig(refine_passes=-1)
+
+
+def test_a_consistent_swap_of_two_neighbours_boxes_is_undone_by_their_skeletons():
+    """place_by_skeleton: every view links person A's detections to B's box and B's to A's (no
+    per-view step can see it); the groups move back to the boxes their skeletons stand in. A right
+    assignment, or one that would gain less than the margin, is left alone."""
+    from pipeline.adapt.association import place_by_skeleton
+
+    joints, points, boxes, cams, det, rng = scene(n=4)
+    link = np.tile(np.arange(4)[:, None], (1, len(cams)))
+    same_det, same_link = place_by_skeleton(boxes, cams, det, link)
+    assert np.array_equal(same_link, link) and np.array_equal(same_det, det, equal_nan=True)
+    swap = [1, 0, 2, 3]
+    fixed_det, fixed_link = place_by_skeleton(boxes, cams, det[swap], link[swap])
+    assert np.array_equal(fixed_det, det, equal_nan=True) and np.array_equal(fixed_link, link)
+    # a box that holds no link can take a group whose skeleton stands in it
+    lonely = det.copy()
+    lonely[3], lonely[2] = det[2], np.nan
+    lonely[2, ..., 2] = 0.0
+    lonely_link = link.copy()
+    lonely_link[3], lonely_link[2] = link[2], -1
+    moved_det, moved_link = place_by_skeleton(boxes, cams, lonely, lonely_link)
+    assert np.array_equal(moved_det[2], det[2]) and (moved_link[3] == -1).all()
+    # the margin: the swap above gains metres, so a margin larger than that keeps it
+    kept, _ = place_by_skeleton(boxes, cams, det[swap], link[swap], margin_m=100.0)
+    assert np.array_equal(kept, det[swap], equal_nan=True)
+    with pytest.raises(ValueError, match="place_margin_m"):
+        AssociationConfig(place_margin_m=-1)

@@ -32,6 +32,13 @@ association:
   # views (leave-one-out), `refine_passes` times: two persons side by side have overlapping LiDAR
   # crops, so the anchor cost alone swaps their detections in ~10 % of the panoptic rig's views
   refine_passes: 2
+  # then move each person's linked detections to the box its skeleton (triangulated from them)
+  # stands in, when boxes and skeletons assign more closely that way (by more than place_margin_m
+  # in all): two persons side by side can have their boxes swapped consistently in every view
+  # (no link is then wrong, but each person's cube is the other's); measured on the panoptic
+  # target test split: 2 of 75 persons in a box 0.44 m off (docs/adapt.md)
+  place_by_skeleton: true
+  place_margin_m: 0.05
 min_points: 1                           # boxes with fewer LiDAR points are skipped (counted)
 max_persons: 400                        # seeded subset of the adaptation persons (CPU budget)
 max_test_persons: 400

@@ -15,7 +15,10 @@ and a false positive is linked to no box. Then, with three or more views, each v
 (`refine_passes` times) by the cost of its detections against the reprojection of each person's
 skeleton triangulated from the person's other linked views (leave-one-out DLT): the anchors tell
 people apart by where their points are, the skeletons by where their joints are, which separates
-two persons standing side by side whose crops overlap.
+two persons standing side by side whose crops overlap. Last (`place_by_skeleton`), each box's
+group of linked detections moves to the box its triangulated skeleton stands in, when that
+assigns boxes and skeletons more closely: it undoes a swap of two neighbours' boxes that is
+consistent over all views, which the per-view steps cannot see.
 """
 from __future__ import annotations
 
@@ -39,6 +42,13 @@ class AssociationConfig:
     # views (leave-one-out), `refine_passes` times: two persons side by side have overlapping LiDAR
     # crops, so the anchor cost alone swaps their detections in ~10 % of the panoptic rig's views
     refine_passes: int = 2
+    # then move each person's linked detections to the box its skeleton (triangulated from them)
+    # stands in, when boxes and skeletons assign more closely that way (by more than place_margin_m
+    # in all): two persons side by side can have their boxes swapped consistently in every view
+    # (no link is then wrong, but each person's cube is the other's); measured on the panoptic
+    # target test split: 2 of 75 persons in a box 0.44 m off (docs/adapt.md)
+    place_by_skeleton: bool = True
+    place_margin_m: float = 0.05
 
     def __post_init__(self):
         self.validate()
@@ -48,6 +58,8 @@ class AssociationConfig:
             raise ValueError(f"max_cost: must be > 0, got {self.max_cost}")
         if not (isinstance(self.refine_passes, int) and self.refine_passes >= 0):
             raise ValueError(f"refine_passes: must be an integer >= 0, got {self.refine_passes!r}")
+        if not self.place_margin_m >= 0:
+            raise ValueError(f"place_margin_m: must be >= 0, got {self.place_margin_m}")
         for k in ("min_points", "max_anchors", "min_keypoints"):
             if getattr(self, k) < 1:
                 raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)}")
@@ -133,7 +145,52 @@ def associate(boxes, crops_points, cameras: list[Camera], detections_per_view,
                 link[p, v] = d
         gates[v] = gate
     refine_links(boxes, cameras, views, det2d, link, gates, cfg)
+    if cfg.place_by_skeleton:
+        det2d, link = place_by_skeleton(boxes, cameras, det2d, link, cfg.place_margin_m)
     return det2d, link
+
+
+def skeleton_positions(cameras, det2d, link) -> np.ndarray:
+    """(P, 2) bird's-eye centre of each box's skeleton triangulated (DLT, undistorted) from its
+    linked detections; NaN where fewer than two views are linked or fewer than three joints come
+    out."""
+    from pipeline.baselines.dlt import triangulate_joints
+
+    pos = np.full((len(det2d), 2), np.nan)
+    for p in range(len(det2d)):
+        if int((link[p] >= 0).sum()) < 2:
+            continue
+        X = triangulate_joints(cameras, det2d[p])
+        X = X[np.isfinite(X).all(1)]
+        if len(X) >= 3:
+            pos[p] = X.mean(0)[:2]
+    return pos
+
+
+def place_by_skeleton(boxes, cameras, det2d, link, margin_m: float = 0.05):
+    """(det2d, link) with each box's group of linked detections moved to the box its skeleton
+    stands in: the groups with a skeleton (skeleton_positions) and the boxes that hold them or no
+    link at all are assigned one to one by the bird's-eye distance from skeleton to box centre
+    (Hungarian), and the new assignment is taken only when it is shorter in all by more than
+    `margin_m`. Boxes left without a group get no detections."""
+    boxes = np.asarray(boxes, np.float64).reshape(-1, 7)
+    pos = skeleton_positions(cameras, det2d, link)
+    groups = np.isfinite(pos).all(1).nonzero()[0]
+    free = (link < 0).all(1).nonzero()[0]
+    targets = np.concatenate([groups, free])
+    if len(groups) < 2 and not (len(groups) and len(free)):
+        return det2d, link
+    cost = np.linalg.norm(pos[groups][:, None] - boxes[targets][None, :, :2], axis=-1)   # (G, T)
+    rows, cols = linear_sum_assignment(cost)
+    now = float(np.linalg.norm(pos[groups] - boxes[groups, :2], axis=-1).sum())
+    if not cost[rows, cols].sum() < now - margin_m or np.array_equal(targets[cols], groups[rows]):
+        return det2d, link
+    new_det2d, new_link = det2d.copy(), link.copy()
+    new_det2d[groups], new_link[groups] = np.nan, -1
+    new_det2d[groups, ..., 2] = 0.0
+    new_det2d[targets[cols]] = det2d[groups[rows]]
+    new_link[targets[cols]] = link[groups[rows]]
+    return new_det2d, new_link
 
 
 def refine_links(boxes, cameras, views, det2d, link, gates: dict, cfg: AssociationConfig) -> None:
