@@ -101,3 +101,31 @@ def test_the_first_view_of_an_averaged_pass_is_the_one_view_prediction_bit_for_b
         assert np.array_equal(first[m][0], one[m][0]) and np.array_equal(first[m][1], one[m][1])
         assert first[m][1].dtype == one[m][1].dtype == np.float32
         assert np.array_equal(averaged[m][0], again[m][0]) and not np.array_equal(averaged[m][0], one[m][0])
+
+
+def test_cached_encodings_give_the_same_predictions_and_skip_the_encoding(monkeypatch):
+    """predict_many_views(encodings=...): the adaptation's bank refresh keeps the samples' encoded
+    inputs between calls; the predictions are bit-identical and later calls encode nothing."""
+    import pipeline.pose.predict as predict_module
+    from pipeline.pose.estimator import PoseEstimator
+    from pipeline.pose.predict import predict_many_views
+
+    torch.manual_seed(0)
+    est = PoseEstimator(PoseModelConfig(width=4), CubeConfig(grid=8, orient="facing")).eval()
+    torch.nn.init.normal_(est.net.out.weight)
+    samples = [synthetic_sample(3, i, n_points=50) for i in range(5)]
+    plain = predict_many({"m": est}, samples, batch_size=2)["m"]
+    cache = {}
+    first = predict_many_views({"m": est}, samples, batch_size=2, encodings=cache)[0]["m"]
+    calls = []
+    real = predict_module.encode_batch
+    monkeypatch.setattr(predict_module, "encode_batch", lambda *a, **k: calls.append(1) or real(*a, **k))
+    with torch.no_grad():
+        torch.nn.init.normal_(est.net.out.weight)     # the network moves, the inputs do not
+    again = predict_many_views({"m": est}, samples, batch_size=2, encodings=cache)[0]["m"]
+    assert not calls and len(cache) == 3    # 5 samples in batches of 2
+    fresh = predict_many({"m": est}, samples, batch_size=2)["m"]
+    assert len(calls) == 3                  # without the cache: every batch encoded
+    assert np.array_equal(first[0], plain[0]) and np.array_equal(first[1], plain[1])
+    assert np.array_equal(again[0], fresh[0]) and np.array_equal(again[1], fresh[1])
+    assert not np.array_equal(again[0], first[0])

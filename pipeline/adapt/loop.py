@@ -113,9 +113,14 @@ def _sample_keys(samples: Sequence[PersonSample]) -> list[list[int]]:
     return [[int(s.frame_index), int(s.person_id)] for s in samples]
 
 
-def pseudo_labels(estimator: PoseEstimator, samples: Sequence[PersonSample], batch_size: int = 16):
-    """The bank entries: joints (N, K, 3) and maximum joint entropy (N,) of every sample."""
-    joints, entropy = predict(estimator, list(samples), batch_size=batch_size)
+def pseudo_labels(estimator: PoseEstimator, samples: Sequence[PersonSample], batch_size: int = 16,
+                  encodings: dict | None = None):
+    """The bank entries: joints (N, K, 3) and maximum joint entropy (N,) of every sample.
+    `encodings`: kept by the caller between refreshes of the same samples (predict_many_views)."""
+    from pipeline.pose.predict import predict_many_views
+
+    joints, entropy = predict_many_views({"m": estimator}, list(samples), batch_size,
+                                         encodings=encodings)[0]["m"]
     return joints.astype(np.float32), entropy.max(-1).astype(np.float32)
 
 
@@ -181,6 +186,9 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
     grid = est.cube_cfg.grid
     lam = entropy_threshold(cfg.loss.entropy_lambda, grid)
     start, history = 0, []
+    # the samples' plain-view inputs, encoded once for every refresh of the bank (its cost is the
+    # encoding; ~2 MB a person at 32^3, freed when the run ends)
+    plain_views: dict = {}
     if out_path.exists():
         ck = load_checkpoint(out_path)
         if ck.get("adapt_cfg") != cfg.fingerprint():
@@ -194,7 +202,7 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
         start, history = int(ck["epoch"]) + 1, list(ck["history"])
         bank = {"joints": ck["bank_joints"].numpy(), "entropy": ck["bank_entropy"].numpy()}
     else:
-        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples)))
+        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples, encodings=plain_views)))
     lidar, camera = est.uses_lidar, est.uses_camera
     K = est.model_cfg.num_joints
     from tqdm import tqdm
@@ -229,7 +237,7 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
                 sums[k] = sums.get(k, 0.0) + v
             steps += 1
             bar.set_postfix(loss=f"{sums['total'] / steps:.3f}")
-        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples)))
+        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples, encodings=plain_views)))
         entry = {"epoch": epoch, "kept_pseudo_labels": kept, "persons": len(samples),
                  **{k: v / max(steps, 1) for k, v in sums.items() if k != "gated"},
                  "mean_max_entropy": float(bank["entropy"].mean())}

@@ -60,10 +60,15 @@ def predict_many(estimators: dict, samples: list[PersonSample], batch_size: int 
 
 
 def predict_many_views(estimators: dict, samples: list[PersonSample], batch_size: int = 16,
-                       tta_views: int = 1) -> tuple[dict, dict]:
+                       tta_views: int = 1, encodings: dict | None = None) -> tuple[dict, dict]:
     """(the tta_views average, the first view alone), each as predict_many's. The first view is
     the plain one, so it equals predict_many(..., tta_views=1) bit for bit: evaluations report the
-    one-view figure beside the averaged one without a second pass (tested)."""
+    one-view figure beside the averaged one without a second pass (tested).
+
+    `encodings`: a dict the caller keeps between calls on the same samples, batch size and kinds
+    of estimator (the adaptation's pseudo-label bank, refreshed every epoch): each batch's encoded
+    inputs are stored in it on the first call and reused after, so later calls run the networks
+    only (the encoding is most of a prediction's cost on CPU; the results are bit-identical)."""
     ests = list(estimators.values())
     cube = ests[0].cube_cfg
     if any(e.cube_cfg != cube for e in ests):
@@ -73,7 +78,8 @@ def predict_many_views(estimators: dict, samples: list[PersonSample], batch_size
         # models whose facings come from different inputs are turned differently: their own views
         out, first = {}, {}
         for group in groups:
-            o, f = predict_many_views({k: estimators[k] for k in group}, samples, batch_size, tta_views)
+            cache = None if encodings is None else encodings.setdefault(tuple(sorted(group)), {})
+            o, f = predict_many_views({k: estimators[k] for k in group}, samples, batch_size, tta_views, cache)
             out.update(o)
             first.update(f)
         return {k: out[k] for k in estimators}, {k: first[k] for k in estimators}
@@ -91,8 +97,13 @@ def predict_many_views(estimators: dict, samples: list[PersonSample], batch_size
             # per sample: world axes -> the views' own angles; cube.orient facing -> around the facing
             angles = view_angles(batch, cube, len(views), facing_source(camera))
             for view, ((_, shift), view_angle) in enumerate(zip(views, angles)):
-                t = encode_batch([_view(s, a, shift * cube.spacing) for s, a in zip(batch, view_angle)],
-                                 cube, lidar=lidar, camera=camera, num_joints=K)
+                key = (b, view, len(samples), batch_size, lidar, camera)
+                t = None if encodings is None else encodings.get(key)
+                if t is None:
+                    t = encode_batch([_view(s, a, shift * cube.spacing) for s, a in zip(batch, view_angle)],
+                                     cube, lidar=lidar, camera=camera, num_joints=K)
+                    if encodings is not None:
+                        encodings[key] = {k: t[k] for k in ("occupancy", "heatmaps", "center")}
                 Rz = np.stack([rotation_z(a) for a in view_angle])
                 for name, est in estimators.items():
                     j, h = est.eval()(t["occupancy"], t["heatmaps"], t["center"])
