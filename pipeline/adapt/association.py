@@ -150,20 +150,23 @@ def associate(boxes, crops_points, cameras: list[Camera], detections_per_view,
     return det2d, link
 
 
-def skeleton_positions(cameras, det2d, link) -> np.ndarray:
-    """(P, 2) bird's-eye centre of each box's skeleton triangulated (DLT, undistorted) from its
-    linked detections; NaN where fewer than two views are linked or fewer than three joints come
-    out."""
+def skeleton_position(cameras, det2d) -> np.ndarray:
+    """(2,) bird's-eye centre of the skeleton triangulated (DLT, undistorted) from one person's
+    2D detections (V, K, 3); NaN where fewer than three joints come out."""
     from pipeline.baselines.dlt import triangulate_joints
 
+    X = triangulate_joints(cameras, det2d)
+    X = X[np.isfinite(X).all(1)]
+    return X.mean(0)[:2] if len(X) >= 3 else np.full(2, np.nan)
+
+
+def skeleton_positions(cameras, det2d, link) -> np.ndarray:
+    """(P, 2) skeleton_position of each box's linked detections; NaN where fewer than two views
+    are linked."""
     pos = np.full((len(det2d), 2), np.nan)
     for p in range(len(det2d)):
-        if int((link[p] >= 0).sum()) < 2:
-            continue
-        X = triangulate_joints(cameras, det2d[p])
-        X = X[np.isfinite(X).all(1)]
-        if len(X) >= 3:
-            pos[p] = X.mean(0)[:2]
+        if int((link[p] >= 0).sum()) >= 2:
+            pos[p] = skeleton_position(cameras, det2d[p])
     return pos
 
 

@@ -34,7 +34,7 @@ from pipeline.adapt.losses import AdaptLossConfig, adaptation_loss, entropy_thre
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.orient import facing_source
-from pipeline.pose.predict import predict
+from pipeline.pose.predict import predict_many_views
 from pipeline.pose.samples import PersonSample, encode_batch
 from pipeline.pose.train import LR_SCHEDULES, load_checkpoint, scheduled_lr
 from pipeline.pose.volume import CubeConfig
@@ -117,8 +117,6 @@ def pseudo_labels(estimator: PoseEstimator, samples: Sequence[PersonSample], bat
                   encodings: dict | None = None):
     """The bank entries: joints (N, K, 3) and maximum joint entropy (N,) of every sample.
     `encodings`: kept by the caller between refreshes of the same samples (predict_many_views)."""
-    from pipeline.pose.predict import predict_many_views
-
     joints, entropy = predict_many_views({"m": estimator}, list(samples), batch_size,
                                          encodings=encodings)[0]["m"]
     return joints.astype(np.float32), entropy.max(-1).astype(np.float32)

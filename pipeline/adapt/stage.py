@@ -79,8 +79,9 @@ class AdaptStageConfig:
     max_test_persons: int = 400
     oracle_dir: str = ""   # <oracle_dir>/<variant>.pt: supervised in-rig checkpoints ("" = no oracle row)
     # evaluate's second figure, the test persons on ground-truth-box crops: for the first variant
-    # (the headline `target`), every variant, or none; each variant costs its models one more pass
-    # of the test-time views (~18 s of the default study per variant, measured)
+    # (the headline `target`), every variant, or none; each costs one more encoding of the crops in
+    # the test-time views (measured in the default study: evaluate_target 50 s without, 78 s with
+    # the fused figure, 87 s with both; docs/adapt.md)
     gt_boxes: str = "first"
 
     def __post_init__(self):
@@ -298,11 +299,10 @@ def gt_box_samples(ds, samples, pose_cfg) -> list:
 def linked_position(sample) -> np.ndarray:
     """Bird's-eye position (2,) of a label-free sample: the centre of the joints triangulated from
     its linked 2D detections (DLT, undistorted), else its box centre."""
-    from pipeline.baselines.dlt import triangulate_joints
+    from pipeline.adapt.association import skeleton_position
 
-    X = triangulate_joints(sample.cameras, sample.det2d)
-    X = X[np.isfinite(X).all(1)]
-    return X.mean(0)[:2] if len(X) >= 3 else np.asarray(sample.meta["box"][:2], np.float64)
+    pos = skeleton_position(sample.cameras, sample.det2d)
+    return pos if np.isfinite(pos).all() else np.asarray(sample.meta["box"][:2], np.float64)
 
 
 def _count_links(linked, truth, counts: dict, tol_px: float = 5.0) -> None:
@@ -407,11 +407,9 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                            **{name: _report(joints, gt) for (mv, name), (joints, _) in gt_preds.items() if mv == v}}
                        for v in gt_variants}
             table["gt_boxes"] = {"target": gt_rows[cfg.variants[0]], "variants": gt_rows}
-        table.update({
-                 "config": {"variant": cfg.variants[0], "test_persons": len(samples), "crops": source,
-                            **counts, "epochs": cfg.epochs, "terms": list(cfg.terms),
-                            "tta_views": pose_cfg.tta_views,
-                            "grid": pose_cfg.cube.grid}})
+        table["config"] = {"variant": cfg.variants[0], "test_persons": len(samples), "crops": source,
+                           **counts, "epochs": cfg.epochs, "terms": list(cfg.terms),
+                           "tta_views": pose_cfg.tta_views, "grid": pose_cfg.cube.grid}
         Path(cfg.metrics).parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(cfg.metrics, json.dumps(table, indent=2) + "\n")
         log = Path(cfg.out_dir) / "adapt_log.json"

@@ -12,7 +12,7 @@ how many pairs differ in their cube centre (> 1 cm) or in their 2D detections (>
 one-view MPJPE (mm) of both sets over the pairs, over the pairs whose cube centres differ, and
 the rest. Why: two persons side by side whose boxes the association swaps (consistently in every
 view, so no link counts as wrong) are each scored in the other's cube. docs/adapt.md, "Where the
-label-free test loses".
+label-free test lost: swapped neighbours".
 """
 from __future__ import annotations
 
@@ -70,7 +70,7 @@ def run(params: str, run_name: str | None = None, variant: str = "fused") -> dic
             "pairs_cube_centre_differs": int(moved.sum()),
             "cube_centre_shift_m": [round(float(c), 3) for c in centre[moved]],
             "pairs_det2d_differs": int((det2d > 1.0).sum()),
-            "mpjpe_one_view": {"label_free": mean(ea, np.ones_like(moved)), "box_centre": mean(eb, np.ones_like(moved)),
+            "mpjpe_one_view": {"label_free": round(float(ea.mean()), 2), "box_centre": round(float(eb.mean()), 2),
                                "label_free_where_centre_differs": mean(ea, moved),
                                "box_centre_where_centre_differs": mean(eb, moved),
                                "label_free_elsewhere": mean(ea, ~moved), "box_centre_elsewhere": mean(eb, ~moved)}}
