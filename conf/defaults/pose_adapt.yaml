@@ -44,6 +44,7 @@ max_persons: 400                        # seeded subset of the adaptation person
 max_test_persons: 400
 oracle_dir: ''                          # <oracle_dir>/<variant>.pt: supervised in-rig checkpoints ("" = no oracle row)
 # evaluate's second figure, the test persons on ground-truth-box crops: for the first variant
-# (the headline `target`), every variant, or none; each variant costs its models one more pass
-# of the test-time views (~18 s of the default study per variant, measured)
+# (the headline `target`), every variant, or none; each costs one more encoding of the crops in
+# the test-time views (measured in the default study: evaluate_target 50 s without, 78 s with
+# the fused figure, 87 s with both; docs/adapt.md)
 gt_boxes: first
