@@ -138,11 +138,21 @@ def _alive(pid: int) -> bool:
 def test_kill_9_of_a_parallel_run_leaves_no_worker_and_no_new_shard(work):
     out = work / "killed_parallel"
     shm_before = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
-    proc = subprocess.Popen(sim_cmd(NO_IMAGES + ["output.workers=2"], out), cwd=work, env=sim_env(),
+    # Far more frames than a kill needs: once warm, a worker writes a no-image shard in a few ms on a
+    # fast machine, and one warm worker can write every other shard of a short run while the other is
+    # still starting (CI once saw all 24 shards done before the kill).
+    frames = 2000
+    overrides = [o.replace(f"frames={FRAMES}", f"frames={frames}") for o in NO_IMAGES]
+    proc = subprocess.Popen(sim_cmd(overrides + ["output.workers=2"], out), cwd=work, env=sim_env(),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def complete_shards() -> list[str]:
+        return [n for n in (os.listdir(out) if out.is_dir() else [])
+                if n.startswith("shard-") and not n.endswith(".tmp")]
+
     deadline = time.monotonic() + 180
     try:
-        while not (out / "shard-00001").exists():
+        while len(complete_shards()) < 2:
             assert proc.poll() is None, "the run ended before it could be killed"
             assert time.monotonic() < deadline
             time.sleep(0.005)
@@ -157,7 +167,7 @@ def test_kill_9_of_a_parallel_run_leaves_no_worker_and_no_new_shard(work):
         time.sleep(0.05)
     assert not [k for k in kids if _alive(k)], "workers outlived their killed parent"
     shards_then = sorted(p.name for p in out.iterdir())
-    assert len([n for n in shards_then if n.startswith("shard-") and not n.endswith(".tmp")]) < FRAMES
+    assert len(complete_shards()) < frames
     time.sleep(1.0)
     assert sorted(p.name for p in out.iterdir()) == shards_then, "a shard appeared after the kill"
     shm_after = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
