@@ -1,6 +1,8 @@
 """Shared pytest fixtures. Kept minimal: expensive shared resources only."""
 import pytest
 
+import sim  # noqa: F401  first: caps the CPU code paths before numpy loads (sim.numerics)
+
 
 @pytest.fixture(scope="session")
 def anny_model():

@@ -241,3 +241,21 @@ def test_label_free_crops_pairs_the_two_test_paths(study):
     assert m["label_free"] > 0 and m["box_centre"] > 0
     if r["pairs_cube_centre_differs"] == 0:   # same crops and detections: the same prediction
         assert r["pairs_det2d_differs"] > 0 or m["label_free"] == m["box_centre"]
+
+
+def test_loss_floor_scores_the_loss_minimised_from_each_start(study, capsys):
+    """pipeline.analysis.loss_floor on the evaluate_target persons: the minimisation never raises
+    a start's loss, and the truth's own loss is the same whichever start it is compared with."""
+    from pipeline.analysis.loss_floor import main as floor_main
+    from pipeline.analysis.loss_floor import run
+
+    root, params = study
+    r = run(str(params), starts=("truth", "dlt", "direct"), steps=60)
+    assert set(r["starts"]) == {"truth", "dlt", "direct"} and r["persons"] >= 1
+    for row in r["starts"].values():
+        assert row["minimised"]["loss_total"] <= row["start"]["loss_total"] + 1e-9
+        assert 0 <= row["truth_loss_above_start"] <= 1 and 0 <= row["truth_loss_above_minimised"] <= 1
+    assert r["starts"]["truth"]["start"]["mpjpe"] == 0 and r["starts"]["truth"]["truth_loss_above_start"] == 0
+    with pytest.raises(SystemExit) as e:
+        floor_main(["--params", str(params), "--starts", "truth,nonsense"])
+    assert e.value.code == 2 and "--starts" in capsys.readouterr().err

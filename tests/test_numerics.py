@@ -1,0 +1,67 @@
+"""sim.numerics: the CPU code paths are capped at AVX2 before numpy or PyTorch load, so data and
+metrics are the same bytes on every x86-64 machine with AVX2 + FMA; sim.fingerprint checks it."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from sim import numerics
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_caps_are_set_where_unset_and_never_override_or_run_without_avx2(monkeypatch, tmp_path):
+    monkeypatch.setattr(numerics, "cpu_has_avx2_fma", lambda: True)
+    env = {"MKL_CBWR": "COMPATIBLE"}
+    added = numerics.pin_cpu_paths(env)
+    assert env["MKL_CBWR"] == "COMPATIBLE" and "MKL_CBWR" not in added     # the user's choice kept
+    assert {k: env[k] for k in numerics.CAPS if k != "MKL_CBWR"} == {k: v for k, v in numerics.CAPS.items()
+                                                                      if k != "MKL_CBWR"}
+    assert numerics.pin_cpu_paths({"LICAMPOSE_NATIVE_CPU": "1"}) == {}   # opted out
+    monkeypatch.setattr(numerics, "cpu_has_avx2_fma", lambda: False)
+    assert numerics.pin_cpu_paths({}) == {}   # telling ATen "avx2" on such a CPU would crash it
+
+
+def test_cpu_flags_are_read_from_cpuinfo(monkeypatch, tmp_path):
+    monkeypatch.setattr(numerics.platform, "machine", lambda: "x86_64")
+    info = tmp_path / "cpuinfo"
+    info.write_text("processor : 0\nflags\t\t: fpu sse4_2 avx avx2 fma bmi2\n")
+    assert numerics.cpu_has_avx2_fma(str(info))
+    info.write_text("processor : 0\nflags\t\t: fpu sse4_2 avx\n")
+    assert not numerics.cpu_has_avx2_fma(str(info))
+    assert not numerics.cpu_has_avx2_fma(str(tmp_path / "missing"))
+    monkeypatch.setattr(numerics.platform, "machine", lambda: "aarch64")
+    assert not numerics.cpu_has_avx2_fma(str(info))
+
+
+def _fresh(code: str, **env) -> str:
+    clean = {k: v for k, v in os.environ.items() if k not in numerics.CAPS and k != "LICAMPOSE_NATIVE_CPU"}
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env={**clean, "PYTHONPATH": str(ROOT), **env},
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-1500:]
+    return r.stdout.strip()
+
+
+def test_importing_pipeline_caps_torch_in_a_fresh_process_and_children_inherit_it():
+    if not numerics.cpu_has_avx2_fma():
+        return   # nothing is capped on this CPU (documented)
+    code = ("import pipeline, os, subprocess, sys, torch; print(torch.backends.cpu.get_cpu_capability()); "
+            "print(subprocess.run([sys.executable, '-c', 'import os; print(os.environ[\"ATEN_CPU_CAPABILITY\"])'],"
+            " capture_output=True, text=True).stdout.strip())")
+    assert _fresh(code).split() == ["AVX2", "avx2"]
+    assert _fresh("import pipeline, os; print(os.environ.get('ATEN_CPU_CAPABILITY', 'unset'))",
+                  LICAMPOSE_NATIVE_CPU="1") == "unset"
+
+
+def test_the_fingerprint_tells_apart_a_machine_whose_kernels_differ():
+    """The digests change when one library runs other kernels (ATen's generic ones here, as an
+    AVX-512 machine without the caps would run its own); run twice they are the same."""
+    cmd = "import sys; from sim.fingerprint import main; sys.exit(0 if main([]) in (0, 1) else 2)"
+    a = json.loads(_fresh(cmd, PYOPENGL_PLATFORM="egl"))
+    b = json.loads(_fresh(cmd, PYOPENGL_PLATFORM="egl"))
+    assert a["digests"] == b["digests"] and a["matches"] == (not a["differs"])
+    generic = json.loads(_fresh(cmd, PYOPENGL_PLATFORM="egl", ATEN_CPU_CAPABILITY="default"))
+    assert generic["torch_cpu_capability"] == "DEFAULT"
+    assert generic["digests"]["simulation"] != a["digests"]["simulation"]
+    assert generic["digests"]["training_step"] != a["digests"]["training_step"]
