@@ -88,7 +88,7 @@ def run(data=None, frame: int = 0, threads: int = 2, repeats: int = 3,
     pose_net, pose_name = _pose_net(pose_checkpoint)
     with tempfile.TemporaryDirectory(prefix="frame_bench_") as tmp, torch_threads(threads):
         if data is None:
-            from sim.bench import compose_config
+            from sim.app import compose_config
             from sim.generate import generate_dataset
 
             data = generate_dataset(compose_config(SIM_FRAME), out=Path(tmp) / "frame")

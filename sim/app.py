@@ -16,6 +16,16 @@ from omegaconf import DictConfig
 CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
 
 
+def compose_config(overrides=()):
+    """The validated SimConfig of conf/config.yaml with Hydra overrides (outside a Hydra run)."""
+    from hydra import compose, initialize_config_dir
+
+    from sim.config import load_config
+
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        return load_config(compose("config", overrides=list(overrides)))
+
+
 def run(cfg) -> Path:
     """Validate, then generate. Known problems (a config key, the output folder, a missing input
     file) exit with one line on stderr (status 2) and nothing written; anything else is a bug and

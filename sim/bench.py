@@ -14,16 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
-
-from sim.app import CONF_DIR
-
-
-def compose_config(overrides=()):
-    from sim.config import load_config
-
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        return load_config(compose("config", overrides=list(overrides)))
+from sim.app import compose_config
 
 
 def basketball_frames_per_s(frames: int = 20) -> dict:

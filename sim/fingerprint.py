@@ -31,14 +31,10 @@ SIM_OVERRIDES = ["rig=panoptic", "rig.num_people=2", "frames=2", "render=none", 
 
 
 def simulation_digest() -> str:
-    from hydra import compose, initialize_config_dir
-
-    from sim.app import CONF_DIR
-    from sim.config import load_config
+    from sim.app import compose_config
     from sim.generate import generate_dataset
 
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        cfg = load_config(compose("config", overrides=SIM_OVERRIDES))
+    cfg = compose_config(SIM_OVERRIDES)
     with tempfile.TemporaryDirectory() as tmp:
         out = generate_dataset(cfg, out=Path(tmp) / "fingerprint")
         h = hashlib.md5()

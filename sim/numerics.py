@@ -4,9 +4,9 @@ bytes (data, weights, metrics) whichever CPU runs them.
 numpy, PyTorch (ATen), MKL and oneDNN each pick their kernels by the CPU's instruction set at run
 time, and kernels of different widths round differently. Measured (session 11): a fresh clone on
 another machine (AMD EPYC, AVX2) simulated data that differed in its last bits from the earlier
-sessions' machine's, and after training the study's metrics differed by up to 2.5 mm. Forcing any
-one library down a level changes the bytes it writes (numpy: the LiDAR points; ATen and MKL: the body meshes, hence
-every table), so each is capped at AVX2 + FMA (x86-64-v3), the widest level common to current x86
+sessions' machine's, and after training the study's metrics differed by up to 2.9 mm. Forcing any
+one library down a level changes the bytes it writes (numpy: the LiDAR points; ATen and MKL: the
+body meshes, hence every table), so each is capped at AVX2 + FMA (x86-64-v3), the widest level common to current x86
 servers and laptops. On an AVX2 machine the caps change nothing (tested, bit-identical); on an
 AVX-512 machine they cost some speed.
 

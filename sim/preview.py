@@ -142,14 +142,10 @@ def draw_layout(cameras, lidars, bounds, size: int = 640, title: str = "") -> Im
 
 def layout_from_overrides(overrides, out) -> Path:
     """The layout of the rig a config (Hydra overrides, e.g. rig=random seed=3) describes."""
-    from hydra import compose, initialize_config_dir
-
-    from sim.app import CONF_DIR
-    from sim.config import load_config
+    from sim.app import compose_config
     from sim.rigs import build_cameras, build_lidars
 
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        cfg = load_config(compose("config", overrides=list(overrides)))
+    cfg = compose_config(overrides)
     lidars = [(l.name, l.pose, l.model_config.model) for l in build_lidars(cfg.rig, cfg.lidar)]
     img = draw_layout(build_cameras(cfg.rig), lidars, cfg.rig.bounds,
                       title=f"rig {cfg.rig.name}, seed {cfg.seed}: {len(cfg.rig.nodes)} nodes")

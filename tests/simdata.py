@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 from hydra import compose, initialize_config_dir
 
-from sim.app import CONF_DIR
+from sim.app import CONF_DIR, compose_config
 
 # panoptic rig (5 x Mid-40), 2 people, 4 frames in 2 shards, small images
 TINY = ["rig=panoptic", "rig.num_people=2", "frames=4", "output.shard_frames=2", "output.progress=false",
@@ -12,10 +12,7 @@ TINY = ["rig=panoptic", "rig.num_people=2", "frames=4", "output.shard_frames=2",
 
 
 def tiny_config(*extra):
-    from sim.config import load_config
-
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        return load_config(compose("config", overrides=TINY + list(extra)))
+    return compose_config(TINY + list(extra))
 
 
 def compose_raw(*overrides):

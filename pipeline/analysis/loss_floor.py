@@ -46,18 +46,20 @@ def label_free_loss(joints, cameras, det2d, cfg) -> dict:
     return {"l2d": l2d, "lprior": lprior, "total": l2d + lprior}
 
 
-def minimise(joints0: np.ndarray, cameras: list, det2d: np.ndarray, cfg, steps: int = 400,
+def minimise(joints0: np.ndarray, cameras, det2d, cfg, steps: int = 400,
              lr: float = 0.01, lr_min: float = 1e-5) -> np.ndarray:
-    """Joints (N, K, 3) minimising w2d L2D + wprior Lprior person by person from joints0 (finite),
-    cameras[n] a list of sim.geometry.Camera, det2d (N, V, K, 3) padded with NaN."""
+    """Joints (N, K, 3) minimising w2d L2D + wprior Lprior person by person from joints0 (finite);
+    cameras: sim.geometry.CameraTensors (as pipeline.pose.samples.batch_views gives them, with
+    det2d) or cameras[n] a list of sim.geometry.Camera; det2d (N, V, K, 3), NaN where missing."""
     import torch
 
-    from sim.geometry import stack_cameras
+    from sim.geometry import CameraTensors, stack_cameras
 
     if not np.isfinite(joints0).all():
         raise ValueError("joints0: the start must be finite (fill unseen joints first)")
-    cams = stack_cameras([list(c) for c in cameras], num_views=det2d.shape[1], dtype=torch.float64)
     det = torch.as_tensor(det2d, dtype=torch.float64)
+    cams = cameras if isinstance(cameras, CameraTensors) else \
+        stack_cameras([list(c) for c in cameras], num_views=det.shape[1], dtype=torch.float64)
     x = torch.tensor(joints0, dtype=torch.float64, requires_grad=True)
     opt = torch.optim.Adam([x], lr=lr)
     for step in range(int(steps)):
@@ -93,6 +95,7 @@ def run(params: str, run_name: str | None = None, variant: str = "fused", starts
     from pipeline.adapt.stage import _detector, _open, load_configs, test_samples
     from pipeline.baselines.dlt import triangulate_joints
     from pipeline.pose.predict import predict_many
+    from pipeline.pose.samples import batch_views
     from pipeline.pose.train import load_estimator
     from pipeline.threads import torch_threads
 
@@ -109,11 +112,7 @@ def run(params: str, run_name: str | None = None, variant: str = "fused", starts
         det, source = _detector(pose)
         samples, counts = test_samples(_open(cfg.test_data, "test_data"), det, pose, cfg)
         gt = np.stack([s.joints15 for s in samples])
-        V = max(len(s.cameras) for s in samples)
-        det2d = np.full((len(samples), V, gt.shape[1], 3), np.nan)
-        for n, s in enumerate(samples):
-            det2d[n, :len(s.cameras)] = s.det2d
-        cameras = [list(s.cameras) for s in samples]
+        cams, det_t = batch_views(samples, num_joints=gt.shape[1])
         centres = np.stack([np.asarray(s.center, np.float64) for s in samples])
         initial = {}
         if "truth" in starts:
@@ -125,17 +124,13 @@ def run(params: str, run_name: str | None = None, variant: str = "fused", starts
             preds = predict_many(models, samples)
             for k in models:
                 initial[k] = fill_unseen(preds[k][0], centres)
-        from sim.geometry import stack_cameras
-
-        cams = stack_cameras(cameras, num_views=V, dtype=torch.float64)
-        det_t = torch.as_tensor(det2d, dtype=torch.float64)
         loss_of = lambda j: {k: v.detach().numpy() for k, v in   # noqa: E731
                              label_free_loss(torch.as_tensor(j, dtype=torch.float64), cams, det_t, cfg.loss).items()}
         truth_loss = loss_of(gt)["total"]
         rows = {}
         for name in [s for s in STARTS if s in initial]:
             j0 = initial[name]
-            j1 = minimise(j0, cameras, det2d, cfg.loss, steps=steps)
+            j1 = minimise(j0, cams, det_t, cfg.loss, steps=steps)
             l0, l1 = loss_of(j0), loss_of(j1)
             rows[name] = {"start": _summary(j0, gt, l0), "minimised": _summary(j1, gt, l1),
                           # the persons whose own truth costs more than this start's pose

@@ -34,17 +34,7 @@ def encode_batch(samples, cube: CubeConfig, lidar: bool = True, camera: bool = T
     samples that were not rotated), so labels of the original world map into the batch's."""
     samples = list(samples)
     B, G, K = len(samples), int(cube.grid), int(num_joints)
-    cams = stack_cameras([s.cameras for s in samples], num_views=num_views)
-    V = cams.num_views
-    det = np.full((B, V, K, 3), np.nan)
-    det[..., 2] = 0.0
-    for b, s in enumerate(samples):
-        d = np.asarray(s.det2d, dtype=np.float64)
-        if d.ndim != 3 or d.shape[0] != len(s.cameras) or d.shape[1:] != (K, 3):
-            raise ValueError(f"det2d: expected ({len(s.cameras)}, {K}, 3), got {d.shape} "
-                             f"(person {s.person_id}, frame {s.frame_index})")
-        det[b, :len(s.cameras)] = d
-    det_t = torch.from_numpy(det)
+    cams, det_t = batch_views(samples, num_joints=K, num_views=num_views)
     centers = torch.from_numpy(np.stack([np.asarray(s.center, np.float64).reshape(3) for s in samples]))
     if lidar:
         pts = [np.asarray(s.points, dtype=np.float64).reshape(-1, 3) for s in samples]
@@ -64,6 +54,24 @@ def encode_batch(samples, cube: CubeConfig, lidar: bool = True, camera: bool = T
             "person_id": torch.tensor([int(s.person_id) for s in samples], dtype=torch.int64),
             "frame_index": torch.tensor([int(s.frame_index) for s in samples], dtype=torch.int64),
             "world_rotation": torch.from_numpy(rot), "world_pivot": torch.from_numpy(pivot)}
+
+
+def batch_views(samples, num_joints: int = 15, num_views: int | None = None):
+    """The samples' cameras and 2D detections, views padded to the longest rig (or `num_views`):
+    (sim.geometry.CameraTensors float64, det2d (B, V, K, 3) float64 tensor [u, v, score], NaN
+    with score 0 in the padding views). A det2d of the wrong shape is refused naming the person."""
+    samples = list(samples)
+    K = int(num_joints)
+    cams = stack_cameras([s.cameras for s in samples], num_views=num_views)
+    det = np.full((len(samples), cams.num_views, K, 3), np.nan)
+    det[..., 2] = 0.0
+    for b, s in enumerate(samples):
+        d = np.asarray(s.det2d, dtype=np.float64)
+        if d.ndim != 3 or d.shape[0] != len(s.cameras) or d.shape[1:] != (K, 3):
+            raise ValueError(f"det2d: expected ({len(s.cameras)}, {K}, 3), got {d.shape} "
+                             f"(person {s.person_id}, frame {s.frame_index})")
+        det[b, :len(s.cameras)] = d
+    return cams, torch.from_numpy(det)
 
 
 NETWORK_INPUTS = ("occupancy", "heatmaps", "center", "target")
