@@ -127,6 +127,45 @@ def test_training_on_several_splits_concatenates_them(tmp_path):
     assert len(hist) == 1 and np.isfinite(hist[0]["loss"])
 
 
+def test_frame_source_keeps_decoded_frames_within_its_budget():
+    """The epochs revisit every frame in shuffled order: decoded frames are kept (read-only, so a
+    caller cannot change what the next epoch reads) up to the byte budget, later ones re-read."""
+    import numpy as np
+
+    from pipeline.detect.train import FrameSource
+
+    reads = []
+
+    class Counting:
+        def __init__(self, ds):
+            self.ds = ds
+
+        def __len__(self):
+            return len(self.ds)
+
+        def frame(self, i, labels=True):
+            reads.append(i)
+            return self.ds.frame(i, labels=labels)
+
+    ds = SyntheticDataset(11, 4, **FRAME)
+    first = ds.frame(0, labels=True)
+    one_frame = first.points.nbytes + first.points.nbytes // 3 + 7 * 8 * len(first.boxes)
+    source = FrameSource(Counting(ds), cache_bytes=int(1.5 * one_frame))
+    for _epoch in range(3):
+        for i in (2, 0, 3, 1):
+            points, intensity, boxes = source.arrays(i)
+            want = ds.frame(i, labels=True)
+            assert np.array_equal(points, want.points) and np.array_equal(boxes, want.boxes)
+    assert reads.count(2) == 1             # the first frame read is kept ...
+    assert reads.count(0) == 3             # ... the budget is full after it: the others are re-read
+    points, _, _ = source.arrays(2)
+    with pytest.raises(ValueError):
+        points[0, 0] = 1e6
+    frames = [{"points": np.zeros((5, 3), np.float32), "boxes": np.zeros((0, 7))}]
+    FrameSource(frames).arrays(0)
+    frames[0]["points"][0, 0] = 1.0        # the caller's own arrays stay writeable
+
+
 def test_long_run_experiment_composes_to_a_valid_detector_config():
     from sim.params import compose_params
 

@@ -54,12 +54,25 @@ def _is_dataset(obj) -> bool:
     return hasattr(obj, "frame") and hasattr(obj, "__len__")
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    view = a.view()          # the caller's own array stays writeable
+    view.flags.writeable = False
+    return view
+
+
 class FrameSource:
     """Random access over a SimDataset-like object (len + frame(i, labels=True)), a list of them
     (concatenated in order: training on several simulated sequences), a sequence of frames, or a
-    one-shot iterable (materialised once, since every epoch must see the same frames)."""
+    one-shot iterable (materialised once, since every epoch must see the same frames).
 
-    def __init__(self, frames):
+    `arrays(i)` keeps the decoded arrays of the frames it has read, up to `cache_bytes` in all
+    (later frames are read again on each visit): the epochs visit the frames in shuffled order,
+    so a shard-level cache reads a whole Parquet shard for almost every frame (measured: 40% of an
+    epoch on the study's 300 frames, ~0.9 MB each). The cached arrays are read-only."""
+
+    def __init__(self, frames, cache_bytes: int = 2 << 30):
+        self._cache: dict[int, tuple] = {}
+        self._cache_bytes, self._cached_bytes = int(cache_bytes), 0
         if isinstance(frames, (list, tuple)) and frames and all(_is_dataset(d) for d in frames):
             starts = np.cumsum([0] + [len(d) for d in frames])
 
@@ -84,7 +97,16 @@ class FrameSource:
         return self._len
 
     def arrays(self, i: int):
-        return frame_arrays(self._get(i), name=f"frame {i}")
+        i = int(i)
+        if i in self._cache:
+            return self._cache[i]
+        out = frame_arrays(self._get(i), name=f"frame {i}")
+        size = sum(a.nbytes for a in out)
+        if self._cached_bytes + size <= self._cache_bytes:
+            out = tuple(_read_only(a) for a in out)
+            self._cache[i] = out
+            self._cached_bytes += size
+        return out
 
     def spread(self, n: int) -> list[int]:
         """Up to n frame indices evenly spread over the whole source (every sequence of a
@@ -206,6 +228,7 @@ def _train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool, progr
         bank_frames = [source.arrays(i) for i in source.spread(32)]
         bank = collect_person_bank(bank_frames, [estimate_ground(p, seed=cfg.seed) for p, _, _ in bank_frames])
 
+    grounds: dict[int, Any] = {}
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         order = rng_for(cfg.seed, "detect_shuffle", epoch).permutation(len(source))
@@ -217,7 +240,9 @@ def _train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool, progr
             for i in order[step * cfg.batch_size:(step + 1) * cfg.batch_size]:
                 points, intensity, boxes = source.arrays(int(i))
                 rng = rng_for(cfg.seed, "detect_augment", epoch, int(i))
-                ground = estimate_ground(points, seed=cfg.seed)
+                if int(i) not in grounds:   # the same points every epoch: the same plane
+                    grounds[int(i)] = estimate_ground(points, seed=cfg.seed)
+                ground = grounds[int(i)]
                 points, intensity, boxes = augment_frame(points, intensity, boxes, ground, cfg, rng, bank)
                 cloud = prepare_cloud(points, intensity, cfg)
                 if len(cloud.xyz) == 0:
