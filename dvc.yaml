@@ -4,7 +4,9 @@
 # (DVC templating; a params.yaml beside dvc.yaml is loaded by default), written once in conf/config.yaml.
 stages:
   simulate:
-    cmd: python -m sim.stage --params params.yaml --out-root ${paths.sim}
+    # --workers auto: one shard process per core, kept warm over the 14 splits (2 cores: 74 -> 57 s,
+    # byte-identical data; docs/benchmarks.md)
+    cmd: python -m sim.stage --params params.yaml --out-root ${paths.sim} --workers auto
     deps:
       - sim
       # a split may pick a group option (e.g. rig: panoptic), read from conf/ at run time

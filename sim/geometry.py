@@ -63,14 +63,20 @@ def distort_normalized(xy, dist):
 
 
 def undistort_normalized(xy_d: np.ndarray, dist: np.ndarray, iterations: int = 20) -> np.ndarray:
-    """Invert `distort_normalized` by fixed-point iteration (as OpenCV's undistortPoints does)."""
-    xy = np.array(xy_d, dtype=np.float64, copy=True)
+    """Invert `distort_normalized` by fixed-point iteration (as OpenCV's undistortPoints does).
+    xy_d (..., N, 2); dist (5,), or (..., 5) with one set of coefficients per leading index (all
+    the views of a person at once: xy_d (V, N, 2), dist (V, 5))."""
+    xy_d = np.asarray(xy_d, dtype=np.float64)
+    dist = np.asarray(dist, dtype=np.float64)
     if not np.any(dist):
-        return xy
+        return xy_d.copy()
+    d = dist.reshape(-1)[:5] if dist.ndim <= 1 else dist
+    x0, y0 = xy_d[..., 0], xy_d[..., 1]
+    x, y = x0, y0
     for _ in range(iterations):
-        err = distort_normalized(xy, dist) - xy_d
-        xy = xy - err
-    return xy
+        xd, yd = _distort_xy(x, y, d)
+        x, y = x - (xd - x0), y - (yd - y0)
+    return np.stack([x, y], axis=-1)
 
 
 def project_batched(X, K, R, t, dist=None, min_depth: float = 1e-6):

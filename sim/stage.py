@@ -151,6 +151,25 @@ def split_configs(params: dict, out_root, section: str = "splits") -> list:
     return configs
 
 
+def _workers(value) -> int | None:
+    """--workers: None (each split's output.workers), a positive number, or 'auto'."""
+    import os
+
+    from sim.config import ConfigError
+
+    if value is None:
+        return None
+    if str(value).strip().lower() == "auto":
+        return max(1, min(os.cpu_count() or 1, 8))
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ConfigError(f"--workers {value}: expected a number >= 1 or 'auto'")
+    return n
+
+
 @cli_entry
 def main(argv=None) -> None:
     from sim.config import SIM_ROOT
@@ -160,9 +179,15 @@ def main(argv=None) -> None:
     ap.add_argument("--out-root", default=SIM_ROOT)
     ap.add_argument("--section", default="splits",
                     help="the params key that lists the splits (an experiment's own, e.g. random_rig_splits)")
+    ap.add_argument("--workers", default=None,
+                    help="shard worker processes for every split, instead of output.workers: a number, "
+                         "or 'auto' (one per CPU core, at most 8). They stay warm from one split to the "
+                         "next; the data do not depend on it")
     args = ap.parse_args(argv)
     from sim.config import ConfigError
     from sim.generate import generate_dataset
+
+    workers = _workers(args.workers)
 
     try:
         params = yaml.safe_load(Path(args.params).read_text())
@@ -175,7 +200,7 @@ def main(argv=None) -> None:
     except ConfigError as e:
         raise ConfigError(f"{args.params}: {e}") from None
     for sim_cfg in configs:
-        generate_dataset(sim_cfg)
+        generate_dataset(sim_cfg, workers=workers)
         print(f"simulate: wrote {sim_cfg.out} ({sim_cfg.frames} frames, rig {sim_cfg.rig.name}, "
               f"seed {sim_cfg.seed})")
 

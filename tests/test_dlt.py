@@ -70,3 +70,32 @@ def test_distorted_rig_with_exact_2d_is_recovered_below_a_millimetre():
         P = np.stack([c.projection_matrix() for c in cams])
         naive = np.stack([triangulate_dlt(P, det[:, j, :2], det[:, j, 2]) for j in range(15)])
         assert np.abs(naive - joints).max() > 5e-3
+
+
+def test_batched_solve_equals_one_point_at_a_time_on_a_mixed_rig():
+    """triangulate_joints solves every joint in one batched SVD and undistorts every view in one
+    iteration: on a rig mixing lenses (one with each distortion, one pinhole), with views missing
+    per joint, the result is the per-point DLT's with each view undistorted on its own."""
+    from pipeline.baselines.dlt import triangulate_dlt, undistort_pixels, undistort_views
+
+    rng = np.random.default_rng(3)
+    joints = synthetic_skeleton(rng, root_xy=(0.5, 1.0))
+    cams = synthetic_cameras(joints[2] + [1.0, 0.5, 0.0], n_views=4, rng=rng, fx=300.0)
+    for c, dist in zip(cams, ([-0.10, 0.094, 0.0, 0.0, -0.017], [0.0] * 5, [-0.3, 0.1, 0.001, 0.002, 0.0],
+                              [0.05, 0.0, 0.0, 0.0, 0.0])):
+        c.dist = np.asarray(dist, dtype=np.float64)
+    det = np.stack([np.concatenate([c.project(joints)[0] + rng.normal(0, 1.0, (15, 2)),
+                                    rng.uniform(0.3, 1.0, (15, 1))], 1) for c in cams])
+    det[0, 3] = np.nan            # joint 3 missed in view 0
+    det[1:, 7, 2] = 0.0           # joint 7 seen in one view only -> NaN
+    det[2, 9, 2] = 0.0
+    undistorted = undistort_views(cams, det[..., :2])
+    for v, c in enumerate(cams):
+        np.testing.assert_allclose(undistorted[v], undistort_pixels(c, det[v, :, :2]), atol=1e-9)
+    assert np.array_equal(undistorted[1], det[1, :, :2], equal_nan=True)   # the pinhole view as given
+    P = np.stack([c.projection_matrix() for c in cams])
+    one_by_one = np.stack([triangulate_dlt(P, undistorted[:, j], det[:, j, 2]) for j in range(15)])
+    batched = triangulate_joints(cams, det)
+    assert np.isnan(batched[7]).all() and np.isnan(one_by_one[7]).all()
+    np.testing.assert_allclose(batched, one_by_one, atol=1e-9)
+    assert np.nanmax(np.abs(batched - joints)) < 0.1      # 1 px of noise at fx 300, two views for some

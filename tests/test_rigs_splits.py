@@ -84,3 +84,32 @@ def test_stage_writes_a_second_rig_as_a_split_and_validates_all_first(tmp_path, 
     src, tgt = SimDataset(tmp_path / "data/src"), SimDataset(tmp_path / "data/tgt")
     assert (src.num_views, tgt.num_views) == (4, 5)
     assert {l.model["model"] for l in tgt.rig.lidars} == {"mid40"}
+
+
+def test_stage_workers_write_the_same_bytes_and_a_bad_count_is_one_line(tmp_path, params):
+    """--workers N (the study passes auto): shard processes kept warm over the splits; the data
+    are those of one process, byte for byte."""
+    import hashlib
+
+    tiny = {"frames": 2, "images": False, "num_people": 1, "set": {"lidar.integration_s": 0.02}}
+    params = {**params, "output": {**params["output"], "progress": False, "shard_frames": 1},
+              "splits": {"src": {"seed": 0, **tiny}, "tgt": {"seed": 1, "rig": "panoptic", **tiny}}}
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump(params))
+
+    def digest(root):
+        return {str(p.relative_to(root)): hashlib.md5(p.read_bytes()).hexdigest()
+                for p in sorted(root.rglob("*.parquet"))}
+
+    outs = {}
+    for workers in ("1", "2"):
+        out = tmp_path / f"w{workers}"
+        r = subprocess.run([sys.executable, "-m", "sim.stage", "--params", str(path), "--out-root", str(out),
+                            "--workers", workers], capture_output=True, text=True, cwd=ROOT, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        outs[workers] = digest(out)
+    assert len(outs["1"]) >= 2 * 2 * 3 and outs["1"] == outs["2"]
+    r = subprocess.run([sys.executable, "-m", "sim.stage", "--params", str(path), "--out-root", str(tmp_path / "x"),
+                        "--workers", "none"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and "--workers none" in lines[0], r.stderr

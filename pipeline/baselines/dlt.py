@@ -21,21 +21,38 @@ def triangulate_dlt(projections: np.ndarray, uv: np.ndarray, weights: np.ndarray
 
     Views with non-finite uv or weight <= 0 are skipped; fewer than `min_views` usable views, or a
     solution at infinity, gives NaN (3,)."""
+    uv = np.asarray(uv, dtype=np.float64)
+    return triangulate_points(projections, uv[:, None], np.asarray(weights, dtype=np.float64)[:, None],
+                              min_views)[0]
+
+
+def triangulate_points(projections: np.ndarray, uv: np.ndarray, weights: np.ndarray,
+                       min_views: int = 2) -> np.ndarray:
+    """Triangulate J points at once, each from its own usable views: projections (V,3,4), uv
+    (V,J,2), weights (V,J) -> (J,3), NaN rows as in triangulate_dlt. One batched SVD: an unusable
+    view contributes zero rows, which leave A^T A, and so the solution, unchanged."""
     P = np.asarray(projections, dtype=np.float64)
     uv = np.asarray(uv, dtype=np.float64)
     w = np.nan_to_num(np.asarray(weights, dtype=np.float64), nan=0.0)
-    ok = np.isfinite(uv).all(-1) & (w > 0)
-    if ok.sum() < min_views:
-        return np.full(3, np.nan)
-    rows = []
-    for Pv, (u, v), wv in zip(P[ok], uv[ok], w[ok]):
-        for r in (u * Pv[2] - Pv[0], v * Pv[2] - Pv[1]):
-            rows.append(wv * r / max(np.linalg.norm(r), 1e-12))
-    _, _, Vt = np.linalg.svd(np.stack(rows))
-    X = Vt[-1]
-    if abs(X[3]) < 1e-12:
-        return np.full(3, np.nan)
-    return X[:3] / X[3]
+    ok = np.isfinite(uv).all(-1) & (w > 0)                               # (V, J)
+    J = uv.shape[1]
+    out = np.full((J, 3), np.nan)
+    solvable = ok.sum(0) >= min_views
+    if not solvable.any():
+        return out
+    uv_ok = np.where(ok[..., None], uv, 0.0)
+    rows = np.stack([uv_ok[..., 0, None] * P[:, None, 2] - P[:, None, 0],
+                     uv_ok[..., 1, None] * P[:, None, 2] - P[:, None, 1]], axis=1)  # (V, 2, J, 4)
+    norm = np.maximum(np.sqrt((rows * rows).sum(-1, keepdims=True)), 1e-12)
+    rows = rows / norm * np.where(ok, w, 0.0)[:, None, :, None]
+    A = rows.transpose(2, 0, 1, 3).reshape(J, -1, 4)[solvable]          # (J', 2V, 4)
+    _, _, Vt = np.linalg.svd(A)
+    X = Vt[:, -1]
+    finite = np.abs(X[:, 3]) >= 1e-12
+    sol = np.full((len(X), 3), np.nan)
+    sol[finite] = X[finite, :3] / X[finite, 3:]
+    out[solvable] = sol
+    return out
 
 
 def triangulate_joints(cameras: list[Camera], det2d: np.ndarray, min_views: int = 2,
@@ -53,19 +70,29 @@ def triangulate_joints(cameras: list[Camera], det2d: np.ndarray, min_views: int 
     if origin is not None:
         P = P.copy()
         P[:, :, 3] += P[:, :, :3] @ o          # P @ [[I, o], [0, 1]]
-    uv = np.stack([undistort_pixels(c, det2d[v, :, :2]) for v, c in enumerate(cameras)])
-    return np.stack([triangulate_dlt(P, uv[:, j], det2d[:, j, 2], min_views)
-                     for j in range(det2d.shape[1])]) + o
+    uv = undistort_views(cameras, det2d[..., :2])
+    return triangulate_points(P, uv, det2d[..., 2], min_views) + o
+
+
+def undistort_views(cameras: list[Camera], uv: np.ndarray) -> np.ndarray:
+    """`undistort_pixels` of every view at once: uv (V, ..., 2) pixels of cameras[v] -> the same
+    shape. One fixed-point iteration over all views (each with its own coefficients) instead of
+    one per view: the iteration's 20 steps on a few points each were most of a facing estimate."""
+    uv = np.asarray(uv, dtype=np.float64)
+    lens = [v for v, c in enumerate(cameras) if np.any(c.dist)]
+    if not lens:
+        return uv
+    out = uv.copy()
+    K = np.stack([cameras[v].K for v in lens])                            # (L, 3, 3)
+    Kinv = np.linalg.inv(K)
+    flat = uv[lens].reshape(len(lens), -1, 2)
+    xy_d = flat @ Kinv[:, :2, :2].transpose(0, 2, 1) + Kinv[:, None, :2, 2]
+    xy = undistort_normalized(xy_d, np.stack([cameras[v].dist for v in lens]))
+    out[lens] = (xy @ K[:, :2, :2].transpose(0, 2, 1) + K[:, None, :2, 2]).reshape(uv[lens].shape)
+    return out
 
 
 def undistort_pixels(camera: Camera, uv: np.ndarray) -> np.ndarray:
     """Pixels (..., 2) of `camera` as the distortion-free pinhole K [R | t] would see them (NaN
     stays NaN); the identity for a camera without distortion."""
-    uv = np.asarray(uv, dtype=np.float64)
-    if not np.any(camera.dist):
-        return uv
-    K = camera.K
-    Kinv = np.linalg.inv(K)
-    xy_d = uv @ Kinv[:2, :2].T + Kinv[:2, 2]
-    xy = undistort_normalized(xy_d, camera.dist)
-    return xy @ K[:2, :2].T + K[:2, 2]
+    return undistort_views([camera], np.asarray(uv, dtype=np.float64)[None])[0]

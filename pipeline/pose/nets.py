@@ -139,11 +139,15 @@ class FastV2V(nn.Module):
             parts.append(occupancy)
         if self.heat_ch:
             parts.append(heatmaps)
-        x = self.stem(torch.cat(parts, 1))
+        # The body runs channels-last (oneDNN's 3D convolutions, their backward above all, are
+        # faster in that layout for these narrow layers on a CPU); the stem's wide input and the
+        # full-grid output stay channels-first, where a layout change would cost more than it saves
+        # (measured: a training step 20.5 -> 17.6 ms per sample, docs/pose.md).
+        x = self.stem(torch.cat(parts, 1)).contiguous(memory_format=torch.channels_last_3d)
         s = self.enc1(x)
         x = self.mid(self.enc2(self.pool(s)))
         x = self.dec(self.up(x) + s)
-        return self.out(x)
+        return self.out(x.contiguous())
 
 
 MODELS: dict[str, type[nn.Module]] = {"paper": PaperV2VFusion, "fast": FastV2V}
