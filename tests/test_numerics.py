@@ -65,3 +65,16 @@ def test_the_fingerprint_tells_apart_a_machine_whose_kernels_differ():
     assert generic["torch_cpu_capability"] == "DEFAULT"
     assert generic["digests"]["simulation"] != a["digests"]["simulation"]
     assert generic["digests"]["training_step"] != a["digests"]["training_step"]
+
+
+def test_the_network_fingerprint_is_stable_and_tells_apart_other_kernels():
+    """pipeline.fingerprint's training steps of the study's networks: the same digests in two fresh
+    processes, others when oneDNN runs other kernels (as a machine with another ISA would)."""
+    if not numerics.cpu_has_avx2_fma():
+        return   # no caps here: the default kernels may be SSE4.1's already
+    cmd = "import json; from pipeline.fingerprint import network_digests; print(json.dumps(network_digests()))"
+    a = json.loads(_fresh(cmd))
+    b = json.loads(_fresh(cmd))
+    assert a == b and set(a) == {"pose_step", "detect_step"}
+    other = json.loads(_fresh(cmd, ONEDNN_MAX_CPU_ISA="SSE41"))
+    assert other["pose_step"] != a["pose_step"] and other["detect_step"] != a["detect_step"]
