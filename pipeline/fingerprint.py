@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import sys
 
 # Computed on the session-12 machine (AMD EPYC family 25 model 1, AVX2 + FMA, caps in force), with
@@ -53,7 +52,6 @@ def pose_step_digest() -> str:
 
 def detect_step_digest() -> str:
     import numpy as np
-    import torch
 
     from pipeline.detect.config import DetectorConfig
     from pipeline.detect.ground import estimate_ground
@@ -89,22 +87,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pipeline.fingerprint", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.parse_args(argv)
-    import torch
-
     from sim import fingerprint as simfp
-    from sim.numerics import CAPS, cpu_has_avx2_fma
-
-    import os
 
     got = {"simulation": simfp.simulation_digest(), "training_step": simfp.training_step_digest(),
            **network_digests()}
-    reference = {**simfp.REFERENCE, **REFERENCE}
-    differs = [k for k, v in reference.items() if v is not None and got[k] != v]
-    print(json.dumps({"digests": got, "reference": reference, "matches": not differs, "differs": differs,
-                      "avx2_fma": cpu_has_avx2_fma(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
-                      "caps": {k: os.environ.get(k) for k in CAPS}}))
-    return 1 if differs else 0
-
+    return simfp.report(got, {**simfp.REFERENCE, **REFERENCE})
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -84,11 +84,16 @@ def main(argv=None) -> int:
         for k, v in CAPS.items():
             print(f"export {k}='{v}'")
         return 0
+    return report({"simulation": simulation_digest(), "training_step": training_step_digest()}, REFERENCE)
+
+
+def report(got: dict, reference: dict) -> int:
+    """Print the digests against the reference (and this CPU's caps) as one JSON line; the exit
+    status: 1 when any digest with a reference differs. Shared with pipeline.fingerprint."""
     import torch
 
-    got = {"simulation": simulation_digest(), "training_step": training_step_digest()}
-    differs = [k for k, v in REFERENCE.items() if v is not None and got[k] != v]
-    print(json.dumps({"digests": got, "reference": REFERENCE, "matches": not differs, "differs": differs,
+    differs = [k for k, v in reference.items() if v is not None and got[k] != v]
+    print(json.dumps({"digests": got, "reference": reference, "matches": not differs, "differs": differs,
                       "avx2_fma": cpu_has_avx2_fma(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
                       "caps": {k: os.environ.get(k) for k in CAPS}}))
     return 1 if differs else 0

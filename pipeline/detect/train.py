@@ -223,12 +223,19 @@ def _train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool, progr
 
     # bank of person crops for copy-paste from 32 frames spread over the whole source (all the
     # sequences of a concatenated one); fixed, so resumes see the same bank
+    grounds: dict[int, Any] = {}
+
+    def ground_of(i: int, points):   # frame i's points are the same every epoch: so is its plane
+        if i not in grounds:
+            grounds[i] = estimate_ground(points, seed=cfg.seed)
+        return grounds[i]
+
     bank = []
     if cfg.aug_copy_paste > 0:
-        bank_frames = [source.arrays(i) for i in source.spread(32)]
-        bank = collect_person_bank(bank_frames, [estimate_ground(p, seed=cfg.seed) for p, _, _ in bank_frames])
+        spread = [int(i) for i in source.spread(32)]
+        bank_frames = [source.arrays(i) for i in spread]
+        bank = collect_person_bank(bank_frames, [ground_of(i, f[0]) for i, f in zip(spread, bank_frames)])
 
-    grounds: dict[int, Any] = {}
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         order = rng_for(cfg.seed, "detect_shuffle", epoch).permutation(len(source))
@@ -240,9 +247,7 @@ def _train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool, progr
             for i in order[step * cfg.batch_size:(step + 1) * cfg.batch_size]:
                 points, intensity, boxes = source.arrays(int(i))
                 rng = rng_for(cfg.seed, "detect_augment", epoch, int(i))
-                if int(i) not in grounds:   # the same points every epoch: the same plane
-                    grounds[int(i)] = estimate_ground(points, seed=cfg.seed)
-                ground = grounds[int(i)]
+                ground = ground_of(int(i), points)
                 points, intensity, boxes = augment_frame(points, intensity, boxes, ground, cfg, rng, bank)
                 cloud = prepare_cloud(points, intensity, cfg)
                 if len(cloud.xyz) == 0:
