@@ -19,3 +19,19 @@ def check_output_path(path, option: str) -> Path:
                 raise UserError(f"{option} {path}: {parent} is a file, not a folder")
             break
     return path
+
+
+def parse_frames(text: str | None, option: str = "--frames") -> list[int] | None:
+    """'0-99', '0,5,7', '3' or a mix ('0-9,20') -> frame numbers in that order; None -> None (all)."""
+    if text is None:
+        return None
+    out: list[int] = []
+    try:
+        for part in str(text).split(","):
+            a, _, b = part.strip().partition("-")
+            out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    except ValueError:
+        raise UserError(f"{option}: expected e.g. 0-99 or 0,5,7, got {text!r}") from None
+    if not out:
+        raise UserError(f"{option}: no frame in {text!r}")
+    return out

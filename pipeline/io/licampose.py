@@ -57,6 +57,7 @@ class LiCamPoseFrame:
     joints15: np.ndarray | None = None   # (P, 15, 3) when labels exist
     image_paths: list[Path | None] = field(default_factory=list)
     meta: dict = field(default_factory=dict)
+    intensity: np.ndarray | None = None  # (N,) of `points`, when the scene cloud has an intensity field
 
 
 # --- file readers -------------------------------------------------------------------------------
@@ -80,6 +81,8 @@ def read_pose_json(path) -> np.ndarray:
         raise DatasetError(f"{path}: not a JSON list of [u, v, score] ({' '.join(str(e).split())[:120]})") from None
     if arr.shape != (NUM_JOINTS, 3):
         raise DatasetError(f"{path}: expected {NUM_JOINTS} [u, v, score] triples, got shape {arr.shape}")
+    # a joint with score <= 0 (e.g. [0, 0, 0]) is missing: NaN with score 0, the project's convention
+    arr[~(arr[:, 2] > 0)] = [np.nan, np.nan, 0.0]
     return arr
 
 
@@ -145,16 +148,38 @@ def _frame_numbers(paths, pattern: str) -> set[int]:
     return {int(m.group(1)) for p in paths if (m := re.fullmatch(pattern, p.name))}
 
 
+_FRAME_SOURCES = {"basketball": "points_ped/, pose_2d_ped/, points_pcd_roi/",
+                  "basketball_sync": "points_ped/<person>/, pred_2d_folder/<person>/<view>/"}
+
+
+def _present_frames(root: Path, layout: str) -> set[int]:
+    """The frame numbers any per-frame file of the layout names (clouds, 2D poses)."""
+    if layout == "basketball":
+        return (_frame_numbers((root / "points_ped").glob("*.ply"), r"(\d+)_\d+\.ply")
+                | _frame_numbers((root / "pose_2d_ped").glob("camera_*/*.json"), r"(\d+)_\d+\.json")
+                | _frame_numbers((root / "points_pcd_roi").glob("*.pcd"), r"(\d+)\.pcd"))
+    return (_frame_numbers((root / "points_ped").glob("*/*.ply"), r"(\d+)\.ply")
+            | _frame_numbers((root / "pred_2d_folder").glob("*/*/*.json"), r"(\d+)\.json"))
+
+
+def licampose_frames(root) -> list[int]:
+    """The frame numbers of a LiCamPose-layout folder, in time order (a DatasetError naming the
+    folder when it holds none)."""
+    root = Path(root)
+    layout = detect_layout(root)
+    present = _present_frames(root, layout)
+    if not present:
+        raise DatasetError(f"{root}: no frames found ({_FRAME_SOURCES[layout]})")
+    return sorted(present)
+
+
 def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
     root = Path(root)
     calib = Path(calibration) if calibration else _find_calibration(root, "BasketBall")
     cams = cameras_from_calibration(calib)
     raw = json.loads(calib.read_text())
     keys = [c.name.removeprefix("camera_") for c in cams]       # the calibration's camera numbers
-    present = (_frame_numbers((root / "points_ped").glob("*.ply"), r"(\d+)_\d+\.ply")
-               | _frame_numbers((root / "pose_2d_ped").glob("camera_*/*.json"), r"(\d+)_\d+\.json")
-               | _frame_numbers((root / "points_pcd_roi").glob("*.pcd"), r"(\d+)\.pcd"))
-    _check_frame(root, frame, present, "points_ped/, pose_2d_ped/, points_pcd_roi/")
+    _check_frame(root, frame, _present_frames(root, "basketball"), _FRAME_SOURCES["basketball"])
     pose_views = sorted(d.name for d in (root / "pose_2d_ped").glob("camera_*") if d.is_dir())
     uncalibrated = [v for v in pose_views if v.removeprefix("camera_") not in keys]
     if uncalibrated:
@@ -174,8 +199,11 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
             views.append(read_pose_json(js) if js.is_file() else _missing_det())
         det.append(np.stack(views))
     pcd = root / "points_pcd_roi" / f"{frame:06d}.pcd"
+    intensity = None
     if pcd.is_file():
-        points = read_pcd(pcd)[:, :3].astype(np.float64)
+        cloud = read_pcd(pcd)
+        points = cloud[:, :3].astype(np.float64)
+        intensity = cloud[:, 3].copy() if cloud.shape[1] > 3 else None
     else:
         points = np.concatenate(person_points) if person_points else np.zeros((0, 3))
     images = [root / "images" / "camera" / f"camera_{key}" / f"{frame:05d}.jpeg" for key in keys]
@@ -183,7 +211,7 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
         layout="basketball", index=frame, cameras=cams, points=points, person_ids=np.array(ids, dtype=np.int64),
         person_points=person_points,
         det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
-        image_paths=[p if p.is_file() else None for p in images],
+        image_paths=[p if p.is_file() else None for p in images], intensity=intensity,
         meta={"calibration": str(calib), "distortion": {k: {"k": raw[k].get("k"), "p": raw[k].get("p")} for k in raw}})
 
 
@@ -207,9 +235,7 @@ def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
             cams.append(camera_from_clip_matrix(M, name=f"view_{vid}"))
         except (ValueError, np.linalg.LinAlgError) as e:
             raise DatasetError(f"{p}: not a camera clip matrix ({' '.join(str(e).split())[:120]})") from None
-    present = (_frame_numbers((root / "points_ped").glob("*/*.ply"), r"(\d+)\.ply")
-               | _frame_numbers((root / "pred_2d_folder").glob("*/*/*.json"), r"(\d+)\.json"))
-    _check_frame(root, frame, present, "points_ped/<person>/, pred_2d_folder/<person>/<view>/")
+    _check_frame(root, frame, _present_frames(root, "basketball_sync"), _FRAME_SOURCES["basketball_sync"])
     views_2d = {d.name for d in (root / "pred_2d_folder").glob("*/*") if d.is_dir()}
     uncalibrated = sorted(views_2d - {str(v) for v in view_ids})
     if uncalibrated:

@@ -1,0 +1,278 @@
+"""Adapt a pretrained pose network to your own unlabelled captures (LiCamPose folder layout).
+
+    python -m pipeline.adapt.captures --checkpoint data/pose/fused.pt \\
+        --licampose /data/court/seq1 /data/court/seq2 --out data/adapt_court/fused.pt
+    python -m pipeline.pose.infer --checkpoint data/adapt_court/fused.pt --licampose /data/court/seq1
+
+The study's `adapt` stage adapts to a simulated target rig; this command runs the same adaptation
+(pipeline.adapt.loop: L = w1 L2D + w2 1(H_max < lambda) L3D + w3 Lprior, the settings of
+`pose.adapt` in --params) on folders in the layouts of the public LiCamPose datasets
+(pipeline.io.licampose: BasketBall, a real capture, or BasketBallSync; `../shared`'s FORMAT.md).
+Each folder is one sequence: its frames in time order (all of them, or --frames).
+
+Persons (--persons):
+- clouds (default when a folder has per-person clouds, points_ped/): each person's cloud is its
+  crop, and its 2D poses are the files of its person id in every view. That grouping is the
+  capture's own preprocessing (the authors' tracking), not a 3D label.
+- detect: the person detector on the scene cloud (PointPillars with --detector, else the
+  clustering baseline; over the clouds' x/y extent, behind the static-background model, one per
+  sequence). Every view's 2D poses are pooled into one unordered list per view, without their
+  person ids, and linked to the boxes by pipeline.adapt.association. This is the path of the
+  study's simulated target (pipeline.adapt.data.frame_samples), and it needs no grouping at all.
+
+2D poses (--pose2d): provided (the folder's files); auto (default: provided, and BlazePose on
+the images for persons without 2D poses, in frames that have images); estimate (BlazePose for
+everyone; pipeline.pose2d).
+
+Labels are never read: 3D joints in a folder (BasketBallSync joints/) are dropped before any
+sample is built (tested: a copy with joints/ added adapts to the same weights). Persons that
+cannot serve are counted in the log, never dropped silently: `few_points` (a cloud or box with
+fewer than pose.adapt.min_points points) and `no_detections` (2D poses in fewer than
+max(min_views, 1) views; a view counts with at least association.min_keypoints keypoints).
+
+Output: the adapted checkpoint --out (a pose checkpoint that pipeline.pose.infer reads; written
+after every epoch, and a rerun resumes from it), and beside it <out stem>_log.json: the folders,
+frames, counts and the history of every epoch (loss parts, pseudo-labels kept by the entropy gate,
+mean max entropy). Seeded: the same folders, checkpoint and settings give the same weights.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from sim.atomic import write_text_atomic
+from sim.errors import UserError, cli_entry
+
+PERSONS = ("clouds", "detect")
+
+
+def _seen_views(det2d: np.ndarray, min_keypoints: int) -> np.ndarray:
+    """(P,) number of views where a person has at least `min_keypoints` valid keypoints."""
+    valid = (det2d[..., 2] > 0) & np.isfinite(det2d[..., :2]).all(-1)
+    return (valid.sum(-1) >= min_keypoints).sum(-1)
+
+
+def frame_det2d(root, fr, pose2d: str) -> np.ndarray:
+    """The frame's 2D poses (P, V, 15, 3) by `pose2d` (provided | auto | estimate); in `auto`, a
+    frame without any image keeps its provided poses (nothing to estimate from)."""
+    from pipeline.pose2d.source import det2d_for_licampose
+
+    if pose2d == "provided" or (pose2d == "auto" and all(p is None for p in fr.image_paths)):
+        return np.asarray(fr.det2d, np.float64)
+    det, _ = det2d_for_licampose(root, fr, pose2d)
+    return np.asarray(det, np.float64)
+
+
+def cloud_samples(fr, det2d, data_cfg, counts: dict) -> list:
+    """Label-free samples of one frame from its per-person clouds and their 2D poses."""
+    from sim.persons import build_person_samples
+
+    if not len(fr.person_ids):
+        return []
+    samples, _ = build_person_samples(list(fr.cameras), det2d, person_points=fr.person_points,
+                                      person_ids=fr.person_ids, frame_index=int(fr.index),
+                                      enlarge=data_cfg.crop_enlarge)
+    views = _seen_views(det2d, data_cfg.association.min_keypoints)
+    counts["boxes"] = counts.get("boxes", 0) + len(samples)
+    out = []
+    for k, s in enumerate(samples):
+        if s is None or len(s.points) < data_cfg.min_points:
+            counts["few_points"] = counts.get("few_points", 0) + 1
+            continue
+        if views[k] < max(data_cfg.min_views, 1):
+            counts["no_detections"] = counts.get("no_detections", 0) + 1
+            continue
+        s.joints15 = None
+        s.meta = {**(s.meta or {}), "views": int(views[k])}
+        out.append(s)
+    return out
+
+
+def pooled_detections(det2d, min_keypoints: int) -> list[np.ndarray]:
+    """Every view's 2D poses as one unordered list (D_v, 15, 3), person ids dropped: the input of
+    pipeline.adapt.association, as the simulator's detections.parquet is."""
+    det2d = np.asarray(det2d, np.float64)
+    valid = (det2d[..., 2] > 0) & np.isfinite(det2d[..., :2]).all(-1)
+    return [det2d[valid[:, v].sum(-1) >= min_keypoints, v] for v in range(det2d.shape[1])]
+
+
+def detected_samples(fr, det2d, boxes_fn, data_cfg, counts: dict) -> list:
+    """Label-free samples of one frame: detector boxes linked to the pooled 2D poses (the study's
+    simulated-target path, pipeline.adapt.data.frame_samples)."""
+    from pipeline.adapt.data import frame_samples
+
+    frame = SimpleNamespace(index=int(fr.index), points=fr.points, point_intensity=fr.intensity,
+                            cameras=list(fr.cameras),
+                            detections=pooled_detections(det2d, data_cfg.association.min_keypoints))
+    out = frame_samples(frame, boxes_fn(frame), data_cfg, counts)
+    for s in out:
+        s.joints15 = None
+    return out
+
+
+def cloud_extent(roots, frames_of) -> tuple[np.ndarray, np.ndarray]:
+    """x/y/z minimum and maximum over every frame's cloud of the folders (the detector's range)."""
+    from pipeline.io.licampose import load_licampose
+
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for root in roots:
+        for f in frames_of[root]:
+            pts = load_licampose(root, f).points
+            if len(pts):
+                lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
+    if not np.isfinite(lo).all():
+        raise UserError(f"{roots[0]}: --persons detect: no frame holds a point cloud to detect persons in")
+    return lo, hi
+
+
+def capture_detector(lo, hi, checkpoint=None):
+    """PointPillars at `checkpoint` (else the clustering baseline) over an x/y range covering the
+    clouds' extent [lo, hi]: the detector's own range when it covers it (the grid it was trained
+    on, as the study's stages use it), else the union of the two."""
+    from pipeline.detect import ClusterDetector, DetectorConfig, load_detector
+
+    det = load_detector(checkpoint) if checkpoint else ClusterDetector(DetectorConfig())
+    (x0, x1), (y0, y1) = det.cfg.x_range, det.cfg.y_range
+    if x0 <= lo[0] and hi[0] < x1 and y0 <= lo[1] and hi[1] < y1:
+        return det
+    rng = dict(x_range=(min(x0, float(lo[0])), max(x1, float(hi[0]) + 1e-3)),
+               y_range=(min(y0, float(lo[1])), max(y1, float(hi[1]) + 1e-3)))
+    if checkpoint:
+        return load_detector(checkpoint, **rng)
+    return ClusterDetector(DetectorConfig(**rng).validate())
+
+
+def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "auto", frames=None,
+                    detector_checkpoint=None) -> tuple[list, dict]:
+    """(label-free samples, counts) of LiCamPose-layout folders (see the module docstring);
+    `frames`: the frame numbers to use in every folder (None: all of them)."""
+    from pipeline.io.licampose import licampose_frames, load_licampose
+
+    roots = [Path(r) for r in roots]
+    if not roots:
+        raise UserError("--licampose: give at least one folder")
+    if persons is not None and persons not in PERSONS:
+        raise UserError(f"--persons: must be one of {', '.join(PERSONS)}, got {persons!r}")
+    frames_of = {}
+    for root in roots:   # every folder and frame checked before any work
+        have = licampose_frames(root)
+        if frames is None:
+            frames_of[root] = have
+        else:
+            missing = [f for f in frames if f not in have]
+            if missing:
+                raise UserError(f"{root}: frame {missing[0]} not found (frames {have[0]} to {have[-1]}, "
+                                f"{len(have)} in all)")
+            frames_of[root] = list(frames)
+    detector = None
+    counts: dict = {"sequences": len(roots), "frames": 0}
+    samples = []
+    for root in roots:
+        mode = persons
+        boxes_fn = None
+        for f in frames_of[root]:
+            fr = load_licampose(root, f)
+            fr.joints15 = None              # labels, when a folder has them, are never used
+            if mode is None:
+                mode = "clouds" if any(len(p) for p in fr.person_points) else "detect"
+            det2d = frame_det2d(root, fr, pose2d)
+            counts["frames"] += 1
+            if mode == "clouds":
+                samples += cloud_samples(fr, det2d, data_cfg, counts)
+                continue
+            if boxes_fn is None:            # one detector range for all folders, a background model per folder
+                if detector is None:
+                    detector = capture_detector(*cloud_extent(roots, frames_of), detector_checkpoint)
+                from pipeline.adapt.data import detector_boxes
+
+                boxes_fn = detector_boxes(detector)
+            samples += detected_samples(fr, det2d, boxes_fn, data_cfg, counts)
+        counts.setdefault("persons_from", {})[str(root)] = mode
+    counts["samples"] = len(samples)
+    if not samples:
+        raise UserError(f"{roots[0]}: no person with a point cloud and 2D poses in "
+                        f"{max(data_cfg.min_views, 1)} view(s) (counts {counts})")
+    return samples, counts
+
+
+def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose2d: str = "auto",
+                 frames=None, detector_checkpoint=None, torch_threads: int = 2, seed: int = 0) -> dict:
+    """Adapt `checkpoint` on the folders' persons into `out`; returns the log (also written)."""
+    from pipeline.adapt.data import seeded_subset
+    from pipeline.adapt.loop import adapt
+    from pipeline.pose.train import load_estimator
+    from pipeline.threads import torch_threads as threads
+
+    if not Path(checkpoint).is_file():
+        raise UserError(f"--checkpoint: {checkpoint} not found")
+    modality = load_estimator(checkpoint).model_cfg.modality
+    if modality == "lidar_only":
+        raise UserError(f"{checkpoint}: a lidar_only network cannot adapt (the 2D loss needs camera input); "
+                        "use the fused or camera_only checkpoint")
+    with threads(torch_threads):
+        samples, counts = capture_samples(roots, data_cfg, persons, pose2d, frames, detector_checkpoint)
+        samples = seeded_subset(samples, data_cfg.max_persons, seed)
+        counts["used"] = len(samples)
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        _, history = adapt(samples, checkpoint, out, adapt_cfg)
+    log = {"checkpoint": str(checkpoint), "folders": [str(r) for r in roots], "pose2d": pose2d,
+           **counts, "history": history}
+    write_text_atomic(log_path(out), json.dumps(log, indent=1) + "\n")
+    return log
+
+
+def log_path(out) -> Path:
+    p = Path(out)
+    return p.with_name(p.stem + "_log.json")
+
+
+@cli_entry
+def main(argv=None):
+    from dataclasses import replace
+
+    from pipeline.adapt.stage import AdaptStageConfig, load_configs
+    from pipeline.cli import parse_frames
+
+    ap = argparse.ArgumentParser(prog="python -m pipeline.adapt.captures", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", required=True, help="pretrained pose checkpoint (fused or camera_only)")
+    ap.add_argument("--licampose", nargs="+", required=True, help="LiCamPose-layout folders, one sequence each")
+    ap.add_argument("--out", required=True, help="the adapted checkpoint (resumed when it exists)")
+    ap.add_argument("--params", default=None,
+                    help="params.yaml whose pose.adapt section sets epochs, lr, loss, ... (default: its defaults)")
+    ap.add_argument("--persons", choices=PERSONS, default=None,
+                    help="clouds (per-person clouds; default when present) or detect (detector + association)")
+    ap.add_argument("--pose2d", choices=("auto", "provided", "estimate"), default="auto")
+    ap.add_argument("--detector", default=None, help="PointPillars checkpoint for --persons detect "
+                                                     "(default: the clustering baseline)")
+    ap.add_argument("--frames", default=None, help="frame numbers in every folder, e.g. 0-99 (default: all)")
+    ap.add_argument("--epochs", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=None)
+    args = ap.parse_args(argv)
+    if args.params:
+        pose_cfg, cfg = load_configs(args.params)
+        enlarge, n_threads = pose_cfg.crop_enlarge, pose_cfg.torch_threads
+    else:
+        cfg, enlarge, n_threads = AdaptStageConfig(), 0.2, 2
+    try:
+        if args.epochs is not None or args.seed is not None:
+            cfg = replace(cfg, epochs=cfg.epochs if args.epochs is None else args.epochs,
+                          seed=cfg.seed if args.seed is None else args.seed)
+    except ValueError as e:
+        raise UserError(f"--epochs/--seed: {e}") from None
+    log = run_captures(args.checkpoint, args.licampose, args.out, cfg.adapt_config(), cfg.data_config(enlarge),
+                       persons=args.persons, pose2d=args.pose2d, frames=parse_frames(args.frames),
+                       detector_checkpoint=args.detector, torch_threads=n_threads, seed=cfg.seed)
+    last = log["history"][-1]
+    print(f"adapt: {log['used']} persons of {log['frames']} frames in {log['sequences']} folder(s)"
+          f" ({log.get('no_detections', 0)} without 2D poses, {log.get('few_points', 0)} with too few "
+          f"points skipped); epoch {last['epoch'] + 1}: {last['kept_pseudo_labels']} pseudo-labels kept, "
+          f"mean max entropy {last['mean_max_entropy']:.2f} -> {args.out}")
+
+
+if __name__ == "__main__":
+    main()
