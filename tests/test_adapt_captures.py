@@ -1,4 +1,4 @@
-"""Adaptation to unlabelled captures in the LiCamPose layout (pipeline.adapt.captures) and the
+"""Adaptation to unlabelled captures in the LiCamPose layout (pipeline.captures) and the
 simulated-data exporter to that layout (pipeline.io.licampose_export): a copy of a simulated
 target, read back through the capture path, gives the study's samples and weights bit for bit."""
 import json
@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.adapt.captures import capture_samples, log_path, main as captures_main
+from pipeline.captures import capture_samples, log_path, main as captures_main
 from pipeline.adapt.data import TargetDataConfig, detector_boxes, target_samples
 from pipeline.adapt.loop import AdaptConfig, adapt
 from pipeline.io.licampose import load_licampose, licampose_frames
@@ -94,6 +94,13 @@ def test_clouds_path_uses_each_person_cloud_and_counts_the_rest(target_dir, expo
     assert len(samples) == people
     assert counts["boxes"] == len(samples) + counts.get("few_points", 0) + counts.get("no_detections", 0)
     assert counts["few_points"] > 0 and all(s.joints15 is None for s in samples)
+    # with a scene cloud, the cube holds the scene's points around the person's cloud (its own
+    # points and the floor under it), not the bare cloud
+    for s in samples[:6]:
+        fr = load_licampose(exported, s.frame_index)
+        own = fr.person_points[list(fr.person_ids).index(s.person_id)]
+        held = {tuple(x) for x in s.points}
+        assert all(tuple(x) in held for x in own) and len(s.points) > len(own)
 
 
 def test_cli_adapts_resumes_and_repeats_in_fresh_processes(exported, tmp_path, capsys):
@@ -113,7 +120,7 @@ def test_cli_adapts_resumes_and_repeats_in_fresh_processes(exported, tmp_path, c
     digests = []
     for k in range(2):
         o = tmp_path / f"p{k}" / "fused.pt"
-        run = subprocess.run([sys.executable, "-m", "pipeline.adapt.captures", *args[:4], "--out", str(o), *args[6:]],
+        run = subprocess.run([sys.executable, "-m", "pipeline.captures", *args[:4], "--out", str(o), *args[6:]],
                              cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
         assert run.returncode == 0, run.stderr[-2000:]
         from pipeline.pose.train import load_estimator
@@ -150,6 +157,11 @@ def test_bad_inputs_are_one_line_errors(exported, tmp_path, capsys):
     shutil.rmtree(bare / "pose_2d_ped")
     with pytest.raises(UserError, match=r"no person with a point cloud and 2D poses.*no_detections"):
         capture_samples([bare], TargetDataConfig(), pose2d="provided")
+    cal = json.loads((bare / "calibration.json").read_text())
+    cal["0"]["width"] = 0
+    (bare / "calibration.json").write_text(json.dumps(cal))
+    with pytest.raises(DatasetError, match=r"calibration.json: 0.width: must be a whole number of pixels"):
+        load_licampose(bare, 0)
     with pytest.raises(UserError, match="already exists"):
         export(exported, exported)
     with pytest.raises(SystemExit):

@@ -116,8 +116,6 @@ def detector_boxes(detector) -> Callable:
     detector = sequence_detector(detector)
 
     def boxes(frame):
-        intensity = getattr(frame, "point_intensity", None)     # None: a capture without intensities
-        det = detector(np.asarray(frame.points, np.float32),
-                       None if intensity is None else np.asarray(intensity, np.float32))
+        det = detector(np.asarray(frame.points, np.float32), np.asarray(frame.point_intensity, np.float32))
         return det.boxes
     return boxes

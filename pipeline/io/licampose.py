@@ -50,7 +50,7 @@ class LiCamPoseFrame:
     layout: str                          # "basketball" | "basketball_sync"
     index: int
     cameras: list[Camera]                # full-resolution, distortion-free (see module docstring)
-    points: np.ndarray                   # (N, 3) scene cloud, or all person clouds when absent
+    points: np.ndarray                   # (N, 3) scene cloud, or all person clouds when absent (meta["scene_cloud"])
     person_ids: np.ndarray               # (P,)
     person_points: list[np.ndarray]      # P x (n_p, 3)
     det2d: np.ndarray                    # (P, V, 15, 3) [u, v, score], NaN + 0 when missing
@@ -102,8 +102,25 @@ def cameras_from_calibration(path, width: int = IMAGE_SIZE[0], height: int = IMA
         cams = read_licampose(path, (width, height), snap_rotation=False, require_distortion=False)
     except CalibrationError as e:
         raise DatasetError(str(e)) from None
-    return [Camera(K=c.K, R=c.R, t=c.t, width=c.width, height=c.height,
-                   dist=c.dist if apply_distortion else np.zeros(5), name=c.name) for c in cams]
+    sizes = _image_sizes(Path(path), len(cams), (width, height))
+    return [Camera(K=c.K, R=c.R, t=c.t, width=w, height=h,
+                   dist=c.dist if apply_distortion else np.zeros(5), name=c.name) for c, (w, h) in zip(cams, sizes)]
+
+
+def _image_sizes(path: Path, n: int, default) -> list[tuple[int, int]]:
+    """Per camera (in key order) its optional `width` / `height` (pipeline.io.licampose_export
+    writes them; the LiCamPose files have none: every camera is `default`, 2048 x 1536)."""
+    calib = json.loads(path.read_text())
+    out = []
+    for key in sorted(calib, key=int)[:n]:
+        size = []
+        for name, d in zip(("width", "height"), default):
+            value = calib[key].get(name, d) if isinstance(calib[key], dict) else d
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 1 or value != int(value):
+                raise DatasetError(f"{path}: {key}.{name}: must be a whole number of pixels >= 1, got {value!r}")
+            size.append(int(value))
+        out.append((size[0], size[1]))
+    return out
 
 
 def camera_from_clip_matrix(M: np.ndarray, width: int = IMAGE_SIZE[0], height: int = IMAGE_SIZE[1],
@@ -212,7 +229,7 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
         person_points=person_points,
         det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
         image_paths=[p if p.is_file() else None for p in images], intensity=intensity,
-        meta={"calibration": str(calib), "distortion": {k: {"k": raw[k].get("k"), "p": raw[k].get("p")} for k in raw}})
+        meta={"calibration": str(calib), "scene_cloud": pcd.is_file(), "distortion": {k: {"k": raw[k].get("k"), "p": raw[k].get("p")} for k in raw}})
 
 
 def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
@@ -274,7 +291,7 @@ def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
         person_ids=np.array(ids, dtype=np.int64), person_points=person_points,
         det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
         joints15=np.stack(joints) if have_labels else None,
-        image_paths=[p if p.is_file() else None for p in images], meta={"views": view_ids})
+        image_paths=[p if p.is_file() else None for p in images], meta={"views": view_ids, "scene_cloud": False})
 
 
 def load_licampose(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:

@@ -3,7 +3,7 @@
     python -m pipeline.io.licampose_export data/sim/target_adapt /tmp/court/target_adapt [--frames 0-9]
 
 Why: code written for the authors' datasets (and this project's LiCamPose paths: pose inference,
-2D estimation, adaptation to your own captures, pipeline.adapt.captures) can then run on any
+2D estimation, adaptation to your own captures, pipeline.captures) can then run on any
 simulated rig, and a simulated copy tells how far those paths agree with the study's own.
 
 What is written, per frame t (FORMAT.md of ../shared/licampose_examples, BasketBall):

@@ -146,12 +146,7 @@ def read_licampose(path, image_size=DEFAULT_IMAGE_SIZE, *, snap_rotation: bool =
         k, p = (_numbers(_need(c, name, f"{where}.{name}") if require_distortion or name in c
                          else np.zeros(n), (n,), f"{where}.{name}") for name, n in (("k", 3), ("p", 2)))
         K = np.array([[f["fx"], 0, f["cx"]], [0, f["fy"], f["cy"]], [0, 0, 1.0]])
-        # optional per-camera image size (pipeline.io.licampose_export writes it; LiCamPose files
-        # have none: all their cameras are `image_size`)
-        size = [int(_numbers(c[k], (), f"{where}.{k}")) if k in c else int(d) for k, d in zip(("width", "height"), image_size)]
-        if min(size) < 1:
-            raise CalibrationError(f"{where}.width/height: must be >= 1, got {size}")
-        cams.append(CalibratedCamera(f"camera_{key}", K, R, T, size[0], size[1],
+        cams.append(CalibratedCamera(f"camera_{key}", K, R, T, int(image_size[0]), int(image_size[1]),
                                      np.array([k[0], k[1], p[0], p[1], k[2]])))
     return cams
 

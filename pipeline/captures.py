@@ -1,6 +1,6 @@
 """Adapt a pretrained pose network to your own unlabelled captures (LiCamPose folder layout).
 
-    python -m pipeline.adapt.captures --checkpoint data/pose/fused.pt \\
+    python -m pipeline.captures --checkpoint data/pose/fused.pt \\
         --licampose /data/court/seq1 /data/court/seq2 --out data/adapt_court/fused.pt
     python -m pipeline.pose.infer --checkpoint data/adapt_court/fused.pt --licampose /data/court/seq1
 
@@ -11,9 +11,11 @@ The study's `adapt` stage adapts to a simulated target rig; this command runs th
 Each folder is one sequence: its frames in time order (all of them, or --frames).
 
 Persons (--persons):
-- clouds (default when a folder has per-person clouds, points_ped/): each person's cloud is its
-  crop, and its 2D poses are the files of its person id in every view. That grouping is the
-  capture's own preprocessing (the authors' tracking), not a 3D label.
+- clouds (default when a folder has per-person clouds, points_ped/): each person's cloud places
+  its cube (with a scene cloud, points_pcd_roi/, the cube holds the scene's points in the
+  enlarged box around the person's cloud, floor included, as a detector's box crops them), and
+  its 2D poses are the files of its person id in every view. That grouping is the capture's own
+  preprocessing (the authors' tracking), not a 3D label.
 - detect: the person detector on the scene cloud (PointPillars with --detector, else the
   clustering baseline; over the clouds' x/y extent, behind the static-background model, one per
   sequence). Every view's 2D poses are pooled into one unordered list per view, without their
@@ -67,22 +69,39 @@ def frame_det2d(root, fr, pose2d: str) -> np.ndarray:
     return np.asarray(det, np.float64)
 
 
+def cloud_box(points: np.ndarray) -> np.ndarray:
+    """An upright box (7,) around a person's cloud: its axis-aligned extent, yaw 0."""
+    lo, hi = points.min(0), points.max(0)
+    return np.concatenate([(lo + hi) / 2, hi - lo, [0.0]])
+
+
 def cloud_samples(fr, det2d, data_cfg, counts: dict) -> list:
-    """Label-free samples of one frame from its per-person clouds and their 2D poses."""
+    """Label-free samples of one frame from its per-person clouds and their 2D poses. With a
+    scene cloud, each person's cube holds the scene's points in the box around its cloud,
+    enlarged by crop_enlarge (the floor under it included), as a detector box crops them: the
+    networks were trained on such crops, and the bare person clouds lack the floor (measured:
+    adapting on bare clouds ends several mm worse on box-cropped test persons, docs/adapt.md)."""
     from sim.persons import build_person_samples
 
-    if not len(fr.person_ids):
+    counts["boxes"] = counts.get("boxes", 0) + len(fr.person_ids)
+    clouds = [np.asarray(p, np.float64).reshape(-1, 3) for p in fr.person_points]
+    clouds = [c[np.isfinite(c).all(1)] for c in clouds]
+    keep = [k for k, c in enumerate(clouds) if len(c) >= data_cfg.min_points]
+    counts["few_points"] = counts.get("few_points", 0) + len(clouds) - len(keep)
+    if not keep:
         return []
-    samples, _ = build_person_samples(list(fr.cameras), det2d, person_points=fr.person_points,
-                                      person_ids=fr.person_ids, frame_index=int(fr.index),
-                                      enlarge=data_cfg.crop_enlarge)
+    det2d = np.asarray(det2d, np.float64)[keep]
+    ids = [int(fr.person_ids[k]) for k in keep]
+    if fr.meta.get("scene_cloud"):
+        samples, _ = build_person_samples(list(fr.cameras), det2d, points=fr.points,
+                                          boxes=np.stack([cloud_box(clouds[k]) for k in keep]), person_ids=ids,
+                                          frame_index=int(fr.index), enlarge=data_cfg.crop_enlarge)
+    else:
+        samples, _ = build_person_samples(list(fr.cameras), det2d, person_points=[clouds[k] for k in keep],
+                                          person_ids=ids, frame_index=int(fr.index))
     views = _seen_views(det2d, data_cfg.association.min_keypoints)
-    counts["boxes"] = counts.get("boxes", 0) + len(samples)
     out = []
     for k, s in enumerate(samples):
-        if s is None or len(s.points) < data_cfg.min_points:
-            counts["few_points"] = counts.get("few_points", 0) + 1
-            continue
         if views[k] < max(data_cfg.min_views, 1):
             counts["no_detections"] = counts.get("no_detections", 0) + 1
             continue
@@ -146,6 +165,20 @@ def capture_detector(lo, hi, checkpoint=None):
     return ClusterDetector(DetectorConfig(**rng).validate())
 
 
+def sequence_boxes(detector):
+    """boxes_fn of one sequence (pipeline.adapt.data.detector_boxes, for clouds that may lack
+    intensities): the detector behind a fresh static-background model."""
+    from pipeline.detect.background import sequence_detector
+
+    detector = sequence_detector(detector)
+
+    def boxes(frame):
+        intensity = frame.point_intensity
+        return detector(np.asarray(frame.points, np.float32),
+                        None if intensity is None else np.asarray(intensity, np.float32)).boxes
+    return boxes
+
+
 def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "auto", frames=None,
                     detector_checkpoint=None) -> tuple[list, dict]:
     """(label-free samples, counts) of LiCamPose-layout folders (see the module docstring);
@@ -187,9 +220,7 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
             if boxes_fn is None:            # one detector range for all folders, a background model per folder
                 if detector is None:
                     detector = capture_detector(*cloud_extent(roots, frames_of), detector_checkpoint)
-                from pipeline.adapt.data import detector_boxes
-
-                boxes_fn = detector_boxes(detector)
+                boxes_fn = sequence_boxes(detector)
             samples += detected_samples(fr, det2d, boxes_fn, data_cfg, counts)
         counts.setdefault("persons_from", {})[str(root)] = mode
     counts["samples"] = len(samples)
@@ -237,7 +268,7 @@ def main(argv=None):
     from pipeline.adapt.stage import AdaptStageConfig, load_configs
     from pipeline.cli import parse_frames
 
-    ap = argparse.ArgumentParser(prog="python -m pipeline.adapt.captures", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m pipeline.captures", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", required=True, help="pretrained pose checkpoint (fused or camera_only)")
     ap.add_argument("--licampose", nargs="+", required=True, help="LiCamPose-layout folders, one sequence each")
