@@ -165,24 +165,11 @@ def capture_detector(lo, hi, checkpoint=None):
     return ClusterDetector(DetectorConfig(**rng).validate())
 
 
-def sequence_boxes(detector):
-    """boxes_fn of one sequence (pipeline.adapt.data.detector_boxes, for clouds that may lack
-    intensities): the detector behind a fresh static-background model."""
-    from pipeline.detect.background import sequence_detector
-
-    detector = sequence_detector(detector)
-
-    def boxes(frame):
-        intensity = frame.point_intensity
-        return detector(np.asarray(frame.points, np.float32),
-                        None if intensity is None else np.asarray(intensity, np.float32)).boxes
-    return boxes
-
-
 def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "auto", frames=None,
                     detector_checkpoint=None) -> tuple[list, dict]:
     """(label-free samples, counts) of LiCamPose-layout folders (see the module docstring);
     `frames`: the frame numbers to use in every folder (None: all of them)."""
+    from pipeline.adapt.data import detector_boxes
     from pipeline.io.licampose import licampose_frames, load_licampose
 
     roots = [Path(r) for r in roots]
@@ -220,7 +207,7 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
             if boxes_fn is None:            # one detector range for all folders, a background model per folder
                 if detector is None:
                     detector = capture_detector(*cloud_extent(roots, frames_of), detector_checkpoint)
-                boxes_fn = sequence_boxes(detector)
+                boxes_fn = detector_boxes(detector)
             samples += detected_samples(fr, det2d, boxes_fn, data_cfg, counts)
         counts.setdefault("persons_from", {})[str(root)] = mode
     counts["samples"] = len(samples)

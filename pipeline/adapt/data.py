@@ -116,6 +116,8 @@ def detector_boxes(detector) -> Callable:
     detector = sequence_detector(detector)
 
     def boxes(frame):
-        det = detector(np.asarray(frame.points, np.float32), np.asarray(frame.point_intensity, np.float32))
+        intensity = frame.point_intensity      # None: a capture whose clouds hold no intensities
+        det = detector(np.asarray(frame.points, np.float32),
+                       None if intensity is None else np.asarray(intensity, np.float32))
         return det.boxes
     return boxes

@@ -60,15 +60,12 @@ def calibration_entry(cam) -> dict:
 
 def undistorted(det: np.ndarray, cam) -> np.ndarray:
     """(..., 15, 3) [u, v, score] in the pixels of `cam` without its lens distortion."""
-    from sim.geometry import undistort_normalized
+    from pipeline.baselines.dlt import undistort_pixels
 
     if not np.any(cam.dist):
         return det
     out = np.array(det, np.float64)
-    K = np.asarray(cam.K, np.float64)
-    xy = (out[..., :2] - K[:2, 2]) / np.diag(K)[:2]
-    xy = undistort_normalized(xy.reshape(-1, 2), cam.dist).reshape(xy.shape)
-    out[..., :2] = xy * np.diag(K)[:2] + K[:2, 2]
+    out[..., :2] = undistort_pixels(cam, out[..., :2])
     return out
 
 
