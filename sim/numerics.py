@@ -59,3 +59,31 @@ def pin_cpu_paths(environ=None) -> dict:
     added = {k: v for k, v in CAPS.items() if k not in environ}
     environ.update(added)
     return added
+
+
+# glibc's malloc serves every block above its mmap threshold (128 KiB, rising to at most 32 MiB)
+# with a fresh mmap and returns it with munmap on free, so each new tensor of that size page-faults
+# in anew. The volumetric networks' activations (batch 8 x 32 channels x 32^3 floats = 33.5 MiB)
+# and heatmap volumes are such blocks, allocated and freed for every batch. Measured on the 2-core
+# study VM (session 15): the target evaluation stage spent 47 of its 95 s in the kernel (17 million
+# page faults); with freed memory kept in the heap, 1.4 s, 64.5 s wall, the same bytes written, for
+# 18 % more peak memory (1.57 GB against 1.33). Like the CPU caps, this runs when sim or pipeline is
+# imported; LICAMPOSE_GLIBC_MALLOC=1 leaves malloc as it is.
+M_TRIM_THRESHOLD, M_MMAP_MAX = -1, -4     # mallopt parameter numbers (glibc malloc.h)
+
+
+def keep_freed_memory(environ=None) -> bool:
+    """Make glibc's malloc keep freed memory for reuse (no mmap per large block, no trimming);
+    returns whether it did (False off glibc, or when LICAMPOSE_GLIBC_MALLOC is set)."""
+    environ = os.environ if environ is None else environ
+    if environ.get("LICAMPOSE_GLIBC_MALLOC", "") not in ("", "0") or platform.system() != "Linux":
+        return False
+    import ctypes
+    try:
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):   # not glibc (e.g. musl has no mallopt)
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    # 2^31 - 1 bytes: freed memory at the heap's top is never handed back to the kernel mid-run
+    return bool(mallopt(M_MMAP_MAX, 0)) and bool(mallopt(M_TRIM_THRESHOLD, 2**31 - 1))

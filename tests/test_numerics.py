@@ -78,3 +78,21 @@ def test_the_network_fingerprint_is_stable_and_tells_apart_other_kernels():
     assert a == b and set(a) == {"pose_step", "detect_step"}
     other = json.loads(_fresh(cmd, ONEDNN_MAX_CPU_ISA="SSE41"))
     assert other["pose_step"] != a["pose_step"] and other["detect_step"] != a["detect_step"]
+
+
+def test_importing_sim_keeps_freed_memory_so_large_blocks_do_not_fault_in_again():
+    """A freed 64 MiB block is reused without page faults once sim is imported (no mmap/munmap
+    per block: the evaluation stages' kernel time, sim.numerics.keep_freed_memory);
+    LICAMPOSE_GLIBC_MALLOC=1 leaves glibc's default, under which every such block faults in anew."""
+    if sys.platform != "linux":
+        return   # the setting is glibc's (documented)
+    code = ("import resource, numpy as np, sim; n = 1 << 23; faults = []\n"
+            "for _ in range(3):\n"
+            "    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt; a = np.ones(n); del a\n"
+            "    faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)\n"
+            "print(*faults)")
+    # counted in faults, not pages: numpy asks for transparent huge pages on blocks this large
+    kept = [int(x) for x in _fresh(code).split()]
+    default = [int(x) for x in _fresh(code, LICAMPOSE_GLIBC_MALLOC="1").split()]
+    assert kept[0] > 10 and max(kept[1:]) < kept[0] / 10, kept
+    assert default[0] > 10 and min(default[1:]) > default[0] / 2, default

@@ -247,3 +247,14 @@ def test_one_licampose_reader_serves_the_rig_importer_and_the_pipeline_importer(
     assert not cameras_from_calibration(path, apply_distortion=True)[0].dist.any()
     with pytest.raises(CalibrationError, match=r"0\.k: missing"):
         read_licampose(path)
+    # a camera's own width / height (the exporter writes them) override the default size, for the
+    # rig importer and the pipeline's importer alike; a bad one names its key
+    cal["0"].update(k=[0.0, 0.0, 0.0], p=[0.0, 0.0], width=1280, height=720.0)
+    path.write_text(json.dumps(cal))
+    assert [(c.width, c.height) for c in read_licampose(path)] == [(1280, 720)]
+    assert (cameras_from_calibration(path)[0].width, cameras_from_calibration(path)[0].height) == (1280, 720)
+    for bad in (0, 720.5, True, "720", float("inf")):
+        cal["0"]["height"] = bad
+        path.write_text(json.dumps(cal).replace("Infinity", "1e999"))
+        with pytest.raises(CalibrationError, match=r"calibration.json: 0\.height: must be a whole number of pixels"):
+            read_licampose(path)

@@ -4,8 +4,9 @@
     frame.cameras, frame.points, frame.person_ids, frame.person_points, frame.det2d, frame.joints15
 
 BasketBall (real capture). Cameras come from calibration.json (R world->camera, T, fx fy cx cy; the
-lens distortion k, p is kept in `meta` but NOT applied, because the provided 2D poses are already
-undistorted: projecting with k = p = 0 puts person 001's points on its 2D pose, FORMAT.md). Scene
+lens distortion k, p is kept in `meta["distortion"]` (zeros where the file has none) but NOT
+applied, because the provided 2D poses are already undistorted: projecting with k = p = 0 puts
+person 001's points on its 2D pose, FORMAT.md). Scene
 cloud: points_pcd_roi/{t:06d}.pcd (ASCII PCD); per-person clouds: points_ped/{t:06d}_{ped:03d}.ply;
 2D poses: pose_2d_ped/camera_{c}/{t:06d}_{ped:03d}.json.
 
@@ -96,31 +97,22 @@ def _missing_det():
 def cameras_from_calibration(path, width: int = IMAGE_SIZE[0], height: int = IMAGE_SIZE[1],
                              apply_distortion: bool = False) -> list[Camera]:
     """LiCamPose calibration.json (keys "0".."n") -> Cameras ordered by key, read by the project's
-    one reader (sim.rigs.calibration.read_licampose) with the file's R kept as it is and k, p
-    optional. apply_distortion=False (default) is what the undistorted 2D poses need (FORMAT.md)."""
+    one reader (sim.rigs.calibration.read_licampose) with the file's R kept as it is, k, p optional
+    and each camera's optional width / height (else width x height). apply_distortion=False
+    (default) is what the undistorted 2D poses need (FORMAT.md)."""
+    return [_camera(c, apply_distortion) for c in _read_calibration(path, width, height)]
+
+
+def _read_calibration(path, width: int = IMAGE_SIZE[0], height: int = IMAGE_SIZE[1]) -> list:
     try:
-        cams = read_licampose(path, (width, height), snap_rotation=False, require_distortion=False)
+        return read_licampose(path, (width, height), snap_rotation=False, require_distortion=False)
     except CalibrationError as e:
         raise DatasetError(str(e)) from None
-    sizes = _image_sizes(Path(path), len(cams), (width, height))
-    return [Camera(K=c.K, R=c.R, t=c.t, width=w, height=h,
-                   dist=c.dist if apply_distortion else np.zeros(5), name=c.name) for c, (w, h) in zip(cams, sizes)]
 
 
-def _image_sizes(path: Path, n: int, default) -> list[tuple[int, int]]:
-    """Per camera (in key order) its optional `width` / `height` (pipeline.io.licampose_export
-    writes them; the LiCamPose files have none: every camera is `default`, 2048 x 1536)."""
-    calib = json.loads(path.read_text())
-    out = []
-    for key in sorted(calib, key=int)[:n]:
-        size = []
-        for name, d in zip(("width", "height"), default):
-            value = calib[key].get(name, d) if isinstance(calib[key], dict) else d
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 1 or value != int(value):
-                raise DatasetError(f"{path}: {key}.{name}: must be a whole number of pixels >= 1, got {value!r}")
-            size.append(int(value))
-        out.append((size[0], size[1]))
-    return out
+def _camera(c, apply_distortion: bool) -> Camera:
+    return Camera(K=c.K, R=c.R, t=c.t, width=c.width, height=c.height,
+                  dist=c.dist if apply_distortion else np.zeros(5), name=c.name)
 
 
 def camera_from_clip_matrix(M: np.ndarray, width: int = IMAGE_SIZE[0], height: int = IMAGE_SIZE[1],
@@ -193,8 +185,8 @@ def licampose_frames(root) -> list[int]:
 def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
     root = Path(root)
     calib = Path(calibration) if calibration else _find_calibration(root, "BasketBall")
-    cams = cameras_from_calibration(calib)
-    raw = json.loads(calib.read_text())
+    calibrated = _read_calibration(calib)
+    cams = [_camera(c, apply_distortion=False) for c in calibrated]
     keys = [c.name.removeprefix("camera_") for c in cams]       # the calibration's camera numbers
     _check_frame(root, frame, _present_frames(root, "basketball"), _FRAME_SOURCES["basketball"])
     pose_views = sorted(d.name for d in (root / "pose_2d_ped").glob("camera_*") if d.is_dir())
@@ -229,7 +221,8 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
         person_points=person_points,
         det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
         image_paths=[p if p.is_file() else None for p in images], intensity=intensity,
-        meta={"calibration": str(calib), "scene_cloud": pcd.is_file(), "distortion": {k: {"k": raw[k].get("k"), "p": raw[k].get("p")} for k in raw}})
+        meta={"calibration": str(calib), "scene_cloud": pcd.is_file(), "distortion": {key: {"k": [float(c.dist[i]) for i in (0, 1, 4)], "p": [float(c.dist[i]) for i in (2, 3)]}
+                                    for key, c in zip(keys, calibrated)}})
 
 
 def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:

@@ -117,13 +117,21 @@ def _load_text(path: Path) -> str:
 
 
 # --- readers ------------------------------------------------------------------------------------
+def _pixels(value, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 1 <= value < 2**31 or value != int(value):
+        raise CalibrationError(f"{where}: must be a whole number of pixels >= 1, got {value!r}")
+    return int(value)
+
+
 def read_licampose(path, image_size=DEFAULT_IMAGE_SIZE, *, snap_rotation: bool = True,
                    require_distortion: bool = True) -> list[CalibratedCamera]:
     """The one reader of LiCamPose calibration.json (the rig importer's and pipeline.io.licampose's).
 
     snap_rotation: an R rounded by the file (1e-5 < |R R^T - I| <= 1e-3) becomes the nearest
     rotation, as a rig needs; False keeps the file's R as it is (the capture's 2D poses were made
-    with it). require_distortion=False reads a camera without k / p as distortion-free."""
+    with it). require_distortion=False reads a camera without k / p as distortion-free. A camera's
+    optional `width` / `height` (pixels; pipeline.io.licampose_export writes them, the LiCamPose
+    files have none) override `image_size` for that camera."""
     path = Path(path)
     try:
         calib = json.loads(_load_text(path))
@@ -146,7 +154,9 @@ def read_licampose(path, image_size=DEFAULT_IMAGE_SIZE, *, snap_rotation: bool =
         k, p = (_numbers(_need(c, name, f"{where}.{name}") if require_distortion or name in c
                          else np.zeros(n), (n,), f"{where}.{name}") for name, n in (("k", 3), ("p", 2)))
         K = np.array([[f["fx"], 0, f["cx"]], [0, f["fy"], f["cy"]], [0, 0, 1.0]])
-        cams.append(CalibratedCamera(f"camera_{key}", K, R, T, int(image_size[0]), int(image_size[1]),
+        width, height = (_pixels(c.get(name, default), f"{where}.{name}")
+                         for name, default in zip(("width", "height"), image_size))
+        cams.append(CalibratedCamera(f"camera_{key}", K, R, T, width, height,
                                      np.array([k[0], k[1], p[0], p[1], k[2]])))
     return cams
 
