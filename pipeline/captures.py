@@ -69,19 +69,13 @@ def frame_det2d(root, fr, pose2d: str) -> np.ndarray:
     return np.asarray(det, np.float64)
 
 
-def cloud_box(points: np.ndarray) -> np.ndarray:
-    """An upright box (7,) around a person's cloud: its axis-aligned extent, yaw 0."""
-    lo, hi = points.min(0), points.max(0)
-    return np.concatenate([(lo + hi) / 2, hi - lo, [0.0]])
-
-
 def cloud_samples(fr, det2d, data_cfg, counts: dict) -> list:
     """Label-free samples of one frame from its per-person clouds and their 2D poses. With a
     scene cloud, each person's cube holds the scene's points in the box around its cloud,
     enlarged by crop_enlarge (the floor under it included), as a detector box crops them: the
     networks were trained on such crops, and the bare person clouds lack the floor (measured:
     adapting on bare clouds ends several mm worse on box-cropped test persons, docs/adapt.md)."""
-    from sim.persons import build_person_samples
+    from pipeline.pose.infer import person_samples
 
     counts["boxes"] = counts.get("boxes", 0) + len(fr.person_ids)
     clouds = [np.asarray(p, np.float64).reshape(-1, 3) for p in fr.person_points]
@@ -92,13 +86,9 @@ def cloud_samples(fr, det2d, data_cfg, counts: dict) -> list:
         return []
     det2d = np.asarray(det2d, np.float64)[keep]
     ids = [int(fr.person_ids[k]) for k in keep]
-    if fr.meta.get("scene_cloud"):
-        samples, _ = build_person_samples(list(fr.cameras), det2d, points=fr.points,
-                                          boxes=np.stack([cloud_box(clouds[k]) for k in keep]), person_ids=ids,
-                                          frame_index=int(fr.index), enlarge=data_cfg.crop_enlarge)
-    else:
-        samples, _ = build_person_samples(list(fr.cameras), det2d, person_points=[clouds[k] for k in keep],
-                                          person_ids=ids, frame_index=int(fr.index))
+    samples, _ = person_samples(fr.points, list(fr.cameras), det2d, person_points=[clouds[k] for k in keep],
+                                person_ids=ids, enlarge=data_cfg.crop_enlarge, frame_index=int(fr.index),
+                                crop_scene=bool(fr.meta.get("scene_cloud")))
     views = _seen_views(det2d, data_cfg.association.min_keypoints)
     out = []
     for k, s in enumerate(samples):

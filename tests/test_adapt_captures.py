@@ -103,6 +103,35 @@ def test_clouds_path_uses_each_person_cloud_and_counts_the_rest(target_dir, expo
         assert all(tuple(x) in held for x in own) and len(s.points) > len(own)
 
 
+def test_inference_on_a_capture_crops_the_scene_around_each_cloud(exported, tmp_path):
+    """pipeline.pose.infer --licampose places each cube as the captures path does (the scene's
+    points in the box around the person's cloud); --bare-clouds keeps the clouds alone; a person
+    without a cloud (a false positive's 2D poses) is still placed, by its triangulated 2D."""
+    from pipeline.pose.infer import main as infer_main, person_samples
+
+    fr = load_licampose(exported, 0)
+    docs = {}
+    for flag in ([], ["--bare-clouds"]):
+        out = tmp_path / f"poses{len(flag)}.json"
+        infer_main(["--checkpoint", str(pose_ckpt(tmp_path, "fused.pt")), "--licampose", str(exported),
+                    "--frame", "0", "--pose2d", "provided", "--out", str(out), *flag])
+        docs[len(flag)] = {p["person_id"]: p for p in json.loads(out.read_text())["persons"]}
+    crop, bare = docs[0], docs[1]
+    assert list(crop) == list(bare) == [int(i) for i in fr.person_ids]
+    for k, pid in enumerate(fr.person_ids):
+        own = len(fr.person_points[k])
+        assert bare[int(pid)]["num_points"] == own
+        assert crop[int(pid)]["num_points"] > own if own else crop[int(pid)]["num_points"] == 0
+    samples, notes = person_samples(fr.points, fr.cameras, fr.det2d, person_points=fr.person_points,
+                                    person_ids=fr.person_ids, crop_scene=True)
+    empty = [k for k, c in enumerate(fr.person_points) if not len(c)]
+    assert empty and all("triangulated" in notes[k] for k in empty if samples[k] is not None)
+    for k, s in enumerate(samples):
+        if s is not None and len(fr.person_points[k]):
+            held = {tuple(x) for x in s.points}
+            assert all(tuple(x) in held for x in fr.person_points[k])
+
+
 def test_cli_adapts_resumes_and_repeats_in_fresh_processes(exported, tmp_path, capsys):
     pre = pose_ckpt(tmp_path, grid=8)
     out = tmp_path / "a" / "fused.pt"
@@ -203,3 +232,16 @@ def test_pose_json_score_zero_is_a_missing_joint(tmp_path):
     with pytest.raises(DatasetError, match="p.json: expected 15"):
         p.write_text(json.dumps([[1, 2, 3]]))
         read_pose_json(p)
+
+
+def test_capture_placement_command_scores_both_placements(target_dir, tmp_path, capsys):  # noqa: F811
+    from pipeline.analysis.capture_placement import main as placement_main
+
+    out = tmp_path / "placement.json"
+    placement_main(["--dataset", str(target_dir), "--checkpoint", pose_ckpt(tmp_path, "fused.pt"),
+                    "--tta-views", "1", "--frames", "0-1", "--out", str(out)])
+    res = json.loads(out.read_text())
+    assert res["frames"] == 2 and res["clouds"]["persons"] == res["cloud_boxes"]["persons"] > 0
+    assert res["cloud_boxes"]["mean_points"] > res["clouds"]["mean_points"]
+    assert all(np.isfinite(res[p]["mpjpe"]) for p in ("clouds", "cloud_boxes"))
+    assert "cloud_boxes:" in capsys.readouterr().out

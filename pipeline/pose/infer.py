@@ -5,14 +5,16 @@
 
 Person cubes are centred (pipeline.crops) at the bounding-box centre of the person's points: taken
 from `person_points` (per-person clouds, as LiCamPose ships them) or cropped from the scene cloud by
-`boxes` (detector or ground-truth). Fallbacks, in order, for a person without points: the box
+`boxes` (detector or ground-truth), or, with `crop_scene`, the scene's points in the box around
+each person's cloud (the CLI's default for LiCamPose folders with a scene cloud: the networks were
+trained on box crops; measured by pipeline.analysis.capture_placement, docs/pose.md). Fallbacks, in order, for a person without points: the box
 centre; without a box either, the mid-point of the DLT-triangulated 2D detections (camera evidence
 only). A person with neither points, box nor two views of any joint cannot be placed and is skipped
 with its reason in `PersonPose.note`.
 
 CLI (user data in the LiCamPose layouts, or a simulated dataset):
     python -m pipeline.pose.infer --checkpoint data/pose/fused.pt --licampose DIR [--frame 0]
-        [--out poses.json] [--render overlay.jpg] [--pose2d auto|estimator|provided]
+        [--out poses.json] [--render overlay.jpg] [--pose2d auto|estimator|provided] [--bare-clouds]
     python -m pipeline.pose.infer --checkpoint data/pose/fused.pt --sim data/sim/test --frame 0
 2D poses (--pose2d, pipeline.pose2d.source): auto uses the data's own and runs the embedded 2D
 estimator on the images for the persons that have none.
@@ -60,32 +62,66 @@ class PersonPose:
                 "bones_in_range": self.bones_in_range(), "bones": len(BONES15)}
 
 
+def cloud_box(points: np.ndarray) -> np.ndarray:
+    """An upright box (7,) around a person's cloud: its axis-aligned extent, yaw 0."""
+    lo, hi = points.min(0), points.max(0)
+    return np.concatenate([(lo + hi) / 2, hi - lo, [0.0]])
+
+
 def person_samples(points, cameras: list[Camera], det2d, boxes=None, person_points=None,
-                   person_ids=None, enlarge: float = 0.2) -> tuple[list[PersonSample | None], list[str]]:
+                   person_ids=None, enlarge: float = 0.2, crop_scene: bool = False,
+                   frame_index: int = -1) -> tuple[list[PersonSample | None], list[str]]:
     """One PersonSample per person (None where it cannot be placed) and a note per person, from the
     one builder (sim.persons.build_person_samples); a person with neither points nor a box is
-    placed at the mid-point of its DLT-triangulated 2D detections."""
+    placed at the mid-point of its DLT-triangulated 2D detections.
+
+    crop_scene (with person_points and a scene cloud `points`): each person's cube holds the
+    scene's points in the box around its cloud (cloud_box) enlarged by `enlarge`, the floor under
+    it included, as a detector's box crops them in training; a person with an empty cloud is
+    placed as one without points. Measured: `python -m pipeline.analysis.capture_placement`
+    (docs/pose.md, "Inference on your own captures")."""
     det2d = np.asarray(det2d, dtype=np.float64)
+    P = det2d.shape[0] if det2d.ndim == 4 else 0
+    ids = list(range(P)) if person_ids is None else [int(i) for i in person_ids]
 
     def place(p):
         tri = triangulate_joints(cameras, det2d[p])
         ok = np.isfinite(tri).all(1)
         return (tri[ok].min(0) + tri[ok].max(0)) / 2 if ok.any() else None
 
-    return build_person_samples(list(cameras), det2d, points=points, boxes=boxes,
-                                person_points=person_points, person_ids=person_ids,
-                                enlarge=enlarge, place=place)
+    if not (crop_scene and person_points is not None and points is not None and len(points)):
+        return build_person_samples(list(cameras), det2d, points=points, boxes=boxes,
+                                    person_points=person_points, person_ids=ids,
+                                    enlarge=enlarge, place=place, frame_index=frame_index)
+    if len(person_points) != P:
+        raise ValueError(f"person_points: {len(person_points)} clouds for {P} persons")
+    clouds = [np.asarray(c, dtype=np.float64).reshape(-1, 3) for c in person_points]
+    clouds = [c[np.isfinite(c).all(1)] for c in clouds]
+    boxed = [k for k in range(P) if len(clouds[k])]
+    groups = ((boxed, {"points": points, "boxes": [cloud_box(clouds[k]) for k in boxed]}),
+              ([k for k in range(P) if not len(clouds[k])], {"person_points": [clouds[k] for k in range(P) if not len(clouds[k])]}))
+    samples, notes = [None] * P, [""] * P
+    for group, where in groups:
+        if group:
+            s, n = build_person_samples(list(cameras), det2d[group], person_ids=[ids[k] for k in group],
+                                        enlarge=enlarge, place=lambda j, g=group: place(g[j]),
+                                        frame_index=frame_index, **where)
+            for j, k in enumerate(group):
+                samples[k], notes[k] = s[j], n[j]
+    return samples, notes
 
 
 def estimate_poses(estimator, points, cameras: list[Camera], det2d, boxes=None, person_points=None,
                    person_ids=None, enlarge: float = 0.2, batch_size: int = 16,
-                   tta_views: int = 1) -> list[PersonPose]:
+                   tta_views: int = 1, crop_scene: bool = False) -> list[PersonPose]:
     """3D poses for every person of one frame (see module docstring for the inputs' roles).
 
     points (N, 3) scene cloud or None; det2d (P, V, 15, 3) full-resolution [u, v, score] with NaN
     or score 0 for missing joints/views; boxes (P, 7) or None; person_points: P clouds or None;
-    tta_views: test-time views averaged per person (pipeline.pose.predict; 1 = one pass)."""
-    samples, notes = person_samples(points, cameras, det2d, boxes, person_points, person_ids, enlarge)
+    tta_views: test-time views averaged per person (pipeline.pose.predict; 1 = one pass);
+    crop_scene: see person_samples."""
+    samples, notes = person_samples(points, cameras, det2d, boxes, person_points, person_ids, enlarge,
+                                    crop_scene=crop_scene)
     G = estimator.cube_cfg.grid
     out: list[PersonPose] = []
     todo = [i for i, s in enumerate(samples) if s is not None]
@@ -182,6 +218,9 @@ def main(argv=None):
     ap.add_argument("--tta-views", type=int, default=1,
                     help="test-time views averaged per person (rotations about z + sub-voxel shifts; "
                          "more accurate, n times slower; the long run's metrics use 8)")
+    ap.add_argument("--bare-clouds", action="store_true",
+                    help="LiCamPose: cubes hold each person's own cloud only (default: with a scene cloud, "
+                         "its points in the box around each person's cloud, as a detector's box crops them)")
     ap.add_argument("--pose2d", choices=["auto", "estimator", "provided"], default="auto",
                     help="2D poses: the data's own (provided), the embedded estimator on the images "
                          "(pipeline.pose2d), or auto: provided when the frame has any, else the estimator")
@@ -205,7 +244,8 @@ def main(argv=None):
 
         det, notes2d = det2d_for_licampose(args.licampose, fr, args.pose2d)
         poses = estimate_poses(est, fr.points, fr.cameras, det, person_points=fr.person_points,
-                               person_ids=fr.person_ids, tta_views=args.tta_views)
+                               person_ids=fr.person_ids, tta_views=args.tta_views,
+                               crop_scene=bool(fr.meta.get("scene_cloud")) and not args.bare_clouds)
         cams, images, labels = fr.cameras, fr.image_paths, fr.joints15
         missing_images = [c.name or str(v) for v, (c, im) in enumerate(zip(cams, images)) if im is None]
     else:

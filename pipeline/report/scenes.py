@@ -165,10 +165,11 @@ def real_overlay(examples: Path | None, checkpoint: Path, frame: int = 0):
     fr = load_licampose(root, frame)
     det, _ = det2d_for_licampose(root, fr, "provided")
     poses = estimate_poses(load_estimator(checkpoint), fr.points, fr.cameras, det,
-                           person_points=fr.person_points, person_ids=fr.person_ids)
+                           person_points=fr.person_points, person_ids=fr.person_ids,
+                           crop_scene=bool(fr.meta.get("scene_cloud")))
     placed = [p for p in poses if np.isfinite(p.joints).all()]
     png = _render(fr.image_paths, fr.cameras, poses, det)
     hmax = np.mean([p.entropy.max() for p in placed]) if placed else float("nan")
     return png, (f"real BasketBall frame {frame} ({root}): the fused model ({checkpoint}, trained on simulated "
-                 f"data only) on the provided 2D poses (white dots) and per-person clouds; {len(placed)} of "
-                 f"{len(poses)} persons placed, mean max joint entropy {hmax:.2f} nats (no 3D labels to score)")
+                 f"data only) on the provided 2D poses (white dots) and the scene's points around each "
+                 f"person's cloud; {len(placed)} of {len(poses)} persons placed, mean max joint entropy {hmax:.2f} nats (no 3D labels to score)")
