@@ -98,8 +98,9 @@ def person_samples(points, cameras: list[Camera], det2d, boxes=None, person_poin
     clouds = [np.asarray(c, dtype=np.float64).reshape(-1, 3) for c in person_points]
     clouds = [c[np.isfinite(c).all(1)] for c in clouds]
     boxed = [k for k in range(P) if len(clouds[k])]
+    empty = [k for k in range(P) if not len(clouds[k])]
     groups = ((boxed, {"points": points, "boxes": [cloud_box(clouds[k]) for k in boxed]}),
-              ([k for k in range(P) if not len(clouds[k])], {"person_points": [clouds[k] for k in range(P) if not len(clouds[k])]}))
+              (empty, {"person_points": [clouds[k] for k in empty]}))
     samples, notes = [None] * P, [""] * P
     for group, where in groups:
         if group:
