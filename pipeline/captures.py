@@ -52,10 +52,11 @@ from sim.errors import UserError, cli_entry
 PERSONS = ("clouds", "detect")
 
 
-def _seen_views(det2d: np.ndarray, min_keypoints: int) -> np.ndarray:
-    """(P,) number of views where a person has at least `min_keypoints` valid keypoints."""
+def _seen(det2d: np.ndarray, min_keypoints: int) -> np.ndarray:
+    """(P, V): whether a person has at least `min_keypoints` valid keypoints in a view."""
+    det2d = np.asarray(det2d, np.float64)
     valid = (det2d[..., 2] > 0) & np.isfinite(det2d[..., :2]).all(-1)
-    return (valid.sum(-1) >= min_keypoints).sum(-1)
+    return valid.sum(-1) >= min_keypoints
 
 
 def frame_det2d(root, fr, pose2d: str) -> np.ndarray:
@@ -89,7 +90,7 @@ def cloud_samples(fr, det2d, data_cfg, counts: dict) -> list:
     samples, _ = person_samples(fr.points, list(fr.cameras), det2d, person_points=[clouds[k] for k in keep],
                                 person_ids=ids, enlarge=data_cfg.crop_enlarge, frame_index=int(fr.index),
                                 crop_scene=bool(fr.meta.get("scene_cloud")))
-    views = _seen_views(det2d, data_cfg.association.min_keypoints)
+    views = _seen(det2d, data_cfg.association.min_keypoints).sum(-1)
     out = []
     for k, s in enumerate(samples):
         if views[k] < max(data_cfg.min_views, 1):
@@ -105,8 +106,8 @@ def pooled_detections(det2d, min_keypoints: int) -> list[np.ndarray]:
     """Every view's 2D poses as one unordered list (D_v, 15, 3), person ids dropped: the input of
     pipeline.adapt.association, as the simulator's detections.parquet is."""
     det2d = np.asarray(det2d, np.float64)
-    valid = (det2d[..., 2] > 0) & np.isfinite(det2d[..., :2]).all(-1)
-    return [det2d[valid[:, v].sum(-1) >= min_keypoints, v] for v in range(det2d.shape[1])]
+    seen = _seen(det2d, min_keypoints)
+    return [det2d[seen[:, v], v] for v in range(det2d.shape[1])]
 
 
 def detected_samples(fr, det2d, boxes_fn, data_cfg, counts: dict) -> list:

@@ -221,8 +221,9 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
         person_points=person_points,
         det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
         image_paths=[p if p.is_file() else None for p in images], intensity=intensity,
-        meta={"calibration": str(calib), "scene_cloud": pcd.is_file(), "distortion": {key: {"k": [float(c.dist[i]) for i in (0, 1, 4)], "p": [float(c.dist[i]) for i in (2, 3)]}
-                                    for key, c in zip(keys, calibrated)}})
+        meta={"calibration": str(calib), "scene_cloud": pcd.is_file(),
+              "distortion": {key: {"k": [float(c.dist[i]) for i in (0, 1, 4)], "p": [float(c.dist[i]) for i in (2, 3)]}
+                             for key, c in zip(keys, calibrated)}})
 
 
 def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:

@@ -172,4 +172,5 @@ def real_overlay(examples: Path | None, checkpoint: Path, frame: int = 0):
     hmax = np.mean([p.entropy.max() for p in placed]) if placed else float("nan")
     return png, (f"real BasketBall frame {frame} ({root}): the fused model ({checkpoint}, trained on simulated "
                  f"data only) on the provided 2D poses (white dots) and the scene's points around each "
-                 f"person's cloud; {len(placed)} of {len(poses)} persons placed, mean max joint entropy {hmax:.2f} nats (no 3D labels to score)")
+                 f"person's cloud; {len(placed)} of {len(poses)} persons placed, mean max joint entropy "
+                 f"{hmax:.2f} nats (no 3D labels to score)")
