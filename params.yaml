@@ -384,6 +384,8 @@ out: data/sim/basketball_s0
 raycaster: open3d
 lidar_sampling: raycast
 raycast_faces: 4000
+study:
+  target_rig: panoptic
 splits:
   train:
     seed: 0

@@ -62,6 +62,15 @@ raycaster: open3d        # ray casting backend: open3d (default, fastest measure
 lidar_sampling: raycast  # raycast (rays from each LiDAR) | depth_image (the paper's: rosette samples of a depth image)
 raycast_faces: 4000      # triangles of each body's ray-casting proxy (0 = the full 27,420-face mesh)
 
+# The rig the study adapts to: a conf/rig option, a preset or your own (`python -m sim.rigs import
+# calibration.json ... --out conf/rig/NAME.yaml`). Every target_* split below simulates it, so
+# `dvc exp run -S study.target_rig=NAME` runs the whole adaptation study (oracle, adaptation, target
+# evaluation, report) against that rig; the basketball source splits stay as they are. params.yaml
+# holds the resolved splits: change it here or with -S (or `python -m sim.params study.target_rig=NAME`),
+# not by editing params.yaml's study key alone.
+study:
+  target_rig: panoptic
+
 # What the DVC `simulate` stage writes (data/sim/<split>); the test split uses unseen seeds, so
 # unseen avatars and motion.
 # train_01..04: four more sequences (40 more avatars) for the detector only, without camera images
@@ -75,23 +84,23 @@ splits:
   train_03: {seed: 3, frames: 60, images: false}
   train_04: {seed: 4, frames: 60, images: false}
   test: {seed: 1000, frames: 20}
-  # target rig of the adaptation study (pipeline.adapt.stage): the panoptic preset, unseen seeds;
-  # target_adapt is read without labels, target_test is its labelled test split
+  # target rig of the adaptation study (pipeline.adapt.stage): study.target_rig (the panoptic
+  # preset), unseen seeds; target_adapt is read without labels, target_test is its labelled test split
   # five 20-frame sequences (~400 persons, ~20 bodies): adapted on one (80 persons) the network fit
   # those persons and lost on the test persons, and one 100-frame sequence (400 persons, the same
   # 4 bodies) gained little; unlabelled sequences are cheap (docs/adapt.md, "How much target data")
-  target_adapt: {seed: 2000, frames: 20, rig: panoptic, images: false}
-  target_adapt_01: {seed: 2001, frames: 20, rig: panoptic, images: false}
-  target_adapt_02: {seed: 2002, frames: 20, rig: panoptic, images: false}
-  target_adapt_03: {seed: 2003, frames: 20, rig: panoptic, images: false}
-  target_adapt_04: {seed: 2004, frames: 20, rig: panoptic, images: false}
-  target_test: {seed: 3000, frames: 20, rig: panoptic, images: false}
+  target_adapt: {seed: 2000, frames: 20, rig: "${study.target_rig}", images: false}
+  target_adapt_01: {seed: 2001, frames: 20, rig: "${study.target_rig}", images: false}
+  target_adapt_02: {seed: 2002, frames: 20, rig: "${study.target_rig}", images: false}
+  target_adapt_03: {seed: 2003, frames: 20, rig: "${study.target_rig}", images: false}
+  target_adapt_04: {seed: 2004, frames: 20, rig: "${study.target_rig}", images: false}
+  target_test: {seed: 3000, frames: 20, rig: "${study.target_rig}", images: false}
   # labelled training splits of the target rig (seeds 5, 6): the in-rig panoptic row of the pose table,
   # which is also the adaptation study's supervised oracle (pose_runs.panoptic); the panoptic rig has ~4
   # persons a frame, so one 60-frame sequence gives only 228 (measured, docs/pose.md: fused 32.8 mm on
   # one, 28.5 on two)
-  target_train: {seed: 5, frames: 60, rig: panoptic, images: false}
-  target_train_01: {seed: 6, frames: 60, rig: panoptic, images: false}
+  target_train: {seed: 5, frames: 60, rig: "${study.target_rig}", images: false}
+  target_train_01: {seed: 6, frames: 60, rig: "${study.target_rig}", images: false}
 
 # The default study must finish in ~20 minutes on 2 CPU cores: the detector sees 300 frames
 # (train + train_01..04) for 8 epochs (600 steps) and its box refiner their 3,000 persons for 16

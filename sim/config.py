@@ -367,7 +367,7 @@ def check_group_overrides(overrides) -> None:
 
 
 # Sections of the composed config that belong to the pipeline, not the simulator.
-PIPELINE_SECTIONS = ("detect", "pose", "pose_runs")
+PIPELINE_SECTIONS = ("detect", "pose", "pose_runs", "study")
 # Locations of datasets, checkpoints and metrics: the other sections (and dvc.yaml) interpolate
 # them (${paths.sim}/train); the simulator reads only the resolved values.
 PATHS_SECTION = "paths"

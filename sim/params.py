@@ -139,11 +139,22 @@ def generated_defaults() -> dict[Path, str]:
 
 
 def compose_params(overrides=()) -> str:
+    """params.yaml's text: conf/ composed with `overrides` and resolved, as `dvc exp run` writes it.
+    A malformed file under conf/, an unknown option or a bad override is a ConfigError (one line)."""
+    import yaml
     from dvc.utils.hydra import compose_and_dump
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from sim.config import ConfigError
+    from sim.errors import one_line
 
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "params.yaml"
-        compose_and_dump(out, str(ROOT / "conf"), None, "config", str(ROOT / ".dvc"), list(overrides))
+        try:
+            compose_and_dump(out, str(ROOT / "conf"), None, "config", str(ROOT / ".dvc"), list(overrides))
+        except (yaml.YAMLError, HydraException, OmegaConfBaseException) as e:
+            raise ConfigError(f"composing conf/ with {list(overrides)}: {one_line(e)}") from None
         return out.read_text()
 
 
@@ -156,35 +167,34 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     from sim.config import ConfigError, check_group_overrides
 
-    try:
-        check_group_overrides(args.overrides)
-    except ConfigError as e:
-        print(f"config error: {e}", file=sys.stderr)
-        sys.exit(2)
     target = Path(args.out) if args.out else ROOT / "params.yaml"
     defaults = generated_defaults()
     orphans = sorted(set(DEFAULTS_DIR.glob("*.yaml")) - set(defaults))   # a schema no longer listed
-    if args.check:
-        stale = [p for p, text in defaults.items() if not p.exists() or p.read_text() != text] + orphans
-        if stale:
-            names = ", ".join(str(p.relative_to(ROOT)) for p in stale)
-            print(f"{names}: out of date with the dataclass defaults; run: python -m sim.params", file=sys.stderr)
-            sys.exit(1)
-        text = compose_params(args.overrides)
-        if not target.exists() or target.read_text() != text:
-            print(f"{target.name} differs from the composition of conf/; run: python -m sim.params", file=sys.stderr)
-            sys.exit(1)
-        return
-    # the defaults first: the composition reads them
-    DEFAULTS_DIR.mkdir(exist_ok=True)
-    for path in orphans:
-        path.unlink()
-        print(f"removed {path.relative_to(ROOT)}")
-    for path, text in defaults.items():
-        if not path.exists() or path.read_text() != text:
-            write_text_atomic(path, text)
-            print(f"wrote {path.relative_to(ROOT)}")
-    write_text_atomic(target, compose_params(args.overrides))
+    try:
+        check_group_overrides(args.overrides)
+        if args.check:
+            stale = [p for p, text in defaults.items() if not p.exists() or p.read_text() != text] + orphans
+            if stale:
+                names = ", ".join(str(p.relative_to(ROOT)) for p in stale)
+                print(f"{names}: out of date with the dataclass defaults; run: python -m sim.params", file=sys.stderr)
+                sys.exit(1)
+            if not target.exists() or target.read_text() != compose_params(args.overrides):
+                print(f"{target.name} differs from the composition of conf/; run: python -m sim.params", file=sys.stderr)
+                sys.exit(1)
+            return
+        # the defaults first: the composition reads them
+        DEFAULTS_DIR.mkdir(exist_ok=True)
+        for path in orphans:
+            path.unlink()
+            print(f"removed {path.relative_to(ROOT)}")
+        for path, text in defaults.items():
+            if not path.exists() or path.read_text() != text:
+                write_text_atomic(path, text)
+                print(f"wrote {path.relative_to(ROOT)}")
+        write_text_atomic(target, compose_params(args.overrides))
+    except ConfigError as e:
+        print(f"config error: {e}", file=sys.stderr)
+        sys.exit(2)
     print(f"wrote {target}")
 
 

@@ -128,7 +128,7 @@ def test_tables_hold_the_numbers_of_the_metrics_files(study):
     assert table_row(md, "fused", "direct", entropy)[2] == "0.56"     # Spearman rho
     assert table_row(md, "fused", "adapted", entropy)[4:6] == ["0.50", "61.2"]   # at the configured lambda 6
     for fig in ("per_joint", "detect_pr", "entropy_scatter", "entropy_lambda", "adapt_epochs",
-                "layout_basketball", "layout_panoptic"):
+                "layout_source", "layout_target"):
         assert f"](figures/{fig}.png)" in md
         assert (study / "reports" / "figures" / f"{fig}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -167,7 +167,25 @@ def test_absent_inputs_give_notes_and_stale_figures_go(study):
     md = (study / "reports" / "study.md").read_text()
     assert "not drawn in the committed report" in md and "overlay_real" not in md
     # the rigs are drawn from params.yaml's split configs before anything is simulated
-    assert "](figures/layout_panoptic.png)" in md and "params.yaml splits.target_test" in md
+    assert "](figures/layout_target.png)" in md and "params.yaml splits.target_test" in md
+    assert "panoptic rig (target): bird's-eye view" in md
+
+
+def test_rows_and_layouts_name_the_study_target_rig(study):
+    """`study.target_rig=heterogeneous`: every target split simulates that rig, and the report names
+    it (read from the splits' config before anything is simulated), not the default panoptic."""
+    from sim.params import compose_params
+
+    (study / "params.yaml").write_text(compose_params(["study.target_rig=heterogeneous"]))
+    write_fixture(study)
+    md, _ = run("--no-overlays")
+    assert table_row(md, "matched: simulated heterogeneous rig")[1] == "heterogeneous"
+    assert table_row(md, "simulated basketball rig", "heterogeneous")[2:4] == ["fused", "158.8 / 150.0"]
+    assert "ours: heterogeneous target rig (detector crops)" in md
+    assert "ours: basketball -> heterogeneous." in md
+    assert "heterogeneous rig (target): bird's-eye view of the sensor layout (from the params.yaml " \
+           "splits.target_test" in md
+    assert "panoptic rig" not in md and "panoptic target" not in md
 
 
 def test_partial_study_fills_what_exists(study):

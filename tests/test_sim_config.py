@@ -128,3 +128,25 @@ def test_default_study_simulates_lidar_only_detector_sequences():
     assert extra and all(splits[k].get("images") is False for k in extra)
     seeds = [s["seed"] for s in splits.values()]
     assert len(set(seeds)) == len(seeds)                  # no sequence repeats another
+
+
+def test_study_target_rig_moves_every_target_split_and_only_those():
+    """`dvc exp run -S study.target_rig=NAME` (the same composition): the study's target splits all
+    simulate NAME, the source splits keep the basketball rig; an unknown rig is one line."""
+    import subprocess
+    import sys
+
+    import yaml
+
+    from sim.params import compose_params
+    default = yaml.safe_load(compose_params([]))["splits"]
+    moved = yaml.safe_load(compose_params(["study.target_rig=heterogeneous"]))
+    assert moved["study"] == {"target_rig": "heterogeneous"}
+    targets = [k for k in default if k.startswith("target_")]
+    assert len(targets) == 8 and all(default[k]["rig"] == "panoptic" for k in targets)
+    for name, split in moved["splits"].items():
+        assert split == ({**default[name], "rig": "heterogeneous"} if name in targets else default[name]), name
+    r = subprocess.run([sys.executable, "-m", "sim.params", "--out", "/dev/null", "rig=nosuch"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip().splitlines() == [r.stderr.strip()] and "Could not find 'rig/nosuch'" in r.stderr

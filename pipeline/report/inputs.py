@@ -30,8 +30,10 @@ class Inputs:
     params: Path
     pose_checkpoint: Path            # the fused model, projected onto the test frame
     detector_checkpoint: Path | None
-    test_data: Path                  # basketball rig test split (images)
-    target_test_data: Path           # panoptic rig test split
+    test_data: Path                  # the source rig's test split (images)
+    target_test_data: Path           # the target rig's test split
+    source_rig: str                  # the rigs' names, from those splits' meta.json or split config
+    target_rig: str
     crop_enlarge: float
     detector_match_m: float
     entropy_lambda: float
@@ -74,6 +76,9 @@ def resolve_inputs(params_path, detect_metrics="metrics/detect.json", detect_pr=
     rr_pan, _ = _run_paths(params, runs, "random_rigs")
     rr_bb, _ = _run_paths(params, runs, "random_rigs_on_basketball")
     examples = Path(licampose_examples) if licampose_examples else None
+    from pipeline.report.scenes import rig_name
+
+    test_data, target_test_data = Path(pose_cfg.test_data), Path(adapt_cfg.test_data)
     return Inputs(
         detect=Path(detect_metrics), detect_pr=Path(detect_pr),
         pose=Path(pose_cfg.metrics), pose_per_joint=Path(pose_cfg.per_joint_csv),
@@ -84,7 +89,8 @@ def resolve_inputs(params_path, detect_metrics="metrics/detect.json", detect_pr=
         random_rigs_panoptic=rr_pan, random_rigs_basketball=rr_bb, params=params,
         pose_checkpoint=Path(pose_cfg.out_dir) / "fused.pt",
         detector_checkpoint=Path(pose_cfg.detector_checkpoint) if pose_cfg.detector_checkpoint else None,
-        test_data=Path(pose_cfg.test_data), target_test_data=Path(adapt_cfg.test_data),
+        test_data=test_data, target_test_data=target_test_data,
+        source_rig=rig_name(test_data, data, "source"), target_rig=rig_name(target_test_data, data, "target"),
         crop_enlarge=float(pose_cfg.crop_enlarge), detector_match_m=float(pose_cfg.detector_match_m),
         entropy_lambda=float(adapt_cfg.loss.entropy_lambda), licampose_examples=examples)
 

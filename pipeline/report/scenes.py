@@ -15,32 +15,47 @@ import numpy as np
 from pipeline.report.figures import image_png
 
 
-def rig_layout(data_dir: Path, params: dict, title: str):
-    """The layout of the rig of the split at `data_dir` (its meta.json when simulated, else the
-    split's config in params.yaml)."""
-    from sim.preview import draw_layout
-
+def split_rig(data_dir: Path, params: dict):
+    """(rig name, cameras, LiDARs as (name, pose, model), bounds, where they came from) of the split
+    at `data_dir`: its meta.json when simulated, else the split's config in params.yaml; or a
+    one-line note when neither exists."""
     meta_path = Path(data_dir) / "meta.json"
     if meta_path.is_file():
         from sim.dataset import read_meta
 
         meta, rig = read_meta(meta_path)
-        bounds = meta["config"]["rig"]["bounds"]
         lidars = [(l.name, l.pose, l.model.get("model", "?")) for l in rig.lidars]
-        cameras, source = rig.cameras, f"calibration of {meta_path}"
-    else:
-        from sim.config import load_config
-        from sim.rigs import build_cameras, build_lidars
-        from sim.stage import split_params
+        return (meta["config"]["rig"]["name"], rig.cameras, lidars, meta["config"]["rig"]["bounds"],
+                f"calibration of {meta_path}")
+    from sim.config import load_config
+    from sim.rigs import build_cameras, build_lidars
+    from sim.stage import split_params
 
-        name = Path(data_dir).name
-        split = (params.get("splits") or {}).get(name)
-        if not isinstance(split, dict):
-            return f"not drawn: {data_dir} is not simulated (dvc repro simulate) and params.yaml has no split {name!r}"
-        cfg = load_config(split_params(params, name, split, Path(data_dir).parent))
-        lidars = [(l.name, l.pose, l.model_config.model) for l in build_lidars(cfg.rig, cfg.lidar)]
-        cameras, bounds = build_cameras(cfg.rig), cfg.rig.bounds
-        source = f"params.yaml splits.{name} ({data_dir} not simulated yet)"
+    name = Path(data_dir).name
+    split = (params.get("splits") or {}).get(name)
+    if not isinstance(split, dict):
+        return f"not drawn: {data_dir} is not simulated (dvc repro simulate) and params.yaml has no split {name!r}"
+    cfg = load_config(split_params(params, name, split, Path(data_dir).parent))
+    lidars = [(l.name, l.pose, l.model_config.model) for l in build_lidars(cfg.rig, cfg.lidar)]
+    return (cfg.rig.name, build_cameras(cfg.rig), lidars, cfg.rig.bounds,
+            f"params.yaml splits.{name} ({data_dir} not simulated yet)")
+
+
+def rig_name(data_dir: Path, params: dict, fallback: str) -> str:
+    """The name of the rig the split at `data_dir` was (or will be) simulated with; `fallback` when
+    neither its data nor its split config exists."""
+    rig = split_rig(data_dir, params)
+    return fallback if isinstance(rig, str) else str(rig[0])
+
+
+def rig_layout(data_dir: Path, params: dict, title: str):
+    """The bird's-eye layout of the rig of the split at `data_dir` (split_rig)."""
+    from sim.preview import draw_layout
+
+    rig = split_rig(data_dir, params)
+    if isinstance(rig, str):
+        return rig
+    _, cameras, lidars, bounds, source = rig
     img = draw_layout(cameras, lidars, bounds, size=560,
                       title=f"{title}: {len(cameras)} cameras, {len(lidars)} LiDARs")
     return image_png(img), f"{title}: bird's-eye view of the sensor layout (from the {source})"

@@ -36,8 +36,8 @@ RUN = {
     "random_rigs": "dvc repro experiments/random_rigs/dvc.yaml",
 }
 POSE_METHODS = ("fused", "camera_only", "lidar_only", "dlt")
-FIGURES = ("detect_pr", "per_joint", "entropy_scatter", "entropy_lambda", "adapt_epochs", "layout_basketball",
-           "layout_panoptic", "overlay_sim", "overlay_real")
+FIGURES = ("detect_pr", "per_joint", "entropy_scatter", "entropy_lambda", "adapt_epochs", "layout_source",
+           "layout_target", "overlay_sim", "overlay_real")
 
 
 def mm(x) -> str:
@@ -74,12 +74,12 @@ def _per_joint(rows, path) -> dict:
 
 
 # --- sections ----------------------------------------------------------------------------------
-def scale_para(pose, pose_path, adapt, adapt_path) -> Para:
+def scale_para(inp: Inputs, pose, pose_path, adapt, adapt_path) -> Para:
     bits = []
     if pose is not None and isinstance(pose.get("config"), dict):
         c = pose["config"]
         bits.append(f"pose networks: model {c.get('model')}, {c.get('grid')}^3 grid, {c.get('epochs')} epochs, "
-                    f"{c.get('test_persons')} test persons on the basketball rig ({pose_path})")
+                    f"{c.get('test_persons')} test persons on the {inp.source_rig} rig ({pose_path})")
     if adapt is not None and isinstance(adapt.get("config"), dict):
         c = adapt["config"]
         bits.append(f"adaptation: {c.get('epochs')} epochs, loss terms {', '.join(map(str, c.get('terms') or []))}, {c.get('test_persons')} "
@@ -104,16 +104,17 @@ def supervised_section(d: Document, inp: Inputs, pose, pan):
                      pair(*bb[:2]) if bb else "-", str(bb[2]) if bb and bb[2] is not None else "-",
                      pair(*pp[:2]) if pp else "-", str(pp[2]) if pp and pp[2] is not None else "-"])
         rows.append([f"paper: {name}", training, quoted(*ref["basketball"]), "", quoted(*ref["panoptic"]), ""])
-    d.add(Table(["method", "training", "basketball rig (paper: BasketBallSync)", "persons",
-                 "panoptic rig (paper: Panoptic)", "persons"], rows,
-                caption=f"ours: {inp.pose} (basketball), {inp.pose_panoptic} (panoptic), each trained and "
+    d.add(Table(["method", "training", f"{inp.source_rig} rig (paper: BasketBallSync)", "persons",
+                 f"{inp.target_rig} rig (paper: Panoptic)", "persons"], rows,
+                caption=f"ours: {inp.pose} ({inp.source_rig}), {inp.pose_panoptic} ({inp.target_rig}), each trained and "
                         f"tested on its own simulated rig; paper: {paper.TABLE1}, {paper.CITATION}. The paper's RGB-only supervised "
                         "row is VoxelPose; ours is our network without its LiDAR branch."))
     for doc, path, cmd in ((pose, inp.pose, RUN["pose"]), (pan, inp.pose_panoptic, RUN["pose_panoptic"])):
         if doc is None:
             d.add(Note(not_run(path, cmd)))
     rigs, read = {}, []
-    for title, path in (("basketball rig", inp.pose_per_joint), ("panoptic rig", inp.pose_panoptic_per_joint)):
+    for title, path in ((f"{inp.source_rig} rig", inp.pose_per_joint),
+                        (f"{inp.target_rig} rig", inp.pose_panoptic_per_joint)):
         rows_csv = read_csv(path, ("method", "joint", "mpjpe"))
         if rows_csv:
             rigs[title] = _per_joint(rows_csv, path)
@@ -167,8 +168,8 @@ def adapted_section(d: Document, inp: Inputs, adapt):
             ("fused", "oracle"): (paper.POSE["fused"][2]["panoptic"], "paper " + paper.TABLE1 + ", supervised"),
             ("camera_only", "oracle"): (paper.POSE["camera_only"][2]["panoptic"],
                                         "paper " + paper.TABLE1 + ", VoxelPose supervised")}
-    training = {"direct": "none on the target (pretrained on the basketball rig)",
-                "adapted": "unsupervised (pretrained on the basketball rig)",
+    training = {"direct": f"none on the target (pretrained on the {inp.source_rig} rig)",
+                "adapted": f"unsupervised (pretrained on the {inp.source_rig} rig)",
                 "oracle": "supervised with the target's labels"}
     key = (lambda v, m: f"variants.{v}.{m}") if "variants" in adapt else (lambda v, m: f"target.{m}")
     for v, rowsv in variants.items():
@@ -184,14 +185,16 @@ def adapted_section(d: Document, inp: Inputs, adapt):
                          *gt_pair(v, m), "-" if h is None else f"{number(h, f'{inp.adapt}: {key(v, m)}.mean_max_entropy'):.2f}",
                          "-" if ref is None else f"{quoted(*ref[0])} ({ref[1]})"])
     cfg = adapt.get("config") if isinstance(adapt.get("config"), dict) else {}
-    d.add(Table(["variant", "model", "training", "ours: panoptic target rig (detector crops)",
+    d.add(Table(["variant", "model", "training", f"ours: {inp.target_rig} target rig (detector crops)",
                  *(["ours: ground-truth-box crops"] if with_gt else []), "mean max entropy (nats)",
                  "paper: Panoptic"], rows,
                 caption=f"ours: {inp.adapt}, {cfg.get('test_persons', '?')} persons of the target test split, "
                         "the same persons and inputs for every row"
                         + (" (ground-truth-box crops: the same persons and 2D detections, cubes cropped by their "
                            "labelled boxes)" if with_gt else "")
-                        + "; paper: pretrained on BasketBall, adapted to Panoptic (the same direction as ours)."))
+                        + "; paper: pretrained on BasketBall, adapted to Panoptic"
+                        + (" (the same direction as ours)." if (inp.source_rig, inp.target_rig) == ("basketball", "panoptic")
+                           else f"; ours: {inp.source_rig} -> {inp.target_rig}.")))
     fused = variants.get("fused")
     if isinstance(fused, dict) and all(m in fused for m in ("adapted", "direct", "dlt")):
         a = get(adapt, inp.adapt, key("fused", "adapted") + ".mpjpe")
@@ -217,7 +220,7 @@ def detection_section(d: Document, inp: Inputs, det):
             vals = [mm(get(det, inp.detect, f"{method}.{k}")) for k in ("AP50_3d", "AP70_3d", "AP50_bev", "AP70_bev")]
             extra = [mm(get(det, inp.detect, f"{method}.{k}", allow_none=True)) if k in rep else "-"
                      for k in ("MOTA", "IDF1")]
-            rows.append([f"ours ({frames} simulated basketball test frames)", label_det(method), *vals, *extra])
+            rows.append([f"ours ({frames} simulated {inp.source_rig} test frames)", label_det(method), *vals, *extra])
         for data, method, ap50, ap70 in paper.DETECTION:
             rows.append([f"paper, real {data}", method, quoted(ap50), quoted(ap70), "", "", "", ""])
         d.add(Table(["source", "method", "AP50 3D", "AP70 3D", "AP50 BEV", "AP70 BEV", "MOTA", "IDF1"], rows,
@@ -260,7 +263,7 @@ def ablation_section(d: Document, inp: Inputs, abl):
         else:
             cell = "-"
         rows.append([name, cell, quoted(ref)])
-    d.add(Table(["loss terms", "ours: panoptic target rig (MPJPE / PA-MPJPE)", "paper: BasketBallSync (MPJPE)"],
+    d.add(Table(["loss terms", f"ours: {inp.target_rig} target rig (MPJPE / PA-MPJPE)", "paper: BasketBallSync (MPJPE)"],
                 rows, caption=f"ours: {inp.adapt_ablation}; paper: {paper.ABLATION_SOURCE}, {paper.CITATION}."))
     if len(ours) >= 2:
         theirs = {k: paper.ABLATION[k][1] for k in ours}
@@ -281,7 +284,7 @@ def scene_section(d: Document, inp: Inputs, pan, adapt, rr_pan, rr_bb, pose):
     rows = []
     if pan is not None and "fused" in pan:
         r = pose_row(pan, inp.pose_panoptic, "fused")
-        rows.append(["matched: simulated panoptic rig", "panoptic", "fused", pair(*r[:2]), str(r[2] or "-"),
+        rows.append([f"matched: simulated {inp.target_rig} rig", inp.target_rig, "fused", pair(*r[:2]), str(r[2] or "-"),
                      quoted(paper.SCENE["matched"][1]), str(inp.pose_panoptic)])
     if adapt is not None:
         variants = _adapt_variants(adapt, inp.adapt)
@@ -289,12 +292,12 @@ def scene_section(d: Document, inp: Inputs, pan, adapt, rr_pan, rr_bb, pose):
         cfg = adapt["config"] if isinstance(adapt.get("config"), dict) else {}
         for v, rv in variants.items():
             if isinstance(rv, dict) and "direct" in rv:
-                rows.append(["simulated basketball rig", "panoptic", v,
+                rows.append([f"simulated {inp.source_rig} rig", inp.target_rig, v,
                              pair(get(adapt, inp.adapt, key(v) + ".mpjpe"), get(adapt, inp.adapt, key(v) + ".pa_mpjpe")),
                              str(cfg.get("test_persons", "-")),
                              quoted(paper.SCENE["basketball"][1]) if v == "fused" else "-", str(inp.adapt)])
-    for doc, path, test in ((rr_pan, inp.random_rigs_panoptic, "panoptic"),
-                            (rr_bb, inp.random_rigs_basketball, "basketball")):
+    for doc, path, test in ((rr_pan, inp.random_rigs_panoptic, inp.target_rig),
+                            (rr_bb, inp.random_rigs_basketball, inp.source_rig)):
         if doc is None:
             continue
         for m in ("fused", "camera_only", "dlt"):
@@ -304,7 +307,7 @@ def scene_section(d: Document, inp: Inputs, pan, adapt, rr_pan, rr_bb, pose):
                              pair(*r[:2]), str(r[2] or "-"), "-", str(path)])
     if pose is not None and "fused" in pose and rr_bb is not None:
         r = pose_row(pose, inp.pose, "fused")
-        rows.append(["matched: simulated basketball rig", "basketball", "fused", pair(*r[:2]), str(r[2] or "-"),
+        rows.append([f"matched: simulated {inp.source_rig} rig", inp.source_rig, "fused", pair(*r[:2]), str(r[2] or "-"),
                      "-", str(inp.pose)])
     if rows:
         d.add(Table(["pretrained on", "tested on", "variant", "ours (MPJPE / PA-MPJPE)", "persons",
@@ -425,8 +428,8 @@ def scenes_section(d: Document, inp: Inputs, params: dict, overlays: bool):
     from pipeline.report import scenes
 
     d.add(Heading("Rigs and skeleton overlays"))
-    for name, data_dir, title in (("layout_basketball", inp.test_data, "basketball rig"),
-                                  ("layout_panoptic", inp.target_test_data, "panoptic rig")):
+    for name, data_dir, title in (("layout_source", inp.test_data, f"{inp.source_rig} rig (source)"),
+                                  ("layout_target", inp.target_test_data, f"{inp.target_rig} rig (target)")):
         out = scenes.rig_layout(data_dir, params, title)
         d.add(Note(out) if isinstance(out, str) else Figure(name, *out))
     if not overlays:
@@ -471,7 +474,7 @@ def build(inp: Inputs, overlays: bool = True) -> Document:
     rr_pan = read_json(inp.random_rigs_panoptic)
     rr_bb = read_json(inp.random_rigs_basketball)
     d = Document("LiCamPose study report")
-    d.add(scale_para(pose, inp.pose, adapt, inp.adapt))
+    d.add(scale_para(inp, pose, inp.pose, adapt, inp.adapt))
     supervised_section(d, inp, pose, pan)
     adapted_section(d, inp, adapt)
     detection_section(d, inp, det)
