@@ -104,6 +104,13 @@ def _fixed_to_numpy(col: pa.ChunkedArray, shape: tuple) -> np.ndarray:
     return flat.reshape((len(arr),) + shape)
 
 
+def rig_name_of(meta: dict) -> str | None:
+    """The name of the rig a dataset was simulated with (meta.json's config.rig.name), None when
+    the meta does not say: metrics and reports name the rig they were measured on from it."""
+    rig = (meta.get("config") or {}).get("rig") if isinstance(meta.get("config"), dict) else None
+    return str(rig["name"]) if isinstance(rig, dict) and rig.get("name") is not None else None
+
+
 def read_meta(meta_path: Path) -> tuple[dict, Rig]:
     """meta.json of a dataset, checked: JSON text, its own digest (when recorded), schema version,
     the keys a reader needs and the rig calibration. Any problem is a DatasetError naming the file."""
@@ -169,6 +176,10 @@ class SimDataset:
     @property
     def num_views(self) -> int:
         return len(self.rig.cameras)
+
+    @property
+    def rig_name(self) -> str | None:
+        return rig_name_of(self.meta)
 
     # --- shard loading ------------------------------------------------------------------------
     @staticmethod

@@ -186,6 +186,13 @@ def test_rows_and_layouts_name_the_study_target_rig(study):
     assert "heterogeneous rig (target): bird's-eye view of the sensor layout (from the params.yaml " \
            "splits.target_test" in md
     assert "panoptic rig" not in md and "panoptic target" not in md
+    # a metrics file that records its test rig is labelled with it, whatever the splits hold now
+    # (here: the random-rigs experiment, not rerun since the target moved)
+    rr = study / "metrics" / "pose_random_rigs_panoptic.json"
+    rr.write_text(json.dumps({**json.loads(rr.read_text()), "config": {"test_rig": "panoptic"}}))
+    md, _ = run("--no-overlays")
+    assert table_row(md, "randomised simulated rigs", "panoptic")[3] == "64.0 / 63.7"
+    assert table_row(md, "matched: simulated heterogeneous rig")[1] == "heterogeneous"
 
 
 def test_partial_study_fills_what_exists(study):

@@ -235,7 +235,7 @@ def _snapshot(cfg: AdaptStageConfig, variant: str):
 def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
     """Labelled test persons: detector boxes on each frame, linked to the unordered 2D detections
     like the adaptation data (no ground-truth grouping), then matched to labelled persons for the
-    error only. Returns (samples with joints15, counts)."""
+    error only. Returns (samples with joints15, counts; with the split's rig name as test_rig)."""
     from pipeline.detect.background import sequence_detector
     from pipeline.detect.track import gated_assignment
 
@@ -265,6 +265,7 @@ def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
             _count_links(s.det2d, lab.det2d[labelled[g]], counts)
             out.append(s)
     counts["matched"] = len(out)
+    counts["test_rig"] = getattr(ds, "rig_name", None)
     if not out:
         raise UserError(f"{cfg.test_data}: the detector matched no labelled person")
     if len(out) > cfg.max_test_persons:

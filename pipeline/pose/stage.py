@@ -300,7 +300,9 @@ def _evaluate(cfg: PoseStageConfig, ds) -> dict:
         table["fused_minus_camera_only_mm"] = round(table["fused"]["mpjpe"] - table["camera_only"]["mpjpe"], 2)
     table["config"] = {"model": cfg.model, "grid": cfg.cube.grid, "epochs": cfg.train.epochs,
                        "tta_views": cfg.tta_views,
-                       "test_persons": len(samples), "crops": crops}
+                       "test_persons": len(samples), "crops": crops,
+                       # the rig the figures are on: the report's tables name it from here
+                       "test_rig": getattr(ds, "rig_name", None)}
     for path in (cfg.metrics, cfg.per_joint_csv):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(cfg.metrics, json.dumps(table, indent=2) + "\n")

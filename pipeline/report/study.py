@@ -73,6 +73,14 @@ def _per_joint(rows, path) -> dict:
     return out
 
 
+def tested_on(doc, fallback: str) -> str:
+    """The rig a metrics file's figures were measured on: its config.test_rig (the evaluation
+    stages record it), else `fallback`, the rig its test split holds now."""
+    cfg = doc.get("config") if isinstance(doc, dict) else None
+    rig = cfg.get("test_rig") if isinstance(cfg, dict) else None
+    return str(rig) if rig else fallback
+
+
 # --- sections ----------------------------------------------------------------------------------
 def scale_para(inp: Inputs, pose, pose_path, adapt, adapt_path) -> Para:
     bits = []
@@ -96,7 +104,7 @@ def supervised_section(d: Document, inp: Inputs, pose, pan):
     if pose is None and pan is None:
         d.add(Note(not_run(inp.pose, RUN["pose"]) + "; " + not_run(inp.pose_panoptic, RUN["pose_panoptic"])))
         return
-    rows = []
+    rows, src, tgt = [], tested_on(pose, inp.source_rig), tested_on(pan, inp.target_rig)
     for m in POSE_METHODS:
         name, training, ref = paper.POSE[m]
         bb, pp = pose_row(pose, inp.pose, m), pose_row(pan, inp.pose_panoptic, m)
@@ -104,17 +112,16 @@ def supervised_section(d: Document, inp: Inputs, pose, pan):
                      pair(*bb[:2]) if bb else "-", str(bb[2]) if bb and bb[2] is not None else "-",
                      pair(*pp[:2]) if pp else "-", str(pp[2]) if pp and pp[2] is not None else "-"])
         rows.append([f"paper: {name}", training, quoted(*ref["basketball"]), "", quoted(*ref["panoptic"]), ""])
-    d.add(Table(["method", "training", f"{inp.source_rig} rig (paper: BasketBallSync)", "persons",
-                 f"{inp.target_rig} rig (paper: Panoptic)", "persons"], rows,
-                caption=f"ours: {inp.pose} ({inp.source_rig}), {inp.pose_panoptic} ({inp.target_rig}), each trained and "
+    d.add(Table(["method", "training", f"{src} rig (paper: BasketBallSync)", "persons",
+                 f"{tgt} rig (paper: Panoptic)", "persons"], rows,
+                caption=f"ours: {inp.pose} ({src}), {inp.pose_panoptic} ({tgt}), each trained and "
                         f"tested on its own simulated rig; paper: {paper.TABLE1}, {paper.CITATION}. The paper's RGB-only supervised "
                         "row is VoxelPose; ours is our network without its LiDAR branch."))
     for doc, path, cmd in ((pose, inp.pose, RUN["pose"]), (pan, inp.pose_panoptic, RUN["pose_panoptic"])):
         if doc is None:
             d.add(Note(not_run(path, cmd)))
     rigs, read = {}, []
-    for title, path in ((f"{inp.source_rig} rig", inp.pose_per_joint),
-                        (f"{inp.target_rig} rig", inp.pose_panoptic_per_joint)):
+    for title, path in ((f"{src} rig", inp.pose_per_joint), (f"{tgt} rig", inp.pose_panoptic_per_joint)):
         rows_csv = read_csv(path, ("method", "joint", "mpjpe"))
         if rows_csv:
             rigs[title] = _per_joint(rows_csv, path)
@@ -185,7 +192,8 @@ def adapted_section(d: Document, inp: Inputs, adapt):
                          *gt_pair(v, m), "-" if h is None else f"{number(h, f'{inp.adapt}: {key(v, m)}.mean_max_entropy'):.2f}",
                          "-" if ref is None else f"{quoted(*ref[0])} ({ref[1]})"])
     cfg = adapt.get("config") if isinstance(adapt.get("config"), dict) else {}
-    d.add(Table(["variant", "model", "training", f"ours: {inp.target_rig} target rig (detector crops)",
+    tgt = tested_on(adapt, inp.target_rig)
+    d.add(Table(["variant", "model", "training", f"ours: {tgt} target rig (detector crops)",
                  *(["ours: ground-truth-box crops"] if with_gt else []), "mean max entropy (nats)",
                  "paper: Panoptic"], rows,
                 caption=f"ours: {inp.adapt}, {cfg.get('test_persons', '?')} persons of the target test split, "
@@ -193,8 +201,8 @@ def adapted_section(d: Document, inp: Inputs, adapt):
                         + (" (ground-truth-box crops: the same persons and 2D detections, cubes cropped by their "
                            "labelled boxes)" if with_gt else "")
                         + "; paper: pretrained on BasketBall, adapted to Panoptic"
-                        + (" (the same direction as ours)." if (inp.source_rig, inp.target_rig) == ("basketball", "panoptic")
-                           else f"; ours: {inp.source_rig} -> {inp.target_rig}.")))
+                        + (" (the same direction as ours)." if (inp.source_rig, tgt) == ("basketball", "panoptic")
+                           else f"; ours: {inp.source_rig} -> {tgt}.")))
     fused = variants.get("fused")
     if isinstance(fused, dict) and all(m in fused for m in ("adapted", "direct", "dlt")):
         a = get(adapt, inp.adapt, key("fused", "adapted") + ".mpjpe")
@@ -263,7 +271,7 @@ def ablation_section(d: Document, inp: Inputs, abl):
         else:
             cell = "-"
         rows.append([name, cell, quoted(ref)])
-    d.add(Table(["loss terms", f"ours: {inp.target_rig} target rig (MPJPE / PA-MPJPE)", "paper: BasketBallSync (MPJPE)"],
+    d.add(Table(["loss terms", f"ours: {tested_on(abl, inp.target_rig)} target rig (MPJPE / PA-MPJPE)", "paper: BasketBallSync (MPJPE)"],
                 rows, caption=f"ours: {inp.adapt_ablation}; paper: {paper.ABLATION_SOURCE}, {paper.CITATION}."))
     if len(ours) >= 2:
         theirs = {k: paper.ABLATION[k][1] for k in ours}
@@ -284,7 +292,8 @@ def scene_section(d: Document, inp: Inputs, pan, adapt, rr_pan, rr_bb, pose):
     rows = []
     if pan is not None and "fused" in pan:
         r = pose_row(pan, inp.pose_panoptic, "fused")
-        rows.append([f"matched: simulated {inp.target_rig} rig", inp.target_rig, "fused", pair(*r[:2]), str(r[2] or "-"),
+        rig = tested_on(pan, inp.target_rig)
+        rows.append([f"matched: simulated {rig} rig", rig, "fused", pair(*r[:2]), str(r[2] or "-"),
                      quoted(paper.SCENE["matched"][1]), str(inp.pose_panoptic)])
     if adapt is not None:
         variants = _adapt_variants(adapt, inp.adapt)
@@ -292,7 +301,7 @@ def scene_section(d: Document, inp: Inputs, pan, adapt, rr_pan, rr_bb, pose):
         cfg = adapt["config"] if isinstance(adapt.get("config"), dict) else {}
         for v, rv in variants.items():
             if isinstance(rv, dict) and "direct" in rv:
-                rows.append([f"simulated {inp.source_rig} rig", inp.target_rig, v,
+                rows.append([f"simulated {inp.source_rig} rig", tested_on(adapt, inp.target_rig), v,
                              pair(get(adapt, inp.adapt, key(v) + ".mpjpe"), get(adapt, inp.adapt, key(v) + ".pa_mpjpe")),
                              str(cfg.get("test_persons", "-")),
                              quoted(paper.SCENE["basketball"][1]) if v == "fused" else "-", str(inp.adapt)])
@@ -303,11 +312,12 @@ def scene_section(d: Document, inp: Inputs, pan, adapt, rr_pan, rr_bb, pose):
         for m in ("fused", "camera_only", "dlt"):
             r = pose_row(doc, path, m)
             if r:
-                rows.append(["randomised simulated rigs" if m != "dlt" else "- (DLT, no training)", test, m,
+                rows.append(["randomised simulated rigs" if m != "dlt" else "- (DLT, no training)", tested_on(doc, test), m,
                              pair(*r[:2]), str(r[2] or "-"), "-", str(path)])
     if pose is not None and "fused" in pose and rr_bb is not None:
         r = pose_row(pose, inp.pose, "fused")
-        rows.append([f"matched: simulated {inp.source_rig} rig", inp.source_rig, "fused", pair(*r[:2]), str(r[2] or "-"),
+        rig = tested_on(pose, inp.source_rig)
+        rows.append([f"matched: simulated {rig} rig", rig, "fused", pair(*r[:2]), str(r[2] or "-"),
                      "-", str(inp.pose)])
     if rows:
         d.add(Table(["pretrained on", "tested on", "variant", "ours (MPJPE / PA-MPJPE)", "persons",
