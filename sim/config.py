@@ -156,8 +156,14 @@ class RandomRigConfig:
     lidar_models: dict = field(default_factory=lambda: {"mid40": 1.0, "mid100": 1.0,
                                                         "multiline": 1.0})
     seed_offset: int = 0                 # a different rig for the same sequence seed
+    # set: every sequence draws the rig of this seed instead of its own, so all splits of a study
+    # (e.g. an adaptation target, study.target_rig) share one drawn rig; null: one rig per sequence
+    rig_seed: int | None = None
 
     def validate(self):
+        if self.rig_seed is not None and (isinstance(self.rig_seed, bool) or not isinstance(self.rig_seed, int)
+                                          or self.rig_seed < 0):
+            raise ValueError(f"rig_seed: expected null or an integer >= 0, got {self.rig_seed!r}")
         lo, hi = self.nodes if len(self.nodes) == 2 else (0, -1)
         if not 1 <= lo <= hi:
             raise ValueError(f"nodes: expected [min, max] with 1 <= min <= max, got {self.nodes}")

@@ -41,8 +41,17 @@ def test_random_rig_is_seeded_per_sequence_and_spans_its_ranges():
     assert rigs[0].random is None  # the drawn nodes are the rig (meta.json records them)
 
 
+def test_rig_seed_gives_every_sequence_the_same_drawn_rig():
+    """rig.random.rig_seed: one drawn rig for all splits of a study (an adaptation target), the
+    rig sequence `rig_seed` would draw on its own."""
+    fixed = [drawn(s, "rig.random.rig_seed=7") for s in (0, 1, 2000)]
+    assert all(r.nodes == drawn(7).nodes for r in fixed)
+    assert drawn(0).nodes != drawn(7).nodes
+
+
 def test_random_rig_ranges_are_validated():
-    for override, key in (("rig.random.nodes=[3,1]", "rig.random.nodes"),
+    for override, key in (("rig.random.rig_seed=-1", "rig.random.rig_seed: expected null or an integer"),
+                          ("rig.random.nodes=[3,1]", "rig.random.nodes"),
                           ("+rig.random.lidar_models.hdl64=1.0", "rig.random.lidar_models.hdl64: unknown model"),
                           ("rig.random.hfov_deg=[10.0,175.0]", "rig.random.hfov_deg")):
         with pytest.raises(ConfigError, match=key.replace(".", r"\.").replace("[", r"\[")):

@@ -20,3 +20,4 @@ random:
   p: [-0.001, 0.001]             # p1, p2
   lidar_models: {mid40: 1.0, mid100: 1.0, multiline: 1.0}   # weights; `none: w` for camera-only nodes
   seed_offset: 0                 # another rig for the same sequence seed
+  rig_seed: null                 # set: every sequence draws this seed's rig (one rig for all splits)

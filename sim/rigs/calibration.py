@@ -420,7 +420,7 @@ def import_rig(path, fmt: str, name: str | None = None, floor_z: float = 0.0, bo
               f"No LiDAR poses in the file: each LiDAR stands {list(lidar_offset)} m (world axes) from "
               "its camera centre, aimed along the optical axis (lidar_offset).")
     header = (f"Imported by `python -m sim.rigs import {path} --format {fmt}` ({len(cams)} cameras).\n"
-              f"World frame: the file's, shifted by {-floor_z:+g} m in z so the floor (z = {floor_z:g} "
+              f"World frame: the file's, shifted by {0.0 - floor_z:+g} m in z so the floor (z = {floor_z:g} "
               f"there) is z = 0.\n{lidars}\nLiDAR model: "
               f"{lidar if lidar else 'the lidar group (pick one with lidar=..., or import with --lidar)'}.")
     return rig, header

@@ -1,6 +1,7 @@
 """`rig=random`: a rig drawn per sequence from the ranges of `rig.random` (sim.config.RandomRigConfig).
 
-For sequence seed s, the Generator rng_for(s, "random_rig", random.seed_offset) draws, in order:
+For sequence seed s, the Generator rng_for(s, "random_rig", random.seed_offset) draws, in order
+(with `random.rig_seed` set, that seed replaces s: every sequence gets the same rig):
 - the node count, uniform in `nodes` [min, max];
 - the nodes' bearings around the capture area: evenly spaced from a uniform start angle, each
   jittered by up to +-30 % of the spacing (so no side of the area is left without a view);
@@ -50,11 +51,12 @@ def lens_is_monotonic(dist, width: int, height: int, fx: float, fy: float, cx: f
 
 
 def draw_random_nodes(rig, seed: int) -> list:
-    """The nodes of sequence `seed`'s random rig (NodeConfigs, validated)."""
+    """The nodes of sequence `seed`'s random rig (NodeConfigs, validated); of `rig.random.rig_seed`
+    instead when that is set."""
     from sim.config import NodeConfig, build_dataclass
 
     r = rig.random
-    rng = rng_for(seed, "random_rig", r.seed_offset)
+    rng = rng_for(seed if r.rig_seed is None else r.rig_seed, "random_rig", r.seed_offset)
     n = int(rng.integers(r.nodes[0], r.nodes[1] + 1))
     xmin, xmax, ymin, ymax = rig.bounds
     centre = np.array([(xmin + xmax) / 2, (ymin + ymax) / 2])
