@@ -257,6 +257,9 @@ def test_loss_floor_scores_the_loss_minimised_from_each_start(study, capsys):
         assert row["minimised"]["loss_total"] <= row["start"]["loss_total"] + 1e-9
         assert 0 <= row["truth_loss_above_start"] <= 1 and 0 <= row["truth_loss_above_minimised"] <= 1
     assert r["starts"]["truth"]["start"]["mpjpe"] == 0 and r["starts"]["truth"]["truth_loss_above_start"] == 0
+    seen = r["detections_at_truth"]          # the tiny panoptic rig: five views, each px error >= 0
+    assert len(seen["median_px_per_view"]) == 5 and 1 <= seen["mean_views_per_person"] <= 5
+    assert all(e is None or e >= 0 for e in seen["median_px_per_view"])
     with pytest.raises(SystemExit) as e:
         floor_main(["--params", str(params), "--starts", "truth,nonsense"])
     assert e.value.code == 2 and "--starts" in capsys.readouterr().err

@@ -4,7 +4,7 @@ import numpy as np
 import torch
 
 from pipeline.adapt.losses import AdaptLossConfig
-from pipeline.analysis.loss_floor import fill_unseen, label_free_loss, minimise
+from pipeline.analysis.loss_floor import detection_error, fill_unseen, label_free_loss, minimise
 from sim.geometry import Camera
 from tests.test_adapt_losses import standing_skeleton
 
@@ -55,3 +55,15 @@ def test_missing_views_and_joints_are_ignored_and_unseen_joints_filled_without_l
     filled = fill_unseen(np.stack([j, np.full_like(j, np.nan)]), np.array([[9.0, 9, 9], [1.0, 2, 3]]))
     np.testing.assert_allclose(filled[0, 3], np.delete(truth, 3, axis=0).mean(0))
     np.testing.assert_array_equal(filled[1], np.tile([1.0, 2, 3], (15, 1)))
+
+
+def test_detection_error_is_the_pixel_distance_to_the_projected_joints_per_view():
+    cams, truth = three_cameras(), standing_skeleton()
+    exact = detections(cams, truth)
+    assert detection_error(truth[None], [cams], exact[None]) == {"median_px_per_view": [0.0, 0.0, 0.0],
+                                                                "mean_views_per_person": 3.0}
+    shifted = exact.copy()
+    shifted[1, :, 0] += 3.0          # view 1 three pixels off
+    shifted[2, :, 2] = 0.0           # view 2 missed the person
+    out = detection_error(truth[None], [cams], shifted[None])
+    assert out["median_px_per_view"] == [0.0, 3.0, None] and out["mean_views_per_person"] == 2.0

@@ -127,6 +127,7 @@ def run(params: str, run_name: str | None = None, variant: str = "fused", starts
         loss_of = lambda j: {k: v.detach().numpy() for k, v in   # noqa: E731
                              label_free_loss(torch.as_tensor(j, dtype=torch.float64), cams, det_t, cfg.loss).items()}
         truth_loss = loss_of(gt)["total"]
+        detections = detection_error(gt, cams, det_t)
         rows = {}
         for name in [s for s in STARTS if s in initial]:
             j0 = initial[name]
@@ -138,7 +139,25 @@ def run(params: str, run_name: str | None = None, variant: str = "fused", starts
                           "truth_loss_above_minimised": round(float((truth_loss > l1["total"]).mean()), 4)}
     return {"test_data": cfg.test_data, "crops": source, "variant": variant, "persons": len(samples),
             "steps": int(steps), "weights": {"w2d": cfg.loss.w2d, "wprior": cfg.loss.wprior},
-            "links": counts.get("links"), "wrong_links": counts.get("wrong_links"), "starts": rows}
+            "links": counts.get("links"), "wrong_links": counts.get("wrong_links"),
+            "detections_at_truth": detections, "starts": rows}
+
+
+def detection_error(joints, cameras, det2d) -> dict:
+    """What the 2D term is fed: per view, the median pixel distance of the linked detections
+    (score > 0) to `joints` (B, K, 3) projected through the same cameras (on the truth: the 2D
+    detector's error), and the mean number of views in which a person has any detection."""
+    import torch
+
+    from pipeline.adapt.losses import project_views
+
+    uv = project_views(torch.as_tensor(np.asarray(joints), dtype=torch.float64), cameras).numpy()
+    det = np.asarray(det2d, np.float64)
+    seen = (np.nan_to_num(det[..., 2]) > 0) & np.isfinite(det[..., :2]).all(-1) & np.isfinite(uv).all(-1)
+    err = np.linalg.norm(np.nan_to_num(det[..., :2]) - np.nan_to_num(uv), axis=-1)
+    return {"median_px_per_view": [round(float(np.median(err[:, v][seen[:, v]])), 2) if seen[:, v].any() else None
+                                   for v in range(seen.shape[1])],
+            "mean_views_per_person": round(float(seen.any(-1).sum(-1).mean()), 2)}
 
 
 @cli_entry
