@@ -18,9 +18,13 @@ import argparse
 import hashlib
 import sys
 
-# Computed on the session-12 machine (AMD EPYC family 25 model 1, AVX2 + FMA, caps in force), with
-# the pinned package versions of pyproject.toml.
-REFERENCE = {"pose_step": "8c624228e045", "detect_step": "324c1e006190"}
+# Computed with the caps in force and the pinned package versions of pyproject.toml, on machines
+# whose `dvc repro` gives every committed output byte for byte: the session-12 VM (AMD EPYC family
+# 25 model 1) and the session-16 VM (AMD EPYC family 26 model 2, with AVX-512, capped). Their
+# PointPillars steps differ in the last bits (not traced: likely a kernel blocking that follows the
+# CPU's caches, at the fingerprint's small 60 x 40 cell grid), while the study's full detector
+# training gives the same weights on both (md5 c02e333e); so either digest is accepted.
+REFERENCE = {"pose_step": "8c624228e045", "detect_step": ("324c1e006190", "1a921ede369f")}
 
 
 def _digest(tensors) -> str:

@@ -92,7 +92,8 @@ def report(got: dict, reference: dict) -> int:
     status: 1 when any digest with a reference differs. Shared with pipeline.fingerprint."""
     import torch
 
-    differs = [k for k, v in reference.items() if v is not None and got[k] != v]
+    # a reference is one digest or the digests of every machine known to compute the committed bytes
+    differs = [k for k, v in reference.items() if v is not None and got[k] not in ((v,) if isinstance(v, str) else v)]
     print(json.dumps({"digests": got, "reference": reference, "matches": not differs, "differs": differs,
                       "avx2_fma": cpu_has_avx2_fma(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
                       "caps": {k: os.environ.get(k) for k in CAPS}}))

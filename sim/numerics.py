@@ -32,6 +32,10 @@ CAPS = {
     "ATEN_CPU_CAPABILITY": "avx2",                                 # PyTorch's CPU kernels
     "MKL_CBWR": "AVX2",                                            # MKL's conditional numerical reproducibility
     "ONEDNN_MAX_CPU_ISA": "AVX2",                                  # oneDNN (PyTorch's convolutions)
+    # numpy's BLAS (matmul of float64 arrays, lstsq): OpenBLAS picks its kernels by CPU model, and
+    # on AVX-512 parts its SkylakeX / Zen 4 ones; Haswell's are what the AVX2 machines run (session
+    # 16: the corename on a family-26 AMD EPYC, and Zen's kernels give the same fingerprint)
+    "OPENBLAS_CORETYPE": "Haswell",
 }
 
 
