@@ -143,17 +143,10 @@ def capture_detector(lo, hi, checkpoint=None):
     """PointPillars at `checkpoint` (else the clustering baseline) over an x/y range covering the
     clouds' extent [lo, hi]: the detector's own range when it covers it (the grid it was trained
     on, as the study's stages use it), else the union of the two."""
-    from pipeline.detect import ClusterDetector, DetectorConfig, load_detector
+    from pipeline.detect import ClusterDetector, DetectorConfig, covering, load_detector
 
     det = load_detector(checkpoint) if checkpoint else ClusterDetector(DetectorConfig())
-    (x0, x1), (y0, y1) = det.cfg.x_range, det.cfg.y_range
-    if x0 <= lo[0] and hi[0] < x1 and y0 <= lo[1] and hi[1] < y1:
-        return det
-    rng = dict(x_range=(min(x0, float(lo[0])), max(x1, float(hi[0]) + 1e-3)),
-               y_range=(min(y0, float(lo[1])), max(y1, float(hi[1]) + 1e-3)))
-    if checkpoint:
-        return load_detector(checkpoint, **rng)
-    return ClusterDetector(DetectorConfig(**rng).validate())
+    return covering(det, ((lo[0], lo[1]), (hi[0], hi[1])))
 
 
 def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "auto", frames=None,

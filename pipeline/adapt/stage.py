@@ -177,12 +177,14 @@ def adapt_data(pose_cfg, cfg: AdaptStageConfig, detector) -> tuple[list, dict]:
     from dataclasses import replace
 
     from pipeline.adapt.data import seeded_subset
+    from pipeline.detect import covering, rig_area
 
     datasets = [_open(p, "target_data") for p in cfg.target_paths()]   # every path checked first
     dcfg = cfg.data_config(pose_cfg.crop_enlarge)
     samples, counts = [], {}
     for ds in datasets:
-        s, c = target_samples(ds, detector_boxes(detector), replace(dcfg, max_persons=10 ** 9), seed=cfg.seed)
+        s, c = target_samples(ds, detector_boxes(covering(detector, rig_area(ds))), replace(dcfg, max_persons=10 ** 9),
+                              seed=cfg.seed)
         samples += s
         for k, v in c.items():
             counts[k] = counts.get(k, 0) + v
@@ -239,7 +241,10 @@ def test_samples(ds, detector, pose_cfg, cfg: AdaptStageConfig):
     from pipeline.detect.background import sequence_detector
     from pipeline.detect.track import gated_assignment
 
-    detector = sequence_detector(detector)   # ds is one sequence: its static background removed
+    from pipeline.detect import covering, rig_area
+
+    # ds is one sequence: its static background removed; the grid covers its rig's area
+    detector = sequence_detector(covering(detector, rig_area(ds)))
     dcfg = cfg.data_config(pose_cfg.crop_enlarge)
     counts, out = {"persons": 0, "matched": 0, "links": 0, "wrong_links": 0, "missed_links": 0}, []
     for i in range(len(ds)):

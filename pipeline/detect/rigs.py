@@ -26,6 +26,7 @@ from sim.atomic import write_text_atomic
 from sim.config import ConfigError
 from sim.errors import UserError, cli_entry
 
+from . import covering, rig_area
 from .background import sequence_detector
 from .stage import _sim_dataset, eval_detectors, load_params, score_sequence
 from .train import FINAL_NAME
@@ -57,8 +58,9 @@ def run_rigs(cfg, rig_dirs: dict, checkpoint, out_path, *, dataset_factory=_sim_
     for rig, path in rig_dirs.items():
         dataset = dataset_factory(path)
         # a fresh wrapper per sequence: the background of one rig never leaks into another
-        runs = {m: d for m, d in detectors.items()}
-        runs.update({m + BACKGROUND_SUFFIX: sequence_detector(d, background) for m, d in detectors.items()})
+        area = rig_area(dataset)          # each rig's grid covers its area (pipeline.detect.covering)
+        runs = {m: covering(d, area) for m, d in detectors.items()}
+        runs.update({m + BACKGROUND_SUFFIX: sequence_detector(covering(d, area), background) for m, d in detectors.items()})
         metrics, _ = score_sequence(dataset, runs, cfg, path)
         out[rig] = {m: {k: metrics[m][k] for k in KEYS} for m in runs}
         out[rig]["num_frames"] = len(dataset)

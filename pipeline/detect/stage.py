@@ -148,12 +148,14 @@ def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *
     """Evaluate each method on every frame of the test split, with the static-background model
     when `detect.background.enabled` (the split is one sequence); writes the metrics JSON and the
     PR CSV."""
+    from . import covering, rig_area
     from .background import sequence_detector
     # first: a missing or unreadable checkpoint fails before any data is read
     detectors = eval_detectors(cfg, checkpoint, methods)
     dataset = dataset_factory(test_dir)
-    metrics, rows = score_sequence(dataset, {m: sequence_detector(d, cfg.background) for m, d in detectors.items()},
-                                   cfg, test_dir)
+    area = rig_area(dataset)     # the grid covers the test rig's area (pipeline.detect.covering)
+    metrics, rows = score_sequence(dataset, {m: sequence_detector(covering(d, area), cfg.background)
+                                             for m, d in detectors.items()}, cfg, test_dir)
     metrics["num_frames"] = len(dataset)
     write_text_atomic(metrics_path, json.dumps(metrics, indent=2) + "\n")
     with atomic_path(pr_path) as tmp, tmp.open("w", newline="") as fh:

@@ -186,10 +186,12 @@ def detected_samples(ds, detector, max_persons: int, seed: int, enlarge: float, 
     labelled person (`match_boxes`) becomes that person's sample, with its 2D detections and 3D
     label; then a seeded subset of at most `max_persons`. Also returns the counts (persons,
     matched, missed, unmatched detections) so the pose metrics say how many people they cover."""
+    from pipeline.detect import covering, rig_area
     from pipeline.detect.background import sequence_detector
     from pipeline.detect.train import frame_arrays
 
-    detector = sequence_detector(detector)   # ds is one sequence: its static background removed
+    # ds is one sequence: its static background removed; the grid covers its rig's area
+    detector = sequence_detector(covering(detector, rig_area(ds)))
     samples, counts = [], {"persons": 0, "matched": 0, "missed": 0, "false_detections": 0}
     for i in range(len(ds)):
         frame = ds.frame(i, labels=True)
