@@ -42,3 +42,4 @@ def test_rig_area_is_the_rigs_bounds_widened_and_none_without_a_meta(tiny_datase
     assert rig_area(ds) == ((xmin - 1.0, ymin - 1.0), (xmax + 1.0, ymax + 1.0))
     assert rig_area(ds, margin=0.0) == ((xmin, ymin), (xmax, ymax))
     assert rig_area(object()) is None
+

@@ -100,6 +100,19 @@ def test_training_learns_to_find_people(tmp_path):
     dets = [det(f.points) for f in frames]
     res = evaluate_detections([(d.boxes, d.scores) for d in dets], [f.boxes for f in frames], (0.3,))
     assert res["AP30_bev"].ap >= 80, f"held-out BEV AP30 {res['AP30_bev'].ap:.1f}"
+    # the same persons on another site, off the trained grid: covering() grows the grid over the
+    # area and the network (run on the inputs' grid) finds them as well
+    from pipeline.detect import covering
+
+    shift = np.array([19.2, -9.6, 0.0])      # whole strides of the backbone (4 pillars)
+    wide = covering(det, ((14.0, -13.0), (24.0, -6.0)))
+    assert wide.model is det.model and det.cfg.x_range == cfg.x_range
+    moved = [wide((f.points + shift).astype(np.float32)) for f in frames]
+    res_moved = evaluate_detections([(d.boxes, d.scores) for d in moved],
+                                    [f.boxes + np.r_[shift, np.zeros(4)] for f in frames], (0.3,))
+    assert res_moved["AP30_bev"].ap >= 80, f"moved BEV AP30 {res_moved['AP30_bev'].ap:.1f}"
+    with pytest.warns(RuntimeWarning, match="none of the"):       # the trained grid alone: nothing
+        assert len(det((frames[0].points + shift).astype(np.float32)).boxes) == 0
     history = torch.load(path, weights_only=True)["history"]
     assert history[-1]["loss"] < 0.5 * history[0]["loss"]
     # inference settings can be overridden at load time, shape settings cannot

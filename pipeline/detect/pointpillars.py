@@ -66,6 +66,9 @@ class PillarInput(NamedTuple):
     pillar_of_point: torch.Tensor  # (M,) pillar index of each point
     pillar_cells: torch.Tensor     # (P,) flat BEV cell (b * ny * nx + iy * nx + ix) per pillar
     ground_count: torch.Tensor     # (B * ny * nx,) floor points per BEV cell
+    # (nx, ny) of the grid the inputs were built on: the network is convolutional, so it runs on
+    # any grid, e.g. one moved or grown over another site's area (pipeline.detect.covering)
+    grid: tuple[int, int]
 
 
 def point_features(clouds: list[PreparedCloud], cfg: DetectorConfig, device="cpu") -> PillarInput:
@@ -116,7 +119,7 @@ def point_features(clouds: list[PreparedCloud], cfg: DetectorConfig, device="cpu
                 occupancy]                                                   # pillar occupancy
     if cfg.use_intensity:
         features.append(it[:, None])
-    return PillarInput(torch.cat(features, dim=1), pillar_of_point, pillar_cells, ground_count)
+    return PillarInput(torch.cat(features, dim=1), pillar_of_point, pillar_cells, ground_count, (nx, ny))
 
 
 def num_point_features(cfg: DetectorConfig) -> int:
@@ -145,7 +148,7 @@ class PointPillarsNet(nn.Module):
         nn.init.constant_(self.heatmap.bias, -4.0)   # focal-loss prior: most cells are background
 
     def forward(self, inputs: PillarInput, batch_size: int):
-        nx, ny = self.cfg.grid_shape
+        nx, ny = inputs.grid
         per_point = self.pfn(inputs.features)
         pillars = torch.zeros(len(inputs.pillar_cells), per_point.shape[1], device=per_point.device,
                               dtype=per_point.dtype)
