@@ -6,6 +6,7 @@ worker processes.
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import io
 import json
@@ -257,6 +258,19 @@ def _simulator(cfg: SimConfig, threads: int | None = None) -> FrameSimulator:
         _WORKER_SIM.clear()
         _WORKER_SIM[key] = FrameSimulator(cfg, threads)
     return _WORKER_SIM[key]
+
+
+def _release_simulators() -> None:
+    """Free the cached simulators' GL contexts while the interpreter is still whole. Left to garbage
+    collection at exit, PyOpenGL can no longer import itself and logs "Platform import failed
+    (likely during shutdown)" for each GL call of the clean-up: five lines after every `python -m sim`."""
+    for simulator in _WORKER_SIM.values():
+        if simulator.renderer is not None:
+            simulator.renderer.close()
+    _WORKER_SIM.clear()
+
+
+atexit.register(_release_simulators)
 
 
 def generate_shard(cfg: SimConfig, out: Path, shard: int, progress=None, threads: int | None = None,

@@ -147,3 +147,32 @@ def test_a_consistent_swap_of_two_neighbours_boxes_is_undone_by_their_skeletons(
     assert np.array_equal(kept, det[swap], equal_nan=True)
     with pytest.raises(ValueError, match="place_margin_m"):
         AssociationConfig(place_margin_m=-1)
+
+
+def test_a_point_anchors_one_person_so_two_neighbours_in_line_keep_their_detections():
+    """Two persons 0.8 m apart, nearly in line for one of only two cameras, their (enlarged) crops
+    overlapping as a detector's boxes of two close persons do: each keeps the shared points nearer
+    its own box (owned_points), so the nearer person's points no longer anchor the other box and
+    his detection is not linked to it (with shared anchors 9 of these 20 scenes swapped a view;
+    two views leave no leave-one-out triangulation to repair it)."""
+    from pipeline.adapt.association import owned_points
+    from sim.persons import person_crops
+
+    cams = [Camera.look_at([6, 0, 2.2], [0, 0, 0.9], 1280, 720, 800.0),
+            Camera.look_at([0, 6, 2.2], [0, 0, 0.9], 1280, 720, 800.0)]
+    boxes = np.array([[-0.9, 1.37, 0.9, 0.8, 0.8, 1.75, 0.0], [-0.6, 1.5, 0.9, 0.8, 0.8, 1.75, 0.0]])
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        joints = [synthetic_skeleton(rng, root_xy=xy) for xy in [(-1.2, 1.3), (-0.45, 1.55)]]
+        crops = person_crops(np.concatenate([synthetic_points(j, rng, n=300) for j in joints]), boxes, enlarge=0.3)
+        assert len(crops[0].points) + len(crops[1].points) > 700      # the crops overlap
+        own = owned_points(boxes, [c.points for c in crops])
+        rows = [{tuple(x) for x in c} for c in (crops[0].points, crops[1].points, *own)]
+        assert rows[2].isdisjoint(rows[3]) and rows[2] | rows[3] == rows[0] | rows[1]   # each point once
+        det = np.stack([detections_from_joints(j, cams, rng, noise_px=3.0) for j in joints])
+        _, link = associate(boxes, [c.points for c in crops], cams, [det[::-1, v] for v in range(2)])
+        assert (link == [[1, 1], [0, 0]]).all(), seed
+    # one box, or no points: as given
+    pts = [np.zeros((3, 3))]
+    assert owned_points(boxes[:1], pts) is pts and owned_points(boxes, None) is None
+    assert owned_points(boxes, [None, np.zeros((0, 3))])[0] is None

@@ -36,10 +36,11 @@ def sim_cmd(overrides, out) -> list[str]:
     return [sys.executable, "-m", "sim", *overrides, f"out={out}"]
 
 
-def run_sim(overrides, out, cwd) -> None:
+def run_sim(overrides, out, cwd) -> str:
     r = subprocess.run(sim_cmd(overrides, out), cwd=cwd, env=sim_env(), capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
+    return r.stdout + r.stderr
 
 
 def tree_bytes(root: Path) -> dict[str, bytes]:
@@ -106,13 +107,16 @@ def test_kill_9_then_resume_is_byte_identical(reference, work):
 
 def test_rendered_images_resume_and_two_workers_identical(work):
     ref, resumed, two = work / "img_ref", work / "img_resumed", work / "img_two"
-    run_sim(IMAGES, ref, work)
+    logs = [run_sim(IMAGES, ref, work)]
     shutil.copytree(ref, resumed)
     shutil.rmtree(resumed / "shard-00002")
-    run_sim(IMAGES, resumed, work)
-    run_sim(IMAGES + ["output.workers=2"], two, work)
+    logs.append(run_sim(IMAGES, resumed, work))
+    logs.append(run_sim(IMAGES + ["output.workers=2"], two, work))
     assert_identical(ref, resumed)
     assert_identical(ref, two)
+    # the GL contexts are freed before the interpreter tears down (sim.generate._release_simulators),
+    # not by garbage collection at exit, where PyOpenGL logged one error line per clean-up call
+    assert not [log for log in logs if "Platform import failed" in log]
 
 
 def _children(pid: int) -> list[int]:

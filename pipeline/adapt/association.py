@@ -8,7 +8,10 @@ user's own captures. Per view, the cost of (box p, detection d) is
            divided by p's projected height in that view (so one gate fits near and far persons),
 
 where p's anchors are its LiDAR points (the crop, subsampled) when it has at least `min_points`,
-else a vertical line of points through the box (its centre axis, bottom to top). The Hungarian
+else a vertical line of points through the box (its centre axis, bottom to top). A point belongs
+to one person (`owned_points`): where the (enlarged) crops of two neighbours overlap, each keeps
+only the points nearer its own box centre, else the nearer person's points are anchors of both and
+his detection fits both boxes equally (a two-view rig swapped 4 of 120 person-views that way). The Hungarian
 algorithm (scipy.optimize.linear_sum_assignment) finds the cheapest one-to-one assignment among the
 pairs with cost <= `max_cost` (the gate is applied before the assignment); other pairs stay unassigned, so a box that nobody detected gets a missing view (NaN, score 0)
 and a false positive is linked to no box. Then, with three or more views, each view is re-linked
@@ -78,6 +81,26 @@ def box_anchors(box, points: np.ndarray | None, cfg: AssociationConfig) -> np.nd
     return np.stack([np.full_like(z, cx), np.full_like(z, cy), z], 1)
 
 
+def owned_points(boxes, crops_points):
+    """Each box's crop points (list of (n, 3) or None) less those nearer (bird's eye) to another
+    box's centre than to its own: the enlarged crops of two persons side by side share points, and a shared point
+    is an anchor of the wrong person in one of them. None stays None."""
+    boxes = np.asarray(boxes, np.float64).reshape(-1, 7)
+    if crops_points is None or len(boxes) < 2:
+        return crops_points
+    out = []
+    for p, pts in enumerate(crops_points):
+        if pts is None:
+            out.append(None)
+            continue
+        pts = np.asarray(pts, np.float64).reshape(-1, 3)
+        d = np.linalg.norm(pts[:, None, :2] - boxes[None, :, :2], axis=-1)      # (n, P)
+        own = d[:, p].copy()
+        d[:, p] = np.inf
+        out.append(pts[own <= d.min(1)])     # a tie keeps the point in both
+    return out
+
+
 def _box_height_px(box, cam: Camera) -> float:
     cx, cy, cz, _, _, h = (float(v) for v in np.asarray(box, np.float64)[:6])
     uv, depth = cam.project(np.array([[cx, cy, cz - h / 2], [cx, cy, cz + h / 2]]))
@@ -129,11 +152,12 @@ def associate(boxes, crops_points, cameras: list[Camera], detections_per_view,
     det2d[..., 2] = 0.0
     link = np.full((P, V), -1, dtype=np.int64)
     views = [np.asarray(d, np.float64).reshape(-1, num_joints, 3) for d in detections_per_view]
+    anchors_points = owned_points(boxes, crops_points)
     gates = {}
     for v, (cam, dets) in enumerate(zip(cameras, views)):
         if not len(dets) or not P:
             continue
-        gate = association_costs(boxes, crops_points, cam, dets, cfg)
+        gate = association_costs(boxes, anchors_points, cam, dets, cfg)
         # gate first: with finite costs for far pairs the optimum could trade a good match for
         # two poor ones (a box without detection taking another's); gated pairs all cost _BIG, so
         # the assignment maximises the number of admissible links, then minimises their cost
