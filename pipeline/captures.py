@@ -40,13 +40,12 @@ mean max entropy). Seeded: the same folders, checkpoint and settings give the sa
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 
-from sim.atomic import write_text_atomic
+from sim.atomic import json_text, write_text_atomic
 from sim.errors import UserError, cli_entry
 
 PERSONS = ("clouds", "detect")
@@ -223,7 +222,7 @@ def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose
         _, history = adapt(samples, checkpoint, out, adapt_cfg)
     log = {"checkpoint": str(checkpoint), "folders": [str(r) for r in roots], "pose2d": pose2d,
            **counts, "history": history}
-    write_text_atomic(log_path(out), json.dumps(log, indent=1) + "\n")
+    write_text_atomic(log_path(out), json_text(log, indent=1))
     return log
 
 

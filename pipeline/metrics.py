@@ -85,6 +85,12 @@ def pa_mpjpe(pred, gt) -> float:
     return float(_nanmean(pa_joint_errors(pred, gt)))
 
 
+def mm_text(x) -> str:
+    """A figure for the console: '12.3 mm', or 'not defined' where it is NaN (e.g. DLT on a rig
+    where no joint is seen in two views; the metrics files write null)."""
+    return f"{x:.1f} mm" if x is not None and np.isfinite(x) else "not defined"
+
+
 def pose_report(pred, gt, root: int = ROOT15, joint_names=JOINTS15) -> dict:
     """All three metrics, overall and per joint: {'mpjpe': float, 'rr_mpjpe': float,
     'pa_mpjpe': float, 'per_joint': {name: {'mpjpe', 'rr_mpjpe', 'pa_mpjpe'}}, 'count': N}."""

@@ -4,6 +4,8 @@ half-written file under the real name. The temporary name ends in `.tmp` (and ca
 id, so parallel or DDP processes never share one); `.tmp` leftovers are what resume logic cleans."""
 from __future__ import annotations
 
+import json
+import math
 import os
 from contextlib import contextmanager
 from pathlib import Path
@@ -26,3 +28,21 @@ def atomic_path(path):
 def write_text_atomic(path, text: str) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def json_text(obj, indent: int | None = 2) -> str:
+    """JSON text of `obj` (and a final newline) with every non-finite float written as null.
+    json.dumps writes NaN and Infinity, which are not JSON: jq, JavaScript and most readers outside
+    Python refuse the file. A NaN here is a figure that is not defined (DLT on a one-camera rig, a
+    person that could not be placed), and null says so in every language."""
+    return json.dumps(_finite_or_null(obj), indent=indent, allow_nan=False) + "\n"
+
+
+def _finite_or_null(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite_or_null(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_or_null(v) for v in obj]
+    return obj

@@ -197,3 +197,16 @@ def test_cosine_schedule_decays_and_resumes_mid_run(pretrained, tmp_path):
     assert len(hist) == 2 and digest(resumed.state_dict()) == digest(full.state_dict())
     with pytest.raises(ValueError, match="another adaptation config"):
         adapt(target(), pretrained, tmp_path / "cos.pt", dataclasses.replace(cfg, epochs=3))
+
+
+def test_a_target_seen_in_one_view_only_is_warned_about(pretrained, tmp_path, capsys):
+    """One camera: the 2D term cannot fix depth (measured: adaptation made a one-camera rig's fused
+    network 17 mm worse), so the loop says so; two views: no warning."""
+    from pipeline.adapt.loop import two_views
+
+    one = [synthetic_sample(2, i, n_views=1, n_points=60, noise_px=3.0) for i in range(3)]
+    assert not any(two_views(s) for s in one) and all(two_views(s) for s in target(3))
+    adapt(one, pretrained, tmp_path / "one.pt", AdaptConfig(**dict(CFG, epochs=1)))
+    assert "no target person is seen in two views" in capsys.readouterr().err
+    adapt(target(3), pretrained, tmp_path / "three.pt", AdaptConfig(**dict(CFG, epochs=1)))
+    assert "two views" not in capsys.readouterr().err

@@ -58,3 +58,27 @@ def test_procrustes_never_reflects():
 def test_shape_mismatch_raises():
     with pytest.raises(ValueError, match="pred/gt"):
         mpjpe(np.zeros((2, 15, 3)), np.zeros((2, 14, 3)))
+
+
+def test_an_undefined_figure_is_null_in_the_metrics_files_and_named_on_the_console():
+    """DLT with no joint seen in two views scores NaN; the metrics files are strict JSON (null, not
+    NaN, which jq and JavaScript refuse) and the console says 'not defined'."""
+    import json
+
+    from pipeline.metrics import mm_text
+    from sim.atomic import json_text
+
+    gt = _poses(2)
+    dlt = np.full_like(gt, np.nan)                   # nothing triangulated
+    rep = pose_report(dlt, gt)
+    doc = {"dlt": {k: rep[k] for k in ("mpjpe", "pa_mpjpe")}, "rows": [1.5, float("inf")], "n": 2}
+    text = json_text(doc)
+
+    def refuse(constant):
+        raise ValueError(constant)
+
+    back = json.loads(text, parse_constant=refuse)   # strict: no NaN / Infinity tokens
+    assert back == {"dlt": {"mpjpe": None, "pa_mpjpe": None}, "rows": [1.5, None], "n": 2}
+    assert text.endswith("}\n") and json_text({"a": 1.25}) == json.dumps({"a": 1.25}, indent=2) + "\n"
+    assert mm_text(rep["mpjpe"]) == "not defined" and mm_text(None) == "not defined"
+    assert mm_text(12.34) == "12.3 mm"

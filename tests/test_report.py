@@ -195,6 +195,20 @@ def test_rows_and_layouts_name_the_study_target_rig(study):
     assert table_row(md, "matched: simulated heterogeneous rig")[1] == "heterogeneous"
 
 
+def test_a_figure_left_undefined_is_a_dash(study):
+    """DLT on a one-camera target rig is not defined: the metrics write null (sim.atomic.json_text),
+    and the report shows "-" for it and for the ratio to it, the other figures as usual."""
+    write_fixture(study)
+    path = study / "metrics" / "adapt.json"
+    doc = json.loads(path.read_text())
+    for rows in (doc["target"], *doc["variants"].values(), doc["gt_boxes"]["target"], *doc["gt_boxes"]["variants"].values()):
+        rows["dlt"] = {"mpjpe": None, "pa_mpjpe": None, "triangulated_fraction": 0.0}
+    path.write_text(json.dumps(doc))
+    md, _ = run("--no-overlays")
+    assert table_row(md, "DLT triangulation", "-")[3:5] == ["-", "-"]
+    assert "adapted / DLT - (target <= 0.6); adapted / direct 0.21 (target <= 0.5)" in md
+
+
 def test_partial_study_fills_what_exists(study):
     write_fixture(study, ablation=False, random_rigs=False)
     (study / "metrics" / "pose_panoptic.json").unlink()

@@ -17,11 +17,10 @@ adaptations). Each adaptation resumes per epoch like the stage's.
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import replace
 from pathlib import Path
 
-from sim.atomic import write_text_atomic
+from sim.atomic import json_text, write_text_atomic
 from sim.errors import cli_entry
 
 # name -> the adapt stage's settings that differ: the loss-term subsets (the paper's ablation), and
@@ -58,7 +57,7 @@ def run_ablation(pose_cfg, cfg, variant: str = "fused", out: str | None = None, 
             table["config"] = {**r["config"], "variant": variant, "settings": ABLATIONS}
     out = Path(out or Path(cfg.metrics).with_name(Path(cfg.metrics).stem + "_ablation.json"))
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out, json.dumps(table, indent=2) + "\n")
+    write_text_atomic(out, json_text(table))
     return table
 
 

@@ -23,6 +23,7 @@ the same machine and thread count).
 """
 from __future__ import annotations
 
+import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -162,6 +163,13 @@ def save_adapt_checkpoint(path, est: PoseEstimator, opt, epoch: int, bank: dict,
                           "sample_keys": keys}, path)
 
 
+def two_views(sample: PersonSample) -> bool:
+    """Whether some joint of the sample's 2D detections is seen in two or more views."""
+    det = np.asarray(sample.det2d, np.float64)
+    seen = np.isfinite(det[..., :2]).all(-1) & (np.nan_to_num(det[..., 2]) > 0)   # (V, J)
+    return bool((seen.sum(0) >= 2).any())
+
+
 def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfig | None = None,
           device: str | torch.device = "cpu",
           on_epoch_end: Callable[[int, PoseEstimator, dict], dict | None] | None = None
@@ -175,6 +183,11 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
     samples = list(samples)
     if not samples:
         raise ValueError("samples: the adaptation set is empty")
+    if not any(two_views(s) for s in samples):
+        # measured (docs/adapt.md, "Rigs with few views"): on a one-camera rig the 2D term fits the
+        # image and leaves depth free, and the fused network lost 17 mm by adapting
+        print("adapt: warning: no target person is seen in two views; the 2D term cannot fix depth "
+              "and adaptation may make the network worse", file=sys.stderr)
     out_path = Path(out_path)
     base = load_checkpoint(pretrained)
     torch.manual_seed(cfg.seed)

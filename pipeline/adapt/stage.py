@@ -46,7 +46,7 @@ from pipeline.adapt.association import AssociationConfig
 from pipeline.adapt.data import TargetDataConfig, detector_boxes, frame_samples, target_samples
 from pipeline.adapt.loop import TERMS, AdaptConfig
 from pipeline.adapt.losses import AdaptLossConfig
-from sim.atomic import write_text_atomic
+from sim.atomic import json_text, write_text_atomic
 from sim.errors import UserError, cli_entry
 from sim.typed_config import build_dataclass, path_list
 
@@ -214,7 +214,7 @@ def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> dict
                             on_epoch_end=_snapshot(cfg, v))
             out[v] = hist
         summary = {"crops": source, **counts, "history": out}
-        write_text_atomic(Path(cfg.out_dir) / "adapt_log.json", json.dumps(summary, indent=1) + "\n")
+        write_text_atomic(Path(cfg.out_dir) / "adapt_log.json", json_text(summary, indent=1))
         return summary
 
 
@@ -393,7 +393,8 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
         # compare with the in-rig tables; one encoding of each batch and view serves every model
         preds = predict_many(models, samples, tta_views=pose_cfg.tta_views)
         for v in cfg.variants:
-            rows = {"dlt": _report(dlt, gt)}
+            # DLT is scored on the joints it places (seen in two views): say on how many
+            rows = {"dlt": {**_report(dlt, gt), "triangulated_fraction": round(float(np.isfinite(dlt).all(-1).mean()), 4)}}
             for (mv, name), (joints, entropy) in preds.items():
                 if mv != v:
                     continue
@@ -417,7 +418,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                            **counts, "epochs": cfg.epochs, "terms": list(cfg.terms),
                            "tta_views": pose_cfg.tta_views, "grid": pose_cfg.cube.grid}
         Path(cfg.metrics).parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(cfg.metrics, json.dumps(table, indent=2) + "\n")
+        write_text_atomic(cfg.metrics, json_text(table))
         log = Path(cfg.out_dir) / "adapt_log.json"
         if log.is_file():   # per adaptation epoch: pseudo-labels kept (the bank's gate), test MPJPE
             hist = json.loads(log.read_text()).get("history", {})
@@ -434,7 +435,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                         row["test_mpjpe"] = _report(snap_preds[(v, h["epoch"])][0], gt)["mpjpe"]
                     rows.append(row)
                 analysis[v]["epochs"] = rows
-        write_text_atomic(entropy_metrics_path(cfg), json.dumps(analysis, indent=2) + "\n")
+        write_text_atomic(entropy_metrics_path(cfg), json_text(analysis))
         write_text_atomic(persons_csv_path(cfg), "\n".join(persons) + "\n")
         write_plot_tables(cfg, analysis)
         return table
@@ -488,8 +489,12 @@ def main(argv=None):
               f"with too few points skipped) -> {cfg.out_dir}")
     else:
         table = run_evaluate(pose_cfg, cfg)
+        from pipeline.metrics import mm_text
+
         for name, r in table["target"].items():
-            print(f"{name}: MPJPE {r['mpjpe']:.1f} mm, PA-MPJPE {r['pa_mpjpe']:.1f} mm")
+            print(f"{name}: MPJPE {mm_text(r['mpjpe'])}, PA-MPJPE {mm_text(r['pa_mpjpe'])}"
+                  + (f" ({100 * r['triangulated_fraction']:.0f} % of the joints triangulated)"
+                     if r.get("triangulated_fraction", 1.0) < 1.0 else ""))
 
 
 if __name__ == "__main__":

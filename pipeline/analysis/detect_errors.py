@@ -26,7 +26,6 @@ Use the train split for decisions (tuning on the test split would leak); docs/de
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -190,7 +189,7 @@ def main(argv=None) -> None:
     import torch
 
     from pipeline.detect import load_detector
-    from sim.atomic import write_text_atomic
+    from sim.atomic import json_text, write_text_atomic
     from sim.dataset import SimDataset
 
     if args.threads < 1:
@@ -215,7 +214,7 @@ def main(argv=None) -> None:
         for key, value in reports["all"].items():
             print(f"{key}: {value}")
     if args.json:
-        write_text_atomic(args.json, json.dumps(reports, indent=2) + "\n")
+        write_text_atomic(args.json, json_text(reports))
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.atomic import write_text_atomic
+from sim.atomic import json_text, write_text_atomic
 from sim.errors import UserError, cli_entry
 
 STARTS = ("truth", "dlt", "direct", "adapted")
@@ -175,7 +175,7 @@ def main(argv=None):
         raise UserError(f"--steps: must be >= 1, got {a.steps}")
     result = run(a.params, a.run, a.variant, tuple(s for s in a.starts.split(",") if s), a.steps)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(a.out, json.dumps(result, indent=2) + "\n")
+    write_text_atomic(a.out, json_text(result))
     print(json.dumps(result))
 
 

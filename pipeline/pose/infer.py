@@ -22,7 +22,6 @@ estimator on the images for the persons that have none.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +31,7 @@ import numpy as np
 from pipeline.baselines.dlt import triangulate_joints
 from pipeline.pose.predict import predict
 from pipeline.pose.samples import PersonSample
-from sim.atomic import atomic_path, write_text_atomic
+from sim.atomic import atomic_path, json_text, write_text_atomic
 from sim.dataset import DatasetError
 from sim.errors import UserError, cli_entry
 from sim.geometry import Camera
@@ -287,7 +286,7 @@ def main(argv=None):
     placed = [p for p in poses if np.isfinite(p.joints).all()]
     doc["bones_in_range"] = f"{sum(p.bones_in_range() for p in placed)} of {len(BONES15) * len(placed)}"
     print(f"plausible bones (0.05-0.7 m): {doc['bones_in_range']} over {len(placed)} persons", file=sys.stderr)
-    text = json.dumps(doc, indent=1)
+    text = json_text(doc, indent=1).rstrip("\n")
     if args.out:
         write_text_atomic(args.out, text + "\n")
     else:

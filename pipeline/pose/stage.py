@@ -23,7 +23,6 @@ tested in-rig with its own data, checkpoints and metrics:
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -39,7 +38,7 @@ from pipeline.pose.samples import PersonSample, samples_from_frame
 from pipeline.pose.train import AugmentConfig, TrainConfig, fit_many, load_estimator
 from pipeline.pose.volume import CubeConfig
 from pipeline.threads import torch_threads
-from sim.atomic import write_text_atomic
+from sim.atomic import json_text, write_text_atomic
 from sim.config import SIM_ROOT
 from sim.typed_config import ConfigError, build_dataclass, path_list, read_params
 from sim.dataset import DatasetError
@@ -307,7 +306,7 @@ def _evaluate(cfg: PoseStageConfig, ds) -> dict:
                        "test_rig": getattr(ds, "rig_name", None)}
     for path in (cfg.metrics, cfg.per_joint_csv):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(cfg.metrics, json.dumps(table, indent=2) + "\n")
+    write_text_atomic(cfg.metrics, json_text(table))
     lines = ["method,joint,mpjpe,pa_mpjpe,rr_mpjpe"] + [
         f"{r['method']},{r['joint']},{r['mpjpe']},{r['pa_mpjpe']},{r['rr_mpjpe']}" for r in per_joint]
     write_text_atomic(cfg.per_joint_csv, "\n".join(lines) + "\n")
@@ -329,10 +328,14 @@ def main(argv=None):
             print(f"{v}: final train L1 {1000 * h[-1]:.1f} mm")
     else:
         table = evaluate(cfg)
+        from pipeline.metrics import mm_text
+
         for m in [*cfg.variants, "dlt"]:
             r = table[m]
-            print(f"{m}: MPJPE {r['mpjpe']:.1f} mm, PA-MPJPE {r['pa_mpjpe']:.1f} mm, "
-                  f"root-relative {r['rr_mpjpe']:.1f} mm")
+            print(f"{m}: MPJPE {mm_text(r['mpjpe'])}, PA-MPJPE {mm_text(r['pa_mpjpe'])}, "
+                  f"root-relative {mm_text(r['rr_mpjpe'])}"
+                  + (f" ({100 * r['triangulated_fraction']:.0f} % of the joints triangulated)"
+                     if r.get("triangulated_fraction", 1.0) < 1.0 else ""))
 
 
 if __name__ == "__main__":

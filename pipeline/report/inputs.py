@@ -133,9 +133,11 @@ def read_csv(path, columns: tuple[str, ...]) -> list[dict] | None:
 
 
 def number(value, where: str, allow_none: bool = False) -> float | None:
-    """A finite-or-NaN float from a JSON/CSV value; anything else is a UserError naming `where`."""
-    if value is None and allow_none:
-        return None
+    """A finite-or-NaN float from a JSON/CSV value; anything else is a UserError naming `where`.
+    JSON null is a figure the metrics left undefined (sim.atomic.json_text writes NaN as null):
+    NaN, or None with `allow_none`."""
+    if value is None:
+        return None if allow_none else math.nan
     if isinstance(value, bool):
         raise UserError(f"{where}: expected a number, got {value!r}")
     try:

@@ -45,7 +45,7 @@ def mm(x) -> str:
 
 
 def pair(a, b) -> str:
-    return "-" if a is None else f"{mm(a)} / {mm(b)}"
+    return "-" if mm(a) == "-" else f"{mm(a)} / {mm(b)}"
 
 
 def quoted(*values) -> str:
@@ -206,12 +206,13 @@ def adapted_section(d: Document, inp: Inputs, adapt):
     fused = variants.get("fused")
     if isinstance(fused, dict) and all(m in fused for m in ("adapted", "direct", "dlt")):
         a = get(adapt, inp.adapt, key("fused", "adapted") + ".mpjpe")
-        ratios = [f"adapted / DLT {a / get(adapt, inp.adapt, key('fused', 'dlt') + '.mpjpe'):.2f} (target <= 0.6)",
-                  f"adapted / direct {a / get(adapt, inp.adapt, key('fused', 'direct') + '.mpjpe'):.2f} "
-                  "(target <= 0.5)"]
+        def ratio(other):   # "-" where a figure is not defined (DLT on a one-camera rig)
+            r = a / get(adapt, inp.adapt, key("fused", other) + ".mpjpe")
+            return f"{r:.2f}" if math.isfinite(r) else "-"
+
+        ratios = [f"adapted / DLT {ratio('dlt')} (target <= 0.6)", f"adapted / direct {ratio('direct')} (target <= 0.5)"]
         if "oracle" in fused:
-            ratios.append(f"adapted / oracle {a / get(adapt, inp.adapt, key('fused', 'oracle') + '.mpjpe'):.2f} "
-                          "(aim <= 1.3)")
+            ratios.append(f"adapted / oracle {ratio('oracle')} (aim <= 1.3)")
         d.add(Para("Fused model on the target rig, MPJPE ratios (issue 10's targets): " + "; ".join(ratios) + "."))
 
 
