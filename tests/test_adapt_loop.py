@@ -14,6 +14,7 @@ from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.samples import synthetic_sample
 from pipeline.pose.train import AugmentConfig, TrainConfig, fit, load_checkpoint, load_estimator
 from pipeline.pose.volume import CubeConfig
+from sim.errors import UserError
 
 CUBE = CubeConfig(grid=16)
 MODEL = PoseModelConfig(width=4)
@@ -115,9 +116,11 @@ def test_bad_input(pretrained, tmp_path):
     with pytest.raises(ValueError, match="not found"):
         adapt(target(), tmp_path / "missing.pt", tmp_path / "x.pt", AdaptConfig(**CFG))
     adapt(target(), pretrained, tmp_path / "y.pt", AdaptConfig(**{**CFG, "epochs": 1}))
-    with pytest.raises(ValueError, match="another adaptation config"):
+    # an output of another run is refused as a UserError (one line from the stage CLI, found when
+    # adapting the same networks to a second target rig without deleting the first one's output)
+    with pytest.raises(UserError, match="another config is there.*delete it"):
         adapt(target(), pretrained, tmp_path / "y.pt", AdaptConfig(**{**CFG, "lr": 0.5}))
-    with pytest.raises(ValueError, match="another set of target persons"):
+    with pytest.raises(UserError, match="another set of target persons.*delete it"):
         adapt(target(4), pretrained, tmp_path / "y.pt", AdaptConfig(**CFG))
     with pytest.raises(ValueError, match="terms"):
         AdaptConfig(terms=["2d", "depth"])
@@ -195,7 +198,7 @@ def test_cosine_schedule_decays_and_resumes_mid_run(pretrained, tmp_path):
         adapt(target(), pretrained, tmp_path / "cut.pt", cfg, on_epoch_end=stop_at_second_epoch)
     resumed, hist = adapt(target(), pretrained, tmp_path / "cut.pt", cfg)
     assert len(hist) == 2 and digest(resumed.state_dict()) == digest(full.state_dict())
-    with pytest.raises(ValueError, match="another adaptation config"):
+    with pytest.raises(ValueError, match="another config"):
         adapt(target(), pretrained, tmp_path / "cos.pt", dataclasses.replace(cfg, epochs=3))
 
 

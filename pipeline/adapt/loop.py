@@ -39,6 +39,7 @@ from pipeline.pose.predict import predict_many_views
 from pipeline.pose.samples import PersonSample, encode_batch
 from pipeline.pose.train import LR_SCHEDULES, load_checkpoint, scheduled_lr
 from pipeline.pose.volume import CubeConfig
+from sim.errors import UserError
 from pipeline.checkpoints import save_checkpoint_file
 from sim.rng import rng_for
 
@@ -104,7 +105,7 @@ class AdaptConfig:
 def _estimator_from(ck: dict, path) -> PoseEstimator:
     for key in ("model", "model_cfg", "cube_cfg"):
         if key not in ck:
-            raise ValueError(f"{path}: checkpoint lacks '{key}'")
+            raise UserError(f"{path}: checkpoint lacks '{key}' (not a pose checkpoint of this project)")
     est = PoseEstimator(PoseModelConfig(**ck["model_cfg"]), CubeConfig(**ck["cube_cfg"]))
     est.load_state_dict(ck["model"])
     return est
@@ -203,11 +204,14 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
     if out_path.exists():
         ck = load_checkpoint(out_path)
         if ck.get("adapt_cfg") != cfg.fingerprint():
-            raise ValueError(f"{out_path}: written with another adaptation config; delete it or change the path")
+            raise UserError(f"{out_path}: an adaptation with another config is there (it resumes only its own "
+                            "run); delete it or use a different output path")
         if ck.get("model_cfg") != base["model_cfg"] or ck.get("cube_cfg") != base["cube_cfg"]:
-            raise ValueError(f"{out_path}: adapts another model/cube than {pretrained}")
+            raise UserError(f"{out_path}: adapts another model/cube than {pretrained}; delete it or use a "
+                            "different output path")
         if ck.get("sample_keys") != keys:
-            raise ValueError(f"{out_path}: written for another set of target persons")
+            raise UserError(f"{out_path}: an adaptation to another set of target persons is there (another "
+                            "target rig or split?); delete it or use a different output path")
         est.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         start, history = int(ck["epoch"]) + 1, list(ck["history"])
