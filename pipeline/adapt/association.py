@@ -68,6 +68,13 @@ class AssociationConfig:
                 raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)}")
 
 
+def keypoints_seen(dets) -> np.ndarray:
+    """(..., K) mask of the detected keypoints of 2D detections (..., K, 3) [u, v, score]: finite,
+    with a positive score (a missed joint is NaN / score 0)."""
+    dets = np.asarray(dets, np.float64)
+    return np.isfinite(dets).all(-1) & (np.nan_to_num(dets[..., 2]) > 0)
+
+
 def box_anchors(box, points: np.ndarray | None, cfg: AssociationConfig) -> np.ndarray:
     """3D anchor points (n, 3) standing for one person: its LiDAR points or its box's axis."""
     pts = np.zeros((0, 3)) if points is None else np.asarray(points, np.float64).reshape(-1, 3)
@@ -119,7 +126,7 @@ def association_costs(boxes, crops_points, camera: Camera, detections: np.ndarra
     cost = np.full((len(boxes), len(dets)), _BIG)
     if not len(boxes) or not len(dets):
         return cost
-    ok = np.isfinite(dets).all(-1) & (np.nan_to_num(dets[..., 2]) > 0)
+    ok = keypoints_seen(dets)
     for p, box in enumerate(boxes):
         height = _box_height_px(box, camera)
         if not np.isfinite(height):
@@ -254,7 +261,7 @@ def _reprojection_costs(boxes, cameras, dets, det2d, link, v, gate, cfg) -> np.n
     from pipeline.baselines.dlt import triangulate_joints
 
     cost = np.array(gate, dtype=np.float64)
-    ok_det = np.isfinite(dets).all(-1) & (np.nan_to_num(dets[..., 2]) > 0)
+    ok_det = keypoints_seen(dets)
     for p in range(len(boxes)):
         others = [u for u in range(len(cameras)) if u != v and link[p, u] >= 0]
         height = _box_height_px(boxes[p], cameras[v])

@@ -31,6 +31,7 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
+from pipeline.adapt.association import keypoints_seen
 from pipeline.adapt.losses import AdaptLossConfig, adaptation_loss, entropy_threshold
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig
@@ -39,8 +40,8 @@ from pipeline.pose.predict import predict_many_views
 from pipeline.pose.samples import PersonSample, encode_batch
 from pipeline.pose.train import LR_SCHEDULES, load_checkpoint, scheduled_lr
 from pipeline.pose.volume import CubeConfig
-from sim.errors import UserError
 from pipeline.checkpoints import save_checkpoint_file
+from sim.errors import UserError
 from sim.rng import rng_for
 
 TERMS = ("2d", "3d", "prior")
@@ -166,9 +167,7 @@ def save_adapt_checkpoint(path, est: PoseEstimator, opt, epoch: int, bank: dict,
 
 def two_views(sample: PersonSample) -> bool:
     """Whether some joint of the sample's 2D detections is seen in two or more views."""
-    det = np.asarray(sample.det2d, np.float64)
-    seen = np.isfinite(det[..., :2]).all(-1) & (np.nan_to_num(det[..., 2]) > 0)   # (V, J)
-    return bool((seen.sum(0) >= 2).any())
+    return bool((keypoints_seen(sample.det2d).sum(0) >= 2).any())   # (V, J) -> per joint
 
 
 def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfig | None = None,

@@ -149,11 +149,12 @@ def detection_error(joints, cameras, det2d) -> dict:
     detector's error), and the mean number of views in which a person has any detection."""
     import torch
 
+    from pipeline.adapt.association import keypoints_seen
     from pipeline.adapt.losses import project_views
 
     uv = project_views(torch.as_tensor(np.asarray(joints), dtype=torch.float64), cameras).numpy()
     det = np.asarray(det2d, np.float64)
-    seen = (np.nan_to_num(det[..., 2]) > 0) & np.isfinite(det[..., :2]).all(-1) & np.isfinite(uv).all(-1)
+    seen = keypoints_seen(det) & np.isfinite(uv).all(-1)
     err = np.linalg.norm(np.nan_to_num(det[..., :2]) - np.nan_to_num(uv), axis=-1)
     return {"median_px_per_view": [round(float(np.median(err[:, v][seen[:, v]])), 2) if seen[:, v].any() else None
                                    for v in range(seen.shape[1])],
