@@ -45,17 +45,16 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from sim.atomic import json_text, write_text_atomic
+from sim.atomic import write_json_atomic
 from sim.errors import UserError, cli_entry
+from sim.labels import keypoints_seen
 
 PERSONS = ("clouds", "detect")
 
 
 def _seen(det2d: np.ndarray, min_keypoints: int) -> np.ndarray:
-    """(P, V): whether a person has at least `min_keypoints` valid keypoints in a view."""
-    det2d = np.asarray(det2d, np.float64)
-    valid = (det2d[..., 2] > 0) & np.isfinite(det2d[..., :2]).all(-1)
-    return valid.sum(-1) >= min_keypoints
+    """(P, V): whether a person has at least `min_keypoints` detected keypoints in a view."""
+    return keypoints_seen(det2d).sum(-1) >= min_keypoints
 
 
 def frame_det2d(root, fr, pose2d: str) -> np.ndarray:
@@ -222,7 +221,7 @@ def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose
         _, history = adapt(samples, checkpoint, out, adapt_cfg)
     log = {"checkpoint": str(checkpoint), "folders": [str(r) for r in roots], "pose2d": pose2d,
            **counts, "history": history}
-    write_text_atomic(log_path(out), json_text(log, indent=1))
+    write_json_atomic(log_path(out), log, indent=1)
     return log
 
 

@@ -91,6 +91,23 @@ def mm_text(x) -> str:
     return f"{x:.1f} mm" if x is not None and np.isfinite(x) else "not defined"
 
 
+def triangulated_fraction(joints) -> float:
+    """Share of the joints (..., J, 3) that DLT placed (finite: seen in two views), to 4 decimals:
+    DLT is scored on the joints it places, so its rows say on how many."""
+    return round(float(np.isfinite(np.asarray(joints, np.float64)).all(-1).mean()), 4)
+
+
+def figures_line(name: str, row: dict) -> str:
+    """One console line of a method's row: MPJPE, PA-MPJPE, root-relative when the row has it, and
+    the share of joints triangulated when DLT placed fewer than all."""
+    line = f"{name}: MPJPE {mm_text(row['mpjpe'])}, PA-MPJPE {mm_text(row['pa_mpjpe'])}"
+    if "rr_mpjpe" in row:
+        line += f", root-relative {mm_text(row['rr_mpjpe'])}"
+    if row.get("triangulated_fraction", 1.0) < 1.0:
+        line += f" ({100 * row['triangulated_fraction']:.0f} % of the joints triangulated)"
+    return line
+
+
 def pose_report(pred, gt, root: int = ROOT15, joint_names=JOINTS15) -> dict:
     """All three metrics, overall and per joint: {'mpjpe': float, 'rr_mpjpe': float,
     'pa_mpjpe': float, 'per_joint': {name: {'mpjpe', 'rr_mpjpe', 'pa_mpjpe'}}, 'count': N}."""

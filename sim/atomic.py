@@ -30,6 +30,12 @@ def write_text_atomic(path, text: str) -> None:
         tmp.write_text(text)
 
 
+def write_json_atomic(path, obj, indent: int | None = 2) -> None:
+    """Write `obj` as JSON (json_text: non-finite floats as null, a final newline) atomically:
+    the one writer of every metrics file, log and result the project writes."""
+    write_text_atomic(path, json_text(obj, indent=indent))
+
+
 def json_text(obj, indent: int | None = 2) -> str:
     """JSON text of `obj` (and a final newline) with every non-finite float written as null.
     json.dumps writes NaN and Infinity, which are not JSON: jq, JavaScript and most readers outside

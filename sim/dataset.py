@@ -104,11 +104,21 @@ def _fixed_to_numpy(col: pa.ChunkedArray, shape: tuple) -> np.ndarray:
     return flat.reshape((len(arr),) + shape)
 
 
+def rig_settings(meta) -> dict:
+    """meta.json's config.rig: the settings a dataset's rig was simulated with (name, bounds of the
+    capture area, nodes); {} when the meta does not say (a test's stand-in, an imported capture).
+    The one reader of that key: the rig's name, the detector's search area and the report's
+    layouts all come from here."""
+    cfg = meta.get("config") if isinstance(meta, dict) else None
+    rig = cfg.get("rig") if isinstance(cfg, dict) else None
+    return rig if isinstance(rig, dict) else {}
+
+
 def rig_name_of(meta: dict) -> str | None:
     """The name of the rig a dataset was simulated with (meta.json's config.rig.name), None when
     the meta does not say: metrics and reports name the rig they were measured on from it."""
-    rig = (meta.get("config") or {}).get("rig") if isinstance(meta.get("config"), dict) else None
-    return str(rig["name"]) if isinstance(rig, dict) and rig.get("name") is not None else None
+    name = rig_settings(meta).get("name")
+    return str(name) if name is not None else None
 
 
 def read_meta(meta_path: Path) -> tuple[dict, Rig]:

@@ -105,6 +105,15 @@ def simulate_detections(joints2d: np.ndarray, in_image: np.ndarray, visible: np.
     return det
 
 
+def keypoints_seen(dets) -> np.ndarray:
+    """(..., K) mask of the detected keypoints of 2D detections (..., K, 3) [u, v, score]: finite,
+    with a positive score. A missed joint is NaN with score 0, as simulate_detections writes it and
+    as the LiCamPose importer and the 2D pose estimator give it: the one test of "detected" that the
+    association, the adaptation, the captures path and the 2D comparison share."""
+    dets = np.asarray(dets, np.float64)
+    return np.isfinite(dets).all(-1) & (np.nan_to_num(dets[..., 2]) > 0)
+
+
 def point_labels(mesh_id: np.ndarray, prim_id: np.ndarray, person_ids: np.ndarray,
                  face_part: np.ndarray, num_people: int):
     """Per-point person track id (-1 background) and body part (-1 background) from ray hits,

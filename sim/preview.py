@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from sim.dataset import SimDataset
+from sim.dataset import SimDataset, rig_settings
 from sim.errors import cli_entry
 from sim.geometry import from_box_frame
 from sim.skeleton import BONES15
@@ -158,7 +158,10 @@ def preview(path, frame: int = 0, out=None) -> Path:
     ds = SimDataset(path)
     f = ds.frame(frame)
     views = [draw_view(ds, f, v) for v in range(len(f.cameras))]
-    bounds = ds.meta["config"]["rig"]["bounds"]
+    bounds = rig_settings(ds.meta).get("bounds")
+    if bounds is None:  # a dataset that records no capture area: the frame's points' extent
+        xy = f.points[:, :2] if len(f.points) else np.zeros((1, 2))
+        bounds = [float(xy[:, 0].min()), float(xy[:, 0].max()) + 1e-3, float(xy[:, 1].min()), float(xy[:, 1].max()) + 1e-3]
     lidars = [(l.name, l.pose, l.model.get("model", "?")) for l in ds.rig.lidars]
     tiles = views + [draw_bev(f, bounds), draw_layout(f.cameras, lidars, bounds)]
     th = 360  # every tile at the same height, laid out in rows of up to 3

@@ -103,10 +103,6 @@ def make_table(name: str, columns: dict[str, object]) -> pa.Table:
     return pa.Table.from_arrays(arrays, schema=_with_metadata(schema, name))
 
 
-def write_json_atomic(path: Path, obj) -> None:
-    write_text_atomic(path, json.dumps(obj, indent=1))
-
-
 def meta_digest(meta: dict) -> str:
     """sha256 of meta.json's content (all keys but `meta_sha256`, canonical JSON): a flipped byte
     that still parses (a calibration digit) is caught too."""
@@ -117,7 +113,9 @@ def meta_digest(meta: dict) -> str:
 def write_meta(path: Path, meta: dict) -> None:
     """Write a dataset's meta.json atomically, with its own digest as `meta_sha256`."""
     meta = {k: v for k, v in meta.items() if k != "meta_sha256"}
-    write_json_atomic(path, {**meta, "meta_sha256": meta_digest(meta)})
+    # indent 1, no final newline: the format every committed dataset's meta.json has (json_text's
+    # null for NaN is not needed: the config is validated finite before anything is simulated)
+    write_text_atomic(path, json.dumps({**meta, "meta_sha256": meta_digest(meta)}, indent=1))
 
 
 def shard_checksums(root: Path, num_shards: int) -> dict[str, str]:

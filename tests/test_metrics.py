@@ -82,3 +82,28 @@ def test_an_undefined_figure_is_null_in_the_metrics_files_and_named_on_the_conso
     assert text.endswith("}\n") and json_text({"a": 1.25}) == json.dumps({"a": 1.25}, indent=2) + "\n"
     assert mm_text(rep["mpjpe"]) == "not defined" and mm_text(None) == "not defined"
     assert mm_text(12.34) == "12.3 mm"
+
+
+def test_the_dlt_row_says_how_many_joints_it_placed(tmp_path):
+    """DLT is scored on the joints it triangulates: the pose and adapt stages write the share
+    (triangulated_fraction, one helper) and their console lines name it only when below 1."""
+    import json
+
+    from pipeline.metrics import figures_line, triangulated_fraction
+    from sim.atomic import write_json_atomic
+
+    gt = _poses(2)
+    dlt = gt.copy()
+    dlt[0, :5] = np.nan                                # 5 of 30 joints seen in fewer than two views
+    frac = triangulated_fraction(dlt)
+    assert frac == round(25 / 30, 4)
+    row = {"mpjpe": mpjpe(dlt, gt), "pa_mpjpe": float("nan"), "triangulated_fraction": frac}
+    line = figures_line("dlt", row)
+    assert line == "dlt: MPJPE 0.0 mm, PA-MPJPE not defined (83 % of the joints triangulated)"
+    assert figures_line("fused", {"mpjpe": 30.04, "pa_mpjpe": 20.0, "rr_mpjpe": 25.0}) == \
+        "fused: MPJPE 30.0 mm, PA-MPJPE 20.0 mm, root-relative 25.0 mm"
+    assert triangulated_fraction(gt) == 1.0 and "triangulated" not in figures_line("dlt", {**row, "triangulated_fraction": 1.0})
+    out = tmp_path / "m" / "dlt.json"
+    write_json_atomic(out, {"dlt": row})             # the writer of every metrics file: strict JSON
+    assert json.loads(out.read_text()) == {"dlt": {**row, "pa_mpjpe": None}}
+    assert out.read_text().endswith("}\n") and not list(out.parent.glob("*.tmp"))

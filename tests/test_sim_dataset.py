@@ -181,3 +181,28 @@ def test_depth_image_sampling_agrees_with_ray_casting(tmp_path):
         ca = a.points[a.point_person == pid].mean(axis=0)
         cb = b.points[b.point_person == pid].mean(axis=0)
         assert np.linalg.norm(ca - cb) < 0.05
+
+
+def test_a_dataset_whose_meta_records_no_rig_settings_still_reads_and_previews(tiny_dataset, tmp_path):
+    """meta.json's config.rig (name, capture area) has one reader, sim.dataset.rig_settings: a dataset
+    written without it (another tool's, an older export) gives {} there, no name, no detector area,
+    and the preview falls back to the frame's points' extent instead of a KeyError."""
+    import json
+    import shutil
+
+    from pipeline.detect import rig_area
+    from sim.dataset import rig_name_of, rig_settings
+    from sim.preview import preview
+
+    ds = SimDataset(tiny_dataset)
+    assert rig_settings(ds.meta)["name"] == "panoptic" == rig_name_of(ds.meta)
+    assert rig_area(ds) is not None
+    root = tmp_path / "no_config"
+    shutil.copytree(tiny_dataset, root)
+    meta = json.loads((root / "meta.json").read_text())
+    del meta["config"], meta["meta_sha256"]
+    shards.write_meta(root / "meta.json", meta)
+    bare = SimDataset(root)
+    assert rig_settings(bare.meta) == {} and rig_name_of(bare.meta) is None and rig_area(bare) is None
+    assert rig_settings(None) == {} and rig_settings({"config": {"rig": "basketball"}}) == {}
+    assert preview(root, 0, tmp_path / "p.png").stat().st_size > 0

@@ -20,7 +20,7 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from sim.atomic import json_text, write_text_atomic
+from sim.atomic import write_json_atomic
 from sim.errors import cli_entry
 
 # name -> the adapt stage's settings that differ: the loss-term subsets (the paper's ablation), and
@@ -57,7 +57,7 @@ def run_ablation(pose_cfg, cfg, variant: str = "fused", out: str | None = None, 
             table["config"] = {**r["config"], "variant": variant, "settings": ABLATIONS}
     out = Path(out or Path(cfg.metrics).with_name(Path(cfg.metrics).stem + "_ablation.json"))
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out, json_text(table))
+    write_json_atomic(out, table)
     return table
 
 

@@ -31,6 +31,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from sim.geometry import Camera
+from sim.labels import keypoints_seen
 
 _BIG = 1e6
 
@@ -66,13 +67,6 @@ class AssociationConfig:
         for k in ("min_points", "max_anchors", "min_keypoints"):
             if getattr(self, k) < 1:
                 raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)}")
-
-
-def keypoints_seen(dets) -> np.ndarray:
-    """(..., K) mask of the detected keypoints of 2D detections (..., K, 3) [u, v, score]: finite,
-    with a positive score (a missed joint is NaN / score 0)."""
-    dets = np.asarray(dets, np.float64)
-    return np.isfinite(dets).all(-1) & (np.nan_to_num(dets[..., 2]) > 0)
 
 
 def box_anchors(box, points: np.ndarray | None, cfg: AssociationConfig) -> np.ndarray:

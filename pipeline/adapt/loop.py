@@ -31,7 +31,6 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
-from pipeline.adapt.association import keypoints_seen
 from pipeline.adapt.losses import AdaptLossConfig, adaptation_loss, entropy_threshold
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig
@@ -42,6 +41,7 @@ from pipeline.pose.train import LR_SCHEDULES, load_checkpoint, scheduled_lr
 from pipeline.pose.volume import CubeConfig
 from pipeline.checkpoints import save_checkpoint_file
 from sim.errors import UserError
+from sim.labels import keypoints_seen
 from sim.rng import rng_for
 
 TERMS = ("2d", "3d", "prior")

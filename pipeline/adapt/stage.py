@@ -46,7 +46,8 @@ from pipeline.adapt.association import AssociationConfig
 from pipeline.adapt.data import TargetDataConfig, detector_boxes, frame_samples, target_samples
 from pipeline.adapt.loop import TERMS, AdaptConfig
 from pipeline.adapt.losses import AdaptLossConfig
-from sim.atomic import json_text, write_text_atomic
+from pipeline.metrics import triangulated_fraction
+from sim.atomic import write_json_atomic, write_text_atomic
 from sim.errors import UserError, cli_entry
 from sim.typed_config import build_dataclass, path_list
 
@@ -214,7 +215,7 @@ def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> dict
                             on_epoch_end=_snapshot(cfg, v))
             out[v] = hist
         summary = {"crops": source, **counts, "history": out}
-        write_text_atomic(Path(cfg.out_dir) / "adapt_log.json", json_text(summary, indent=1))
+        write_json_atomic(Path(cfg.out_dir) / "adapt_log.json", summary, indent=1)
         return summary
 
 
@@ -394,7 +395,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
         preds = predict_many(models, samples, tta_views=pose_cfg.tta_views)
         for v in cfg.variants:
             # DLT is scored on the joints it places (seen in two views): say on how many
-            rows = {"dlt": {**_report(dlt, gt), "triangulated_fraction": round(float(np.isfinite(dlt).all(-1).mean()), 4)}}
+            rows = {"dlt": {**_report(dlt, gt), "triangulated_fraction": triangulated_fraction(dlt)}}
             for (mv, name), (joints, entropy) in preds.items():
                 if mv != v:
                     continue
@@ -418,7 +419,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                            **counts, "epochs": cfg.epochs, "terms": list(cfg.terms),
                            "tta_views": pose_cfg.tta_views, "grid": pose_cfg.cube.grid}
         Path(cfg.metrics).parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(cfg.metrics, json_text(table))
+        write_json_atomic(cfg.metrics, table)
         log = Path(cfg.out_dir) / "adapt_log.json"
         if log.is_file():   # per adaptation epoch: pseudo-labels kept (the bank's gate), test MPJPE
             hist = json.loads(log.read_text()).get("history", {})
@@ -435,7 +436,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                         row["test_mpjpe"] = _report(snap_preds[(v, h["epoch"])][0], gt)["mpjpe"]
                     rows.append(row)
                 analysis[v]["epochs"] = rows
-        write_text_atomic(entropy_metrics_path(cfg), json_text(analysis))
+        write_json_atomic(entropy_metrics_path(cfg), analysis)
         write_text_atomic(persons_csv_path(cfg), "\n".join(persons) + "\n")
         write_plot_tables(cfg, analysis)
         return table
@@ -489,12 +490,10 @@ def main(argv=None):
               f"with too few points skipped) -> {cfg.out_dir}")
     else:
         table = run_evaluate(pose_cfg, cfg)
-        from pipeline.metrics import mm_text
+        from pipeline.metrics import figures_line
 
         for name, r in table["target"].items():
-            print(f"{name}: MPJPE {mm_text(r['mpjpe'])}, PA-MPJPE {mm_text(r['pa_mpjpe'])}"
-                  + (f" ({100 * r['triangulated_fraction']:.0f} % of the joints triangulated)"
-                     if r.get("triangulated_fraction", 1.0) < 1.0 else ""))
+            print(figures_line(name, r))
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.atomic import json_text, write_text_atomic
+from sim.atomic import write_json_atomic
 from sim.errors import UserError, cli_entry
 
 
@@ -112,7 +112,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     result = run(a.params, a.persons, a.epochs, a.variant, sequences=a.sequences)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(a.out, json_text(result))
+    write_json_atomic(a.out, result)
     print(json.dumps(result))
 
 

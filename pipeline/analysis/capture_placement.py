@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.atomic import json_text, write_text_atomic
+from sim.atomic import write_json_atomic
 from sim.errors import UserError, cli_entry
 
 PLACEMENTS = ("clouds", "cloud_boxes")
@@ -106,7 +106,7 @@ def main(argv=None):
         print(f"{p}: {r['persons']} persons, {r['mean_points']} points each, MPJPE {r['mpjpe']:.1f} mm, "
               f"PA-MPJPE {r['pa_mpjpe']:.1f} mm")
     if args.out:
-        write_text_atomic(args.out, json_text(res))
+        write_json_atomic(args.out, res)
 
 
 if __name__ == "__main__":

@@ -189,7 +189,7 @@ def main(argv=None) -> None:
     import torch
 
     from pipeline.detect import load_detector
-    from sim.atomic import json_text, write_text_atomic
+    from sim.atomic import write_json_atomic
     from sim.dataset import SimDataset
 
     if args.threads < 1:
@@ -214,7 +214,7 @@ def main(argv=None) -> None:
         for key, value in reports["all"].items():
             print(f"{key}: {value}")
     if args.json:
-        write_text_atomic(args.json, json_text(reports))
+        write_json_atomic(args.json, reports)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.atomic import json_text, write_text_atomic
+from sim.atomic import write_json_atomic
 from sim.errors import UserError, cli_entry
 
 STARTS = ("truth", "dlt", "direct", "adapted")
@@ -149,7 +149,7 @@ def detection_error(joints, cameras, det2d) -> dict:
     detector's error), and the mean number of views in which a person has any detection."""
     import torch
 
-    from pipeline.adapt.association import keypoints_seen
+    from sim.labels import keypoints_seen
     from pipeline.adapt.losses import project_views
 
     uv = project_views(torch.as_tensor(np.asarray(joints), dtype=torch.float64), cameras).numpy()
@@ -176,7 +176,7 @@ def main(argv=None):
         raise UserError(f"--steps: must be >= 1, got {a.steps}")
     result = run(a.params, a.run, a.variant, tuple(s for s in a.starts.split(",") if s), a.steps)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(a.out, json_text(result))
+    write_json_atomic(a.out, result)
     print(json.dumps(result))
 
 

@@ -37,9 +37,9 @@ def rig_area(dataset, margin: float = AREA_MARGIN_M):
     """((xmin, ymin), (xmax, ymax)) of a simulated dataset's capture area (meta.json's
     config.rig.bounds, the rig's settings, not a label) widened by `margin`; None when its meta
     does not say (a test's stand-in, an imported capture)."""
-    meta = getattr(dataset, "meta", None)
-    cfg = meta.get("config") if isinstance(meta, dict) else None
-    bounds = (cfg.get("rig") or {}).get("bounds") if isinstance(cfg, dict) else None
+    from sim.dataset import rig_settings
+
+    bounds = rig_settings(getattr(dataset, "meta", None)).get("bounds")
     if not (isinstance(bounds, (list, tuple)) and len(bounds) == 4):
         return None
     xmin, xmax, ymin, ymax = (float(b) for b in bounds)

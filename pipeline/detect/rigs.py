@@ -22,7 +22,7 @@ from pathlib import Path
 import yaml
 
 from pipeline.cli import check_output_path
-from sim.atomic import json_text, write_text_atomic
+from sim.atomic import write_json_atomic
 from sim.config import ConfigError
 from sim.errors import UserError, cli_entry
 
@@ -70,7 +70,7 @@ def run_rigs(cfg, rig_dirs: dict, checkpoint, out_path, *, dataset_factory=_sim_
     names = [m for m in out[next(iter(out))] if m != "num_frames"]
     out["mean"] = {m: {k: round(sum(out[r][m][k] for r in rig_dirs) / len(rig_dirs), 3) for k in KEYS}
                    for m in names}
-    write_text_atomic(out_path, json_text(out))
+    write_json_atomic(out_path, out)
     return out
 
 

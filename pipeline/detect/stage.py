@@ -18,7 +18,7 @@ from typing import Callable
 import numpy as np
 
 from pipeline.cli import check_output_path
-from sim.atomic import atomic_path, json_text, write_text_atomic
+from sim.atomic import atomic_path, write_json_atomic
 from sim.config import ConfigError
 from sim.dataset import DatasetError
 from sim.errors import UserError, cli_entry, one_line
@@ -157,7 +157,7 @@ def run_eval(cfg: DetectorConfig, test_dir, checkpoint, metrics_path, pr_path, *
     metrics, rows = score_sequence(dataset, {m: sequence_detector(covering(d, area), cfg.background)
                                              for m, d in detectors.items()}, cfg, test_dir)
     metrics["num_frames"] = len(dataset)
-    write_text_atomic(metrics_path, json_text(metrics))
+    write_json_atomic(metrics_path, metrics)
     with atomic_path(pr_path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["method", "iou", "mode", "recall", "precision"])

@@ -31,7 +31,7 @@ import numpy as np
 from pipeline.baselines.dlt import triangulate_joints
 from pipeline.pose.predict import predict
 from pipeline.pose.samples import PersonSample
-from sim.atomic import atomic_path, json_text, write_text_atomic
+from sim.atomic import atomic_path, json_text, write_json_atomic
 from sim.dataset import DatasetError
 from sim.errors import UserError, cli_entry
 from sim.geometry import Camera
@@ -286,11 +286,10 @@ def main(argv=None):
     placed = [p for p in poses if np.isfinite(p.joints).all()]
     doc["bones_in_range"] = f"{sum(p.bones_in_range() for p in placed)} of {len(BONES15) * len(placed)}"
     print(f"plausible bones (0.05-0.7 m): {doc['bones_in_range']} over {len(placed)} persons", file=sys.stderr)
-    text = json_text(doc, indent=1).rstrip("\n")
     if args.out:
-        write_text_atomic(args.out, text + "\n")
+        write_json_atomic(args.out, doc, indent=1)
     else:
-        print(text)
+        sys.stdout.write(json_text(doc, indent=1))
     if args.render:
         if missing_images:
             print(f"note: no image for view(s) {', '.join(missing_images)}: drawn on grey", file=sys.stderr)

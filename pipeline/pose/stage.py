@@ -31,14 +31,14 @@ import numpy as np
 from pipeline.baselines.dlt import triangulate_joints
 from pipeline.cli import check_output_path
 from pipeline.detect.track import match_boxes
-from pipeline.metrics import pose_report
+from pipeline.metrics import pose_report, triangulated_fraction
 from pipeline.pose.nets import MODALITIES, PoseModelConfig
 from pipeline.pose.predict import predict_many_views
 from pipeline.pose.samples import PersonSample, samples_from_frame
 from pipeline.pose.train import AugmentConfig, TrainConfig, fit_many, load_estimator
 from pipeline.pose.volume import CubeConfig
 from pipeline.threads import torch_threads
-from sim.atomic import json_text, write_text_atomic
+from sim.atomic import write_json_atomic, write_text_atomic
 from sim.config import SIM_ROOT
 from sim.typed_config import ConfigError, build_dataclass, path_list, read_params
 from sim.dataset import DatasetError
@@ -288,7 +288,7 @@ def _evaluate(cfg: PoseStageConfig, ds) -> dict:
         results[variant] = rep
     dlt = np.stack([triangulate_joints(s.cameras, s.det2d) for s in samples])
     results["dlt"] = pose_report(dlt, gt)
-    results["dlt"]["triangulated_fraction"] = float(np.isfinite(dlt).all(-1).mean())
+    results["dlt"]["triangulated_fraction"] = triangulated_fraction(dlt)
     table = {}
     for method, rep in results.items():
         for joint in JOINTS15:
@@ -306,7 +306,7 @@ def _evaluate(cfg: PoseStageConfig, ds) -> dict:
                        "test_rig": getattr(ds, "rig_name", None)}
     for path in (cfg.metrics, cfg.per_joint_csv):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(cfg.metrics, json_text(table))
+    write_json_atomic(cfg.metrics, table)
     lines = ["method,joint,mpjpe,pa_mpjpe,rr_mpjpe"] + [
         f"{r['method']},{r['joint']},{r['mpjpe']},{r['pa_mpjpe']},{r['rr_mpjpe']}" for r in per_joint]
     write_text_atomic(cfg.per_joint_csv, "\n".join(lines) + "\n")
@@ -328,14 +328,10 @@ def main(argv=None):
             print(f"{v}: final train L1 {1000 * h[-1]:.1f} mm")
     else:
         table = evaluate(cfg)
-        from pipeline.metrics import mm_text
+        from pipeline.metrics import figures_line
 
         for m in [*cfg.variants, "dlt"]:
-            r = table[m]
-            print(f"{m}: MPJPE {mm_text(r['mpjpe'])}, PA-MPJPE {mm_text(r['pa_mpjpe'])}, "
-                  f"root-relative {mm_text(r['rr_mpjpe'])}"
-                  + (f" ({100 * r['triangulated_fraction']:.0f} % of the joints triangulated)"
-                     if r.get("triangulated_fraction", 1.0) < 1.0 else ""))
+            print(figures_line(m, table[m]))
 
 
 if __name__ == "__main__":

@@ -9,16 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def _valid(kp: np.ndarray) -> np.ndarray:
-    return np.isfinite(kp[..., :2]).all(-1) & (np.nan_to_num(kp[..., 2]) > 0)
+from sim.labels import keypoints_seen
 
 
 def compare_2d(est: np.ndarray, ref: np.ndarray, threshold: float = 0.1) -> dict:
     """est, ref: (..., 15, 3) [u, v, score] in the same pixels. Returns the figures and counts."""
     est = np.asarray(est, dtype=np.float64).reshape(-1, 15, 3)
     ref = np.asarray(ref, dtype=np.float64).reshape(-1, 15, 3)
-    ok_ref, ok_est = _valid(ref), _valid(est)
+    ok_ref, ok_est = keypoints_seen(ref), keypoints_seen(est)
     errs, hits, total, views, dropped = [], 0, 0, 0, 0
     for e, r, vr, ve in zip(est, ref, ok_ref, ok_est):
         if vr.sum() < 2:

@@ -21,11 +21,11 @@ def split_rig(data_dir: Path, params: dict):
     one-line note when neither exists."""
     meta_path = Path(data_dir) / "meta.json"
     if meta_path.is_file():
-        from sim.dataset import read_meta, rig_name_of
+        from sim.dataset import read_meta, rig_name_of, rig_settings
 
         meta, rig = read_meta(meta_path)
         lidars = [(l.name, l.pose, l.model.get("model", "?")) for l in rig.lidars]
-        return (rig_name_of(meta) or Path(data_dir).name, rig.cameras, lidars, meta["config"]["rig"]["bounds"],
+        return (rig_name_of(meta) or Path(data_dir).name, rig.cameras, lidars, rig_settings(meta)["bounds"],
                 f"calibration of {meta_path}")
     from sim.config import load_config
     from sim.rigs import build_cameras, build_lidars
