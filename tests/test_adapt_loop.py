@@ -213,3 +213,22 @@ def test_a_target_seen_in_one_view_only_is_warned_about(pretrained, tmp_path, ca
     assert "no target person is seen in two views" in capsys.readouterr().err
     adapt(target(3), pretrained, tmp_path / "three.pt", AdaptConfig(**dict(CFG, epochs=1)))
     assert "two views" not in capsys.readouterr().err
+
+
+def test_a_target_with_few_views_per_joint_is_warned_about(pretrained, tmp_path, capsys):
+    """Under 3 views per detected joint the adaptation made the fused network worse on 5 of 6
+    measured rigs (docs/adapt.md, "How many views"): the loop says how many views it has, from the
+    2D detections alone; with 5 views it says nothing."""
+    from pipeline.adapt.loop import FEW_VIEWS_PER_JOINT, views_per_joint
+
+    pair = [synthetic_sample(2, i, n_views=2, n_points=60, noise_px=3.0) for i in range(3)]
+    five = [synthetic_sample(2, i, n_views=5, n_points=60, noise_px=3.0) for i in range(3)]
+    assert 1.0 < views_per_joint(pair) <= 2.0 < FEW_VIEWS_PER_JOINT <= views_per_joint(five) <= 5.0
+    missed = dataclasses.replace(five[0], det2d=five[0].det2d.copy())
+    missed.det2d[2:] = np.nan                       # three views miss every joint: 2 views left
+    assert views_per_joint([missed]) <= 2.0 and views_per_joint([]) == 0.0
+    adapt(pair, pretrained, tmp_path / "pair.pt", AdaptConfig(**dict(CFG, epochs=1)))
+    err = capsys.readouterr().err
+    assert f"seen in {views_per_joint(pair):.1f} views on average" in err and "two views" not in err
+    adapt(five, pretrained, tmp_path / "five.pt", AdaptConfig(**dict(CFG, epochs=1)))
+    assert "warning" not in capsys.readouterr().err

@@ -54,6 +54,7 @@ def test_adapt_then_evaluate_writes_the_metrics(study):
         assert (root / "oracle" / f"{name}.pt").is_file(), name
     log = json.loads((root / "adapt" / "adapt_log.json").read_text())
     assert log["used"] >= 4 and log["crops"] == "clustering baseline"
+    assert 1.0 <= log["views_per_joint"] <= 5   # the panoptic rig's five cameras
     main(["evaluate", "--params", str(params)])
     m = json.loads((root / "metrics" / "adapt.json").read_text())
     assert set(m["target"]) == {"dlt", "direct", "adapted", "oracle"}

@@ -26,3 +26,21 @@ def test_box_errors_measure_yaw_modulo_pi():
     err = box_errors(_frames(30.0))
     assert err["matched"] == 12 and abs(err["abs_yaw_deg"] - 30.0) < 1e-6 and err["abs_xy"] == 0
     assert abs(box_errors(_frames(170.0))["abs_yaw_deg"] - 10.0) < 1e-6   # a box is pi-periodic
+
+
+def test_view_counts_say_how_many_views_see_each_detected_joint():
+    """pipeline.analysis.views: from the 2D detections alone, the mean views per detected joint
+    (what the adapt stage warns on) and the shares seen in two and in three or more views."""
+    import dataclasses
+
+    from pipeline.analysis.views import view_counts
+    from pipeline.pose.samples import synthetic_sample
+
+    four = [synthetic_sample(3, i, n_views=4, noise_px=0.0) for i in range(2)]
+    full = view_counts(four)
+    assert full["persons"] == 2 and 3.5 < full["views_per_joint"] <= 4.0 and full["share_three_views"] > 0.9
+    det = four[0].det2d.copy()
+    det[1:] = np.nan                                  # one view left: no joint in two views
+    one = view_counts([dataclasses.replace(four[0], det2d=det)])
+    assert one["views_per_joint"] == 1.0 and one["share_two_views"] == 0.0
+    assert view_counts([])["persons"] == 0 and view_counts([])["views_per_joint"] == 0.0

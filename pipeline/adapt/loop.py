@@ -170,6 +170,22 @@ def two_views(sample: PersonSample) -> bool:
     return bool((keypoints_seen(sample.det2d).sum(0) >= 2).any())   # (V, J) -> per joint
 
 
+# Below this many views per detected joint the adaptation mostly did not help (docs/adapt.md,
+# "How many views"): it made the fused network worse on 5 of the 6 target rigs measured under it
+# (+0.6 to +17.4 mm; mvor -1.9) and better on the 6 above it (-0.3 to -4.6 mm). With few views
+# the 2D term has little redundancy to average the 2D detections' errors out.
+FEW_VIEWS_PER_JOINT = 3.0
+
+
+def views_per_joint(samples: Sequence[PersonSample]) -> float:
+    """Mean number of views a detected joint is seen in, over the samples' joints seen at all (0
+    when none is): a label-free measure of how far the 2D term can average 2D errors out."""
+    seen = [keypoints_seen(s.det2d).sum(0) for s in samples]                 # (J,) per sample
+    counts = np.concatenate(seen) if seen else np.zeros(0)
+    counts = counts[counts > 0]
+    return float(counts.mean()) if len(counts) else 0.0
+
+
 def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfig | None = None,
           device: str | torch.device = "cpu",
           on_epoch_end: Callable[[int, PoseEstimator, dict], dict | None] | None = None
@@ -188,6 +204,11 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
         # image and leaves depth free, and the fused network lost 17 mm by adapting
         print("adapt: warning: no target person is seen in two views; the 2D term cannot fix depth "
               "and adaptation may make the network worse", file=sys.stderr)
+    elif (vpj := views_per_joint(samples)) < FEW_VIEWS_PER_JOINT:
+        print(f"adapt: warning: a detected joint is seen in {vpj:.1f} views on average (under "
+              f"{FEW_VIEWS_PER_JOINT:g}); on such target rigs the adaptation made the fused network worse "
+              "on 5 of the 6 measured (docs/adapt.md, \"How many views\"): compare with direct transfer",
+              file=sys.stderr)
     out_path = Path(out_path)
     base = load_checkpoint(pretrained)
     torch.manual_seed(cfg.seed)

@@ -197,7 +197,7 @@ def adapt_data(pose_cfg, cfg: AdaptStageConfig, detector) -> tuple[list, dict]:
 def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> dict:
     """Adapt every variant; returns the summary with {variant: history}. `data`: the result of
     adapt_data for this config, when the caller built it already (the ablation shares it)."""
-    from pipeline.adapt.loop import adapt
+    from pipeline.adapt.loop import adapt, views_per_joint
     from pipeline.threads import torch_threads
 
     with torch_threads(pose_cfg.torch_threads):
@@ -214,7 +214,8 @@ def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> dict
             _, hist = adapt(samples, pre, Path(cfg.out_dir) / f"{v}.pt", cfg.adapt_config(),
                             on_epoch_end=_snapshot(cfg, v))
             out[v] = hist
-        summary = {"crops": source, **counts, "history": out}
+        # label-free: how many views the 2D term averages over (docs/adapt.md, "How many views")
+        summary = {"crops": source, **counts, "views_per_joint": round(views_per_joint(samples), 2), "history": out}
         write_json_atomic(Path(cfg.out_dir) / "adapt_log.json", summary, indent=1)
         return summary
 
@@ -487,7 +488,8 @@ def main(argv=None):
         summary = run_adapt(pose_cfg, cfg)
         print(f"adapt: {summary['used']} target persons ({summary['boxes']} boxes; "
               f"{summary.get('no_detections', 0)} without 2D detections, {summary.get('few_points', 0)} "
-              f"with too few points skipped) -> {cfg.out_dir}")
+              f"with too few points skipped; a detected joint in {summary['views_per_joint']:.1f} views on "
+              f"average) -> {cfg.out_dir}")
     else:
         table = run_evaluate(pose_cfg, cfg)
         from pipeline.metrics import figures_line

@@ -1,0 +1,73 @@
+"""How many views the adaptation's 2D term can average over on a target, before adapting to it:
+the detector's boxes linked to each view's unordered 2D detections exactly as the adapt stage
+builds its samples (no label read), then, per detected joint, the number of views it is seen in.
+
+    python -m pipeline.analysis.views --params params.yaml DATA [DATA ...] [--out FILE]
+
+DATA: simulated datasets, e.g. one sequence of a rig you consider, `python -m sim rig=NAME
+seed=2000 frames=20 render=none out=/tmp/views/NAME`. Prints per dataset its rig, cameras,
+label-free persons, the mean views per detected joint (`views_per_joint`, the figure the adapt
+stage writes to adapt_log.json and warns on under pipeline.adapt.loop.FEW_VIEWS_PER_JOINT) and
+the shares of joints seen in two and in three or more views. Measured over twelve target rigs,
+the adaptation made the fused network better on the 6 at 3 views per joint or more and worse on
+5 of the 6 under it (docs/adapt.md, "How many views").
+"""
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+
+import numpy as np
+
+from sim.atomic import write_json_atomic
+from sim.errors import cli_entry
+from sim.labels import keypoints_seen
+
+
+def view_counts(samples) -> dict:
+    """The label-free view statistics of adaptation samples (PersonSamples with det2d (V, J, 3))."""
+    from pipeline.adapt.loop import views_per_joint
+
+    seen = np.concatenate([keypoints_seen(s.det2d).sum(0) for s in samples]) if samples else np.zeros(0)
+    return {"persons": len(samples), "views_per_joint": round(views_per_joint(samples), 2),
+            "share_two_views": round(float((seen >= 2).mean()), 3) if len(seen) else 0.0,
+            "share_three_views": round(float((seen >= 3).mean()), 3) if len(seen) else 0.0}
+
+
+def run(params: str, paths) -> dict:
+    from pipeline.adapt.data import detector_boxes, target_samples
+    from pipeline.adapt.stage import _detector, _open, load_configs
+    from pipeline.detect import covering, rig_area
+    from sim.dataset import rig_name_of
+
+    pose_cfg, cfg = load_configs(params)
+    datasets = [_open(p, "target_data") for p in paths]     # every path checked first
+    detector, source = _detector(pose_cfg)
+    dcfg = replace(cfg.data_config(pose_cfg.crop_enlarge), max_persons=10 ** 9)
+    out = {}
+    for path, ds in zip(paths, datasets):
+        samples, _ = target_samples(ds, detector_boxes(covering(detector, rig_area(ds))), dcfg, seed=cfg.seed)
+        out[str(path)] = {"rig": rig_name_of(ds.meta), "cameras": len(ds.rig.cameras), "crops": source,
+                          **view_counts(samples)}
+    return out
+
+
+@cli_entry
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m pipeline.analysis.views", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("data", nargs="+", help="simulated dataset directories")
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--out", default=None, help="also write the figures to this JSON file")
+    a = ap.parse_args(argv)
+    result = run(a.params, a.data)
+    for path, r in result.items():
+        print(f"{path}: rig {r['rig']}, {r['cameras']} cameras, {r['persons']} persons, a detected joint in "
+              f"{r['views_per_joint']:.2f} views on average ({100 * r['share_two_views']:.0f} % in two or more, "
+              f"{100 * r['share_three_views']:.0f} % in three or more)")
+    if a.out:
+        write_json_atomic(a.out, result)
+
+
+if __name__ == "__main__":
+    main()
