@@ -44,3 +44,13 @@ def test_view_counts_say_how_many_views_see_each_detected_joint():
     one = view_counts([dataclasses.replace(four[0], det2d=det)])
     assert one["views_per_joint"] == 1.0 and one["share_two_views"] == 0.0
     assert view_counts([])["persons"] == 0 and view_counts([])["views_per_joint"] == 0.0
+
+
+def test_views_command_names_a_path_that_is_not_a_dataset(tmp_path, capsys):
+    import pytest
+
+    from pipeline.analysis.views import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--params", "params.yaml", str(tmp_path / "missing")])
+    assert e.value.code != 0 and f"{tmp_path / 'missing'}: not a simulated dataset" in capsys.readouterr().err

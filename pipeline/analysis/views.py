@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
 from sim.atomic import write_json_atomic
-from sim.errors import cli_entry
+from sim.errors import UserError, cli_entry
 from sim.labels import keypoints_seen
 
 
@@ -36,12 +37,18 @@ def view_counts(samples) -> dict:
 
 def run(params: str, paths) -> dict:
     from pipeline.adapt.data import detector_boxes, target_samples
-    from pipeline.adapt.stage import _detector, _open, load_configs
+    from pipeline.adapt.stage import _detector, load_configs
     from pipeline.detect import covering, rig_area
     from sim.dataset import rig_name_of
 
+    from sim.dataset import SimDataset
+
+    for p in paths:                                        # every path checked first
+        if not Path(p, "meta.json").is_file():
+            raise UserError(f"{p}: not a simulated dataset (no meta.json; e.g. python -m sim rig=NAME "
+                            f"seed=2000 frames=20 render=none out={p})")
     pose_cfg, cfg = load_configs(params)
-    datasets = [_open(p, "target_data") for p in paths]     # every path checked first
+    datasets = [SimDataset(p) for p in paths]
     detector, source = _detector(pose_cfg)
     dcfg = replace(cfg.data_config(pose_cfg.crop_enlarge), max_persons=10 ** 9)
     out = {}
@@ -62,7 +69,8 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     result = run(a.params, a.data)
     for path, r in result.items():
-        print(f"{path}: rig {r['rig']}, {r['cameras']} cameras, {r['persons']} persons, a detected joint in "
+        cams = f"{r['cameras']} camera" + ("s" if r["cameras"] != 1 else "")
+        print(f"{path}: rig {r['rig']}, {cams}, {r['persons']} persons, a detected joint in "
               f"{r['views_per_joint']:.2f} views on average ({100 * r['share_two_views']:.0f} % in two or more, "
               f"{100 * r['share_three_views']:.0f} % in three or more)")
     if a.out:
