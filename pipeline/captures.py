@@ -203,7 +203,7 @@ def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose
                  frames=None, detector_checkpoint=None, torch_threads: int = 2, seed: int = 0) -> dict:
     """Adapt `checkpoint` on the folders' persons into `out`; returns the log (also written)."""
     from pipeline.adapt.data import seeded_subset
-    from pipeline.adapt.loop import adapt
+    from pipeline.adapt.loop import adapt, views_per_joint
     from pipeline.pose.train import load_estimator
     from pipeline.threads import torch_threads as threads
 
@@ -217,6 +217,9 @@ def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose
         samples, counts = capture_samples(roots, data_cfg, persons, pose2d, frames, detector_checkpoint)
         samples = seeded_subset(samples, data_cfg.max_persons, seed)
         counts["used"] = len(samples)
+        # how many views the 2D term averages over: under 3 the adaptation mostly did not help
+        # (docs/adapt.md, "How many views"); adapt() warns, the log keeps the figure
+        counts["views_per_joint"] = round(views_per_joint(samples), 2)
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         _, history = adapt(samples, checkpoint, out, adapt_cfg)
     log = {"checkpoint": str(checkpoint), "folders": [str(r) for r in roots], "pose2d": pose2d,
@@ -270,7 +273,8 @@ def main(argv=None):
     last = log["history"][-1]
     print(f"adapt: {log['used']} persons of {log['frames']} frames in {log['sequences']} folder(s)"
           f" ({log.get('no_detections', 0)} without 2D poses, {log.get('few_points', 0)} with too few "
-          f"points skipped); epoch {last['epoch'] + 1}: {last['kept_pseudo_labels']} pseudo-labels kept, "
+          f"points skipped; a detected joint in {log['views_per_joint']:.1f} views on average); "
+          f"epoch {last['epoch'] + 1}: {last['kept_pseudo_labels']} pseudo-labels kept, "
           f"mean max entropy {last['mean_max_entropy']:.2f} -> {args.out}")
 
 

@@ -142,6 +142,7 @@ def test_cli_adapts_resumes_and_repeats_in_fresh_processes(exported, tmp_path, c
     log = json.loads(log_path(out).read_text())
     assert log["frames"] == 3 and log["used"] >= 2 and len(log["history"]) == 1
     assert f"adapt: {log['used']} persons of 3 frames in 1 folder(s)" in line
+    assert 1.0 <= log["views_per_joint"] <= 5 and f"{log['views_per_joint']:.1f} views on average" in line
     first = out.read_bytes()
     captures_main(args)                                      # finished: resumed, nothing retrained
     assert out.read_bytes() == first

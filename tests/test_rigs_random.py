@@ -82,3 +82,21 @@ def test_random_rig_with_images_and_its_layout(tmp_path):
     sheet = Image.open(preview(out, 0, tmp_path / "p.png"))
     layout = Image.open(layout_from_overrides(["rig=random", "seed=5"], tmp_path / "layout.png"))
     assert sheet.width > 0 and np.asarray(layout).max() > 0
+
+
+def test_every_shipped_rig_preset_validates_and_the_drawn_ones_are_one_rig_per_seed():
+    """Every conf/rig option composes and passes the config checks (sensors resolve, cameras see
+    the area): `dvc exp run -S study.target_rig=NAME` with any of them gets past validation. The
+    drawn presets (random with rig_seed) are one rig for every split, the rig of their seed."""
+    from pathlib import Path
+
+    from sim.app import CONF_DIR
+
+    names = sorted(p.stem for p in (Path(CONF_DIR) / "rig").glob("*.yaml"))
+    assert {"basketball", "panoptic", "pair", "single", "drawn7", "drawn12", "drawn21", "drawn24"} <= set(names)
+    for name in names:
+        rig = load_config(compose_raw(f"rig={name}")).rig
+        assert rig.nodes and rig.name == name, name
+    for name, seed in (("drawn7", 7), ("drawn12", 12), ("drawn21", 21), ("drawn24", 24)):
+        a, b = (load_config(compose_raw(f"rig={name}", f"seed={s}")).rig for s in (0, 3000))
+        assert [n.position for n in a.nodes] == [n.position for n in b.nodes] == [n.position for n in drawn(seed).nodes]
