@@ -151,6 +151,9 @@ class FrameSimulator:
             ptime.append(scan.ray_time)
             person.append(pp)
             part.append(pa)
+        if not scans:  # a rig without any LiDAR (camera-only nodes): an empty cloud, the same columns
+            pts, lid, inten, ptime = [np.zeros((0, 3))], [np.zeros(0, np.int16)], [np.zeros(0)], [np.zeros(0)]
+            person, part = [np.zeros(0, np.int32)], [np.zeros(0, np.int16)]
 
         joints2d, in_image, depth = project_joints(sf.joints15, self.cameras)
         occluded = occlusion_mask(self.caster, self.cameras, sf.joints15, np.arange(P),

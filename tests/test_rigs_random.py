@@ -100,3 +100,20 @@ def test_every_shipped_rig_preset_validates_and_the_drawn_ones_are_one_rig_per_s
     for name, seed in (("drawn7", 7), ("drawn12", 12), ("drawn21", 21), ("drawn24", 24)):
         a, b = (load_config(compose_raw(f"rig={name}", f"seed={s}")).rig for s in (0, 3000))
         assert [n.position for n in a.nodes] == [n.position for n in b.nodes] == [n.position for n in drawn(seed).nodes]
+
+
+def test_a_rig_without_any_lidar_simulates_an_empty_cloud(tmp_path):
+    """Camera-only nodes everywhere (lidar_models: only `none`): the frames hold no points, with
+    the same columns, and every label (2D, 3D, detections) as on any rig; it crashed before."""
+    from sim.dataset import SimDataset
+    from sim.generate import generate_dataset
+
+    cfg = load_config(compose_raw(*TINY, "seed=5", "+rig.random.lidar_models.none=1.0",
+                                  *(f"rig.random.lidar_models.{m}=0" for m in ("mid40", "mid100", "multiline"))))
+    from sim.rigs import build_lidars
+
+    assert cfg.rig.nodes and build_lidars(cfg.rig, cfg.lidar) == []
+    out = generate_dataset(cfg, out=tmp_path / "cams")
+    f = SimDataset(out).frame(0)
+    assert f.points.shape == (0, 3) and len(f.point_person) == 0 and len(f.det2d) == len(f.person_ids) >= 1
+    assert_labels_consistent(out, cfg)
