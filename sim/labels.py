@@ -35,8 +35,8 @@ def occlusion_mask(caster, cameras: list[Camera], joints: np.ndarray, person_mes
 
     P, J = joints.shape[:2]
     V = len(cameras)
-    if P == 0:
-        return np.zeros((0, V, J), dtype=bool)
+    if P == 0 or V == 0:  # nobody, or a rig without cameras (LiDAR-only nodes): nothing to hide
+        return np.zeros((P, V, J), dtype=bool)
     origins = np.repeat(np.stack([c.center for c in cameras]), P * J, axis=0)   # (V*P*J, 3)
     targets = np.tile(joints.reshape(-1, 3), (V, 1))
     owner = np.tile(np.repeat(person_mesh_ids, J), V)

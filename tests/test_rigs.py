@@ -122,3 +122,24 @@ def test_every_preset_generates_consistent_labels(rig, tmp_path):
     cfg = load_config(compose_raw(f"rig={rig}", "rig.num_people=2", "frames=1", "render=none",
                                   "output.progress=false", "lidar.integration_s=0.05"))
     assert_labels_consistent(generate_dataset(cfg, out=tmp_path / rig), cfg)
+
+
+def test_a_rig_without_any_camera_simulates_lidar_only_frames(tmp_path):
+    """LiDAR-only nodes everywhere: the frames hold points and 3D labels, and the per-view columns
+    (2D joints, detections) have no view; the occlusion test crashed on zero cameras before."""
+    from omegaconf import OmegaConf
+
+    from sim.dataset import SimDataset
+    from sim.generate import generate_dataset
+    from sim.rigs import build_cameras
+
+    data = OmegaConf.to_container(compose_raw("rig=panoptic", "rig.num_people=2", "frames=2", "render=none",
+                                              "output.progress=false", "lidar.integration_s=0.05"), resolve=True)
+    for node in data["rig"]["nodes"]:
+        node["camera"] = None
+    cfg = load_config(data)
+    assert build_cameras(cfg.rig) == []
+    out = generate_dataset(cfg, out=tmp_path / "lidar_only")
+    f = SimDataset(out).frame(1)
+    assert len(f.points) > 100 and (f.point_person >= 0).any() and len(f.cameras) == 0
+    assert f.det2d.shape == (len(f.person_ids), 0, 15, 3) and f.joints15.shape == (len(f.person_ids), 15, 3)

@@ -103,6 +103,42 @@ def test_export_import_round_trip_is_exact(tmp_path):
         np.testing.assert_allclose(lid1[name], lid0[name], atol=1e-9)
 
 
+def test_round_trip_keeps_camera_only_and_lidar_only_nodes(tmp_path):
+    """The mixed preset (two camera-only nodes, one LiDAR-only): export writes `lidar: "none"` on
+    the camera-only cameras and the LiDAR-only node as an entry with its lidar_pose alone, so the
+    imported rig has the same cameras and the same LiDARs, node for node (before, the LiDAR-only
+    node was dropped and the camera-only nodes came back with a LiDAR each)."""
+    from sim.config import load_config
+    from sim.rigs import build_cameras, build_lidars
+    from tests.simdata import compose_raw
+
+    cfg = load_config(compose_raw("rig=mixed"))
+    cams0 = build_cameras(cfg.rig)
+    lid0 = {l.name: l.pose for l in build_lidars(cfg.rig, cfg.lidar)}
+    assert len(cams0) == 4 and sorted(lid0) == ["n0", "n1", "n4"]
+    path = tmp_path / "mixed.yaml"
+    path.write_text(export_opencv(cams0, lid0))
+    rig, header = import_rig(path, "opencv", name="again", bounds=cfg.rig.bounds)
+    assert "4 cameras, 1 LiDAR-only node)" in header
+    again = sim_config(rig)
+    cams1 = build_cameras(again.rig)
+    lid1 = {l.name: l.pose for l in build_lidars(again.rig, again.lidar)}
+    assert [c.name for c in cams1] == [c.name for c in cams0] and sorted(lid1) == sorted(lid0)
+    for a, b in zip(cams0, cams1):
+        for key in ("K", "R", "t", "dist"):
+            np.testing.assert_allclose(getattr(b, key), getattr(a, key), atol=1e-9)
+    for name in lid0:
+        np.testing.assert_allclose(lid1[name], lid0[name], atol=1e-9)
+    # a camera-only entry that also has a lidar_pose contradicts itself: one line naming it
+    from sim.rigs.calibration import _cv_matrix
+
+    pose = f"   lidar_pose: {_cv_matrix(np.eye(4))}".replace("\n", "\n   ")
+    bad = path.read_text().replace('   lidar: "none"', '   lidar: "none"\n' + pose, 1)
+    (tmp_path / "bad.yaml").write_text(bad)
+    with pytest.raises(CalibrationError, match=r"bad\.yaml: n2\.lidar: none, but the camera has a lidar_pose"):
+        import_rig(tmp_path / "bad.yaml", "opencv", bounds=cfg.rig.bounds)
+
+
 def clip_matrix_of(cam):
     """The Unity clip matrix whose FORMAT.md projection is `cam` (the inverse of the reader)."""
     from sim.rigs.calibration import UNITY_TO_ZUP

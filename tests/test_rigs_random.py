@@ -117,3 +117,10 @@ def test_a_rig_without_any_lidar_simulates_an_empty_cloud(tmp_path):
     f = SimDataset(out).frame(0)
     assert f.points.shape == (0, 3) and len(f.point_person) == 0 and len(f.det2d) == len(f.person_ids) >= 1
     assert_labels_consistent(out, cfg)
+    # the label-free adaptation finds its persons in the LiDAR: on this rig it says why it has none
+    from pipeline.adapt.data import detector_boxes, target_samples
+    from pipeline.detect import ClusterDetector, DetectorConfig
+    from sim.errors import UserError
+
+    with pytest.raises(UserError, match="no person box was linked.*holds no LiDAR point"):
+        target_samples(SimDataset(out), detector_boxes(ClusterDetector(DetectorConfig())))

@@ -19,7 +19,8 @@ that is not a rotation, is a `CalibrationError` naming the file and the key):
   `camera_matrix`) or a mapping of camera name -> camera, each with camera_matrix (3x3),
   distortion_coefficients (4, 5 or more: k1 k2 p1 p2 [k3]; k4.. must be 0), R (3x3) or rvec
   (Rodrigues, 3), T (3) (X_cam = R X + T), and optional image_width / image_height and lidar_pose
-  (4x4 LiDAR sensor -> world). `export` writes this format.
+  (4x4 LiDAR sensor -> world), or `lidar: "none"` for a camera-only node; an entry with a
+  lidar_pose and no camera_matrix is a LiDAR-only node. `export` writes this format.
 
 LiDARs: the file's LiDAR pose where it has one (opencv `lidar_pose`); otherwise each LiDAR stands
 `--lidar-offset` (default 0.15 m straight up, world axes) from its camera centre, aimed along the
@@ -63,10 +64,18 @@ class CalibratedCamera:
     height: int
     dist: np.ndarray = field(default_factory=lambda: np.zeros(5))   # k1 k2 p1 p2 k3
     lidar_pose: np.ndarray | None = None                            # 4x4 sensor -> world
+    has_lidar: bool = True          # False: a camera-only node (opencv `lidar: none`)
 
     def camera(self) -> Camera:
         return Camera(K=self.K, R=self.R, t=self.t, width=self.width, height=self.height,
                       dist=self.dist, name=self.name)
+
+
+@dataclass
+class CalibratedLidar:
+    """A LiDAR-only node of a calibration file (an opencv entry with `lidar_pose` and no camera)."""
+    name: str
+    pose: np.ndarray                # 4x4 sensor -> world
 
 
 # --- checks -------------------------------------------------------------------------------------
@@ -281,6 +290,11 @@ def read_opencv(path, image_size=DEFAULT_IMAGE_SIZE) -> list[CalibratedCamera]:
             return f"{path}: {prefix}{k}"
 
         c = {k: _opencv_value(v) for k, v in c.items()}
+        if "camera_matrix" not in c and "lidar_pose" in c:   # a LiDAR-only node (export writes these)
+            pose = _numbers(c["lidar_pose"], (4, 4), key("lidar_pose"))
+            pose[:3, :3] = _rotation(pose[:3, :3], key("lidar_pose"))
+            cams.append(CalibratedLidar(str(name), pose))
+            continue
         K = _numbers(_need(c, "camera_matrix", key("camera_matrix")), (3, 3), key("camera_matrix"))
         if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[1, 0]) + abs(K[2, 0]) + abs(K[2, 1]) > 0 or K[2, 2] != 1:
             raise CalibrationError(f"{key('camera_matrix')}: expected [[fx, 0, cx], [0, fy, cy], "
@@ -313,7 +327,10 @@ def read_opencv(path, image_size=DEFAULT_IMAGE_SIZE) -> list[CalibratedCamera]:
         if "lidar_pose" in c:
             lidar = _numbers(c["lidar_pose"], (4, 4), key("lidar_pose"))
             lidar[:3, :3] = _rotation(lidar[:3, :3], key("lidar_pose"))
-        cams.append(CalibratedCamera(str(name), K, R, T, int(w), int(h), dist, lidar))
+        has_lidar = c.get("lidar", "") != "none"              # `lidar: none`: a camera-only node
+        if not has_lidar and lidar is not None:
+            raise CalibrationError(f"{key('lidar')}: none, but the camera has a lidar_pose")
+        cams.append(CalibratedCamera(str(name), K, R, T, int(w), int(h), dist, lidar, has_lidar))
     return cams
 
 
@@ -326,11 +343,17 @@ def _shift(cams: list[CalibratedCamera], floor_z: float) -> list[CalibratedCamer
     off = np.array([0.0, 0.0, floor_z])
     out = []
     for c in cams:
+        if isinstance(c, CalibratedLidar):
+            pose = c.pose.copy()
+            pose[:3, 3] -= off
+            out.append(CalibratedLidar(c.name, pose))
+            continue
         lidar = None
         if c.lidar_pose is not None:
             lidar = c.lidar_pose.copy()
             lidar[:3, 3] -= off
-        out.append(CalibratedCamera(c.name, c.K, c.R, c.t + c.R @ off, c.width, c.height, c.dist, lidar))
+        out.append(CalibratedCamera(c.name, c.K, c.R, c.t + c.R @ off, c.width, c.height, c.dist, lidar,
+                                    c.has_lidar))
     return out
 
 
@@ -369,10 +392,12 @@ def _r(v):
 def rig_mapping(cams: list[CalibratedCamera], name: str, floor_z: float = 0.0, bounds=None,
                 lidar: str | None = None, lidar_offset=DEFAULT_LIDAR_OFFSET,
                 num_people: int = 4) -> dict:
-    """A rig config (conf/rig/*.yaml mapping) of calibrated cameras; validated by the caller."""
-    if not cams:
-        raise CalibrationError("no cameras in the calibration")
-    cams = _shift(cams, floor_z)
+    """A rig config (conf/rig/*.yaml mapping) of calibrated cameras (and LiDAR-only nodes,
+    CalibratedLidar); validated by the caller."""
+    if not any(isinstance(c, CalibratedCamera) for c in cams) and (bounds is None or not cams):
+        raise CalibrationError("no cameras in the calibration" + (" (only LiDARs: give --bounds)" if cams else ""))
+    nodes_in = _shift(cams, floor_z)
+    cams = [c for c in nodes_in if isinstance(c, CalibratedCamera)]
     for c in cams:
         z = float(c.camera().center[2])
         if z <= 0.05:
@@ -383,17 +408,28 @@ def rig_mapping(cams: list[CalibratedCamera], name: str, floor_z: float = 0.0, b
     else:  # x/y: the shift is along z only
         bounds = [float(v) for v in bounds]
     nodes = []
-    for c in cams:
+    for c in nodes_in:
+        if isinstance(c, CalibratedLidar):
+            # a node is posed by its camera's extrinsics: here a camera-less one standing at the LiDAR
+            R = c.pose[:3, :3].T
+            node = {"name": c.name, "extrinsics": {"R": _r(R), "t": _r(-R @ c.pose[:3, 3])},
+                    "camera": None, "lidar_pose": _r(c.pose)}
+            if lidar is not None:
+                node["lidar"] = lidar
+            nodes.append(node)
+            continue
         node = {"name": c.name,
                 "extrinsics": {"R": _r(c.R), "t": _r(c.t)},
                 "camera": {"width": int(c.width), "height": int(c.height), "fx": _r(c.K[0, 0]),
                            "fy": _r(c.K[1, 1]), "cx": _r(c.K[0, 2]), "cy": _r(c.K[1, 2]),
                            "dist": _r(c.dist)}}
-        if c.lidar_pose is not None:
+        if not c.has_lidar:
+            node["lidar"] = None
+        elif c.lidar_pose is not None:
             node["lidar_pose"] = _r(c.lidar_pose)
         else:
             node["lidar_offset"] = [float(v) for v in lidar_offset]
-        if lidar is not None:
+        if lidar is not None and c.has_lidar:
             node["lidar"] = lidar
         nodes.append(node)
     return {"name": name, "bounds": [float(v) for v in bounds], "num_people": int(num_people),
@@ -415,11 +451,14 @@ def import_rig(path, fmt: str, name: str | None = None, floor_z: float = 0.0, bo
     name = name or re.sub(r"[^A-Za-z0-9_]+", "_", Path(path).stem if Path(path).is_file() else Path(path).name).lower()
     rig = rig_mapping(cams, name, floor_z, bounds, lidar, lidar_offset, num_people)
     validate_rig(rig, str(path))
-    from_file = any(c.lidar_pose is not None for c in cams)
+    from_file = any(isinstance(c, CalibratedLidar) or c.lidar_pose is not None for c in cams)
     lidars = ("LiDAR poses from the file (lidar_pose)." if from_file else
               f"No LiDAR poses in the file: each LiDAR stands {list(lidar_offset)} m (world axes) from "
               "its camera centre, aimed along the optical axis (lidar_offset).")
-    header = (f"Imported by `python -m sim.rigs import {path} --format {fmt}` ({len(cams)} cameras).\n"
+    n_cams = sum(isinstance(c, CalibratedCamera) for c in cams)
+    only = len(cams) - n_cams
+    header = (f"Imported by `python -m sim.rigs import {path} --format {fmt}` ({n_cams} cameras"
+              + (f", {only} LiDAR-only node{'s' if only > 1 else ''}" if only else "") + ").\n"
               f"World frame: the file's, shifted by {0.0 - floor_z:+g} m in z so the floor (z = {floor_z:g} "
               f"there) is z = 0.\n{lidars}\nLiDAR model: "
               f"{lidar if lidar else 'the lidar group (pick one with lidar=..., or import with --lidar)'}.")
@@ -462,7 +501,11 @@ def _cv_matrix(a) -> str:
 
 
 def export_opencv(cameras: list[Camera], lidars: dict | None = None) -> str:
-    """OpenCV FileStorage YAML of the rig's cameras (and, by camera name, their LiDAR poses)."""
+    """OpenCV FileStorage YAML of the rig's cameras and, by node name, their LiDAR poses: a camera
+    whose node has no LiDAR says `lidar: "none"`, a LiDAR-only node is an entry with `lidar_pose`
+    alone, so import gives the rig back node for node. `lidars`: {node name: 4x4 pose}, or None
+    (cameras only, each then imported with a LiDAR at lidar_offset)."""
+    camera_only = lidars is not None
     lidars = lidars or {}
     lines = ["%YAML:1.0", "---"]
     for cam in cameras:
@@ -474,4 +517,11 @@ def export_opencv(cameras: list[Camera], lidars: dict | None = None) -> str:
                   f"   T: {_cv_matrix(cam.t[:, None])}".replace("\n", "\n   ")]
         if cam.name in lidars:
             lines.append(f"   lidar_pose: {_cv_matrix(lidars[cam.name])}".replace("\n", "\n   "))
+        elif camera_only:
+            lines.append('   lidar: "none"')
+    names = {c.name for c in cameras}
+    for lname, pose in lidars.items():
+        if lname not in names:
+            key = re.sub(r"[^A-Za-z0-9_]", "_", lname) or "lidar"
+            lines += [f"{key}:", f"   lidar_pose: {_cv_matrix(pose)}".replace("\n", "\n   ")]
     return "\n".join(lines) + "\n"
