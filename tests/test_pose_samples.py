@@ -57,6 +57,25 @@ def test_box_jitter_is_seeded_and_frames_use_the_builder():
     assert len(only) == 1 and only[0].person_id == 6 and np.array_equal(only[0].det2d, det[1])
 
 
+def test_a_frame_without_cameras_gives_samples_with_no_views_and_dlt_places_nothing():
+    """A LiDAR-only rig (no camera): samples have a cloud and zero views, and DLT returns NaN
+    joints (counted as not triangulated) instead of a traceback from np.stack / reshape."""
+    from pipeline.baselines.dlt import triangulate_joints
+
+    a, b, cams, det, pts, boxes = _frame_data()
+
+    class Frame:
+        index, cameras, points, det2d = 0, [], pts, np.zeros((2, 0, 15, 3))
+        person_ids = np.array([5, 6])
+        joints15 = np.stack([a.joints15, b.joints15])
+
+    Frame.boxes = boxes
+    samples = samples_from_frame(Frame)
+    assert len(samples) == 2 and all(s.det2d.shape == (0, 15, 3) and len(s.points) for s in samples)
+    assert np.isnan(triangulate_joints([], samples[0].det2d)).all()
+    assert np.isnan(triangulate_joints(cams[:1], det[0][:1])).all()       # one view: nothing either
+
+
 def test_sim_never_imports_pipeline():
     root = Path(__file__).resolve().parents[1] / "sim"
     offenders = []

@@ -143,3 +143,10 @@ def test_a_rig_without_any_camera_simulates_lidar_only_frames(tmp_path):
     f = SimDataset(out).frame(1)
     assert len(f.points) > 100 and (f.point_person >= 0).any() and len(f.cameras) == 0
     assert f.det2d.shape == (len(f.person_ids), 0, 15, 3) and f.joints15.shape == (len(f.person_ids), 15, 3)
+    # the label-free adaptation links boxes to 2D detections: without a camera it says so
+    from pipeline.adapt.data import detector_boxes, target_samples
+    from pipeline.detect import ClusterDetector, DetectorConfig
+    from sim.errors import UserError
+
+    with pytest.raises(UserError, match="no person box was linked.*has no camera"):
+        target_samples(SimDataset(out), detector_boxes(ClusterDetector(DetectorConfig())))

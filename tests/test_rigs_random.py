@@ -124,3 +124,9 @@ def test_a_rig_without_any_lidar_simulates_an_empty_cloud(tmp_path):
 
     with pytest.raises(UserError, match="no person box was linked.*holds no LiDAR point"):
         target_samples(SimDataset(out), detector_boxes(ClusterDetector(DetectorConfig())))
+    # and so does the pose stage's evaluation on detector crops (pointing to ground-truth boxes)
+    from pipeline.pose.stage import detected_samples
+    from sim.dataset import DatasetError
+
+    with pytest.raises(DatasetError, match="holds no LiDAR point.*ground-truth boxes"):
+        detected_samples(SimDataset(out), ClusterDetector(DetectorConfig()), 10, 0, 0.2, 0.5, "test")

@@ -83,15 +83,17 @@ def target_samples(ds, boxes_fn: Callable, cfg: TargetDataConfig | None = None, 
     seeded subset of at most cfg.max_persons (in frame order). Returns (samples, counts)."""
     cfg = cfg or TargetDataConfig()
     counts: dict = {"frames": len(ds)}
-    samples, num_points = [], 0
+    samples, num_points, num_views = [], 0, 0
     for i in range(len(ds)):
         frame = ds.frame(i, labels=False)
         num_points += len(frame.points)
+        num_views = max(num_views, len(frame.cameras))
         samples += frame_samples(frame, boxes_fn(frame), cfg, counts)
     counts["samples"] = len(samples)
     if not samples:
         # the boxes come from the LiDAR: a rig without one (camera-only nodes) has nothing to detect
-        why = "; it holds no LiDAR point: the person boxes come from the LiDAR" if not num_points else ""
+        why = ("; it holds no LiDAR point: the person boxes come from the LiDAR" if not num_points else
+               "; its rig has no camera: the persons are found by their 2D detections" if not num_views else "")
         raise UserError(f"{getattr(ds, 'root', 'target')}: no person box was linked to a 2D detection "
                         f"(counts {counts}){why}")
     samples = seeded_subset(samples, cfg.max_persons, seed)

@@ -65,6 +65,8 @@ def triangulate_joints(cameras: list[Camera], det2d: np.ndarray, min_views: int 
     det2d = np.asarray(det2d, dtype=np.float64)
     if det2d.ndim != 3 or det2d.shape[0] != len(cameras) or det2d.shape[2] != 3:
         raise ValueError(f"det2d: expected ({len(cameras)}, J, 3), got {det2d.shape}")
+    if len(cameras) < max(min_views, 1):   # e.g. a rig without cameras: no joint is placed
+        return np.full((det2d.shape[1], 3), np.nan)
     P = np.stack([c.projection_matrix() for c in cameras])
     o = np.zeros(3) if origin is None else np.asarray(origin, dtype=np.float64).reshape(3)
     if origin is not None:

@@ -120,7 +120,9 @@ def samples_from_frame(frame, boxes=None, enlarge: float = 0.2, box_jitter: floa
     if len(persons) != len(boxes):
         raise ValueError(f"persons: {len(persons)} indices for {len(boxes)} boxes")
     joints = getattr(frame, "joints15", None) if with_labels else None
-    det2d = np.asarray(frame.det2d, dtype=np.float64).reshape(-1, len(frame.cameras), 15, 3)
+    # persons x views x joints, stated in full: a rig without cameras has 0 views (reshape(-1, 0, ...)
+    # is ambiguous)
+    det2d = np.asarray(frame.det2d, dtype=np.float64).reshape(len(frame.person_ids), len(frame.cameras), 15, 3)
     samples, _ = build_person_samples(
         list(frame.cameras), det2d[persons], points=frame.points, boxes=boxes,
         joints15=None if joints is None else np.asarray(joints)[persons],

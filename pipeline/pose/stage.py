@@ -192,9 +192,11 @@ def detected_samples(ds, detector, max_persons: int, seed: int, enlarge: float, 
     # ds is one sequence: its static background removed; the grid covers its rig's area
     detector = sequence_detector(covering(detector, rig_area(ds)))
     samples, counts = [], {"persons": 0, "matched": 0, "missed": 0, "false_detections": 0}
+    num_points = 0
     for i in range(len(ds)):
         frame = ds.frame(i, labels=True)
         points, intensity, gt = frame_arrays(frame, name=f"test frame {i}")
+        num_points += len(points)
         labelled = [p for p in range(len(gt)) if frame.joints15 is not None
                     and np.isfinite(frame.joints15[p]).any()]
         det = detector(points, intensity)
@@ -208,7 +210,9 @@ def detected_samples(ds, detector, max_persons: int, seed: int, enlarge: float, 
         samples += samples_from_frame(frame, boxes=det.boxes[[d for d, _ in pairs]], enlarge=enlarge,
                                       persons=[g for _, g in pairs])
     if not samples:
-        raise DatasetError(f"{purpose}: the detector matched no labelled person in the test split")
+        why = ("; the split holds no LiDAR point (a rig of camera-only nodes): the detector needs one, "
+               "evaluate on ground-truth boxes instead (pose.detector_checkpoint: '')") if not num_points else ""
+        raise DatasetError(f"{purpose}: the detector matched no labelled person in the test split{why}")
     return _seeded_subset(samples, max_persons, seed, purpose), counts
 
 
