@@ -61,6 +61,7 @@ def test_adapt_then_evaluate_writes_the_metrics(study):
     for row in m["target"].values():
         assert row["mpjpe"] > 0 and row["pa_mpjpe"] > 0
     assert set(m["variants"]) == {"fused", "camera_only"} and m["config"]["matched"] >= 1
+    assert 1.0 <= m["config"]["views_per_joint"] <= 5
     assert m["config"]["test_rig"] == "panoptic"     # the test split's rig (meta.json), for the report
     # the association scored against the simulator's grouping (evaluation only)
     assert m["config"]["links"] >= 1 and 0 <= m["config"].get("wrong_links", 0) <= m["config"]["links"]

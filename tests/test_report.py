@@ -64,7 +64,8 @@ def write_fixture(root: Path, ablation=True, random_rigs=True):
     gt["dlt"] = rows["dlt"]
     (m / "adapt.json").write_text(json.dumps({"target": rows, "variants": {"fused": rows, "camera_only": cam},
                                               "gt_boxes": {"target": gt, "variants": {"fused": gt, "camera_only": gt}},
-                                              "config": {"test_persons": 3, "epochs": 2, "terms": ["2d"]}}))
+                                              "config": {"test_persons": 3, "epochs": 2, "terms": ["2d"],
+                                                         "views_per_joint": 2.46}}))
     (m / "adapt_entropy.json").write_text(json.dumps({
         v: {"direct": _entropy_rows(0.5612), "adapted": _entropy_rows(0.1234),
             "epochs": [{"epoch": e, "kept_pseudo_labels": 2 * e, "persons": 4, "mean_max_entropy": 4.0 - e,
@@ -116,6 +117,7 @@ def test_tables_hold_the_numbers_of_the_metrics_files(study):
     assert table_row(md, "camera_only", "direct")[3] == "163.8 / 150.0"
     assert table_row(md, "DLT triangulation")[3:5] == ["56.7 / 52.2", "56.7 / 52.2"]
     assert "adapted / DLT 0.59 (target <= 0.6)" in md
+    assert "a detected joint of the test persons is seen in 2.5 views on average" in md
     pp = table_row(md, "ours (4 simulated basketball test frames)")
     assert pp[1:4] == ["PointPillars", "91.2", "55.7"]
     assert table_row(md, "2D only")[1:] == ["90.1 / 80.0", "84.49"]

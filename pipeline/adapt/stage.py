@@ -416,9 +416,13 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                            **{name: _report(joints, gt) for (mv, name), (joints, _) in gt_preds.items() if mv == v}}
                        for v in gt_variants}
             table["gt_boxes"] = {"target": gt_rows[cfg.variants[0]], "variants": gt_rows}
+        from pipeline.adapt.loop import views_per_joint
+
         table["config"] = {"variant": cfg.variants[0], "test_persons": len(samples), "crops": source,
                            **counts, "epochs": cfg.epochs, "terms": list(cfg.terms),
-                           "tta_views": pose_cfg.tta_views, "grid": pose_cfg.cube.grid}
+                           "tta_views": pose_cfg.tta_views, "grid": pose_cfg.cube.grid,
+                           # label-free, of the test persons' links: docs/adapt.md, "How many views"
+                           "views_per_joint": round(views_per_joint(samples), 2)}
         Path(cfg.metrics).parent.mkdir(parents=True, exist_ok=True)
         write_json_atomic(cfg.metrics, table)
         log = Path(cfg.out_dir) / "adapt_log.json"
