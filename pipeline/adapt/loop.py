@@ -177,11 +177,16 @@ def two_views(sample: PersonSample) -> bool:
 FEW_VIEWS_PER_JOINT = 3.0
 
 
+def joint_view_counts(samples: Sequence[PersonSample]) -> np.ndarray:
+    """(samples x J,) the number of views each joint of each sample is detected in."""
+    seen = [keypoints_seen(s.det2d).sum(0) for s in samples]                 # (J,) per sample
+    return np.concatenate(seen) if seen else np.zeros(0, dtype=int)
+
+
 def views_per_joint(samples: Sequence[PersonSample]) -> float:
     """Mean number of views a detected joint is seen in, over the samples' joints seen at all (0
     when none is): a label-free measure of how far the 2D term can average 2D errors out."""
-    seen = [keypoints_seen(s.det2d).sum(0) for s in samples]                 # (J,) per sample
-    counts = np.concatenate(seen) if seen else np.zeros(0)
+    counts = joint_view_counts(samples)
     counts = counts[counts > 0]
     return float(counts.mean()) if len(counts) else 0.0
 

@@ -44,7 +44,7 @@ import numpy as np
 
 from pipeline.adapt.association import AssociationConfig
 from pipeline.adapt.data import TargetDataConfig, detector_boxes, frame_samples, target_samples
-from pipeline.adapt.loop import TERMS, AdaptConfig
+from pipeline.adapt.loop import TERMS, AdaptConfig, views_per_joint
 from pipeline.adapt.losses import AdaptLossConfig
 from pipeline.metrics import triangulated_fraction
 from sim.atomic import write_json_atomic, write_text_atomic
@@ -197,7 +197,7 @@ def adapt_data(pose_cfg, cfg: AdaptStageConfig, detector) -> tuple[list, dict]:
 def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> dict:
     """Adapt every variant; returns the summary with {variant: history}. `data`: the result of
     adapt_data for this config, when the caller built it already (the ablation shares it)."""
-    from pipeline.adapt.loop import adapt, views_per_joint
+    from pipeline.adapt.loop import adapt
     from pipeline.threads import torch_threads
 
     with torch_threads(pose_cfg.torch_threads):
@@ -416,8 +416,6 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                            **{name: _report(joints, gt) for (mv, name), (joints, _) in gt_preds.items() if mv == v}}
                        for v in gt_variants}
             table["gt_boxes"] = {"target": gt_rows[cfg.variants[0]], "variants": gt_rows}
-        from pipeline.adapt.loop import views_per_joint
-
         table["config"] = {"variant": cfg.variants[0], "test_persons": len(samples), "crops": source,
                            **counts, "epochs": cfg.epochs, "terms": list(cfg.terms),
                            "tta_views": pose_cfg.tta_views, "grid": pose_cfg.cube.grid,

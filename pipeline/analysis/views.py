@@ -18,18 +18,15 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from sim.atomic import write_json_atomic
 from sim.errors import UserError, cli_entry
-from sim.labels import keypoints_seen
 
 
 def view_counts(samples) -> dict:
     """The label-free view statistics of adaptation samples (PersonSamples with det2d (V, J, 3))."""
-    from pipeline.adapt.loop import views_per_joint
+    from pipeline.adapt.loop import joint_view_counts, views_per_joint
 
-    seen = np.concatenate([keypoints_seen(s.det2d).sum(0) for s in samples]) if samples else np.zeros(0)
+    seen = joint_view_counts(samples)
     return {"persons": len(samples), "views_per_joint": round(views_per_joint(samples), 2),
             "share_two_views": round(float((seen >= 2).mean()), 3) if len(seen) else 0.0,
             "share_three_views": round(float((seen >= 3).mean()), 3) if len(seen) else 0.0}
@@ -39,9 +36,7 @@ def run(params: str, paths) -> dict:
     from pipeline.adapt.data import detector_boxes, target_samples
     from pipeline.adapt.stage import _detector, load_configs
     from pipeline.detect import covering, rig_area
-    from sim.dataset import rig_name_of
-
-    from sim.dataset import SimDataset
+    from sim.dataset import SimDataset, rig_name_of
 
     for p in paths:                                        # every path checked first
         if not Path(p, "meta.json").is_file():
