@@ -202,7 +202,7 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
 def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose2d: str = "auto",
                  frames=None, detector_checkpoint=None, torch_threads: int = 2, seed: int = 0) -> dict:
     """Adapt `checkpoint` on the folders' persons into `out`; returns the log (also written)."""
-    from pipeline.adapt.data import seeded_subset
+    from pipeline.adapt.data import target_subset
     from pipeline.adapt.loop import adapt, views_per_joint
     from pipeline.pose.train import load_estimator
     from pipeline.threads import torch_threads as threads
@@ -215,7 +215,7 @@ def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose
                         "use the fused or camera_only checkpoint")
     with threads(torch_threads):
         samples, counts = capture_samples(roots, data_cfg, persons, pose2d, frames, detector_checkpoint)
-        samples = seeded_subset(samples, data_cfg.max_persons, seed)
+        samples = target_subset(samples, data_cfg.max_persons, seed)
         counts["used"] = len(samples)
         # how many views the 2D term averages over: under 3 the adaptation mostly did not help
         # (docs/adapt.md, "How many views"); adapt() warns, the log keeps the figure

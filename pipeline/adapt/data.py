@@ -18,6 +18,7 @@ from typing import Callable
 import numpy as np
 
 from pipeline.adapt.association import AssociationConfig, associate
+from pipeline.pose.samples import seeded_subset
 from sim.errors import UserError
 from sim.persons import PersonSample, build_person_samples, person_crops
 
@@ -96,19 +97,15 @@ def target_samples(ds, boxes_fn: Callable, cfg: TargetDataConfig | None = None, 
                "; its rig has no camera: the persons are found by their 2D detections" if not num_views else "")
         raise UserError(f"{getattr(ds, 'root', 'target')}: no person box was linked to a 2D detection "
                         f"(counts {counts}){why}")
-    samples = seeded_subset(samples, cfg.max_persons, seed)
+    samples = target_subset(samples, cfg.max_persons, seed)
     counts["used"] = len(samples)
     return samples, counts
 
 
-def seeded_subset(samples: list, max_persons: int, seed: int) -> list:
-    """At most max_persons of `samples` (a seeded draw, kept in order): the CPU budget."""
-    from sim.rng import rng_for
-
-    if len(samples) <= max_persons:
-        return samples
-    keep = np.sort(rng_for(seed, "adapt_target_subset").choice(len(samples), max_persons, replace=False))
-    return [samples[k] for k in keep]
+def target_subset(samples: list, max_persons: int, seed: int) -> list:
+    """At most max_persons of the adaptation persons `samples` (seeded, kept in order): the draw
+    that the adapt stage and pipeline.captures share."""
+    return seeded_subset(samples, max_persons, seed, "adapt_target")
 
 
 def detector_boxes(detector) -> Callable:

@@ -37,7 +37,7 @@ from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.orient import facing_source
 from pipeline.pose.predict import predict_many_views
 from pipeline.pose.samples import PersonSample, encode_batch
-from pipeline.pose.train import LR_SCHEDULES, load_checkpoint, scheduled_lr
+from pipeline.pose.train import ScheduleSettings, load_checkpoint
 from pipeline.pose.volume import CubeConfig
 from pipeline.checkpoints import save_checkpoint_file
 from sim.errors import UserError
@@ -48,7 +48,7 @@ TERMS = ("2d", "3d", "prior")
 
 
 @dataclass
-class AdaptConfig:
+class AdaptConfig(ScheduleSettings):
     epochs: int = 4
     batch_size: int = 8
     lr: float = 3e-4
@@ -76,23 +76,11 @@ class AdaptConfig:
         self.validate()
 
     def validate(self):
-        if self.epochs < 1:
-            raise ValueError(f"epochs: must be >= 1, got {self.epochs}")
-        if self.batch_size < 1:
-            raise ValueError(f"batch_size: must be >= 1, got {self.batch_size}")
-        if not self.lr > 0:
-            raise ValueError(f"lr: must be > 0, got {self.lr}")
+        self.validate_schedule()
         bad = [t for t in self.terms if t not in TERMS]
         if bad or not self.terms:
             raise ValueError(f"terms: must be a non-empty subset of {list(TERMS)}, got {self.terms}")
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise ValueError(f"lr_schedule: must be one of {list(LR_SCHEDULES)}, got {self.lr_schedule!r}")
-        if not 0 <= self.lr_min_factor <= 1:
-            raise ValueError(f"lr_min_factor: must be in [0, 1], got {self.lr_min_factor}")
         self.loss.validate()
-
-    def lr_at(self, progress: float) -> float:
-        return scheduled_lr(self.lr, self.lr_schedule, self.lr_min_factor, progress)
 
     def fingerprint(self) -> dict:
         """What a resumed run must share with the run that wrote the checkpoint."""

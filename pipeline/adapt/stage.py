@@ -177,7 +177,7 @@ def adapt_data(pose_cfg, cfg: AdaptStageConfig, detector) -> tuple[list, dict]:
     persons pooled, then a seeded subset of at most max_persons; what run_adapt trains on."""
     from dataclasses import replace
 
-    from pipeline.adapt.data import seeded_subset
+    from pipeline.adapt.data import target_subset
     from pipeline.detect import covering, rig_area
 
     datasets = [_open(p, "target_data") for p in cfg.target_paths()]   # every path checked first
@@ -189,7 +189,7 @@ def adapt_data(pose_cfg, cfg: AdaptStageConfig, detector) -> tuple[list, dict]:
         samples += s
         for k, v in c.items():
             counts[k] = counts.get(k, 0) + v
-    samples = seeded_subset(samples, cfg.max_persons, cfg.seed)
+    samples = target_subset(samples, cfg.max_persons, cfg.seed)
     counts["used"], counts["sequences"] = len(samples), len(datasets)
     return samples, counts
 

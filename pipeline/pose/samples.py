@@ -106,6 +106,15 @@ def rotate_sample_z(sample: PersonSample, angle: float, pivot=None) -> PersonSam
 
 
 # --- adapters from dataset frames -------------------------------------------------------------
+def seeded_subset(samples: list, max_persons: int, seed: int, purpose: str) -> list:
+    """At most `max_persons` of `samples` (the CPU budget), drawn by (seed, purpose), kept in their
+    original order: the one subset draw of the pose and adaptation stages."""
+    if len(samples) <= max_persons:
+        return samples
+    keep = np.sort(rng_for(seed, purpose + "_subset").choice(len(samples), max_persons, replace=False))
+    return [samples[k] for k in keep]
+
+
 def samples_from_frame(frame, boxes=None, enlarge: float = 0.2, box_jitter: float = 0.0,
                        rng: np.random.Generator | None = None, with_labels: bool = True,
                        persons=None) -> list[PersonSample]:

@@ -34,7 +34,7 @@ from pipeline.detect.track import match_boxes
 from pipeline.metrics import pose_report, triangulated_fraction
 from pipeline.pose.nets import MODALITIES, PoseModelConfig
 from pipeline.pose.predict import predict_many_views
-from pipeline.pose.samples import PersonSample, samples_from_frame
+from pipeline.pose.samples import PersonSample, samples_from_frame, seeded_subset
 from pipeline.pose.train import AugmentConfig, TrainConfig, fit_many, load_estimator
 from pipeline.pose.volume import CubeConfig
 from pipeline.threads import torch_threads
@@ -168,15 +168,7 @@ def dataset_samples(ds, max_persons: int, seed: int, box_jitter: float, enlarge:
                     samples.append(s)
     if not samples:
         raise DatasetError(f"{purpose}: the dataset holds no labelled persons")
-    return _seeded_subset(samples, max_persons, seed, purpose)
-
-
-def _seeded_subset(samples: list, max_persons: int, seed: int, purpose: str) -> list:
-    """At most `max_persons` of `samples`, drawn by (seed, purpose), in their original order."""
-    if len(samples) <= max_persons:
-        return samples
-    keep = np.sort(rng_for(seed, purpose + "_subset").choice(len(samples), max_persons, replace=False))
-    return [samples[k] for k in keep]
+    return seeded_subset(samples, max_persons, seed, purpose)
 
 
 def detected_samples(ds, detector, max_persons: int, seed: int, enlarge: float, max_dist: float,
@@ -213,7 +205,7 @@ def detected_samples(ds, detector, max_persons: int, seed: int, enlarge: float, 
         why = ("; the split holds no LiDAR point (a rig of camera-only nodes): the detector needs one, "
                "evaluate on ground-truth boxes instead (pose.detector_checkpoint: '')") if not num_points else ""
         raise DatasetError(f"{purpose}: the detector matched no labelled person in the test split{why}")
-    return _seeded_subset(samples, max_persons, seed, purpose), counts
+    return seeded_subset(samples, max_persons, seed, purpose), counts
 
 
 def training_samples(cfg: PoseStageConfig, ds=None) -> list[PersonSample]:

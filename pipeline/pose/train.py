@@ -58,8 +58,30 @@ class AugmentConfig:
             raise ValueError("no_camera + no_lidar: must be <= 1 (a sample never loses both)")
 
 
+class ScheduleSettings:
+    """The optimisation settings that supervised training (TrainConfig) and adaptation
+    (pipeline.adapt.loop.AdaptConfig) share, checked and scheduled once: a mixin over dataclasses
+    with epochs, batch_size, lr, lr_schedule and lr_min_factor (it adds no fields, so their key
+    order, and every config written from them, stays as it was)."""
+
+    def validate_schedule(self):
+        if self.epochs < 1:
+            raise ValueError(f"epochs: must be >= 1, got {self.epochs}")
+        if self.batch_size < 1:
+            raise ValueError(f"batch_size: must be >= 1, got {self.batch_size}")
+        if not self.lr > 0:
+            raise ValueError(f"lr: must be > 0, got {self.lr}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule: must be one of {list(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+        if not 0 <= self.lr_min_factor <= 1:
+            raise ValueError(f"lr_min_factor: must be in [0, 1], got {self.lr_min_factor}")
+
+    def lr_at(self, progress: float) -> float:
+        return scheduled_lr(self.lr, self.lr_schedule, self.lr_min_factor, progress)
+
+
 @dataclass
-class TrainConfig:
+class TrainConfig(ScheduleSettings):
     epochs: int = 4
     batch_size: int = 8
     lr: float = 1e-3
@@ -73,21 +95,9 @@ class TrainConfig:
         self.validate()
 
     def validate(self):
-        if self.epochs < 1:
-            raise ValueError(f"epochs: must be >= 1, got {self.epochs}")
-        if self.batch_size < 1:
-            raise ValueError(f"batch_size: must be >= 1, got {self.batch_size}")
-        if not self.lr > 0:
-            raise ValueError(f"lr: must be > 0, got {self.lr}")
+        self.validate_schedule()
         if self.num_workers < 0:
             raise ValueError(f"num_workers: must be >= 0, got {self.num_workers}")
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise ValueError(f"lr_schedule: must be one of {list(LR_SCHEDULES)}, got {self.lr_schedule!r}")
-        if not 0 <= self.lr_min_factor <= 1:
-            raise ValueError(f"lr_min_factor: must be in [0, 1], got {self.lr_min_factor}")
-
-    def lr_at(self, progress: float) -> float:
-        return scheduled_lr(self.lr, self.lr_schedule, self.lr_min_factor, progress)
 
 
 LR_SCHEDULES = ("constant", "cosine")

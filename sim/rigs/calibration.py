@@ -505,7 +505,9 @@ def export_opencv(cameras: list[Camera], lidars: dict | None = None) -> str:
     whose node has no LiDAR says `lidar: "none"`, a LiDAR-only node is an entry with `lidar_pose`
     alone, so import gives the rig back node for node. `lidars`: {node name: 4x4 pose}, or None
     (cameras only, each then imported with a LiDAR at lidar_offset)."""
-    camera_only = lidars is not None
+    # with the LiDAR poses given, a camera absent from them is a camera-only node; without them,
+    # nothing is said and import gives every camera a LiDAR at lidar_offset
+    lidar_poses_given = lidars is not None
     lidars = lidars or {}
     lines = ["%YAML:1.0", "---"]
     for cam in cameras:
@@ -517,7 +519,7 @@ def export_opencv(cameras: list[Camera], lidars: dict | None = None) -> str:
                   f"   T: {_cv_matrix(cam.t[:, None])}".replace("\n", "\n   ")]
         if cam.name in lidars:
             lines.append(f"   lidar_pose: {_cv_matrix(lidars[cam.name])}".replace("\n", "\n   "))
-        elif camera_only:
+        elif lidar_poses_given:
             lines.append('   lidar: "none"')
     names = {c.name for c in cameras}
     for lname, pose in lidars.items():
