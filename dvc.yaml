@@ -313,6 +313,7 @@ stages:
     cmd: python -m pipeline.report --params params.yaml --out reports --licampose-examples ""
     deps:
       - pipeline/report
+      - pipeline/adapt            # the report reads the adapt stage's config and its views evidence
       - pipeline/pose/infer.py
       - sim/preview.py
       - ${paths.metrics}/detect.json

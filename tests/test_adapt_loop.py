@@ -216,7 +216,7 @@ def test_a_target_seen_in_one_view_only_is_warned_about(pretrained, tmp_path, ca
 
 
 def test_a_target_with_few_views_per_joint_is_warned_about(pretrained, tmp_path, capsys):
-    """Under 3 views per detected joint the adaptation made the fused network worse on 5 of 6
+    """Under 3 views per detected joint the adaptation made the fused network worse on 6 of 8
     measured rigs (docs/adapt.md, "How many views"): the loop says how many views it has, from the
     2D detections alone; with 5 views it says nothing."""
     from pipeline.adapt.loop import FEW_VIEWS_PER_JOINT, views_per_joint

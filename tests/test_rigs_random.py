@@ -97,7 +97,9 @@ def test_every_shipped_rig_preset_validates_and_the_drawn_ones_are_one_rig_per_s
     for name in names:
         rig = load_config(compose_raw(f"rig={name}")).rig
         assert rig.nodes and rig.name == name, name
-    for name, seed in (("drawn7", 7), ("drawn12", 12), ("drawn21", 21), ("drawn24", 24)):
+    drawn_presets = [n for n in names if n.startswith("drawn")]
+    assert len(drawn_presets) >= 8
+    for name, seed in ((n, int(n[len("drawn"):])) for n in drawn_presets):
         a, b = (load_config(compose_raw(f"rig={name}", f"seed={s}")).rig for s in (0, 3000))
         assert [n.position for n in a.nodes] == [n.position for n in b.nodes] == [n.position for n in drawn(seed).nodes]
 

@@ -159,10 +159,15 @@ def two_views(sample: PersonSample) -> bool:
 
 
 # Below this many views per detected joint the adaptation mostly did not help (docs/adapt.md,
-# "How many views"): it made the fused network worse on 5 of the 6 target rigs measured under it
-# (+0.6 to +17.4 mm; mvor -1.9) and better on the 6 above it (-0.3 to -4.6 mm). With few views
-# the 2D term has little redundancy to average the 2D detections' errors out.
+# "How many views", sixteen target rigs): it made the fused network worse on 6 of the 8 rigs
+# measured under it (+0.6 to +17.4 mm; better on mvor and drawn33, -1.9 and -4.4, the two rigs where
+# direct transfer was worse than DLT) and better on 7 of the 8 at it or above (-0.3 to -4.6 mm;
+# drawn36 +1.2, where direct transfer was already at the supervised oracle). With few views the 2D
+# term has little redundancy to average the 2D detections' errors out. A tendency, not a rule:
+# FEW_VIEWS_EVIDENCE is what the warning and the report say of it.
 FEW_VIEWS_PER_JOINT = 3.0
+FEW_VIEWS_EVIDENCE = ("under 3 views per detected joint the adaptation made the fused network worse on 6 of the "
+                      "8 target rigs measured, at 3 or more better on 7 of the 8")
 
 
 def joint_view_counts(samples: Sequence[PersonSample]) -> np.ndarray:
@@ -199,9 +204,8 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
               "and adaptation may make the network worse", file=sys.stderr)
     elif (vpj := views_per_joint(samples)) < FEW_VIEWS_PER_JOINT:
         print(f"adapt: warning: a detected joint is seen in {vpj:.1f} views on average (under "
-              f"{FEW_VIEWS_PER_JOINT:g}); on such target rigs the adaptation made the fused network worse "
-              "on 5 of the 6 measured (docs/adapt.md, \"How many views\"): compare with direct transfer",
-              file=sys.stderr)
+              f"{FEW_VIEWS_PER_JOINT:g}): {FEW_VIEWS_EVIDENCE} (docs/adapt.md, \"How many views\"); "
+              "compare with direct transfer", file=sys.stderr)
     out_path = Path(out_path)
     base = load_checkpoint(pretrained)
     torch.manual_seed(cfg.seed)

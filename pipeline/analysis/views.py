@@ -8,9 +8,9 @@ DATA: simulated datasets, e.g. one sequence of a rig you consider, `python -m si
 seed=2000 frames=20 render=none out=/tmp/views/NAME`. Prints per dataset its rig, cameras,
 label-free persons, the mean views per detected joint (`views_per_joint`, the figure the adapt
 stage writes to adapt_log.json and warns on under pipeline.adapt.loop.FEW_VIEWS_PER_JOINT) and
-the shares of joints seen in two and in three or more views. Measured over twelve target rigs,
-the adaptation made the fused network better on the 6 at 3 views per joint or more and worse on
-5 of the 6 under it (docs/adapt.md, "How many views").
+the shares of joints seen in two and in three or more views. Measured over sixteen target rigs,
+under 3 views per joint the adaptation made the fused network worse on 6 of the 8, at 3 or more
+better on 7 of the 8 (docs/adapt.md, "How many views"; pipeline.adapt.loop.FEW_VIEWS_EVIDENCE).
 """
 from __future__ import annotations
 

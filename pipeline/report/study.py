@@ -216,11 +216,11 @@ def adapted_section(d: Document, inp: Inputs, adapt):
         d.add(Para("Fused model on the target rig, MPJPE ratios (issue 10's targets): " + "; ".join(ratios) + "."))
     vpj = cfg.get("views_per_joint")
     if isinstance(vpj, (int, float)) and not isinstance(vpj, bool):
+        from pipeline.adapt.loop import FEW_VIEWS_EVIDENCE   # the adapt loop's warning says the same
         d.add(Para(f"On the {tgt} target a detected joint of the test persons is seen in {vpj:.1f} views on "
-                   "average (label-free: their links to the 2D detections). Under 3 views per joint the "
-                   "adaptation made the fused network worse on 5 of the 6 target rigs measured, at 3 or more "
-                   "better on all 6 (docs/adapt.md, \"How many views\"; `python -m pipeline.analysis.views` "
-                   "counts it for a rig before adapting)."))
+                   f"average (label-free: their links to the 2D detections). {FEW_VIEWS_EVIDENCE[0].upper()}"
+                   f"{FEW_VIEWS_EVIDENCE[1:]} (docs/adapt.md, \"How many views\"; `python -m "
+                   "pipeline.analysis.views` counts it for a rig before adapting)."))
 
 
 def detection_section(d: Document, inp: Inputs, det):
