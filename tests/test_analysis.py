@@ -54,3 +54,34 @@ def test_views_command_names_a_path_that_is_not_a_dataset(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["--params", "params.yaml", str(tmp_path / "missing")])
     assert e.value.code != 0 and f"{tmp_path / 'missing'}: not a simulated dataset" in capsys.readouterr().err
+
+
+def test_views_command_simulates_and_counts_a_rig_by_name(tmp_path, capsys, monkeypatch):
+    """`--rig NAME` counts a rig before it is built: it simulates one sequence of the conf/rig
+    option (no images), counts as on a dataset folder, names the result by the rig, and leaves no
+    temporary folder; an unknown rig is one line naming --rig."""
+    import json
+    import tempfile
+
+    import pytest
+    import yaml
+
+    from pipeline.analysis.views import main
+
+    params = yaml.safe_load(open("params.yaml"))
+    params["pose"]["detector_checkpoint"] = ""          # the clustering baseline: no trained detector
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    out = tmp_path / "views.json"
+    main(["--params", str(tmp_path / "params.yaml"), "--rig", "pair", "--frames", "3", "--out", str(out)])
+    line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("--rig pair:")]
+    assert line and "rig pair, 2 cameras" in line[0]
+    r = json.loads(out.read_text())["--rig pair"]
+    assert r["rig"] == "pair" and r["persons"] > 0 and 1.0 < r["views_per_joint"] <= 2.0
+    assert not list(scratch.glob("views_*"))             # the simulated sequence is gone
+    with pytest.raises(SystemExit) as e:
+        main(["--params", str(tmp_path / "params.yaml"), "--rig", "no_such_rig"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code != 0 and len(err) == 1 and err[0].startswith("error: --rig no_such_rig:")

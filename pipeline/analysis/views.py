@@ -3,9 +3,12 @@ the detector's boxes linked to each view's unordered 2D detections exactly as th
 builds its samples (no label read), then, per detected joint, the number of views it is seen in.
 
     python -m pipeline.analysis.views --params params.yaml DATA [DATA ...] [--out FILE]
+    python -m pipeline.analysis.views --params params.yaml --rig NAME [--rig NAME ...]
 
 DATA: simulated datasets, e.g. one sequence of a rig you consider, `python -m sim rig=NAME
-seed=2000 frames=20 render=none out=/tmp/views/NAME`. Prints per dataset its rig, cameras,
+seed=2000 frames=20 render=none out=/tmp/views/NAME`; `--rig NAME` (a conf/rig option: a preset
+or your own rig file) simulates that sequence itself (`--seed`, `--frames`; no images, in a
+temporary folder removed afterwards), so a rig is counted before it is built. Prints per dataset its rig, cameras,
 label-free persons, the mean views per detected joint (`views_per_joint`, the figure the adapt
 stage writes to adapt_log.json and warns on under pipeline.adapt.loop.FEW_VIEWS_PER_JOINT) and
 the shares of joints seen in two and in three or more views. Measured over sixteen target rigs,
@@ -15,6 +18,7 @@ better on 7 of the 8 (docs/adapt.md, "How many views"; pipeline.adapt.loop.FEW_V
 from __future__ import annotations
 
 import argparse
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -30,6 +34,22 @@ def view_counts(samples) -> dict:
     return {"persons": len(samples), "views_per_joint": round(views_per_joint(samples), 2),
             "share_two_views": round(float((seen >= 2).mean()), 3) if len(seen) else 0.0,
             "share_three_views": round(float((seen >= 3).mean()), 3) if len(seen) else 0.0}
+
+
+def simulated_sequence(rig: str, out, seed: int = 2000, frames: int = 20) -> Path:
+    """One sequence of conf/rig option `rig` at `out` (render=none: the 2D detections come from
+    the labels, so no images are needed to count views); a bad rig name or key is one line."""
+    from sim.app import compose_config
+    from sim.generate import generate_dataset
+
+    try:
+        cfg = compose_config([f"rig={rig}", f"seed={seed}", f"frames={frames}", "render=none"])
+    except UserError:
+        raise
+    except Exception as e:                      # Hydra's composition errors (an unknown rig option)
+        text = " ".join(str(e).split()).split(" Config search path")[0]   # Hydra appends its search path
+        raise UserError(f"--rig {rig}: {text}") from None
+    return generate_dataset(cfg, out=Path(out))
 
 
 def run(params: str, paths) -> dict:
@@ -58,11 +78,23 @@ def run(params: str, paths) -> dict:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="python -m pipeline.analysis.views", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("data", nargs="+", help="simulated dataset directories")
+    ap.add_argument("data", nargs="*", help="simulated dataset directories")
+    ap.add_argument("--rig", action="append", default=[], metavar="NAME",
+                    help="a conf/rig option to simulate one sequence of and count (repeatable)")
+    ap.add_argument("--seed", type=int, default=2000, help="--rig: the sequence's seed (default 2000)")
+    ap.add_argument("--frames", type=int, default=20, help="--rig: the sequence's frames (default 20)")
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--out", default=None, help="also write the figures to this JSON file")
     a = ap.parse_args(argv)
-    result = run(a.params, a.data)
+    if not a.data and not a.rig:
+        ap.error("give simulated dataset directories or --rig NAME")
+    with tempfile.TemporaryDirectory(prefix="views_") as tmp:
+        paths = [*a.data, *(str(simulated_sequence(r, Path(tmp) / f"rig{k}", a.seed, a.frames))
+                            for k, r in enumerate(a.rig))]
+        counts = run(a.params, paths)
+    # a --rig sequence lived in the temporary folder: it is named by its rig, not that path
+    labels = [*a.data, *(f"--rig {r}" for r in a.rig)]
+    result = {label: counts[str(p)] for label, p in zip(labels, paths)}
     for path, r in result.items():
         cams = f"{r['cameras']} camera" + ("s" if r["cameras"] != 1 else "")
         print(f"{path}: rig {r['rig']}, {cams}, {r['persons']} persons, a detected joint in "
