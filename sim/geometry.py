@@ -63,7 +63,9 @@ def distort_normalized(xy, dist):
 
 
 def undistort_normalized(xy_d: np.ndarray, dist: np.ndarray, iterations: int = 20) -> np.ndarray:
-    """Invert `distort_normalized` by fixed-point iteration (as OpenCV's undistortPoints does).
+    """Invert `distort_normalized` by fixed-point iteration (as OpenCV's undistortPoints does),
+    then by Newton's method for the points where that did not converge (strong lenses towards
+    their corners); NaN for a point that no undistorted point maps to (beyond a lens fold).
     xy_d (..., N, 2); dist (5,), or (..., 5) with one set of coefficients per leading index (all
     the views of a person at once: xy_d (V, N, 2), dist (V, 5))."""
     xy_d = np.asarray(xy_d, dtype=np.float64)
@@ -73,10 +75,77 @@ def undistort_normalized(xy_d: np.ndarray, dist: np.ndarray, iterations: int = 2
     d = dist.reshape(-1)[:5] if dist.ndim <= 1 else dist
     x0, y0 = xy_d[..., 0], xy_d[..., 1]
     x, y = x0, y0
-    for _ in range(iterations):
+    with np.errstate(all="ignore"):           # a diverging point overflows; it is solved below
+        for _ in range(iterations):
+            xd, yd = _distort_xy(x, y, d)
+            x, y = x - (xd - x0), y - (yd - y0)
+    # The fixed-point iteration converges where the lens is gentle (every point of the study's
+    # rigs), but stalls or diverges towards the corners of strong lenses: the heterogeneous preset's
+    # wide angle (k1 -0.28) was 138 px off at its corners after 20 iterations, a pincushion lens
+    # (k1, k2 > 0) diverges. Those points, and only those, are solved again by Newton's method;
+    # a point the lens model maps nothing to (beyond the fold of a strong barrel) becomes NaN
+    # rather than a wrong ray.
+    with np.errstate(all="ignore"):
         xd, yd = _distort_xy(x, y, d)
-        x, y = x - (xd - x0), y - (yd - y0)
+        bad = ~((np.abs(xd - x0) <= UNDISTORT_TOL) & (np.abs(yd - y0) <= UNDISTORT_TOL))
+        bad &= np.isfinite(x0) & np.isfinite(y0)
+        if bad.any():
+            x, y = np.array(x, copy=True), np.array(y, copy=True)
+            dd = np.broadcast_to(d[..., None, :], x.shape + (5,))[bad]          # (M, 5)
+            xs, ys = _undistort_newton(x0[bad][:, None], y0[bad][:, None], dd)
+            x[bad], y[bad] = xs[:, 0], ys[:, 0]
     return np.stack([x, y], axis=-1)
+
+
+UNDISTORT_TOL = 1e-10      # normalised image units (1e-7 px at a 1000 px focal length)
+
+
+def _undistort_newton(x0, y0, d, iterations: int = 60):
+    """Solve distort(x, y) = (x0, y0) for points x0, y0 (M, 1) with their coefficients d (M, 5)
+    (_distort_xy's layout: one point per row) by damped Newton steps from the distorted point;
+    NaN where no solution is found."""
+    k1, k2, p1, p2, k3 = (d[:, i, None] for i in range(5))
+    x, y = x0.copy(), y0.copy()
+
+    def residual(x, y):
+        xd, yd = _distort_xy(x, y, d)
+        return xd - x0, yd - y0
+
+    def jacobian(x, y):
+        """d(xd, yd) / d(x, y) of _distort_xy: (d xd/dx, d xd/dy = d yd/dx, d yd/dy)."""
+        r2 = x * x + y * y
+        radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)                 # d radial / d r2
+        return (radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x,
+                2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y,
+                radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x)
+
+    ex, ey = residual(x, y)
+    for _ in range(iterations):
+        # a point stops where it has converged, so its result does not depend on the others
+        active = ~((np.abs(ex) <= UNDISTORT_TOL) & (np.abs(ey) <= UNDISTORT_TOL))
+        if not active.any():
+            break
+        a, b, c = jacobian(x, y)
+        det = a * c - b * b
+        sx, sy = (c * ex - b * ey) / det, (a * ey - b * ex) / det
+        step = np.where(active, 1.0, 0.0)
+        for _ in range(8):                        # halve a step that does not reduce the residual
+            nx, ny = x - step * sx, y - step * sy
+            fx, fy = residual(nx, ny)
+            worse = active & ~(np.hypot(fx, fy) < np.hypot(ex, ey))
+            if not worse.any():
+                break
+            step = np.where(worse, step / 2, step)
+        keep = active & np.isfinite(nx) & np.isfinite(ny)
+        x, y = np.where(keep, nx, x), np.where(keep, ny, y)
+        ex, ey = np.where(keep, fx, ex), np.where(keep, fy, ey)
+    ok = (np.abs(ex) <= UNDISTORT_TOL) & (np.abs(ey) <= UNDISTORT_TOL)
+    # the lens's own branch only: a root on the far side of the centre, or where the model has
+    # folded back (Jacobian not positive), solves the polynomial but is not where the ray came from
+    a, b, c = jacobian(x, y)
+    ok &= (x * x0 + y * y0 > 0) & (a * c - b * b > 0)
+    return np.where(ok, x, np.nan), np.where(ok, y, np.nan)
 
 
 def project_batched(X, K, R, t, dist=None, min_depth: float = 1e-6):

@@ -162,11 +162,14 @@ class _DistortionRemap:
         uu, vv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
         xd = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1]], -1)
         xu = undistort_normalized(xd.reshape(-1, 2), cam.dist)
+        # a pixel beyond the lens model's fold has no ray (NaN): it looks up nothing (left empty)
+        ray = np.isfinite(xu).all(-1)
+        xu = np.where(ray[:, None], xu, 1e6)
         up = K[0, 0] * xu[:, 0] + K[0, 2]
         vp = K[1, 1] * xu[:, 1] + K[1, 2]
         # enlarge the canvas to contain every looked-up pixel (bounded to 2x per side)
-        ox = int(min(W, max(0.0, math.ceil(max(-up.min(), up.max() - (W - 1)))) + 1))
-        oy = int(min(H, max(0.0, math.ceil(max(-vp.min(), vp.max() - (H - 1)))) + 1))
+        ox = int(min(W, max(0.0, math.ceil(max(-up[ray].min(initial=0.0), up[ray].max(initial=0.0) - (W - 1)))) + 1))
+        oy = int(min(H, max(0.0, math.ceil(max(-vp[ray].min(initial=0.0), vp[ray].max(initial=0.0) - (H - 1)))) + 1))
         self.canvas = Camera(K=np.array([[K[0, 0], 0, K[0, 2] + ox], [0, K[1, 1], K[1, 2] + oy],
                                          [0, 0, 1]]), R=cam.R, t=cam.t, width=W + 2 * ox,
                              height=H + 2 * oy, name=cam.name)

@@ -171,3 +171,41 @@ def test_box_frame_round_trip_numpy_and_torch():
     t_local = to_box_frame(tp, ty, tc)
     np.testing.assert_allclose(t_local.numpy(), to_box_frame(pts, yaw, centre), atol=1e-12)
     np.testing.assert_allclose(from_box_frame(t_local, ty, tc).numpy(), pts, atol=1e-12)
+
+
+def test_undistortion_inverts_strong_lenses_to_the_image_corners():
+    """The fixed-point inverse stalled or diverged towards the corners of strong lenses (the
+    heterogeneous preset's wide angle was 138 px off at its corners, a pincushion lens diverged):
+    every pixel of such cameras now maps back onto its distorted position, per view as well, and
+    a point's result does not depend on the other points undistorted with it."""
+    from sim.geometry import _distort_xy
+
+    lenses = np.array([[-0.28, 0.07, 0.0005, -0.0003, 0.0],     # heterogeneous node1, fx 520, 1280x960
+                       [0.085, 0.056, 0.0, -0.001, 0.0],        # pincushion (a drawn random rig's)
+                       [-0.1, 0.02, 0.0, 0.0, 0.0]])            # gentle: the fixed point suffices
+    fx, cx, cy = 520.0, 639.5, 479.5
+    uu, vv = np.meshgrid(np.linspace(0, 1279, 41), np.linspace(0, 959, 31))
+    xd = np.stack([(uu - cx) / fx, (vv - cy) / fx], -1).reshape(-1, 2)      # corners at r 1.54
+    views = np.broadcast_to(xd, (3,) + xd.shape)
+    xu = undistort_normalized(views, lenses)
+    assert np.isfinite(xu).all()
+    a, b = _distort_xy(xu[..., 0], xu[..., 1], lenses)
+    assert np.abs(np.stack([a, b], -1) - views).max() * fx < 1e-6             # pixels
+    for v in range(3):                                     # one lens at a time, and point by point
+        np.testing.assert_array_equal(undistort_normalized(xd, lenses[v]), xu[v])
+    np.testing.assert_array_equal(undistort_normalized(xd[-1:], lenses[0])[0], xu[0, -1])
+    # the wide lens's corners lie far outside (barrel: r_u > r_d), not where the old iterate stalled
+    assert np.hypot(*xu[0, -1]) > 1.8
+
+
+def test_undistortion_is_nan_where_the_lens_model_maps_nothing():
+    """k1 = -0.4 alone folds at r = 0.91 (r_d at most 0.61): a distorted point beyond that has no
+    ray in the model, so it is NaN (a missing detection for DLT), not a wrong ray; points inside
+    stay exact."""
+    from sim.geometry import _distort_xy
+
+    d = np.array([-0.4, 0.0, 0.0, 0.0, 0.0])
+    xu = undistort_normalized(np.array([[0.3, 0.0], [0.7, 0.0]]), d)
+    assert np.isfinite(xu[0]).all() and np.isnan(xu[1]).all()
+    a, _ = _distort_xy(xu[:1, 0], xu[:1, 1], d)
+    assert abs(a[0] - 0.3) < 1e-10
