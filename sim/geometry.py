@@ -12,6 +12,7 @@ same code runs inside the network (differentiably, on GPU) and in the simulator.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -95,6 +96,18 @@ def undistort_normalized(xy_d: np.ndarray, dist: np.ndarray, iterations: int = 2
             xs, ys = _undistort_newton(x0[bad][:, None], y0[bad][:, None], dd)
             x[bad], y[bad] = xs[:, 0], ys[:, 0]
     return np.stack([x, y], axis=-1)
+
+
+def lens_fold_radius(dist) -> float:
+    """The undistorted normalised radius at which the radial lens model r (1 + k1 r^2 + k2 r^4 +
+    k3 r^6) stops increasing (inf when it never does, up to r = 10, i.e. 84 deg off-axis): beyond
+    it the model folds back, so undistortion has no answer there and a point further off-axis
+    projects, by the polynomial, towards the centre again."""
+    k1, k2, _, _, k3 = (float(v) for v in np.asarray(dist, np.float64).reshape(-1)[:5])
+    s = np.linspace(0.0, 100.0, 200001)                       # r^2, steps of 5e-4
+    slope = 1 + 3 * k1 * s + 5 * k2 * s * s + 7 * k3 * s ** 3  # d r_d / d r
+    bad = np.flatnonzero(slope <= 0)
+    return float(np.sqrt(s[bad[0]])) if len(bad) else math.inf
 
 
 UNDISTORT_TOL = 1e-10      # normalised image units (1e-7 px at a 1000 px focal length)

@@ -294,3 +294,31 @@ def test_one_licampose_reader_serves_the_rig_importer_and_the_pipeline_importer(
         path.write_text(json.dumps(cal).replace("Infinity", "1e999"))
         with pytest.raises(CalibrationError, match=r"calibration.json: 0\.height: must be a whole number of pixels"):
             read_licampose(path)
+
+
+def test_import_says_where_a_strong_lens_model_folds_back(tmp_path, capsys):
+    """A calibration is fitted on its image, so a strong lens model can fold back just beyond it
+    (the real BasketBall lens at 63 deg off-axis, its image reaching 47) or even inside it: import
+    says so for each such camera, with the angle, and nothing for a pinhole or a gentle lens."""
+    import dataclasses
+
+    from sim.geometry import Camera, lens_fold_radius
+    from sim.rigs.__main__ import main
+
+    def cam(name, x, dist):
+        c = Camera.look_at([x, -8.0, 2.5], [0.0, 0.0, 1.0], 640, 480, fx=500.0, name=name)
+        return dataclasses.replace(c, dist=np.asarray(dist, np.float64))
+
+    cams = [cam("inside", -3.0, [-0.4, 0.0, 0.0, 0.0, 0.0]),          # folds at 42 deg, image reaches 39+
+            cam("beyond", 0.0, [-0.1, 0.094, 0.0, 0.0, -0.017]),      # the BasketBall lens: 63 deg
+            cam("gentle", 3.0, [-0.05, 0.01, 0.0, 0.0, 0.0]),         # never folds within 84 deg
+            cam("pinhole", 5.0, [0.0] * 5)]
+    assert abs(np.degrees(np.arctan(lens_fold_radius(cams[1].dist))) - 63) < 0.5
+    assert lens_fold_radius(cams[2].dist) == np.inf
+    (tmp_path / "c.yaml").write_text(export_opencv(cams))
+    main(["import", str(tmp_path / "c.yaml"), "--format", "opencv", "--bounds", "-4", "4", "-3", "3",
+          "--out", str(tmp_path / "rig" / "lens.yaml")])
+    warnings = [l for l in capsys.readouterr().err.splitlines() if l.startswith("import: warning:")]
+    assert len(warnings) == 2 and (tmp_path / "rig" / "lens.yaml").is_file()
+    assert "camera inside:" in warnings[0] and "42 deg off-axis, inside the image" in warnings[0]
+    assert "camera beyond:" in warnings[1] and "63 deg off-axis (the image reaches" in warnings[1]

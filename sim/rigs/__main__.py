@@ -61,12 +61,14 @@ def _export(args) -> None:
 
 
 def _import(args) -> None:
-    from sim.rigs.calibration import import_rig, write_rig_yaml
+    from sim.rigs.calibration import import_rig, lens_warnings, write_rig_yaml
 
     rig, header = import_rig(args.file, args.format, name=args.name, floor_z=args.floor_z,
                              bounds=args.bounds, lidar=args.lidar, lidar_offset=args.lidar_offset,
                              num_people=args.num_people, image_size=args.image_size)
     out = write_rig_yaml(rig, header, args.out)
+    for line in lens_warnings(rig):
+        print(f"import: warning: {line}", file=sys.stderr)
     print(f"wrote {out} ({len(rig['nodes'])} nodes, bounds {rig['bounds']}); "
           f"simulate it with: python -m sim rig={out.stem}" if out.parent.name == "rig" else f"wrote {out}")
 

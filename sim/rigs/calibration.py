@@ -480,6 +480,35 @@ def validate_rig(rig: dict, where: str) -> None:
         raise CalibrationError(f"{where}: {e}") from None
 
 
+def lens_warnings(rig: dict) -> list[str]:
+    """One line per camera whose lens model folds back (sim.geometry.lens_fold_radius) within
+    84 deg off-axis: inside the image (those pixels have no ray; the renderer leaves them empty),
+    or outside it (a point further off-axis than the fold projects into the image by the
+    polynomial). A calibration is fitted on the image only, so a strong lens often folds just
+    beyond it: the simulator takes the model as it is, so the user is told where it stops."""
+    from sim.config import RigConfig, build_dataclass
+    from sim.geometry import lens_fold_radius, undistort_normalized
+    from sim.rigs import build_cameras
+
+    lines = []
+    for cam in build_cameras(build_dataclass(RigConfig, rig, "rig")):
+        if not np.any(cam.dist) or not math.isfinite(fold := lens_fold_radius(cam.dist)):
+            continue
+        K = cam.K
+        corners = np.array([[(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1]]
+                            for u in (0, cam.width - 1) for v in (0, cam.height - 1)])
+        reach = np.hypot(*undistort_normalized(corners, cam.dist).T)     # NaN: beyond the fold
+        fold_deg = math.degrees(math.atan(fold))
+        if not np.isfinite(reach).all() or reach.max() >= fold:
+            lines.append(f"camera {cam.name}: its lens model folds back at {fold_deg:.0f} deg off-axis, inside "
+                         "the image: the pixels beyond have no ray (rendered empty)")
+        else:
+            lines.append(f"camera {cam.name}: its lens model folds back at {fold_deg:.0f} deg off-axis (the image "
+                         f"reaches {math.degrees(math.atan(reach.max())):.0f} deg): a point further off-axis can "
+                         "project into the image by the polynomial; keep persons inside the field of view")
+    return lines
+
+
 def write_rig_yaml(rig: dict, header: str, out) -> Path:
     import yaml
 
