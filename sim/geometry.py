@@ -98,15 +98,20 @@ def undistort_normalized(xy_d: np.ndarray, dist: np.ndarray, iterations: int = 2
     return np.stack([x, y], axis=-1)
 
 
-def lens_fold_radius(dist) -> float:
-    """The undistorted normalised radius at which the radial lens model r (1 + k1 r^2 + k2 r^4 +
-    k3 r^6) stops increasing (inf when it never does, up to r = 10, i.e. 84 deg off-axis): beyond
-    it the model folds back, so undistortion has no answer there and a point further off-axis
-    projects, by the polynomial, towards the centre again."""
+def radial_slope(dist, r2):
+    """d r_d / d r of the radial lens model r_d = r (1 + k1 r^2 + k2 r^4 + k3 r^6) at undistorted
+    squared radii r2 (array): where it is not positive the model has folded back."""
     k1, k2, _, _, k3 = (float(v) for v in np.asarray(dist, np.float64).reshape(-1)[:5])
+    return 1 + 3 * k1 * r2 + 5 * k2 * r2 * r2 + 7 * k3 * r2 ** 3
+
+
+def lens_fold_radius(dist) -> float:
+    """The undistorted normalised radius at which the radial lens model stops increasing
+    (radial_slope; inf when it never does, up to r = 10, i.e. 84 deg off-axis): beyond it the
+    model folds back, so undistortion has no answer there and a point further off-axis projects,
+    by the polynomial, towards the centre again."""
     s = np.linspace(0.0, 100.0, 200001)                       # r^2, steps of 5e-4
-    slope = 1 + 3 * k1 * s + 5 * k2 * s * s + 7 * k3 * s ** 3  # d r_d / d r
-    bad = np.flatnonzero(slope <= 0)
+    bad = np.flatnonzero(radial_slope(dist, s) <= 0)
     return float(np.sqrt(s[bad[0]])) if len(bad) else math.inf
 
 

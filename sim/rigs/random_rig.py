@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from sim.geometry import radial_slope
 from sim.rng import rng_for
 
 
@@ -43,8 +44,7 @@ def lens_is_monotonic(dist, width: int, height: int, fx: float, fy: float, cx: f
     corner = max(math.hypot((u - cx) / fx, (v - cy) / fy) for u in (0, width - 1) for v in (0, height - 1))
     r = np.linspace(0.0, 4.0, 4001)
     f = r * (1 + k1 * r ** 2 + k2 * r ** 4)
-    slope = 1 + 3 * k1 * r ** 2 + 5 * k2 * r ** 4
-    bad = np.flatnonzero(slope <= 0.2)
+    bad = np.flatnonzero(radial_slope(dist, r * r) <= 0.2)     # (k3 = 0 for a drawn lens)
     reach = f[bad[0]] if len(bad) else f[-1]
     # tangential terms move points by ~2 |p| r^2: a margin for them
     return reach > corner * 1.05 + 2 * (abs(dist[2]) + abs(dist[3])) * corner ** 2
