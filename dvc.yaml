@@ -54,6 +54,13 @@ stages:
   detect_train:
     cmd: python -m pipeline.detect.stage train --params params.yaml --train ${paths.sim}/train ${paths.sim}/train_01 ${paths.sim}/train_02 ${paths.sim}/train_03 ${paths.sim}/train_04 --out ${paths.detect}
     deps:
+      - sim                       # the pipeline runs the simulator's geometry, dataset reader, configs
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/detect
       - ${paths.sim}/train
       - ${paths.sim}/train_01
@@ -68,6 +75,13 @@ stages:
   detect_eval:
     cmd: python -m pipeline.detect.stage eval --params params.yaml --test ${paths.sim}/test --checkpoint ${paths.detect}/pointpillars.pt --metrics ${paths.metrics}/detect.json --pr ${paths.metrics}/detect_pr.csv
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/detect
       - ${paths.sim}/test
       - ${paths.detect}/pointpillars.pt
@@ -86,6 +100,15 @@ stages:
   pretrain:
     cmd: python -m pipeline.pose.stage pretrain --params params.yaml
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/metrics.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/pose
       - pipeline/baselines
       - pipeline/crops.py
@@ -122,6 +145,13 @@ stages:
   evaluate:
     cmd: python -m pipeline.pose.stage evaluate --params params.yaml
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/pose
       - pipeline/baselines
       - pipeline/metrics.py
@@ -167,6 +197,15 @@ stages:
   pretrain_panoptic:
     cmd: python -m pipeline.pose.stage pretrain --params params.yaml --run panoptic
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/metrics.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/pose
       - pipeline/baselines
       - pipeline/crops.py
@@ -203,6 +242,13 @@ stages:
   evaluate_panoptic:
     cmd: python -m pipeline.pose.stage evaluate --params params.yaml --run panoptic
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/pose
       - pipeline/baselines
       - pipeline/metrics.py
@@ -249,6 +295,15 @@ stages:
   adapt:
     cmd: python -m pipeline.adapt.stage adapt --params params.yaml
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/metrics.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/adapt
       - pipeline/pose
       - pipeline/baselines
@@ -267,6 +322,14 @@ stages:
   evaluate_target:
     cmd: python -m pipeline.adapt.stage evaluate --params params.yaml
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/adapt
       - pipeline/pose
       - pipeline/baselines
@@ -312,10 +375,11 @@ stages:
     # are licensed and stay outside the repository; docs/report.md says how to draw it locally)
     cmd: python -m pipeline.report --params params.yaml --out reports --licampose-examples ""
     deps:
+      - sim
+      - pipeline/__init__.py
       - pipeline/report
       - pipeline/adapt            # the report reads the adapt stage's config and its views evidence
       - pipeline/pose/infer.py
-      - sim/preview.py
       - ${paths.metrics}/detect.json
       - ${paths.metrics}/detect_pr.csv
       - ${paths.metrics}/pose.json

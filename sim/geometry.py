@@ -33,15 +33,16 @@ def _is_torch(x) -> bool:
     return type(x).__module__.startswith("torch")
 
 
-def _distort_xy(x, y, dist):
+def _distort_xy(x, y, dist, r2=None):
     """The OpenCV radial-tangential model on normalised coordinates x, y (any matching shapes);
     dist (..., 5) whose leading dims broadcast against x's leading dims (trailing axis of x is
-    the point axis)."""
+    the point axis); r2 = x^2 + y^2 when the caller has it already."""
     k1, k2, p1, p2, k3 = (dist[..., i, None] for i in range(5))
     # Horner form and shared products: the same polynomial in fewer passes over the points (this
     # runs on every node of every cube in every view during training)
     x2, y2, xy = x * x, y * y, x * y
-    r2 = x2 + y2
+    if r2 is None:
+        r2 = x2 + y2
     radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
     xd = x * radial + (2 * p1) * xy + p2 * (r2 + 2 * x2)
     yd = y * radial + p1 * (r2 + 2 * y2) + (2 * p2) * xy
@@ -105,14 +106,48 @@ def radial_slope(dist, r2):
     return 1 + 3 * k1 * r2 + 5 * k2 * r2 * r2 + 7 * k3 * r2 ** 3
 
 
+def lens_fold_r2(dist):
+    """Per camera (dist (..., 5), NumPy or torch): the undistorted squared normalised radius s at
+    which the radial lens model first stops increasing, i.e. the smallest positive root of its
+    slope p(s) = 1 + 3 k1 s + 5 k2 s^2 + 7 k3 s^3 (radial_slope in s = r^2); inf where p has none.
+    Computed as the largest positive real root u = 1 / s of the monic u^3 + 3 k1 u^2 + 5 k2 u + 7 k3
+    (an eigenvalue of its companion matrix: one batched call, and no special case for k3 = 0)."""
+    if _is_torch(dist):
+        import torch
+
+        xp, d = torch, dist.detach().to(torch.float64)       # on its device: no synchronisation
+    else:
+        xp, d = np, np.asarray(dist, np.float64)
+    k1, k2, k3 = d[..., 0], d[..., 1], d[..., 4]
+    one, zero = xp.ones_like(k1), xp.zeros_like(k1)
+    companion = xp.stack([xp.stack([-3 * k1, -5 * k2, -7 * k3], -1),
+                          xp.stack([one, zero, zero], -1),
+                          xp.stack([zero, one, zero], -1)], -2)
+    u = xp.linalg.eigvals(companion)
+    real = xp.abs(u.imag) <= 1e-9 * xp.maximum(xp.ones_like(u.real), xp.abs(u.real))
+    u_max = xp.where(real & (u.real > 0), u.real, xp.zeros_like(u.real)).max(-1)
+    u_max = u_max.values if xp is not np else u_max
+    s = xp.where(u_max > 0, 1.0 / xp.where(u_max > 0, u_max, xp.ones_like(u_max)),
+                 xp.full_like(u_max, math.inf))
+    return s.to(dist.dtype) if xp is not np else s
+
+
+def on_lens_branch(r2, dist):
+    """Whether points at undistorted squared normalised radii r2 (..., N) lie on the radial lens
+    model's first, increasing stretch (before lens_fold_r2): the only points a real lens images
+    there. Beyond its fold the polynomial maps a point further off-axis back towards the centre,
+    so projecting it would put it at a wrong pixel, possibly inside the image. dist (..., 5) whose
+    leading dims broadcast against r2's; NumPy or torch (no gradient)."""
+    return r2 < lens_fold_r2(dist)[..., None]
+
+
 def lens_fold_radius(dist) -> float:
     """The undistorted normalised radius at which the radial lens model stops increasing
-    (radial_slope; inf when it never does, up to r = 10, i.e. 84 deg off-axis): beyond it the
-    model folds back, so undistortion has no answer there and a point further off-axis projects,
-    by the polynomial, towards the centre again."""
-    s = np.linspace(0.0, 100.0, 200001)                       # r^2, steps of 5e-4
-    bad = np.flatnonzero(radial_slope(dist, s) <= 0)
-    return float(np.sqrt(s[bad[0]])) if len(bad) else math.inf
+    (sqrt of lens_fold_r2; inf when it never does, up to r = 10, i.e. 84 deg off-axis): beyond it
+    the model folds back, so undistortion has no answer there and a point further off-axis
+    projects, by the polynomial, towards the centre again."""
+    s = float(lens_fold_r2(np.asarray(dist, np.float64).reshape(-1)[:5]))
+    return math.sqrt(s) if s <= 100.0 else math.inf
 
 
 UNDISTORT_TOL = 1e-10      # normalised image units (1e-7 px at a 1000 px focal length)
@@ -172,8 +207,8 @@ def project_batched(X, K, R, t, dist=None, min_depth: float = 1e-6):
     X (..., N, 3) world points; K (..., 3, 3), R (..., 3, 3), t (..., 3) and dist (..., 5) or None
     are camera parameters whose leading dims `...` broadcast against X's leading dims: e.g. X
     (B, 1, N, 3) with K (B, V, 3, 3) projects every person's points into every view. Returns
-    uv (..., N, 2) pixels and depth (..., N); points at or behind the camera (depth <= min_depth)
-    get uv = NaN. Camera parameters follow X's type, dtype and device.
+    uv (..., N, 2) pixels and depth (..., N); points at or behind the camera (depth <= min_depth),
+    or beyond the lens model's fold (on_lens_branch), get uv = NaN. Camera parameters follow X's type, dtype and device.
     """
     u, v, depth, safe = project_uv(X, K, R, t, dist, min_depth)
     uv = _stack2(u, v)
@@ -188,8 +223,10 @@ def project_batched(X, K, R, t, dist=None, min_depth: float = 1e-6):
 
 def project_uv(X, K, R, t, dist=None, min_depth: float = 1e-6):
     """`project_batched` without the final stacking: (u (..., N), v (..., N), depth (..., N),
-    safe (..., N) = depth > min_depth). u, v are finite but meaningless where not safe (callers
-    mask them); for hot paths that use u and v apart."""
+    safe (..., N)). A point is safe in front of the camera (depth > min_depth) and, with a lens
+    model, on its first branch (on_lens_branch: not beyond the radius where the polynomial folds
+    back). u, v are finite but meaningless where not safe (callers mask them); for hot paths that
+    use u and v apart."""
     K, R, t = _like(K, X), _like(R, X), _like(t, X)
     Xc = X @ R.swapaxes(-1, -2) + t[..., None, :]
     depth = Xc[..., 2]
@@ -202,7 +239,10 @@ def project_uv(X, K, R, t, dist=None, min_depth: float = 1e-6):
         denom = np.where(safe, depth, 1.0)
     x, y = Xc[..., 0] / denom, Xc[..., 1] / denom
     if dist is not None:
-        x, y = _distort_xy(x, y, _like(dist, X))
+        d = _like(dist, X)
+        r2 = x * x + y * y
+        safe = safe & on_lens_branch(r2.detach() if _is_torch(r2) else r2, d)
+        x, y = _distort_xy(x, y, d, r2)
     u = K[..., 0, 0, None] * x + K[..., 0, 1, None] * y + K[..., 0, 2, None]
     v = K[..., 1, 1, None] * y + K[..., 1, 2, None]
     return u, v, depth, safe
@@ -211,8 +251,8 @@ def project_uv(X, K, R, t, dist=None, min_depth: float = 1e-6):
 def project_points(X, K, R, t, dist=None, min_depth: float = 1e-6):
     """Project world points X (..., 3) through one camera to pixels. Returns (uv (..., 2), depth (...)).
 
-    A thin wrapper of `project_batched` (the one formula). Points at or behind the camera get
-    uv = NaN so callers cannot mistake them for image points. NumPy arrays and torch tensors alike.
+    A thin wrapper of `project_batched` (the one formula). Points at or behind the camera, or
+    beyond the lens model's fold, get uv = NaN so callers cannot mistake them for image points. NumPy arrays and torch tensors alike.
     """
     shape = tuple(X.shape[:-1])
     flat = X.reshape(-1, 3)
@@ -328,7 +368,8 @@ class Camera:
 
     # --- projection -----------------------------------------------------------------------------
     def project(self, X, distort: bool = True):
-        """World points (..., 3) -> (pixels (..., 2), depth (...)). NaN pixels behind the camera."""
+        """World points (..., 3) -> (pixels (..., 2), depth (...)). NaN pixels behind the camera
+        or beyond the lens model's fold."""
         return project_points(X, self.K, self.R, self.t, self.dist if distort else None)
 
     def in_image(self, uv, margin: float = 0.0):
@@ -522,7 +563,7 @@ class CameraTensors:
 
     def project(self, X, distort: bool = True):
         """X (B, N, 3) (the same points for every view) or (B, V, N, 3) world points ->
-        uv (B, V, N, 2) pixels (NaN behind the camera), depth (B, V, N). Differentiable."""
+        uv (B, V, N, 2) pixels (NaN behind the camera or beyond the lens fold), depth (B, V, N). Differentiable."""
         if X.dim() == 3:
             X = X[:, None]
         return project_batched(X, self.K, self.R, self.t, self.dist if distort else None)

@@ -209,3 +209,53 @@ def test_undistortion_is_nan_where_the_lens_model_maps_nothing():
     assert np.isfinite(xu[0]).all() and np.isnan(xu[1]).all()
     a, _ = _distort_xy(xu[:1, 0], xu[:1, 1], d)
     assert abs(a[0] - 0.3) < 1e-10
+
+
+def test_projection_is_nan_beyond_the_lens_fold():
+    """k1 = -0.4 folds at r = 0.91: a point at r = 1.3 (52 deg off-axis) would by the polynomial
+    land at r_d = 0.42, well inside the image, though no real lens images it there. It projects to
+    NaN (not visible), in NumPy, in torch and batched alike; points on the branch are unchanged."""
+    from sim.geometry import CameraTensors, stack_cameras
+
+    cam = Camera(K=np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]]), R=np.eye(3), t=np.zeros(3),
+                 dist=np.array([-0.4, 0.0, 0.0, 0.0, 0.0]), width=640, height=480)
+    X = np.array([[0.5, 0.0, 1.0], [1.3, 0.0, 1.0], [0.0, 0.85, 1.0], [0.0, 0.95, 1.0]])
+    uv, depth = cam.project(X)
+    r2 = np.array([0.25, 0.7225])
+    expect = 320 + 500 * 0.5 * (1 - 0.4 * 0.25), 240 + 500 * 0.85 * (1 - 0.4 * 0.7225)
+    np.testing.assert_allclose([uv[0, 0], uv[2, 1]], expect, atol=1e-9)
+    assert np.isnan(uv[[1, 3]]).all() and np.isfinite(uv[[0, 2]]).all()
+    assert np.all(depth == 1.0)                                     # depth stays a depth
+    np.testing.assert_array_equal(np.isnan(cam.project(torch.tensor(X))[0].numpy()), np.isnan(uv))
+    # batched, with a second, gentle camera in which every point is visible
+    gentle = Camera(K=cam.K, R=cam.R, t=cam.t, dist=np.array([-0.05, 0, 0, 0, 0.0]), width=640, height=480)
+    cams = stack_cameras([[cam, gentle]], dtype=torch.float64)
+    Xt = torch.tensor(X)[None].requires_grad_(True)
+    uvb, _ = cams.project(Xt)
+    assert torch.isnan(uvb[0, 0, [1, 3]]).all() and torch.isfinite(uvb[0, 1]).all()
+    np.testing.assert_allclose(uvb[0, 0, [0, 2]].detach().numpy(), uv[[0, 2]], atol=1e-9)
+    uvb[torch.isfinite(uvb)].sum().backward()
+    assert torch.isfinite(Xt.grad).all()
+
+
+def test_lens_branch_is_the_first_increasing_stretch_of_the_radial_model():
+    """on_lens_branch(s) must mean radial_slope > 0 on all of [0, s], also for lenses whose slope
+    turns positive again further out (k3 > 0): a point beyond such a second turn is still beyond
+    the fold. Checked against a dense scan on 2,000 random lenses, in NumPy and torch."""
+    from sim.geometry import on_lens_branch, radial_slope
+
+    rng = np.random.default_rng(7)
+    s = np.linspace(0.0, 20.0, 4001)
+    lenses = np.c_[rng.normal(0, 0.6, 2000), rng.normal(0, 0.4, 2000), np.zeros((2000, 2)),
+                   rng.normal(0, 0.1, 2000) * (rng.random(2000) < 0.5)]
+    got = on_lens_branch(np.broadcast_to(s, (2000, len(s))), lenses)
+    slopes = np.stack([radial_slope(d, s) for d in lenses])
+    want = np.logical_and.accumulate(slopes > 0, axis=1)
+    # the scan's grid cannot resolve a slope that dips below 0 between two of its points
+    disagree = got != want
+    assert disagree.sum() <= 5, disagree.sum()
+    assert (got & ~want).sum() <= 5                      # the guard only errs between grid points
+    regained = (~want) & (slopes > 0)                    # beyond a fold, slope positive again
+    assert regained.any() and not got[regained].any()
+    gt = on_lens_branch(torch.tensor(np.broadcast_to(s, (2000, len(s))).copy()), torch.tensor(lenses))
+    np.testing.assert_array_equal(gt.numpy(), got)

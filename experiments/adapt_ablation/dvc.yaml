@@ -9,6 +9,15 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.adapt.ablation --params params.yaml
     deps:
+      - sim                       # the pipeline runs the simulator's geometry, dataset reader, configs
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/metrics.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/adapt
       - pipeline/pose
       - pipeline/baselines

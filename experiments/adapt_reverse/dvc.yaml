@@ -13,6 +13,15 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.pose.stage pretrain --params params.yaml --run panoptic_scratch
     deps:
+      - sim                       # the pipeline runs the simulator's geometry, dataset reader, configs
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/metrics.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/pose
       - pipeline/baselines
       - pipeline/crops.py
@@ -29,6 +38,15 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.adapt.stage adapt --params params.yaml --run adapt_to_basketball
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/metrics.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/adapt
       - pipeline/pose
       - pipeline/baselines
@@ -49,6 +67,14 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.adapt.stage evaluate --params params.yaml --run adapt_to_basketball
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/adapt
       - pipeline/pose
       - pipeline/baselines

@@ -35,6 +35,13 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.detect.rigs --params params.yaml --data-root ${paths.sim_detect_rigs} --checkpoint ${paths.detect}/pointpillars.pt --out ${paths.metrics}/detect_rigs.json
     deps:
+      - sim                       # the pipeline runs the simulator's geometry, dataset reader, configs
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/detect
       - ${paths.sim_detect_rigs}
       - ${paths.detect}/pointpillars.pt
@@ -92,6 +99,13 @@ stages:
       ${paths.sim}/train ${paths.sim}/train_01 ${paths.sim}/train_02 ${paths.sim}/train_03 ${paths.sim}/train_04
       --set refiner.epochs=32 --set refiner.crop_top=0.3 --set refiner.split_neighbours=true
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/detect
       - ${paths.sim_detect_train_rigs}
       - ${paths.sim}/train
@@ -109,6 +123,13 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.detect.rigs --params params.yaml --data-root ${paths.sim_detect_rigs} --checkpoint ${paths.detect_multirig}/pointpillars.pt --out ${paths.metrics}/detect_rigs_multirig.json
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/detect
       - ${paths.sim_detect_rigs}
       - ${paths.detect_multirig}/pointpillars.pt

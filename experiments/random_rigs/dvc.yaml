@@ -32,6 +32,15 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.pose.stage pretrain --params params.yaml --run random_rigs
     deps:
+      - sim                       # the pipeline runs the simulator's geometry, dataset reader, configs
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/metrics.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/pose
       - pipeline/baselines
       - pipeline/crops.py
@@ -68,6 +77,14 @@ stages:
       - python -m pipeline.pose.stage evaluate --params params.yaml --run random_rigs
       - python -m pipeline.pose.stage evaluate --params params.yaml --run random_rigs_on_basketball
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/pose
       - pipeline/baselines
       - pipeline/metrics.py
@@ -113,6 +130,15 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.adapt.stage adapt --params params.yaml --run adapt_random_rigs_to_panoptic
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/metrics.py
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/adapt
       - pipeline/pose
       - pipeline/baselines
@@ -134,6 +160,14 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.adapt.stage evaluate --params params.yaml --run adapt_random_rigs_to_panoptic
     deps:
+      - sim
+      - pipeline/__init__.py
+      - pipeline/checkpoints.py
+      - pipeline/cli.py
+      - pipeline/detect
+      - pipeline/threads.py
+      - pipeline/io/__init__.py
+      - pipeline/io/clouds.py
       - pipeline/adapt
       - pipeline/pose
       - pipeline/baselines
