@@ -369,7 +369,7 @@ stages:
   # The study report (docs/report.md): reports/study.md and a self-contained reports/study.html.
   # Optional inputs (metrics/adapt_ablation.json, the random-rigs experiment's metrics,
   # ../shared/licampose_examples) are read when present, so they are not deps: after writing them,
-  # `dvc repro -f report`.
+  # `dvc repro -f -s report` (-s: that stage alone; `-f` without it reruns every stage upstream).
   report:
     # --licampose-examples "": no real-frame overlay in the committed report (the example images
     # are licensed and stay outside the repository; docs/report.md says how to draw it locally)
