@@ -483,9 +483,10 @@ def validate_rig(rig: dict, where: str) -> None:
 def lens_warnings(rig: dict) -> list[str]:
     """One line per camera whose lens model folds back (sim.geometry.lens_fold_radius) within
     84 deg off-axis: inside the image (those pixels have no ray; the renderer leaves them empty),
-    or outside it (a point further off-axis than the fold projects into the image by the
-    polynomial). A calibration is fitted on the image only, so a strong lens often folds just
-    beyond it: the simulator takes the model as it is, so the user is told where it stops."""
+    or outside it (the projection treats a point further off-axis than the fold as unseen,
+    sim.geometry.on_lens_branch, where the polynomial would put it back into the image). A
+    calibration is fitted on the image only, so a strong lens often folds just beyond it: the
+    simulator takes the model as it is, so the user is told where it stops."""
     from sim.config import RigConfig, build_dataclass
     from sim.geometry import lens_fold_radius, undistort_normalized
     from sim.rigs import build_cameras
@@ -504,8 +505,8 @@ def lens_warnings(rig: dict) -> list[str]:
                          "the image: the pixels beyond have no ray (rendered empty)")
         else:
             lines.append(f"camera {cam.name}: its lens model folds back at {fold_deg:.0f} deg off-axis (the image "
-                         f"reaches {math.degrees(math.atan(reach.max())):.0f} deg): a point further off-axis can "
-                         "project into the image by the polynomial; keep persons inside the field of view")
+                         f"reaches {math.degrees(math.atan(reach.max())):.0f} deg): this camera treats a point further "
+                         "off-axis as unseen (the polynomial would project it back into the image)")
     return lines
 
 
