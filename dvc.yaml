@@ -139,6 +139,7 @@ stages:
       - pose.detector_checkpoint
       - pose.detector_match_m
       - pose.torch_threads
+      - pose.init_dir
     outs:
       - ${paths.pose}
 
@@ -182,6 +183,7 @@ stages:
       - pose.detector_checkpoint
       - pose.detector_match_m
       - pose.torch_threads
+      - pose.init_dir
     metrics:
       - ${paths.metrics}/pose.json:
           cache: false
@@ -235,6 +237,7 @@ stages:
       - pose.detector_checkpoint
       - pose.detector_match_m
       - pose.torch_threads
+      - pose.init_dir
       - pose_runs.panoptic
     outs:
       - ${paths.pose_panoptic}
@@ -279,6 +282,7 @@ stages:
       - pose.detector_checkpoint
       - pose.detector_match_m
       - pose.torch_threads
+      - pose.init_dir
       - pose_runs.panoptic
     metrics:
       - ${paths.metrics}/pose_panoptic.json:

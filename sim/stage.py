@@ -107,7 +107,9 @@ def split_params(params: dict, name: str, split: dict, out_root) -> dict:
     from sim.config import SPLIT_GROUPS
 
     cfg = copy.deepcopy(params)
-    cfg.update(seed=split["seed"], frames=split["frames"], out=str(Path(out_root) / name))
+    # `splits` (the default study's list) is no setting of one split's data (data_config leaves
+    # it out): not carrying it means one split's config does not depend on the others
+    cfg.update(seed=split["seed"], frames=split["frames"], out=str(Path(out_root) / name), splits={})
     choices = tuple(f"{g}={split[g]}" for g in SPLIT_GROUPS if isinstance(split.get(g), str))
     if choices:
         # the sections the choice changes, relative to conf/'s default composition (so a rig

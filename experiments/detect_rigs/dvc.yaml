@@ -28,6 +28,9 @@ stages:
           - avatars
           - motion
           - labels
+          - rig               # the basketball split keeps params.yaml's rig section
+          - render            # recorded in each split's data config (meta.json), images or not
+          - output.shard_frames
     outs:
       - ${paths.sim_detect_rigs}
 
@@ -73,6 +76,9 @@ stages:
           - avatars
           - motion
           - labels
+          - rig               # the basketball split keeps params.yaml's rig section
+          - render            # recorded in each split's data config (meta.json), images or not
+          - output.shard_frames
     outs:
       - ${paths.sim_detect_train_rigs}
 

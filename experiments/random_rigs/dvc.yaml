@@ -25,6 +25,8 @@ stages:
           - avatars
           - motion
           - labels
+          - render            # recorded in each split's data config (meta.json), images or not
+          - output.shard_frames
     outs:
       - ${paths.sim_random}
 
@@ -67,6 +69,7 @@ stages:
           - pose.detector_checkpoint
           - pose.detector_match_m
           - pose.torch_threads
+          - pose.init_dir
           - pose_runs.random_rigs
     outs:
       - ${paths.pose_random_rigs}
@@ -114,6 +117,7 @@ stages:
           - pose.detector_checkpoint
           - pose.detector_match_m
           - pose.torch_threads
+          - pose.init_dir
           - pose_runs.random_rigs
           - pose_runs.random_rigs_on_basketball
     metrics:
