@@ -144,6 +144,13 @@ def _compose_once(monkeypatch):
 @pytest.mark.parametrize("stage, module, argv, listed", STAGES, ids=[s[0] for s in STAGES])
 def test_stage_params_cover_what_its_loader_reads(stage, module, argv, listed, tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)
+    if module == "pipeline.report":
+        # under dvc repro the report's test splits are deps, so they exist and it names their rigs
+        # from their meta.json; only before they are simulated (a fresh clone) does it compose them
+        # from params.yaml's splits, which no run of the stage does
+        import pipeline.report.scenes
+
+        monkeypatch.setattr(pipeline.report.scenes, "rig_name", lambda data_dir, params, fallback: str(data_dir))
     base = _plain(_load(module, argv, ROOT / "params.yaml"), ROOT / "params.yaml")
     unlisted = []
     for key in _candidates(listed):
