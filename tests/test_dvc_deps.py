@@ -7,13 +7,12 @@ The import graph is read statically (imports inside functions included), from ea
 from __future__ import annotations
 
 import ast
-import re
 from pathlib import Path
 
 import pytest
-import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.dvcstages import ROOT, read_stages
+
 PACKAGES = ("sim", "pipeline")
 
 
@@ -69,29 +68,19 @@ def _code_files(entry: str) -> set[Path]:
     return {f for f in map(_module_file, seen) if f is not None}
 
 
-def _stages():
-    for dvc in [ROOT / "dvc.yaml", *sorted(ROOT.glob("experiments/*/dvc.yaml"))]:
-        spec = yaml.safe_load(dvc.read_text())
-        for name, stage in spec["stages"].items():
-            wdir = (dvc.parent / stage.get("wdir", ".")).resolve()
-            cmds = stage["cmd"] if isinstance(stage["cmd"], list) else [stage["cmd"]]
-            modules = [m for c in cmds for m in re.findall(r"python -m ([\w.]+)", c)]
-            yield f"{dvc.relative_to(ROOT)}:{name}", wdir, modules, stage.get("deps", [])
-
-
-STAGES = list(_stages())
+STAGES = read_stages()
 
 
 def test_the_stage_list_is_read():
-    assert len(STAGES) >= 20 and all(m for _, _, m, _ in STAGES)
+    assert len(STAGES) >= 20 and all(s.commands for s in STAGES)
 
 
-@pytest.mark.parametrize("stage, wdir, modules, deps", STAGES, ids=[s[0] for s in STAGES])
-def test_stage_deps_cover_the_code_it_runs(stage, wdir, modules, deps):
-    dep_paths = [(wdir / d).resolve() for d in deps if "${" not in d]
+@pytest.mark.parametrize("stage", STAGES, ids=[s.name for s in STAGES])
+def test_stage_deps_cover_the_code_it_runs(stage):
+    dep_paths = [(stage.wdir / d).resolve() for d in stage.deps if "${" not in d]
     missing = set()
-    for module in modules:
+    for module, _ in stage.commands:
         for file in _code_files(module):
             if not any(file == d or d in file.parents for d in dep_paths):
                 missing.add(str(file.relative_to(ROOT)))
-    assert not missing, f"{stage}: deps miss code the stage runs: {sorted(missing)}"
+    assert not missing, f"{stage.name}: deps miss code the stage runs: {sorted(missing)}"

@@ -10,14 +10,13 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
-import re
-import shlex
 from pathlib import Path
 
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.dvcstages import ROOT, read_stages
+
 PARAMS = yaml.safe_load((ROOT / "params.yaml").read_text())
 PIECEMEAL = ("pose", "pose_runs")          # sections whose keys some stages list one by one
 
@@ -64,24 +63,7 @@ def _load(module: str, argv: list, params_path: Path):
     raise AssertionError(f"no loader known for {module}: add it here")
 
 
-def _stages():
-    for dvc in [ROOT / "dvc.yaml", *sorted(ROOT.glob("experiments/*/dvc.yaml"))]:
-        for name, stage in yaml.safe_load(dvc.read_text())["stages"].items():
-            cmds = stage["cmd"] if isinstance(stage["cmd"], list) else [stage["cmd"]]
-            listed = set()
-            for p in stage.get("params", []):
-                if isinstance(p, dict):                    # {params.yaml: [keys]} (the experiments)
-                    for keys in p.values():
-                        listed |= set(keys)
-                else:
-                    listed.add(p)
-            for cmd in cmds:
-                argv = shlex.split(re.sub(r"\$\{[^}]*\}", "X", cmd))
-                if argv[:2] == ["python", "-m"]:
-                    yield f"{dvc.relative_to(ROOT)}:{name}", argv[2], argv[3:], sorted(listed)
-
-
-STAGES = list(_stages())
+STAGES = [(s.name, module, argv, s.params) for s in read_stages() for module, argv in s.commands]
 
 
 def _candidates(listed, data=PARAMS, prefix=""):
@@ -150,13 +132,15 @@ def test_stage_params_cover_what_its_loader_reads(stage, module, argv, listed, t
         # from params.yaml's splits, which no run of the stage does
         import pipeline.report.scenes
 
-        monkeypatch.setattr(pipeline.report.scenes, "rig_name", lambda data_dir, params, fallback: str(data_dir))
+        monkeypatch.setattr(pipeline.report.scenes, "rig_name",
+                            lambda data_dir, params, fallback: str(data_dir))
     base = _plain(_load(module, argv, ROOT / "params.yaml"), ROOT / "params.yaml")
     unlisted = []
+    path = tmp_path / "params.yaml"
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
     for key in _candidates(listed):
         for how, data in _mutations(key):
-            path = tmp_path / "params.yaml"
-            path.write_text(yaml.dump(data, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper), sort_keys=False))
+            path.write_text(yaml.dump(data, Dumper=dumper, sort_keys=False))
             try:
                 got = _plain(_load(module, argv, path), path)
             except Exception as e:                 # noqa: BLE001 - an error too says the key is read
