@@ -352,6 +352,9 @@ pose:
       bone_min: 0.05
       bone_max: 0.7
     augment: true
+    heldout_fraction: 0.25
+    heldout_cap: 0.05
+    select: heldout
     association:
       max_cost: 0.25
       min_points: 5

@@ -66,6 +66,10 @@ def test_adapt_then_evaluate_writes_the_metrics(study):
     # the association scored against the simulator's grouping (evaluation only)
     assert m["config"]["links"] >= 1 and 0 <= m["config"].get("wrong_links", 0) <= m["config"]["links"]
     assert m["target"]["direct"]["mpjpe"] != m["target"]["adapted"]["mpjpe"]
+    # the weights the held-out views chose (pose.adapt.select), as the adaptation logged them
+    assert m["config"]["select"] == "heldout" and m["config"]["selected_epoch"] == log["selected_epoch"]
+    assert set(log["selected_epoch"]) == {"fused", "camera_only"}
+    assert all(-1 <= k < 1 for k in log["selected_epoch"].values())
     # the second figure: the same persons on ground-truth-box crops (DLT reads the 2D detections only)
     g = m["gt_boxes"]   # pose.adapt.gt_boxes: the first variant by default
     assert set(g["target"]) == {"dlt", "direct", "adapted", "oracle"} and set(g["variants"]) == {"fused"}
@@ -265,3 +269,22 @@ def test_loss_floor_scores_the_loss_minimised_from_each_start(study, capsys):
     with pytest.raises(SystemExit) as e:
         floor_main(["--params", str(params), "--starts", "truth,nonsense"])
     assert e.value.code == 2 and "--starts" in capsys.readouterr().err
+
+
+def test_heldout_views_analysis_agrees_with_the_stage(study, tmp_path):
+    """pipeline.analysis.heldout_views adapts as the stage does: its selection at the default cap
+    is the epoch the adapt stage kept (the analysis counts the pretrained weights as epoch 0)."""
+    from pipeline.analysis.heldout_views import CAPS
+    from pipeline.analysis.heldout_views import main as heldout_main
+
+    root, params = study
+    main(["adapt", "--params", str(params)])   # resumes the stage's finished run, or runs it
+    log = json.loads((root / "adapt" / "adapt_log.json").read_text())
+    out = tmp_path / "heldout.json"
+    heldout_main(["--params", str(params), "--out", str(out)])
+    r = json.loads(out.read_text())
+    t = r["targets"]["params"]
+    assert [row["epoch"] for row in t["rows"]] == [0, 1] and t["held_out"] >= 1
+    assert set(t["select"]) == {f"{c:g}" for c in CAPS}
+    assert t["select"][f"{r['default_cap']:g}"]["epoch"] == log["selected_epoch"]["fused"] + 1
+    assert r["summary"][f"{r['default_cap']:g}"]["targets"] == 1

@@ -23,6 +23,10 @@ loss:
   bone_min: 0.05                        # m (paper; the authors' code uses 0.1)
   bone_max: 0.7                         # m
 augment: true                           # random views in the training steps (AdaptConfig.augment)
+# label-free model selection by held-out views (AdaptConfig; docs/adapt.md, "Held-out views")
+heldout_fraction: 0.25
+heldout_cap: 0.05
+select: heldout                         # heldout | last
 association:
   max_cost: 0.25                        # gate on the normalised cost (fraction of the projected height)
   min_points: 5                         # fewer LiDAR points: anchors from the box instead

@@ -16,10 +16,21 @@ the vertical, sub-voxel shift) with its pseudo-label moved alike, so the terms n
 quantisation of a person twice; measured, the full loss ends 2.2 mm better than in plain views
 (docs/adapt.md, the ablation's all_plain_views row).
 
+Selection (`select`, pipeline.adapt.validation). From a seeded `heldout_fraction` of the persons
+seen in two or more views one view is removed before anything else (input, loss and bank never
+see it); after every refresh of the bank the predictions of those persons are projected into
+their removed view and compared with its 2D detections. With select "heldout" (default) the
+output weights are those, among the pretrained ones and every epoch's, that predict the held-out
+views best; how often that is the right choice, measured over many target rigs, is in
+docs/adapt.md ("Held-out views"; pipeline.analysis.heldout_views). Without any view to hold out
+(a one-camera rig) nothing says the adaptation helped, and the pretrained weights stay.
+The training is the same for either `select`.
+
 Determinism and resume: the batch order of epoch e is rng_for(seed, "adapt_shuffle", e); the
 weights, optimizer state, bank and history are checkpointed atomically after every epoch, so a
 resumed run continues exactly where an uninterrupted one would be (same weights, bit for bit, on
-the same machine and thread count).
+the same machine and thread count); the checkpoint's `model` is the selection so far, `last_model`
+(where it differs) the weights a resumed run trains on from.
 """
 from __future__ import annotations
 
@@ -32,6 +43,7 @@ import numpy as np
 import torch
 
 from pipeline.adapt.losses import AdaptLossConfig, adaptation_loss, entropy_threshold
+from pipeline.adapt.validation import heldout_error, hold_out_views
 from pipeline.pose.estimator import PoseEstimator
 from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.orient import facing_source
@@ -45,6 +57,7 @@ from sim.labels import keypoints_seen
 from sim.rng import rng_for
 
 TERMS = ("2d", "3d", "prior")
+SELECT = ("heldout", "last")
 
 
 @dataclass
@@ -69,6 +82,14 @@ class AdaptConfig(ScheduleSettings):
     # 4 epochs 30.9 mm at constant 1e-4, 29.7 at 3e-4 cosine; 28.2 after 12 epochs at constant 3e-4
     lr_schedule: str = "cosine"
     lr_min_factor: float = 0.05
+    # label-free model selection (pipeline.adapt.validation, docs/adapt.md "Held-out views"): from
+    # this fraction of the persons seen in two or more views one view is removed (the adaptation
+    # never sees it) and predicted from the others after every epoch. select "heldout": the output
+    # weights are the epoch's, or the pretrained ones, with the lowest held-out error (capped per
+    # joint at heldout_cap, in pixels / focal length); "last": the last epoch's (the paper's)
+    heldout_fraction: float = 0.25
+    heldout_cap: float = 0.05
+    select: str = "heldout"
 
     def __post_init__(self):
         if isinstance(self.loss, dict):
@@ -77,6 +98,14 @@ class AdaptConfig(ScheduleSettings):
 
     def validate(self):
         self.validate_schedule()
+        if not 0 <= self.heldout_fraction < 1:
+            raise ValueError(f"heldout_fraction: must be in [0, 1), got {self.heldout_fraction}")
+        if not self.heldout_cap > 0:
+            raise ValueError(f"heldout_cap: must be > 0 (pixels / focal length), got {self.heldout_cap}")
+        if self.select not in SELECT:
+            raise ValueError(f"select: must be one of {list(SELECT)}, got {self.select!r}")
+        if self.select == "heldout" and self.heldout_fraction == 0:
+            raise ValueError("select: 'heldout' needs heldout_fraction > 0 (or select: last)")
         bad = [t for t in self.terms if t not in TERMS]
         if bad or not self.terms:
             raise ValueError(f"terms: must be a non-empty subset of {list(TERMS)}, got {self.terms}")
@@ -144,8 +173,14 @@ def _random_views(batch, pseudo, cube: CubeConfig, seed: int, epoch: int, idx,
 
 
 def save_adapt_checkpoint(path, est: PoseEstimator, opt, epoch: int, bank: dict, history: list,
-                          cfg: AdaptConfig, pretrained: str, keys: list):
-    save_checkpoint_file({"model": est.state_dict(), "optimizer": opt.state_dict(), "epoch": int(epoch),
+                          cfg: AdaptConfig, pretrained: str, keys: list, selected: dict | None = None):
+    """`model`: the selected weights (load_estimator reads them); `last_model`, where they differ:
+    the weights after `epoch`, which a resumed run continues from (with `optimizer`)."""
+    current = est.state_dict()
+    selected = selected or {"epoch": epoch, "state": current}
+    extra = {} if selected["epoch"] == epoch else {"last_model": current}
+    save_checkpoint_file({"model": selected["state"], **extra, "optimizer": opt.state_dict(), "epoch": int(epoch),
+                          "selected_epoch": int(selected["epoch"]),
                           "model_cfg": asdict(est.model_cfg), "cube_cfg": asdict(est.cube_cfg),
                           "bank_joints": torch.from_numpy(bank["joints"]),
                           "bank_entropy": torch.from_numpy(bank["entropy"]),
@@ -205,7 +240,13 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
     elif (vpj := views_per_joint(samples)) < FEW_VIEWS_PER_JOINT:
         print(f"adapt: warning: a detected joint is seen in {vpj:.1f} views on average (under "
               f"{FEW_VIEWS_PER_JOINT:g}): {FEW_VIEWS_EVIDENCE} (docs/adapt.md, \"How many views\"); "
-              "compare with direct transfer", file=sys.stderr)
+              + ("the held-out views decide whether its weights are kept (select: heldout)"
+                 if cfg.select == "heldout" else "compare with direct transfer"), file=sys.stderr)
+    train, held = hold_out_views(samples, cfg.heldout_fraction, cfg.seed)
+    if cfg.select == "heldout" and not held:
+        print("adapt: warning: no target person has two views with enough detected joints to hold one "
+              "out; the adaptation cannot be validated, so the pretrained weights are kept (select: last "
+              "keeps the last epoch's)", file=sys.stderr)
     out_path = Path(out_path)
     base = load_checkpoint(pretrained)
     torch.manual_seed(cfg.seed)
@@ -229,12 +270,19 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
         if ck.get("sample_keys") != keys:
             raise UserError(f"{out_path}: an adaptation to another set of target persons is there (another "
                             "target rig or split?); delete it or use a different output path")
-        est.load_state_dict(ck["model"])
+        est.load_state_dict(ck.get("last_model", ck["model"]))
         opt.load_state_dict(ck["optimizer"])
         start, history = int(ck["epoch"]) + 1, list(ck["history"])
         bank = {"joints": ck["bank_joints"].numpy(), "entropy": ck["bank_entropy"].numpy()}
+        last = history[-1] if history else {}
+        selected = {"epoch": int(ck.get("selected_epoch", ck["epoch"])), "state": ck["model"],
+                    "error": last.get("selected_heldout_2d")}
+        pretrained_error = last.get("heldout_2d_pretrained")
     else:
-        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples, encodings=plain_views)))
+        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, train, encodings=plain_views)))
+        pretrained_error = heldout_error(bank["joints"], held, cfg.heldout_cap)
+        # epoch -1: the pretrained weights, kept when no epoch predicts the held-out views better
+        selected = {"epoch": -1, "state": base["model"], "error": pretrained_error}
     lidar, camera = est.uses_lidar, est.uses_camera
     K = est.model_cfg.num_joints
     from tqdm import tqdm
@@ -251,7 +299,7 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
             for group in opt.param_groups:
                 group["lr"] = cfg.lr_at((epoch + steps / steps_per_epoch) / cfg.epochs)
             idx = order[b0:b0 + cfg.batch_size]
-            batch = [samples[i] for i in idx]
+            batch = [train[i] for i in idx]
             pseudo = bank["joints"][idx]
             if cfg.augment or est.cube_cfg.orient != "world":
                 batch, pseudo = _random_views(batch, pseudo, est.cube_cfg, cfg.seed, epoch, idx,
@@ -269,12 +317,28 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
                 sums[k] = sums.get(k, 0.0) + v
             steps += 1
             bar.set_postfix(loss=f"{sums['total'] / steps:.3f}")
-        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, samples, encodings=plain_views)))
+        bank = dict(zip(("joints", "entropy"), pseudo_labels(est, train, encodings=plain_views)))
+        error = heldout_error(bank["joints"], held, cfg.heldout_cap)
+        # select heldout without a held-out view: nothing says the adaptation helped, the pretrained
+        # weights stay (measured on the one-camera rig: adapting cost 17 mm, docs/adapt.md)
+        if cfg.select == "last" or (error is not None and selected["error"] is not None
+                                    and error < selected["error"]):
+            selected = {"epoch": epoch, "error": error,
+                        "state": {k: v.detach().clone() for k, v in est.state_dict().items()}}
         entry = {"epoch": epoch, "kept_pseudo_labels": kept, "persons": len(samples),
                  **{k: v / max(steps, 1) for k, v in sums.items() if k != "gated"},
-                 "mean_max_entropy": float(bank["entropy"].mean())}
+                 "mean_max_entropy": float(bank["entropy"].mean()),
+                 "heldout_views": len(held), "heldout_2d": error, "heldout_2d_pretrained": pretrained_error,
+                 "selected_epoch": selected["epoch"], "selected_heldout_2d": selected["error"]}
         if on_epoch_end is not None:
             entry.update(on_epoch_end(epoch, est, bank) or {})
         history.append(entry)
-        save_adapt_checkpoint(out_path, est, opt, epoch, bank, history, cfg, pretrained, keys)
+        save_adapt_checkpoint(out_path, est, opt, epoch, bank, history, cfg, pretrained, keys, selected)
+    if history and selected["epoch"] != history[-1]["epoch"]:
+        est.load_state_dict(selected["state"])
+        if held:   # (without held-out views the warning above said why)
+            kept = "the pretrained weights" if selected["epoch"] < 0 else f"epoch {selected['epoch'] + 1}'s weights"
+            print(f"adapt: kept {kept}: they predict the {len(held)} held-out views best (error "
+                  f"{selected['error']:.4f} against {history[-1]['heldout_2d']:.4f} after the last epoch; "
+                  "docs/adapt.md, \"Held-out views\"; select: last keeps the last epoch's)", file=sys.stderr)
     return est.eval(), history

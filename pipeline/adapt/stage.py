@@ -11,7 +11,9 @@ adapt: opens `target_data` WITHOUT labels (sim.dataset labels=False: no joints, 
 or grouping of 2D detections by person are read), boxes from the detector (PointPillars at
 pose.detector_checkpoint, else the clustering baseline), each box linked to each view's unordered
 2D detections (pipeline.adapt.association), then adapts every variant in `variants` from its
-pretrained checkpoint (pipeline.adapt.loop) into <out_dir>/<variant>.pt, resumable per epoch.
+pretrained checkpoint (pipeline.adapt.loop) into <out_dir>/<variant>.pt, resumable per epoch,
+keeping the weights (an epoch's or the pretrained ones) that predict the views held out of the
+adaptation best (pose.adapt.select; pipeline.adapt.validation).
 The supervised oracle is not trained here: it is the in-rig run of the pose stage on the target
 rig's labelled training split (`pose_runs.panoptic` of the default study, its checkpoints in
 `oracle_dir`), so the adaptation study and the in-rig table share one model.
@@ -74,6 +76,10 @@ class AdaptStageConfig:
     terms: list = field(default_factory=lambda: list(TERMS))   # ablation: any non-empty subset of 2d, 3d, prior
     loss: AdaptLossConfig = field(default_factory=AdaptLossConfig)
     augment: bool = True       # random views in the training steps (AdaptConfig.augment)
+    # label-free model selection by held-out views (AdaptConfig; docs/adapt.md, "Held-out views")
+    heldout_fraction: float = 0.25
+    heldout_cap: float = 0.05
+    select: str = "heldout"    # heldout | last
     association: AssociationConfig = field(default_factory=AssociationConfig)
     min_points: int = 1          # boxes with fewer LiDAR points are skipped (counted)
     max_persons: int = 400       # seeded subset of the adaptation persons (CPU budget)
@@ -115,7 +121,8 @@ class AdaptStageConfig:
         return AdaptConfig(epochs=self.epochs, batch_size=self.batch_size, lr=self.lr, seed=self.seed,
                            progress=self.progress, terms=list(self.terms), loss=self.loss,
                            augment=self.augment, lr_schedule=self.lr_schedule,
-                           lr_min_factor=self.lr_min_factor)
+                           lr_min_factor=self.lr_min_factor, heldout_fraction=self.heldout_fraction,
+                           heldout_cap=self.heldout_cap, select=self.select)
 
     def data_config(self, crop_enlarge: float) -> TargetDataConfig:
         return TargetDataConfig(crop_enlarge=crop_enlarge, min_points=self.min_points,
@@ -215,7 +222,8 @@ def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> dict
                             on_epoch_end=_snapshot(cfg, v))
             out[v] = hist
         # label-free: how many views the 2D term averages over (docs/adapt.md, "How many views")
-        summary = {"crops": source, **counts, "views_per_joint": round(views_per_joint(samples), 2), "history": out}
+        summary = {"crops": source, **counts, "views_per_joint": round(views_per_joint(samples), 2),
+                   "selected_epoch": {v: h[-1]["selected_epoch"] for v, h in out.items() if h}, "history": out}
         write_json_atomic(Path(cfg.out_dir) / "adapt_log.json", summary, indent=1)
         return summary
 
@@ -363,7 +371,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
     already; `gt_data`: their gt_box_samples then (None: no second figure)."""
     from pipeline.baselines.dlt import triangulate_joints
     from pipeline.pose.predict import predict_many
-    from pipeline.pose.train import load_estimator
+    from pipeline.pose.train import load_checkpoint, load_estimator
     from pipeline.threads import torch_threads
 
     with torch_threads(pose_cfg.torch_threads):
@@ -378,7 +386,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
         dlt = np.stack([triangulate_joints(s.cameras, s.det2d) for s in samples])
         variants, analysis, persons = {}, {}, ["variant,model,person,max_entropy,mpjpe"]
         per_person = lambda j: 1000 * np.nanmean(np.linalg.norm(j - gt, axis=-1), axis=-1)   # noqa: E731
-        models = {}   # (variant, name) -> checkpoint, every one checked before any work
+        models, selected = {}, {}   # (variant, name) -> checkpoint, every one checked before any work
         for v in cfg.variants:
             for name, path in (("direct", Path(pose_cfg.out_dir) / f"{v}.pt"),
                                ("adapted", Path(cfg.out_dir) / f"{v}.pt"),
@@ -391,6 +399,8 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                     raise UserError(f"{path}: checkpoint not found (run {how})")
                 check_checkpoint(path, pose_cfg, v)
                 models[(v, name)] = load_estimator(path)
+                if name == "adapted":   # the held-out views' choice (AdaptConfig.select): -1 = pretrained
+                    selected[v] = load_checkpoint(path).get("selected_epoch")
         # test-time views as in the pose stage's evaluation (pose.tta_views), so the target figures
         # compare with the in-rig tables; one encoding of each batch and view serves every model
         preds = predict_many(models, samples, tta_views=pose_cfg.tta_views)
@@ -420,7 +430,10 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                            **counts, "epochs": cfg.epochs, "terms": list(cfg.terms),
                            "tta_views": pose_cfg.tta_views, "grid": pose_cfg.cube.grid,
                            # label-free, of the test persons' links: docs/adapt.md, "How many views"
-                           "views_per_joint": round(views_per_joint(samples), 2)}
+                           "views_per_joint": round(views_per_joint(samples), 2),
+                           # per variant, the adapted weights kept: their epoch (0-based), -1 = the
+                           # pretrained ones (pose.adapt.select; docs/adapt.md, "Held-out views")
+                           "select": cfg.select, "selected_epoch": selected}
         Path(cfg.metrics).parent.mkdir(parents=True, exist_ok=True)
         write_json_atomic(cfg.metrics, table)
         log = Path(cfg.out_dir) / "adapt_log.json"

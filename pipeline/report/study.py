@@ -214,6 +214,13 @@ def adapted_section(d: Document, inp: Inputs, adapt):
         if "oracle" in fused:
             ratios.append(f"adapted / oracle {ratio('oracle')} (aim <= 1.3)")
         d.add(Para("Fused model on the target rig, MPJPE ratios (issue 10's targets): " + "; ".join(ratios) + "."))
+    sel = cfg.get("selected_epoch")
+    if isinstance(sel, dict) and sel:
+        def kept(k):
+            return "-" if not isinstance(k, int) else ("the pretrained weights" if k < 0 else f"epoch {k + 1}")
+        d.add(Para("Adapted weights kept (label-free, by the views held out of the adaptation, pose.adapt.select = "
+                   f"{cfg.get('select', '?')}; docs/adapt.md, \"Held-out views\"): "
+                   + "; ".join(f"{v}: {kept(k)} of {cfg.get('epochs', '?')}" for v, k in sel.items()) + "."))
     vpj = cfg.get("views_per_joint")
     if isinstance(vpj, (int, float)) and not isinstance(vpj, bool):
         from pipeline.adapt.loop import FEW_VIEWS_EVIDENCE   # the adapt loop's warning says the same
