@@ -275,7 +275,9 @@ def main(argv=None):
           f" ({log.get('no_detections', 0)} without 2D poses, {log.get('few_points', 0)} with too few "
           f"points skipped; a detected joint in {log['views_per_joint']:.1f} views on average); "
           f"epoch {last['epoch'] + 1}: {last['kept_pseudo_labels']} pseudo-labels kept, "
-          f"mean max entropy {last['mean_max_entropy']:.2f} -> {args.out}")
+          f"mean max entropy {last['mean_max_entropy']:.2f}; weights kept: "
+          + ("the pretrained ones" if last.get("selected_epoch", 0) < 0 else f"epoch {last['selected_epoch'] + 1}'s")
+          + f" (pose.adapt.select {cfg.select}) -> {args.out}")
 
 
 if __name__ == "__main__":

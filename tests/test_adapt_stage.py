@@ -288,3 +288,7 @@ def test_heldout_views_analysis_agrees_with_the_stage(study, tmp_path):
     assert set(t["select"]) == {f"{c:g}" for c in CAPS}
     assert t["select"][f"{r['default_cap']:g}"]["epoch"] == log["selected_epoch"]["fused"] + 1
     assert r["summary"][f"{r['default_cap']:g}"]["targets"] == 1
+    # --summarise recomputes the selections from the stored rows: the same result
+    again = tmp_path / "again.json"
+    heldout_main(["--summarise", str(out), "--out", str(again)])
+    assert json.loads(again.read_text()) == r

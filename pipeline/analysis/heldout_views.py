@@ -14,7 +14,8 @@ test_data); with --rig NAME (a conf/rig option, repeatable): five adaptation seq
 2000-2004) and a test sequence (seed 3000) of 20 frames of that rig are simulated first (no images,
 in a temporary folder removed afterwards), as the study's target splits are. The adaptation's
 training does not depend on `select`, so the default cap's row is what the adapt stage keeps.
-Writes --out (default metrics/heldout_views.json); checkpoints in a temporary folder.
+Writes --out (default metrics/heldout_views.json); checkpoints in a temporary folder. `--summarise
+FILE` recomputes the selections and the summary of a written result from its rows.
 """
 from __future__ import annotations
 
@@ -65,17 +66,26 @@ def run_target(pose_cfg, cfg, variant: str, work: Path, name: str) -> dict:
         return {}
 
     adapt(samples, pretrained, work / f"{name}_{variant}.pt", acfg, on_epoch_end=score)
-    m = [r["test_mpjpe"] for r in rows]
-    select = {}
-    for c in CAPS:
-        e = [r["heldout"][f"{c:g}"] for r in rows]
-        k = None if e[0] is None else int(np.argmin(e))   # ties: the earliest
-        select[f"{c:g}"] = {"epoch": k, "test_mpjpe": m[-1] if k is None else m[k]}
+    target = {"persons": len(samples), "held_out": len(held), "test_persons": len(test), "counts": counts,
+              "rows": rows}
+    selections(target)
+    m, kept = [r["test_mpjpe"] for r in rows], target["select"][f"{acfg.heldout_cap:g}"]["epoch"]
     print(f"heldout_views: {name}: {len(held)} of {len(samples)} persons with a view held out; test MPJPE "
-          f"per epoch {m}; at cap {acfg.heldout_cap:g} keeps epoch {select[f'{acfg.heldout_cap:g}']['epoch']}",
-          flush=True)
-    return {"persons": len(samples), "held_out": len(held), "test_persons": len(test), "counts": counts,
-            "rows": rows, "select": select, "last_mpjpe": m[-1], "best_of_pretrained_and_last": min(m[0], m[-1])}
+          f"per epoch {m}; at cap {acfg.heldout_cap:g} keeps epoch {kept}", flush=True)
+    return target
+
+
+def selections(target: dict) -> None:
+    """Per cap, the epoch (0 = the pretrained weights) the selection keeps and its test MPJPE, as
+    adapt() chooses: the lowest held-out error, ties to the earliest; without any held-out view the
+    pretrained weights. Beside them the last epoch's MPJPE and the better of the two."""
+    m = [r["test_mpjpe"] for r in target["rows"]]
+    target["select"] = {}
+    for c in CAPS:
+        e = [r["heldout"][f"{c:g}"] for r in target["rows"]]
+        k = 0 if e[0] is None else int(np.argmin(e))
+        target["select"][f"{c:g}"] = {"epoch": k, "test_mpjpe": m[k]}
+    target["last_mpjpe"], target["best_of_pretrained_and_last"] = m[-1], min(m[0], m[-1])
 
 
 def summary(targets: dict) -> dict:
@@ -83,10 +93,9 @@ def summary(targets: dict) -> dict:
     the last epoch's weights, and the sum of its MPJPE above that better one (mm)."""
     out = {}
     for c in CAPS:
-        rows = [t for t in targets.values() if t["select"][f"{c:g}"]["epoch"] is not None]
-        keep = [t["select"][f"{c:g}"]["test_mpjpe"] for t in rows]
-        best = [t["best_of_pretrained_and_last"] for t in rows]
-        out[f"{c:g}"] = {"targets": len(rows), "excess_mm": round(float(np.sum(np.subtract(keep, best))), 2),
+        keep = [t["select"][f"{c:g}"]["test_mpjpe"] for t in targets.values()]
+        best = [t["best_of_pretrained_and_last"] for t in targets.values()]
+        out[f"{c:g}"] = {"targets": len(keep), "excess_mm": round(float(np.sum(np.subtract(keep, best))), 2),
                          "at_or_below_best": int(np.sum(np.less_equal(keep, best)))}
     out["last_epoch_excess_mm"] = round(float(sum(t["last_mpjpe"] - t["best_of_pretrained_and_last"]
                                                   for t in targets.values())), 2)
@@ -122,8 +131,20 @@ def main(argv=None):
                     help="a conf/rig option to simulate the target splits of (repeatable)")
     ap.add_argument("--variant", default="fused", choices=["fused", "camera_only"])
     ap.add_argument("--out", default="metrics/heldout_views.json")
+    ap.add_argument("--summarise", metavar="FILE", default=None,
+                    help="recompute the selections and the summary of a written result FILE (its rows, the "
+                         "measurements, unchanged) into --out, adapting nothing")
     a = ap.parse_args(argv)
-    result = run(a.params, a.rig, a.variant)
+    if a.summarise:
+        try:
+            result = json.loads(Path(a.summarise).read_text())
+            for t in result["targets"].values():
+                selections(t)
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise UserError(f"--summarise {a.summarise}: not a result of this command ({e})") from None
+        result["summary"] = summary(result["targets"])
+    else:
+        result = run(a.params, a.rig, a.variant)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(a.out, result)
     print(json.dumps(result["summary"]))
