@@ -337,8 +337,8 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
     if history and selected["epoch"] != history[-1]["epoch"]:
         est.load_state_dict(selected["state"])
         if held:   # (without held-out views the warning above said why)
-            kept = "the pretrained weights" if selected["epoch"] < 0 else f"epoch {selected['epoch'] + 1}'s weights"
-            print(f"adapt: kept {kept}: they predict the {len(held)} held-out views best (error "
+            which = "the pretrained weights" if selected["epoch"] < 0 else f"epoch {selected['epoch'] + 1}'s weights"
+            print(f"adapt: kept {which}: they predict the {len(held)} held-out views best (error "
                   f"{selected['error']:.4f} against {history[-1]['heldout_2d']:.4f} after the last epoch; "
                   "docs/adapt.md, \"Held-out views\"; select: last keeps the last epoch's)", file=sys.stderr)
     return est.eval(), history

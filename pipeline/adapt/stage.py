@@ -170,12 +170,13 @@ def _open(path, what):
     return SimDataset(path)
 
 
-def check_checkpoint(path, pose_cfg, variant: str) -> None:
-    """A one-line error naming the file when a checkpoint holds another network, variant or grid
-    than the `pose` section says (adapting or scoring it would silently use another model)."""
+def check_checkpoint(path, pose_cfg, variant: str):
+    """The checkpoint's estimator; a one-line error naming the file when it holds another network,
+    variant or grid than the `pose` section says (adapting or scoring it would silently use another
+    model)."""
     from pipeline.pose.train import load_estimator
 
-    load_estimator(path, model_cfg=pose_cfg.model_config(variant), cube_cfg=pose_cfg.cube)
+    return load_estimator(path, model_cfg=pose_cfg.model_config(variant), cube_cfg=pose_cfg.cube)
 
 
 def adapt_data(pose_cfg, cfg: AdaptStageConfig, detector) -> tuple[list, dict]:
@@ -397,8 +398,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                     how = ("the in-rig pose run of the target rig, pose.adapt.oracle_dir" if name == "oracle"
                            else "`python -m pipeline.adapt.stage adapt`")
                     raise UserError(f"{path}: checkpoint not found (run {how})")
-                check_checkpoint(path, pose_cfg, v)
-                models[(v, name)] = load_estimator(path)
+                models[(v, name)] = check_checkpoint(path, pose_cfg, v)
                 if name == "adapted":   # the held-out views' choice (AdaptConfig.select): -1 = pretrained
                     selected[v] = load_checkpoint(path).get("selected_epoch")
         # test-time views as in the pose stage's evaluation (pose.tta_views), so the target figures
