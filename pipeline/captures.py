@@ -137,20 +137,22 @@ def cloud_extent(roots, frames_of) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def capture_detector(lo, hi, checkpoint=None):
-    """PointPillars at `checkpoint` (else the clustering baseline) over an x/y range covering the
-    clouds' extent [lo, hi]: the detector's own range when it covers it (the grid it was trained
-    on, as the study's stages use it), else the union of the two."""
+def capture_detector(lo, hi, checkpoint=None, cluster_cfg=None):
+    """PointPillars at `checkpoint` (else the clustering baseline with `cluster_cfg`, a
+    DetectorConfig: --params' `detect` section, default its defaults) over an x/y range covering
+    the clouds' extent [lo, hi]: the detector's own range when it covers it (the grid it was
+    trained on, as the study's stages use it), else the union of the two."""
     from pipeline.detect import ClusterDetector, DetectorConfig, covering, load_detector
 
-    det = load_detector(checkpoint) if checkpoint else ClusterDetector(DetectorConfig())
+    det = load_detector(checkpoint) if checkpoint else ClusterDetector(cluster_cfg or DetectorConfig())
     return covering(det, ((lo[0], lo[1]), (hi[0], hi[1])))
 
 
 def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "auto", frames=None,
-                    detector_checkpoint=None) -> tuple[list, dict]:
+                    detector_checkpoint=None, cluster_cfg=None) -> tuple[list, dict]:
     """(label-free samples, counts) of LiCamPose-layout folders (see the module docstring);
-    `frames`: the frame numbers to use in every folder (None: all of them)."""
+    `frames`: the frame numbers to use in every folder (None: all of them); cluster_cfg: the
+    clustering baseline's DetectorConfig (capture_detector)."""
     from pipeline.adapt.data import detector_boxes
     from pipeline.io.licampose import licampose_frames, load_licampose
 
@@ -188,19 +190,25 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
                 continue
             if boxes_fn is None:            # one detector range for all folders, a background model per folder
                 if detector is None:
-                    detector = capture_detector(*cloud_extent(roots, frames_of), detector_checkpoint)
+                    detector = capture_detector(*cloud_extent(roots, frames_of), detector_checkpoint, cluster_cfg)
                 boxes_fn = detector_boxes(detector)
             samples += detected_samples(fr, det2d, boxes_fn, data_cfg, counts)
         counts.setdefault("persons_from", {})[str(root)] = mode
     counts["samples"] = len(samples)
     if not samples:
-        raise UserError(f"{roots[0]}: no person with a point cloud and 2D poses in "
-                        f"{max(data_cfg.min_views, 1)} view(s) (counts {counts})")
+        if counts.get("boxes") and counts.get("few_points") == counts["boxes"]:
+            why = (f"none of its {counts['boxes']} persons has a LiDAR point cloud of at least "
+                   f"pose.adapt.min_points {data_cfg.min_points} points (the adaptation places each "
+                   "person's cube on its LiDAR points; a rig without LiDAR cannot be adapted to)")
+        else:
+            why = f"no person with a point cloud and 2D poses in {max(data_cfg.min_views, 1)} view(s)"
+        raise UserError(f"{roots[0]}: {why} (counts {counts})")
     return samples, counts
 
 
 def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose2d: str = "auto",
-                 frames=None, detector_checkpoint=None, torch_threads: int = 2, seed: int = 0) -> dict:
+                 frames=None, detector_checkpoint=None, torch_threads: int = 2, seed: int = 0,
+                 cluster_cfg=None) -> dict:
     """Adapt `checkpoint` on the folders' persons into `out`; returns the log (also written)."""
     from pipeline.adapt.data import target_subset
     from pipeline.adapt.loop import adapt, views_per_joint
@@ -214,7 +222,8 @@ def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose
         raise UserError(f"{checkpoint}: a lidar_only network cannot adapt (the 2D loss needs camera input); "
                         "use the fused or camera_only checkpoint")
     with threads(torch_threads):
-        samples, counts = capture_samples(roots, data_cfg, persons, pose2d, frames, detector_checkpoint)
+        samples, counts = capture_samples(roots, data_cfg, persons, pose2d, frames, detector_checkpoint,
+                                          cluster_cfg)
         samples = target_subset(samples, data_cfg.max_persons, seed)
         counts["used"] = len(samples)
         # how many views the 2D term averages over: under 3 the adaptation mostly did not help
@@ -246,7 +255,8 @@ def main(argv=None):
     ap.add_argument("--licampose", nargs="+", required=True, help="LiCamPose-layout folders, one sequence each")
     ap.add_argument("--out", required=True, help="the adapted checkpoint (resumed when it exists)")
     ap.add_argument("--params", default=None,
-                    help="params.yaml whose pose.adapt section sets epochs, lr, loss, ... (default: its defaults)")
+                    help="params.yaml whose pose.adapt section sets epochs, lr, loss, ... and whose detect "
+                         "section configures the clustering baseline of --persons detect (default: the defaults)")
     ap.add_argument("--persons", choices=PERSONS, default=None,
                     help="clouds (per-person clouds; default when present) or detect (detector + association)")
     ap.add_argument("--pose2d", choices=("auto", "provided", "estimate"), default="auto")
@@ -257,10 +267,13 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=None)
     args = ap.parse_args(argv)
     if args.params:
+        from pipeline.detect.stage import load_params as detect_params
+
         pose_cfg, cfg = load_configs(args.params)
         enlarge, n_threads = pose_cfg.crop_enlarge, pose_cfg.torch_threads
+        cluster_cfg = detect_params(args.params)     # validated up front, whichever detector runs
     else:
-        cfg, enlarge, n_threads = AdaptStageConfig(), 0.2, 2
+        cfg, enlarge, n_threads, cluster_cfg = AdaptStageConfig(), 0.2, 2, None
     try:
         if args.epochs is not None or args.seed is not None:
             cfg = replace(cfg, epochs=cfg.epochs if args.epochs is None else args.epochs,
@@ -269,11 +282,15 @@ def main(argv=None):
         raise UserError(f"--epochs/--seed: {e}") from None
     log = run_captures(args.checkpoint, args.licampose, args.out, cfg.adapt_config(), cfg.data_config(enlarge),
                        persons=args.persons, pose2d=args.pose2d, frames=parse_frames(args.frames),
-                       detector_checkpoint=args.detector, torch_threads=n_threads, seed=cfg.seed)
+                       detector_checkpoint=args.detector, torch_threads=n_threads, seed=cfg.seed,
+                       cluster_cfg=cluster_cfg)
     last = log["history"][-1]
     print(f"adapt: {log['used']} persons of {log['frames']} frames in {log['sequences']} folder(s)"
           f" ({log.get('no_detections', 0)} without 2D poses, {log.get('few_points', 0)} with too few "
-          f"points skipped; a detected joint in {log['views_per_joint']:.1f} views on average); "
+          f"points skipped; "
+          + (f"{log['samples'] - log['used']} left out by the seeded subset of pose.adapt.max_persons; "
+             if log["samples"] > log["used"] else "")
+          + f"a detected joint in {log['views_per_joint']:.1f} views on average); "
           f"epoch {last['epoch'] + 1}: {last['kept_pseudo_labels']} pseudo-labels kept, "
           f"mean max entropy {last['mean_max_entropy']:.2f}; weights kept: "
           + ("the pretrained ones" if last.get("selected_epoch", 0) < 0 else f"epoch {last['selected_epoch'] + 1}'s")

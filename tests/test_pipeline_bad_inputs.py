@@ -158,8 +158,6 @@ CASES = {
                                             ["c.ply", "'x' declared twice"]),
     "ply_no_vertex_element": lambda t, s: (D, [cloud(t, "ply\nformat ascii 1.0\nelement face 0\nend_header\n")],
                                            ["c.ply", "vertex"]),
-    "ply_zero_vertices": lambda t, s: (D, [cloud(t, PLY_HEAD.format(n=0))], ["c.ply", "no points"]),
-    "ply_all_nan": lambda t, s: (D, [cloud(t, PLY_HEAD.format(n=2) + "nan 0 1\ninf 0 1\n")], ["c.ply", "no finite points"]),
     "pcd_no_fields": lambda t, s: (D, [cloud(t, "SIZE 4\nTYPE F\nPOINTS 1\nDATA ascii\n1\n", "c.pcd")], ["c.pcd", "FIELDS"]),
     "pcd_rows_missing": lambda t, s: (D, [cloud(t, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 5\nDATA ascii\n1 2 3\n",
                                                 "c.pcd")], ["c.pcd", "declares 5 points"]),

@@ -84,7 +84,7 @@ def test_licampose_person_seen_nowhere_is_listed_not_dropped(tmp_path, capsys):
     doc = json.loads((tmp_path / "p.json").read_text())
     assert [p["person_id"] for p in doc["persons"]] == [1, 2]
     assert "cannot place" in doc["persons"][1]["note"] and doc["persons_not_placed"] == [2]
-    assert "1 of 2 persons could not be placed" in capsys.readouterr().err
+    assert "1 of 2 persons could not be estimated (cannot place: no points" in capsys.readouterr().err
 
 
 def test_licampose_calibration_keys_name_the_pose_folders(tmp_path):

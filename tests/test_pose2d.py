@@ -212,9 +212,15 @@ def test_a_view_without_calibration_is_an_error_naming_it(tmp_path):
     fr = load_licampose(root)
     with pytest.raises(CalibrationError, match=r"camera_1: no calibration for view 1"):
         frame_images(root, fr)
+    # a view whose image is absent is skipped with a warning naming the file (the others still count)
     ok = _tiny_basketball(tmp_path / "b", image_views=(0,), calibrated=(0, 1))
-    with pytest.raises(ImageError, match=r"camera_1/00000.jpeg: image not found"):
-        frame_images(ok, load_licampose(ok))
+    with pytest.warns(RuntimeWarning, match=r"camera_1/00000.jpeg: image not found"):
+        images = frame_images(ok, load_licampose(ok))
+    assert images[0] is not None and images[0].size == (2048, 1536) and images[1] is None
+    # no image in any view: one error naming the frame
+    none = _tiny_basketball(tmp_path / "c", image_views=(), calibrated=(0, 1))
+    with pytest.raises(ImageError, match=r"frame 0 has no image in any view"):
+        frame_images(none, load_licampose(none))
     assert issubclass(CalibrationError, UserError) and issubclass(ImageError, UserError)
 
 

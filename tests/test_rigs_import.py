@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from sim.rigs.calibration import (CalibrationError, clip_matrix_projection, export_opencv,
-                                  import_rig, read_licampose_sync, read_opencv)
+                                  import_rig, read_licampose, read_licampose_sync, read_opencv)
 from tests.labelcheck import assert_labels_consistent
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -222,6 +222,10 @@ def _licampose_file(tmp_path, edit):
     (lambda c: c["0"].__setitem__("R", [[1, 0, 0], [0, 1, 0], [0, 0.3, 1]]), "0.R: not a rotation matrix"),
     (lambda c: c["0"].__setitem__("T", [[1.0], [2.0]]), "0.T: expected 3 numbers"),
     (lambda c: c.__setitem__("front", {}), "key 'front' is not a camera number"),
+    # JSON's true and numbers as strings are not numbers (true used to become a 1 px focal length)
+    (lambda c: c["0"].__setitem__("fx", True), "0.fx: expected numbers, got 'True'"),
+    (lambda c: c["0"].__setitem__("fy", "1200"), "0.fy: expected numbers, got '1200'"),
+    (lambda c: c["0"]["T"].__setitem__(1, [False]), "0.T: expected numbers"),
 ])
 def test_bad_licampose_calibration_names_file_and_key(tmp_path, edit, key):
     path = _licampose_file(tmp_path, edit)
@@ -322,3 +326,12 @@ def test_import_says_where_a_strong_lens_model_folds_back(tmp_path, capsys):
     assert len(warnings) == 2 and (tmp_path / "rig" / "lens.yaml").is_file()
     assert "camera inside:" in warnings[0] and "42 deg off-axis, inside the image" in warnings[0]
     assert "camera beyond:" in warnings[1] and "63 deg off-axis (the image reaches" in warnings[1]
+
+
+def test_a_duplicated_camera_entry_is_warned(tmp_path):
+    import copy
+
+    path = _licampose_file(tmp_path, lambda c: c.__setitem__("7", copy.deepcopy(c["0"])))
+    with pytest.warns(RuntimeWarning, match=r"camera_7 has the same calibration as camera_0"):
+        cams = read_licampose(path)
+    assert len(cams) == len(json.loads(path.read_text()))    # kept (it is the file's), and said

@@ -501,10 +501,12 @@ def main(argv=None):
     pose_cfg, cfg = load_configs(args.params, args.run)
     if args.command == "adapt":
         summary = run_adapt(pose_cfg, cfg)
+        left = summary.get("samples", summary["used"]) - summary["used"]
         print(f"adapt: {summary['used']} target persons ({summary['boxes']} boxes; "
               f"{summary.get('no_detections', 0)} without 2D detections, {summary.get('few_points', 0)} "
-              f"with too few points skipped; a detected joint in {summary['views_per_joint']:.1f} views on "
-              f"average) -> {cfg.out_dir}")
+              f"with too few points skipped; "
+              + (f"{left} left out by the seeded subset of pose.adapt.max_persons {cfg.max_persons}; " if left else "")
+              + f"a detected joint in {summary['views_per_joint']:.1f} views on average) -> {cfg.out_dir}")
     else:
         table = run_evaluate(pose_cfg, cfg)
         from pipeline.metrics import figures_line

@@ -44,7 +44,6 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from pipeline.cli import check_output_path
-    from sim.atomic import write_text_atomic
 
     from . import DetectorConfig, make_detector, read_cloud
     from .ground import sanitize_points
@@ -53,11 +52,15 @@ def main(argv=None) -> int:
     if args.method == "pointpillars" and not args.checkpoint:
         raise UserError("--checkpoint: the pointpillars method needs a trained checkpoint (.pt)")
     points, intensity = read_cloud(args.cloud)
-    if len(points) == 0:
-        raise UserError(f"{args.cloud}: the cloud holds no points")
     finite, intensity = sanitize_points(points, intensity, name=args.cloud)   # warns about NaN rows
     if len(finite) == 0:
-        raise UserError(f"{args.cloud}: no finite points (all {len(points)} have NaN/inf coordinates)")
+        # documented (docs/detection.md, "Bad input"): nobody in an empty cloud, as the library
+        # returns; said on stderr, so a frame without returns is not mistaken for a quiet scene
+        print(f"warning: {args.cloud}: " + ("the cloud holds no points" if len(points) == 0 else
+              f"no finite points (all {len(points)} have NaN/inf coordinates)") + ": nobody detected",
+              file=sys.stderr)
+        report(args, np.zeros((0, 7)), np.zeros(0))
+        return 0
     overrides = {}
     if args.auto_range:
         x_range, y_range, outside = auto_range(finite)
@@ -74,17 +77,24 @@ def main(argv=None) -> int:
     else:
         detector = make_detector("cluster", DetectorConfig(**overrides).validate())
     detections = detector(finite, intensity)
-    print(f"{len(detections)} people in {args.cloud} ({args.method})")
+    report(args, detections.boxes, detections.scores)
+    return 0
+
+
+def report(args, boxes, scores) -> None:
+    """The boxes on stdout (and in --json)."""
+    from sim.atomic import write_text_atomic
+
+    print(f"{len(boxes)} people in {args.cloud} ({args.method})")
     print("score      cx       cy       cz      l     w     h     yaw")
-    for box, score in zip(detections.boxes, detections.scores):
+    for box, score in zip(boxes, scores):
         print(f"{score:.3f} " + " ".join(f"{v:8.3f}" if k < 3 else f"{v:5.2f}" for k, v in enumerate(box)))
     if args.json:
         write_text_atomic(args.json, json.dumps({
             "cloud": str(args.cloud), "method": args.method,
-            "boxes": np.round(detections.boxes, 4).tolist(),
-            "scores": np.round(detections.scores, 4).tolist(),
+            "boxes": np.round(np.asarray(boxes).reshape(-1, 7), 4).tolist(),
+            "scores": np.round(np.asarray(scores), 4).tolist(),
             "box_format": ["cx", "cy", "cz", "l", "w", "h", "yaw"]}, indent=1))
-    return 0
 
 
 if __name__ == "__main__":

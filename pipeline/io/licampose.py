@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -62,15 +63,30 @@ class LiCamPoseFrame:
 
 
 # --- file readers -------------------------------------------------------------------------------
+def _finite_rows(points: np.ndarray, path) -> np.ndarray:
+    """The rows with finite x, y, z. Documented fallback, as the detector's (docs/detection.md):
+    LiDAR drivers write NaN for missing returns, so such rows are dropped with a warning that names
+    the file and says how many, never kept (they would poison every range and crop downstream)."""
+    finite = np.isfinite(points[:, :3]).all(axis=1)
+    if finite.all():
+        return points
+    warnings.warn(f"{path}: dropped {int((~finite).sum())} of {len(points)} points with non-finite "
+                  "coordinates", RuntimeWarning, stacklevel=3)
+    return points[finite]
+
+
 def read_pcd(path) -> np.ndarray:
-    """PCD -> (N, F) float32: x, y, z and intensity when the file has it (pipeline.io.clouds)."""
+    """PCD -> (N, F) float32: x, y, z and intensity when the file has it (pipeline.io.clouds);
+    rows with a non-finite coordinate dropped with a warning (_finite_rows)."""
     points, intensity = read_cloud(path)
-    return points if intensity is None else np.column_stack([points, intensity]).astype(np.float32)
+    cloud = points if intensity is None else np.column_stack([points, intensity]).astype(np.float32)
+    return _finite_rows(cloud, path)
 
 
 def read_ply_xyz(path) -> np.ndarray:
-    """Vertex x, y, z of a PLY file (binary or ASCII), via the project's one cloud reader."""
-    return read_cloud(path)[0].astype(np.float64)
+    """Vertex x, y, z of a PLY file (binary or ASCII), via the project's one cloud reader; rows
+    with a non-finite coordinate dropped with a warning (_finite_rows)."""
+    return _finite_rows(read_cloud(path)[0].astype(np.float64), path)
 
 
 def read_pose_json(path) -> np.ndarray:
@@ -82,6 +98,11 @@ def read_pose_json(path) -> np.ndarray:
         raise DatasetError(f"{path}: not a JSON list of [u, v, score] ({' '.join(str(e).split())[:120]})") from None
     if arr.shape != (NUM_JOINTS, 3):
         raise DatasetError(f"{path}: expected {NUM_JOINTS} [u, v, score] triples, got shape {arr.shape}")
+    bad = ~np.isfinite(arr).all(axis=1) & ~(arr[:, 2] <= 0)   # NaN/inf u, v or score, not a marked miss
+    if bad.any():
+        warnings.warn(f"{path}: {int(bad.sum())} joint(s) with a non-finite u, v or score read as missing",
+                      RuntimeWarning, stacklevel=2)
+        arr[bad] = [np.nan, np.nan, 0.0]
     # a joint with score <= 0 (e.g. [0, 0, 0]) is missing: NaN with score 0, the project's convention
     arr[~(arr[:, 2] > 0)] = [np.nan, np.nan, 0.0]
     return arr
@@ -209,11 +230,18 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
         det.append(np.stack(views))
     pcd = root / "points_pcd_roi" / f"{frame:06d}.pcd"
     intensity = None
-    if pcd.is_file():
+    scene = pcd.is_file()
+    if scene:
         cloud = read_pcd(pcd)
         points = cloud[:, :3].astype(np.float64)
         intensity = cloud[:, 3].copy() if cloud.shape[1] > 3 else None
-    else:
+        if len(points) == 0 and any(len(p) for p in person_points):
+            # documented fallback (docs/pose.md): an empty scene file beside non-empty person
+            # clouds is a failed export, not an empty scene; the persons' clouds stand in for it
+            warnings.warn(f"{pcd}: the scene cloud holds no points; using the per-person clouds "
+                          "(points_ped/) instead", RuntimeWarning, stacklevel=2)
+            scene, intensity = False, None
+    if not scene:
         points = np.concatenate(person_points) if person_points else np.zeros((0, 3))
     images = [root / "images" / "camera" / f"camera_{key}" / f"{frame:05d}.jpeg" for key in keys]
     return LiCamPoseFrame(
@@ -221,7 +249,7 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
         person_points=person_points,
         det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
         image_paths=[p if p.is_file() else None for p in images], intensity=intensity,
-        meta={"calibration": str(calib), "scene_cloud": pcd.is_file(),
+        meta={"calibration": str(calib), "scene_cloud": scene,
               "distortion": {key: {"k": [float(c.dist[i]) for i in (0, 1, 4)], "p": [float(c.dist[i]) for i in (2, 3)]}
                              for key, c in zip(keys, calibrated)}})
 

@@ -12,7 +12,7 @@ What is written, per frame t (FORMAT.md of ../shared/licampose_examples, BasketB
   simulated rig need not have the LiCamPose cameras' 2048 x 1536).
 - points_pcd_roi/{t:06d}.pcd: the scene cloud, binary PCD, x y z intensity float32 (exact).
 - points_ped/{t:06d}_{id:03d}.ply: each person's points (the simulator's point labels), binary
-  PLY, double x y z; id = track id + 1.
+  PLY, double x y z; id = track id + 1; none for a person without points (counted).
 - pose_2d_ped/camera_{v}/{t:06d}_{id:03d}.json: 15 [u, v, score] for every person-view with a
   detected joint (missed joints as [0, 0, 0], which the importer reads as missing); a view's
   false positives (the simulator's unordered detection lists hold them) as ids
@@ -83,10 +83,14 @@ def export_frame(fr, out: Path) -> dict:
     """Write one labelled sim.dataset Frame into the folder `out`; returns counts."""
     t = int(fr.index)
     write_pcd(out / "points_pcd_roi" / f"{t:06d}.pcd", fr.points, fr.point_intensity)
-    counts = {"persons": 0, "person_views": 0, "false_positives": 0}
+    counts = {"persons": 0, "no_points": 0, "person_views": 0, "false_positives": 0}
     for p, pid in enumerate(fr.person_ids):
-        write_ply(out / "points_ped" / f"{t:06d}_{int(pid) + 1:03d}.ply", fr.points[fr.point_person == pid])
-        counts["persons"] += 1
+        own = fr.points[fr.point_person == pid]
+        if len(own):   # a person no LiDAR return hit has no cloud file (its 2D poses still name it)
+            write_ply(out / "points_ped" / f"{t:06d}_{int(pid) + 1:03d}.ply", own)
+            counts["persons"] += 1
+        else:
+            counts["no_points"] += 1
     for v, cam in enumerate(fr.cameras):
         folder = out / "pose_2d_ped" / f"camera_{v}"
         for p, pid in enumerate(fr.person_ids):
@@ -117,12 +121,17 @@ def export(dataset, out, frames=None) -> dict:
     shutil.rmtree(tmp, ignore_errors=True)
     for sub in ("points_pcd_roi", "points_ped"):
         (tmp / sub).mkdir(parents=True)
-    counts = {"frames": 0, "persons": 0, "person_views": 0, "false_positives": 0}
+    counts = {"frames": 0, "persons": 0, "no_points": 0, "person_views": 0, "false_positives": 0}
     cameras = None
     for i in frames:
         fr = ds.frame(i, labels=True)
         if cameras is None:
             cameras = fr.cameras
+            if not cameras:   # the layout is cameras + clouds; its readers need a calibrated view
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise UserError(f"{dataset}: the rig has no camera, and the LiCamPose layout needs at least "
+                                "one calibrated view (run the lidar_only network on the dataset itself: "
+                                "python -m pipeline.pose.infer --sim)")
             (tmp / "calibration.json").write_text(json.dumps({str(v): calibration_entry(c) for v, c in
                                                               enumerate(cameras)}, indent=1))
             for v in range(len(cameras)):
@@ -145,7 +154,8 @@ def main(argv=None):
     ap.add_argument("--frames", default=None, help="e.g. 0-9 or 0,5,7 (default: all)")
     args = ap.parse_args(argv)
     counts = export(args.dataset, args.out, parse_frames(args.frames))
-    print(f"{args.out}: {counts['frames']} frames, {counts['persons']} person clouds, "
+    print(f"{args.out}: {counts['frames']} frames, {counts['persons']} person clouds "
+          f"({counts['no_points']} persons without LiDAR points have none), "
           f"{counts['person_views']} 2D poses, {counts['false_positives']} false positives")
 
 

@@ -111,6 +111,23 @@ def person_samples(points, cameras: list[Camera], det2d, boxes=None, person_poin
     return samples, notes
 
 
+def missing_input(estimator, sample: PersonSample) -> str:
+    """Why `estimator` has nothing to go on for `sample` ("" when it has): no LiDAR points for a
+    LiDAR-only network, no 2D pose in any view for a camera-only one, neither for the fused one.
+    Such a person is listed as not placed with this reason rather than given the network's output
+    on an empty input (a pose at the cube centre that no evidence supports)."""
+    lidar = estimator.uses_lidar and len(sample.points) > 0
+    camera = estimator.uses_camera and bool((np.nan_to_num(np.asarray(sample.det2d)[..., 2]) > 0).any())
+    if lidar or camera:
+        return ""
+    modality = estimator.model_cfg.modality
+    if modality == "lidar_only":
+        return "cannot estimate: no LiDAR points (the lidar_only network's only input)"
+    if modality == "camera_only":
+        return "cannot estimate: no 2D pose in any view (the camera_only network's only input)"
+    return "cannot estimate: no LiDAR points and no 2D pose in any view"
+
+
 def estimate_poses(estimator, points, cameras: list[Camera], det2d, boxes=None, person_points=None,
                    person_ids=None, enlarge: float = 0.2, batch_size: int = 16,
                    tta_views: int = 1, crop_scene: bool = False) -> list[PersonPose]:
@@ -122,6 +139,9 @@ def estimate_poses(estimator, points, cameras: list[Camera], det2d, boxes=None, 
     crop_scene: see person_samples."""
     samples, notes = person_samples(points, cameras, det2d, boxes, person_points, person_ids, enlarge,
                                     crop_scene=crop_scene)
+    for i, s in enumerate(samples):
+        if s is not None and (why := missing_input(estimator, s)):
+            samples[i], notes[i] = None, why
     G = estimator.cube_cfg.grid
     out: list[PersonPose] = []
     todo = [i for i, s in enumerate(samples) if s is not None]
@@ -200,6 +220,19 @@ def render_overlay(image_paths, cameras: list[Camera], poses: list[PersonPose], 
     return Path(out_path)
 
 
+def pose2d_mode(estimator, cameras, args) -> str:
+    """The --pose2d mode this frame is run with: the provided 2D poses (no estimator run) when the
+    network reads no camera input or the rig has no camera, since there is nothing to estimate
+    for or on. A camera_only network on a rig without cameras is an error; a fused one goes on
+    with LiDAR evidence only, and says so."""
+    source = args.licampose or args.sim
+    if estimator.uses_camera and not len(cameras):
+        if not estimator.uses_lidar:
+            raise UserError(f"{args.checkpoint}: a camera_only network, and {source} has no camera")
+        print(f"note: {source} has no camera: the fused network gets LiDAR evidence only", file=sys.stderr)
+    return args.pose2d if estimator.uses_camera and len(cameras) else "provided"
+
+
 @cli_entry
 def main(argv=None):
     from pipeline.cli import check_output_path
@@ -242,7 +275,7 @@ def main(argv=None):
         # every person of the frame is estimated (or listed with the reason it cannot be placed)
         from pipeline.pose2d.source import det2d_for_licampose
 
-        det, notes2d = det2d_for_licampose(args.licampose, fr, args.pose2d)
+        det, notes2d = det2d_for_licampose(args.licampose, fr, pose2d_mode(est, fr.cameras, args))
         poses = estimate_poses(est, fr.points, fr.cameras, det, person_points=fr.person_points,
                                person_ids=fr.person_ids, tta_views=args.tta_views,
                                crop_scene=bool(fr.meta.get("scene_cloud")) and not args.bare_clouds)
@@ -257,7 +290,7 @@ def main(argv=None):
         fr = ds.frame(args.frame, labels=True)
         from pipeline.pose2d.source import det2d_for_sim
 
-        det, notes2d = det2d_for_sim(fr, args.pose2d)
+        det, notes2d = det2d_for_sim(fr, pose2d_mode(est, fr.cameras, args))
         poses = estimate_poses(est, fr.points, fr.cameras, det, boxes=fr.boxes, person_ids=fr.person_ids,
                                tta_views=args.tta_views)
         cams, labels = fr.cameras, fr.joints15
@@ -274,8 +307,9 @@ def main(argv=None):
     not_placed = [p.person_id for p in poses if not np.isfinite(p.joints).all()]
     if not_placed:
         doc["persons_not_placed"] = not_placed
-        print(f"note: {len(not_placed)} of {len(poses)} persons could not be placed (no points, no box, "
-              f"no joint seen in two views): ids {not_placed}", file=sys.stderr)
+        reasons = sorted({p.note.split(";")[0] for p in poses if not np.isfinite(p.joints).all()})
+        print(f"note: {len(not_placed)} of {len(poses)} persons could not be estimated ({'; '.join(reasons)}): "
+              f"ids {not_placed}", file=sys.stderr)
     if labels is not None:  # 3D labels exist (simulated data, BasketBallSync joints/): score them
         from pipeline.metrics import pose_report
 

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import json
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.io.licampose import LiCamPoseFrame
-from pipeline.pose2d.frame import FramePoses2D, Target, estimate_frame, load_image
+from pipeline.pose2d.frame import FramePoses2D, ImageError, Target, estimate_frame, load_image
 from sim.atomic import write_text_atomic
 from sim.errors import UserError
 
@@ -52,9 +53,18 @@ def check_views(root, fr: LiCamPoseFrame) -> None:
 
 
 def frame_images(root, fr: LiCamPoseFrame) -> list:
-    """Decoded images, one per camera; ImageError naming the file when one is missing or unreadable."""
+    """Decoded images, one per camera. Documented fallback: a view whose image file is absent is
+    None (estimate_frame skips it, its status says "no image") with a warning naming the file, so
+    one camera that dropped a frame does not cost the others; ImageError when no view has an
+    image, or naming a file that exists but cannot be decoded."""
     check_views(root, fr)
-    return [load_image(image_path(root, fr, v), cam) for v, cam in enumerate(fr.cameras)]
+    paths = [image_path(root, fr, v) for v in range(len(fr.cameras))]
+    absent = [p for p in paths if not p.is_file()]
+    if paths and len(absent) == len(paths):
+        raise ImageError(f"{root}: frame {fr.index} has no image in any view (e.g. {absent[0]})")
+    for p in absent:
+        warnings.warn(f"{p}: image not found; that view gets no estimated 2D poses", RuntimeWarning, stacklevel=2)
+    return [None if p in absent else load_image(p, cam) for p, cam in zip(paths, fr.cameras)]
 
 
 def targets_from_clouds(fr: LiCamPoseFrame) -> tuple[list[Target], np.ndarray]:
@@ -117,6 +127,8 @@ def detector_for(fr: LiCamPoseFrame, checkpoint=None):
     """The clustering baseline (or PointPillars with a checkpoint) over the cloud's own x/y range."""
     from pipeline.detect import DetectorConfig, make_detector
 
+    if len(fr.points) == 0:
+        raise UserError(f"frame {fr.index}: no point cloud to detect persons in")
     lo, hi = fr.points.min(0), fr.points.max(0)
     rng = dict(x_range=(float(lo[0]), float(hi[0]) + 1e-3), y_range=(float(lo[1]), float(hi[1]) + 1e-3))
     if checkpoint:
@@ -139,7 +151,7 @@ def estimate_folder(root, fr: LiCamPoseFrame, estimator, persons: str | None = N
     if len(fr.points) == 0 and mode == "detect":
         raise UserError(f"{root}: frame {fr.index} has no point cloud to detect persons in")
     boxes, neighbours = None, []
-    has_scene = fr.layout == "basketball" and (root / "points_pcd_roi" / f"{fr.index:06d}.pcd").is_file()
+    has_scene = bool(fr.meta.get("scene_cloud")) and len(fr.points) > 0   # an empty scene: nothing to mask with
     if mode == "clouds":
         targets, ids = targets_from_clouds(fr)
     if mode == "detect" or (has_scene and mask):

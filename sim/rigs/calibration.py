@@ -37,6 +37,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -79,7 +80,20 @@ class CalibratedLidar:
 
 
 # --- checks -------------------------------------------------------------------------------------
+def _plain_numbers(value) -> bool:
+    """Whether `value` is a number or nested lists of numbers: JSON's true / false and numbers
+    written as strings are refused, not read as 1.0 / 0.0 or parsed (a focal length `true`
+    would otherwise become a 1 px camera without a word)."""
+    if isinstance(value, (bool, str, bytes)) or value is None:
+        return False
+    if isinstance(value, (list, tuple)):
+        return all(_plain_numbers(v) for v in value)
+    return True
+
+
 def _numbers(value, shape: tuple, where: str) -> np.ndarray:
+    if not _plain_numbers(value):
+        raise CalibrationError(f"{where}: expected numbers, got {str(value)[:60]!r}")
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -167,7 +181,19 @@ def read_licampose(path, image_size=DEFAULT_IMAGE_SIZE, *, snap_rotation: bool =
                          for name, default in zip(("width", "height"), image_size))
         cams.append(CalibratedCamera(f"camera_{key}", K, R, T, width, height,
                                      np.array([k[0], k[1], p[0], p[1], k[2]])))
+    _warn_duplicates(path, cams)
     return cams
+
+
+def _warn_duplicates(path, cams) -> None:
+    """A camera calibrated exactly as an earlier one is most likely a copy-paste in the file: it
+    would count one view twice (in triangulation, the 2D loss and the heatmap fusion), so say so."""
+    for j, b in enumerate(cams):
+        for a in cams[:j]:
+            if np.array_equal(a.K, b.K) and np.array_equal(a.R, b.R) and np.array_equal(a.t, b.t):
+                warnings.warn(f"{path}: {b.name} has the same calibration as {a.name} (a duplicated "
+                              "entry? it counts that view twice)", RuntimeWarning, stacklevel=3)
+                break
 
 
 UNITY_TO_ZUP = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=np.float64)
