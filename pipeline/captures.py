@@ -15,7 +15,10 @@ Persons (--persons):
   its cube (with a scene cloud, points_pcd_roi/, the cube holds the scene's points in the
   enlarged box around the person's cloud, floor included, as a detector's box crops them), and
   its 2D poses are the files of its person id in every view. That grouping is the capture's own
-  preprocessing (the authors' tracking), not a 3D label.
+  preprocessing (the authors' tracking), not a 3D label. A camera_only network needs no LiDAR:
+  a person without a cloud (every person, on a rig without LiDAR) is placed at the mid-point of
+  its DLT-triangulated 2D poses, as pipeline.pose.infer places it (counted as `placed_by_2d`;
+  `unplaced` when no joint is seen in two views); the default on a folder without any cloud.
 - detect: the person detector on the scene cloud (PointPillars with --detector, else the
   clustering baseline; over the clouds' x/y extent, behind the static-background model, one per
   sequence). Every view's 2D poses are pooled into one unordered list per view, without their
@@ -68,27 +71,39 @@ def frame_det2d(root, fr, pose2d: str) -> np.ndarray:
     return np.asarray(det, np.float64)
 
 
-def cloud_samples(fr, det2d, data_cfg, counts: dict) -> list:
+def cloud_samples(fr, det2d, data_cfg, counts: dict, place_by_2d: bool = False) -> list:
     """Label-free samples of one frame from its per-person clouds and their 2D poses. With a
     scene cloud, each person's cube holds the scene's points in the box around its cloud,
     enlarged by crop_enlarge (the floor under it included), as a detector box crops them: the
     networks were trained on such crops, and the bare person clouds lack the floor (measured:
-    adapting on bare clouds ends several mm worse on box-cropped test persons, docs/adapt.md)."""
+    adapting on bare clouds ends several mm worse on box-cropped test persons, docs/adapt.md).
+    place_by_2d (a camera_only network): a person with fewer than min_points points is placed by
+    its triangulated 2D poses (pipeline.pose.infer.person_samples) instead of counted few_points."""
     from pipeline.pose.infer import person_samples
 
     counts["boxes"] = counts.get("boxes", 0) + len(fr.person_ids)
     clouds = [np.asarray(p, np.float64).reshape(-1, 3) for p in fr.person_points]
     clouds = [c[np.isfinite(c).all(1)] for c in clouds]
     keep = [k for k, c in enumerate(clouds) if len(c) >= data_cfg.min_points]
-    counts["few_points"] = counts.get("few_points", 0) + len(clouds) - len(keep)
+    rest = [k for k in range(len(clouds)) if k not in keep]
+    det_all = np.asarray(det2d, np.float64)
+    samples = []
+    if keep:
+        samples, _ = person_samples(fr.points, list(fr.cameras), det_all[keep],
+                                    person_points=[clouds[k] for k in keep],
+                                    person_ids=[int(fr.person_ids[k]) for k in keep], enlarge=data_cfg.crop_enlarge,
+                                    frame_index=int(fr.index), crop_scene=bool(fr.meta.get("scene_cloud")))
+    if place_by_2d and rest:   # no cloud to place the cube: the 2D poses' triangulation does
+        placed, _ = person_samples(None, list(fr.cameras), det_all[rest], person_points=[np.zeros((0, 3))] * len(rest),
+                                   person_ids=[int(fr.person_ids[k]) for k in rest], frame_index=int(fr.index))
+        counts["placed_by_2d"] = counts.get("placed_by_2d", 0) + sum(s is not None for s in placed)
+        counts["unplaced"] = counts.get("unplaced", 0) + sum(s is None for s in placed)
+        keep, samples = keep + [k for k, s in zip(rest, placed) if s is not None], samples + [s for s in placed if s]
+    else:
+        counts["few_points"] = counts.get("few_points", 0) + len(rest)
     if not keep:
         return []
-    det2d = np.asarray(det2d, np.float64)[keep]
-    ids = [int(fr.person_ids[k]) for k in keep]
-    samples, _ = person_samples(fr.points, list(fr.cameras), det2d, person_points=[clouds[k] for k in keep],
-                                person_ids=ids, enlarge=data_cfg.crop_enlarge, frame_index=int(fr.index),
-                                crop_scene=bool(fr.meta.get("scene_cloud")))
-    views = _seen(det2d, data_cfg.association.min_keypoints).sum(-1)
+    views = _seen(det_all[keep], data_cfg.association.min_keypoints).sum(-1)
     out = []
     for k, s in enumerate(samples):
         if views[k] < max(data_cfg.min_views, 1):
@@ -149,10 +164,10 @@ def capture_detector(lo, hi, checkpoint=None, cluster_cfg=None):
 
 
 def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "auto", frames=None,
-                    detector_checkpoint=None, cluster_cfg=None) -> tuple[list, dict]:
+                    detector_checkpoint=None, cluster_cfg=None, place_by_2d: bool = False) -> tuple[list, dict]:
     """(label-free samples, counts) of LiCamPose-layout folders (see the module docstring);
     `frames`: the frame numbers to use in every folder (None: all of them); cluster_cfg: the
-    clustering baseline's DetectorConfig (capture_detector)."""
+    clustering baseline's DetectorConfig (capture_detector); place_by_2d: cloud_samples'."""
     from pipeline.adapt.data import detector_boxes
     from pipeline.io.licampose import licampose_frames, load_licampose
 
@@ -181,12 +196,13 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
         for f in frames_of[root]:
             fr = load_licampose(root, f)
             fr.joints15 = None              # labels, when a folder has them, are never used
-            if mode is None:
-                mode = "clouds" if any(len(p) for p in fr.person_points) else "detect"
+            if mode is None:   # without any cloud, only a network that needs none can go on (clouds)
+                mode = ("clouds" if any(len(p) for p in fr.person_points) or (place_by_2d and not len(fr.points))
+                        else "detect")
             det2d = frame_det2d(root, fr, pose2d)
             counts["frames"] += 1
             if mode == "clouds":
-                samples += cloud_samples(fr, det2d, data_cfg, counts)
+                samples += cloud_samples(fr, det2d, data_cfg, counts, place_by_2d)
                 continue
             if boxes_fn is None:            # one detector range for all folders, a background model per folder
                 if detector is None:
@@ -198,8 +214,9 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
     if not samples:
         if counts.get("boxes") and counts.get("few_points") == counts["boxes"]:
             why = (f"none of its {counts['boxes']} persons has a LiDAR point cloud of at least "
-                   f"pose.adapt.min_points {data_cfg.min_points} points (the adaptation places each "
-                   "person's cube on its LiDAR points; a rig without LiDAR cannot be adapted to)")
+                   f"pose.adapt.min_points {data_cfg.min_points} points (a fused network's cube is placed on "
+                   "its LiDAR points; on a rig without LiDAR adapt the camera_only network, which is "
+                   "placed by its triangulated 2D poses)")
         else:
             why = f"no person with a point cloud and 2D poses in {max(data_cfg.min_views, 1)} view(s)"
         raise UserError(f"{roots[0]}: {why} (counts {counts})")
@@ -223,7 +240,7 @@ def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose
                         "use the fused or camera_only checkpoint")
     with threads(torch_threads):
         samples, counts = capture_samples(roots, data_cfg, persons, pose2d, frames, detector_checkpoint,
-                                          cluster_cfg)
+                                          cluster_cfg, place_by_2d=modality == "camera_only")
         samples = target_subset(samples, data_cfg.max_persons, seed)
         counts["used"] = len(samples)
         # how many views the 2D term averages over: under 3 the adaptation mostly did not help
@@ -285,16 +302,19 @@ def main(argv=None):
                        detector_checkpoint=args.detector, torch_threads=n_threads, seed=cfg.seed,
                        cluster_cfg=cluster_cfg)
     last = log["history"][-1]
+    skipped = [f"{log.get('no_detections', 0)} without 2D poses, {log.get('few_points', 0)} with too few "
+               "points skipped"]
+    if "placed_by_2d" in log:
+        skipped.append(f"{log['placed_by_2d']} placed by their triangulated 2D poses, "
+                       f"{log.get('unplaced', 0)} not placeable")
+    if log["samples"] > log["used"]:
+        skipped.append(f"{log['samples'] - log['used']} left out by the seeded subset of pose.adapt.max_persons")
+    kept = ("the pretrained ones" if last.get("selected_epoch", 0) < 0 else f"epoch {last['selected_epoch'] + 1}'s")
     print(f"adapt: {log['used']} persons of {log['frames']} frames in {log['sequences']} folder(s)"
-          f" ({log.get('no_detections', 0)} without 2D poses, {log.get('few_points', 0)} with too few "
-          f"points skipped; "
-          + (f"{log['samples'] - log['used']} left out by the seeded subset of pose.adapt.max_persons; "
-             if log["samples"] > log["used"] else "")
-          + f"a detected joint in {log['views_per_joint']:.1f} views on average); "
+          f" ({'; '.join(skipped)}; a detected joint in {log['views_per_joint']:.1f} views on average); "
           f"epoch {last['epoch'] + 1}: {last['kept_pseudo_labels']} pseudo-labels kept, "
-          f"mean max entropy {last['mean_max_entropy']:.2f}; weights kept: "
-          + ("the pretrained ones" if last.get("selected_epoch", 0) < 0 else f"epoch {last['selected_epoch'] + 1}'s")
-          + f" (pose.adapt.select {cfg.select}) -> {args.out}")
+          f"mean max entropy {last['mean_max_entropy']:.2f}; weights kept: {kept} "
+          f"(pose.adapt.select {cfg.select}) -> {args.out}")
 
 
 if __name__ == "__main__":

@@ -125,8 +125,7 @@ def lens_fold_r2(dist):
                           xp.stack([zero, one, zero], -1)], -2)
     u = xp.linalg.eigvals(companion)
     real = xp.abs(u.imag) <= 1e-9 * xp.maximum(xp.ones_like(u.real), xp.abs(u.real))
-    u_max = xp.where(real & (u.real > 0), u.real, xp.zeros_like(u.real)).max(-1)
-    u_max = u_max.values if xp is not np else u_max
+    u_max = xp.amax(xp.where(real & (u.real > 0), u.real, xp.zeros_like(u.real)), -1)
     s = xp.where(u_max > 0, 1.0 / xp.where(u_max > 0, u_max, xp.ones_like(u_max)),
                  xp.full_like(u_max, math.inf))
     return s.to(dist.dtype) if xp is not np else s
@@ -208,7 +207,8 @@ def project_batched(X, K, R, t, dist=None, min_depth: float = 1e-6):
     are camera parameters whose leading dims `...` broadcast against X's leading dims: e.g. X
     (B, 1, N, 3) with K (B, V, 3, 3) projects every person's points into every view. Returns
     uv (..., N, 2) pixels and depth (..., N); points at or behind the camera (depth <= min_depth),
-    or beyond the lens model's fold (on_lens_branch), get uv = NaN. Camera parameters follow X's type, dtype and device.
+    or beyond the lens model's fold (on_lens_branch), get uv = NaN. Camera parameters follow X's
+    type, dtype and device.
     """
     u, v, depth, safe = project_uv(X, K, R, t, dist, min_depth)
     uv = _stack2(u, v)
@@ -249,10 +249,11 @@ def project_uv(X, K, R, t, dist=None, min_depth: float = 1e-6):
 
 
 def project_points(X, K, R, t, dist=None, min_depth: float = 1e-6):
-    """Project world points X (..., 3) through one camera to pixels. Returns (uv (..., 2), depth (...)).
+    """Project world points X (..., 3) through one camera to pixels: (uv (..., 2), depth (...)).
 
     A thin wrapper of `project_batched` (the one formula). Points at or behind the camera, or
-    beyond the lens model's fold, get uv = NaN so callers cannot mistake them for image points. NumPy arrays and torch tensors alike.
+    beyond the lens model's fold, get uv = NaN so callers cannot mistake them for image points.
+    NumPy arrays and torch tensors alike.
     """
     shape = tuple(X.shape[:-1])
     flat = X.reshape(-1, 3)
@@ -563,7 +564,8 @@ class CameraTensors:
 
     def project(self, X, distort: bool = True):
         """X (B, N, 3) (the same points for every view) or (B, V, N, 3) world points ->
-        uv (B, V, N, 2) pixels (NaN behind the camera or beyond the lens fold), depth (B, V, N). Differentiable."""
+        uv (B, V, N, 2) pixels (NaN behind the camera or beyond the lens fold), depth (B, V, N).
+        Differentiable."""
         if X.dim() == 3:
             X = X[:, None]
         return project_batched(X, self.K, self.R, self.t, self.dist if distort else None)

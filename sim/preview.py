@@ -98,6 +98,16 @@ LIDAR_COLORS = {"mid40": (255, 140, 0), "mid100": (0, 200, 255), "multiline": (1
                 "random": (255, 80, 200)}
 
 
+def _label(draw, img, xy, text: str, color) -> None:
+    """`text` at xy, or ending there when it would run past the picture's right edge (a node on
+    the right of the rig), kept inside the picture vertically."""
+    x, y = xy
+    width = draw.textlength(text)
+    if x + width > img.width - 2:
+        x = max(0.0, x - width)
+    draw.text((x, min(max(0.0, y), img.height - 12.0)), text, fill=color)
+
+
 def draw_layout(cameras, lidars, bounds, size: int = 640, title: str = "") -> Image.Image:
     """Bird's-eye view of a rig: `cameras` (sim.geometry.Camera), `lidars` [(name, 4x4 pose,
     model name)], the capture area `bounds` [xmin, xmax, ymin, ymax]."""
@@ -126,7 +136,7 @@ def draw_layout(cameras, lidars, bounds, size: int = 640, title: str = "") -> Im
         draw.ellipse([px(c[0], c[1])[0] - 4, px(c[0], c[1])[1] - 4, px(c[0], c[1])[0] + 4,
                       px(c[0], c[1])[1] + 4], fill=color)
         lens = " dist" if np.any(cam.dist) else ""
-        draw.text(px(c[0], c[1]), f" {cam.name} {cam.width}x{cam.height}{lens} z={c[2]:.1f}", fill=color)
+        _label(draw, img, px(c[0], c[1]), f" {cam.name} {cam.width}x{cam.height}{lens} z={c[2]:.1f}", color)
     for name, pose, model in lidars:
         x, y = pose[0, 3], pose[1, 3]
         color = LIDAR_COLORS.get(model, (200, 200, 200))
@@ -134,7 +144,7 @@ def draw_layout(cameras, lidars, bounds, size: int = 640, title: str = "") -> Im
         draw.rectangle([u - 3, v - 3, u + 3, v + 3], outline=color)
         fwd = pose[:2, 0] / (np.hypot(*pose[:2, 0]) or 1.0)
         draw.line([(u, v), px(x + 0.5 * reach * fwd[0], y + 0.5 * reach * fwd[1])], fill=color)
-        draw.text((u + 4, v + 6), f"{model}", fill=color)
+        _label(draw, img, (u + 4, v + 6), f"{model}", color)
     draw.text((5, 5), title or f"rig layout: {len(cameras)} cameras, {len(lidars)} LiDARs",
               fill=(255, 255, 255))
     return img

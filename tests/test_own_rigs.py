@@ -195,3 +195,33 @@ def test_export_writes_no_cloud_for_a_person_without_points(tiny_dataset, tmp_pa
         warnings.simplefilter("error")    # nothing to drop or fall back on in a clean export
         fr = load_licampose(tmp_path / "lc")
     assert len(fr.person_ids) and fr.meta["scene_cloud"]
+
+
+def test_captures_adapt_the_camera_only_network_on_a_rig_without_lidar(tmp_path, capsys):
+    """No cloud anywhere: the camera_only network's persons are placed by their triangulated 2D
+    poses (counted), and it adapts; the fused network is refused with the reason."""
+    from pipeline.captures import main as captures_main
+    from pipeline.io.licampose import cameras_from_calibration
+
+    root = tmp_path / "cams_only"
+    write(root / "calibration.json", json.dumps(calibration(3)))
+    cams = cameras_from_calibration(root / "calibration.json")
+    rng = np.random.default_rng(4)
+    for t in range(2):
+        for pid, x in ((1, -0.8), (2, 0.8)):
+            joints = np.array([x, 0.0, 1.0]) + rng.uniform(-0.3, 0.3, (15, 3)) * [1, 1, 2.5]
+            for v, cam in enumerate(cams):
+                uv = cam.project(joints)[0]
+                write(root / "pose_2d_ped" / f"camera_{v}" / f"{t:06d}_{pid:03d}.json",
+                      json.dumps(np.column_stack([uv, np.full(15, 0.9)]).tolist()))
+    out = tmp_path / "a" / "camera_only.pt"
+    captures_main(["--checkpoint", pose_ckpt(tmp_path, "c.pt", modality="camera_only"), "--licampose", str(root),
+                   "--epochs", "1", "--out", str(out)])
+    log = json.loads((out.parent / "camera_only_log.json").read_text())
+    assert log["placed_by_2d"] == 4 and log["used"] == 4 and log.get("few_points", 0) == 0
+    assert log["persons_from"] == {str(root): "clouds"} and out.is_file()
+    assert "4 placed by their triangulated 2D poses" in capsys.readouterr().out
+    line = one_line_error(capsys, lambda: captures_main([
+        "--checkpoint", pose_ckpt(tmp_path), "--licampose", str(root), "--persons", "clouds",
+        "--out", str(tmp_path / "b" / "f.pt")]))
+    assert "none of its 4 persons has a LiDAR point cloud" in line and "camera_only network" in line
