@@ -225,3 +225,28 @@ def test_captures_adapt_the_camera_only_network_on_a_rig_without_lidar(tmp_path,
         "--checkpoint", pose_ckpt(tmp_path), "--licampose", str(root), "--persons", "clouds",
         "--out", str(tmp_path / "b" / "f.pt")]))
     assert "none of its 4 persons has a LiDAR point cloud" in line and "camera_only network" in line
+
+
+def test_camera_only_rig_analysis_runs_the_captures_path_end_to_end(tmp_path, monkeypatch):
+    """pipeline.analysis.camera_only_rig (tiny): the rig is simulated without any LiDAR, adapted
+    through the LiCamPose export and the captures path, and both networks are scored on the same
+    test persons, placed by their 2D poses."""
+    import yaml
+
+    from pipeline.analysis import camera_only_rig as cor
+    from sim.dataset import SimDataset
+
+    ds = SimDataset(cor.without_lidar("panoptic", tmp_path / "one", seed=0, frames=1))
+    fr = ds.frame(0, labels=True)
+    assert len(fr.points) == 0 and len(fr.cameras) == 5 and (fr.det2d[..., 2] > 0).any()
+    pose_ckpt(tmp_path / "pose", "camera_only.pt", modality="camera_only")
+    params = write(tmp_path / "params.yaml", yaml.safe_dump({
+        "pose": {"model": "fast", "width": 4, "cube": {"grid": 8}, "out_dir": str(tmp_path / "pose"),
+                 "adapt": {"epochs": 1}}}))
+    monkeypatch.setattr(cor, "ADAPT_SEEDS", (2000,))
+    monkeypatch.setattr(cor, "FRAMES", 2)
+    res = cor.run(str(params), "panoptic")
+    assert res["adapt_counts"]["placed_by_2d"] > 0 and res["adapt_counts"].get("unplaced", 0) >= 0
+    assert res["test_persons"] > 0 and res["dlt"]["persons"] > 0
+    for key in ("dlt", "direct", "adapted"):
+        assert np.isfinite(res[key]["mpjpe"]) and res[key]["mpjpe"] > 0
