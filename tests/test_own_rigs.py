@@ -6,6 +6,7 @@ documented fallback with a warning; nothing is dropped silently."""
 from __future__ import annotations
 
 import json
+import os
 import warnings
 from pathlib import Path
 
@@ -250,3 +251,30 @@ def test_camera_only_rig_analysis_runs_the_captures_path_end_to_end(tmp_path, mo
     assert res["test_persons"] > 0 and res["dlt"]["persons"] > 0
     for key in ("dlt", "direct", "adapted"):
         assert np.isfinite(res[key]["mpjpe"]) and res[key]["mpjpe"] > 0
+
+
+def test_an_interrupted_export_leaves_no_partial_copy(tiny_dataset, tmp_path, monkeypatch):  # noqa: F811
+    from pipeline.io import licampose_export as ex
+
+    def fail(fr, out):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ex, "export_frame", fail)
+    with pytest.raises(KeyboardInterrupt):
+        ex.export(tiny_dataset, tmp_path / "lc")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_fill_removes_the_temporaries_of_killed_runs(tmp_path):
+    import subprocess
+    import sys
+
+    from pipeline.pose2d.fill import remove_stale_temporaries
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True).stdout.strip()         # a process id that has exited
+    stale, live = tmp_path / f".filled.{dead}.tmp", tmp_path / f".filled.{os.getppid()}.tmp"
+    for d in (stale, live, tmp_path / ".other.1.tmp"):
+        (d / "shard-00000").mkdir(parents=True)
+    remove_stale_temporaries(tmp_path / "filled")
+    assert not stale.exists() and live.exists() and (tmp_path / ".other.1.tmp").exists()

@@ -121,6 +121,16 @@ def export(dataset, out, frames=None) -> dict:
     shutil.rmtree(tmp, ignore_errors=True)
     for sub in ("points_pcd_roi", "points_ped"):
         (tmp / sub).mkdir(parents=True)
+    try:
+        counts = _export_frames(ds, frames, tmp, dataset)
+    except BaseException:            # an error or an interrupt leaves no partial copy behind
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    tmp.rename(out)
+    return counts
+
+
+def _export_frames(ds, frames, tmp: Path, dataset) -> dict:
     counts = {"frames": 0, "persons": 0, "no_points": 0, "person_views": 0, "false_positives": 0}
     cameras = None
     for i in frames:
@@ -128,7 +138,6 @@ def export(dataset, out, frames=None) -> dict:
         if cameras is None:
             cameras = fr.cameras
             if not cameras:   # the layout is cameras + clouds; its readers need a calibrated view
-                shutil.rmtree(tmp, ignore_errors=True)
                 raise UserError(f"{dataset}: the rig has no camera, and the LiCamPose layout needs at least "
                                 "one calibrated view (run the lidar_only network on the dataset itself: "
                                 "python -m pipeline.pose.infer --sim)")
@@ -139,7 +148,6 @@ def export(dataset, out, frames=None) -> dict:
         for k, n in export_frame(fr, tmp).items():
             counts[k] += n
         counts["frames"] += 1
-    tmp.rename(out)
     return counts
 
 
