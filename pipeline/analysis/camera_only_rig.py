@@ -31,23 +31,9 @@ ADAPT_SEEDS, TEST_SEED, FRAMES = (2000, 2001, 2002, 2003, 2004), 3000, 20
 
 def without_lidar(rig: str, out, seed: int, frames: int = FRAMES) -> Path:
     """One sequence of conf/rig option `rig` with no LiDAR on any node (render=none) at `out`."""
-    from hydra import compose, initialize_config_dir
-    from omegaconf import open_dict
+    from pipeline.analysis.views import simulated_sequence
 
-    from sim.app import CONF_DIR
-    from sim.config import load_config
-    from sim.generate import generate_dataset
-
-    try:
-        with initialize_config_dir(CONF_DIR, version_base="1.3"):
-            raw = compose("config", overrides=[f"rig={rig}", f"seed={seed}", f"frames={frames}", "render=none"])
-    except Exception as e:                      # Hydra's composition errors (an unknown rig option)
-        text = " ".join(str(e).split()).split(" Config search path")[0]
-        raise UserError(f"--rig {rig}: {text}") from None
-    with open_dict(raw):
-        for node in raw.rig.nodes:
-            node.lidar = None
-    return generate_dataset(load_config(raw), out=Path(out))
+    return simulated_sequence(rig, out, seed, frames, lidar=False)
 
 
 def score(estimator, test_path, tta_views: int) -> dict:

@@ -36,20 +36,28 @@ def view_counts(samples) -> dict:
             "share_three_views": round(float((seen >= 3).mean()), 3) if len(seen) else 0.0}
 
 
-def simulated_sequence(rig: str, out, seed: int = 2000, frames: int = 20) -> Path:
+def simulated_sequence(rig: str, out, seed: int = 2000, frames: int = 20, lidar: bool = True) -> Path:
     """One sequence of conf/rig option `rig` at `out` (render=none: the 2D detections come from
-    the labels, so no images are needed to count views); a bad rig name or key is one line."""
-    from sim.app import compose_config
+    the labels, so no images are needed to count views); lidar=False removes every node's LiDAR
+    (a camera-only copy of the rig). A bad rig name or key is one line."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from sim.app import CONF_DIR
+    from sim.config import load_config
     from sim.generate import generate_dataset
 
     try:
-        cfg = compose_config([f"rig={rig}", f"seed={seed}", f"frames={frames}", "render=none"])
-    except UserError:
-        raise
+        with initialize_config_dir(CONF_DIR, version_base="1.3"):
+            raw = compose("config", overrides=[f"rig={rig}", f"seed={seed}", f"frames={frames}", "render=none"])
     except Exception as e:                      # Hydra's composition errors (an unknown rig option)
         text = " ".join(str(e).split()).split(" Config search path")[0]   # Hydra appends its search path
         raise UserError(f"--rig {rig}: {text}") from None
-    return generate_dataset(cfg, out=Path(out))
+    if not lidar:
+        with open_dict(raw):
+            for node in raw.rig.nodes:
+                node.lidar = None
+    return generate_dataset(load_config(raw), out=Path(out))
 
 
 def run(params: str, paths) -> dict:

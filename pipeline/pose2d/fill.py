@@ -70,7 +70,6 @@ def _shard_tables(ds, shard: int, estimator) -> dict:
     return tables   # write_shard checks every table against the documented schema
 
 
-
 def remove_stale_temporaries(out: Path) -> None:
     """Remove the temporary copies `.<out name>.<pid>.tmp` of earlier runs that were killed before
     they could clean up (SIGKILL, power loss): their process is gone, so nothing will finish them."""
@@ -84,6 +83,7 @@ def remove_stale_temporaries(out: Path) -> None:
             shutil.rmtree(old, ignore_errors=True)
         except PermissionError:
             pass
+
 
 def fill(dataset, out, estimator=None, threads: int = 2) -> Path:
     """Write the estimator-filled copy of `dataset` to `out` (see the module docstring)."""
