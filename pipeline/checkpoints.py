@@ -5,15 +5,31 @@ one-line sim.errors.UserError naming it.
 torch.load always runs with weights_only=True: a checkpoint holding pickled code is refused."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from sim.errors import UserError
 
 
+def _canonical(obj):
+    """`obj` with every string (dict keys and values, in dicts, lists and tuples) replaced by its
+    interned copy. Why: pickle writes a string once and refers back to it for the same object,
+    so equal strings that are one object in one run (a loss's literal key every epoch) and two
+    objects in another (the first epoch's key read back from the checkpoint a run resumed from)
+    gave other bytes for the same content. Interned, equal strings are always one object."""
+    if isinstance(obj, str):
+        return sys.intern(obj)
+    if isinstance(obj, dict):
+        return {_canonical(k): _canonical(v) for k, v in obj.items()}
+    if type(obj) in (list, tuple):
+        return type(obj)(_canonical(v) for v in obj)
+    return obj
+
+
 def save_checkpoint_file(obj, path) -> None:
     """torch.save `obj` to `path` atomically (a temporary file in the same folder, then
     os.replace: a crash leaves the previous file intact) and with the same bytes for the same
-    content. Why through a file object: given a path, torch names the records inside the zip after
+    content, also for a run resumed from an earlier checkpoint (_canonical). Why through a file object: given a path, torch names the records inside the zip after
     the file (here the temporary name, which holds the process id), so every run wrote other bytes
     and DVC saw a changed output, rerunning every stage downstream."""
     import torch
@@ -21,7 +37,7 @@ def save_checkpoint_file(obj, path) -> None:
     from sim.atomic import atomic_path
 
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
-        torch.save(obj, f)
+        torch.save(_canonical(obj), f)
 
 
 def load_checkpoint_file(path, kind: str, required=(), map_location="cpu") -> dict:

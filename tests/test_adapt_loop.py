@@ -69,6 +69,7 @@ def test_resume_equals_uninterrupted(pretrained, tmp_path):
     resumed, hist = adapt(target(), pretrained, tmp_path / "b.pt", AdaptConfig(**CFG))
     assert len(hist) == 2
     assert digest(resumed.state_dict()) == digest(full.state_dict())
+    assert (tmp_path / "a.pt").read_bytes() == (tmp_path / "b.pt").read_bytes()  # DVC hashes bytes
     # a finished run resumes to itself without training
     again, _ = adapt(target(), pretrained, tmp_path / "b.pt", AdaptConfig(**CFG))
     assert digest(again.state_dict()) == digest(full.state_dict())

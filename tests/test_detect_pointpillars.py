@@ -144,6 +144,7 @@ def test_checkpoints_every_epoch_and_exact_resume(tmp_path):
     b = torch.load(resumed, weights_only=True)["model"]
     for key in a:
         assert torch.equal(a[key], b[key]), key
+    assert straight.read_bytes() == resumed.read_bytes()      # DVC hashes the file's bytes
     # resuming with an incompatible config is a clear error
     with pytest.raises(ValueError, match="lr"):
         train_detector(data, small_cfg(epochs=3, lr=1e-3), tmp_path / "b", progress=False)

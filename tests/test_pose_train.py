@@ -92,6 +92,8 @@ def test_resume_after_interruption_matches_uninterrupted_run(tmp_path):
     assert len(hist) == 2 and hist == a["history"]
     for k in a["model"]:
         assert torch.equal(a["model"][k], b["model"][k]), k
+    # and the same bytes (DVC hashes the file): history read back pickles as a fresh run's
+    assert full.read_bytes() == part.read_bytes()
 
 
 def test_resume_refuses_a_checkpoint_of_another_config(tmp_path):
