@@ -7,6 +7,7 @@
 """
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -83,10 +84,95 @@ def _keeps_sweep_dir(argv: list[str]) -> bool:
                for a in argv)
 
 
+def _job_values(overrides) -> dict[str, str]:
+    """{key: value} of a job's override strings ("+" / "~" prefixes dropped)."""
+    return {k.lstrip("+~"): v for k, v in (o.split("=", 1) for o in overrides if "=" in o)}
+
+
+def _suffix(values: dict[str, str], keys) -> str:
+    """"frames-2_lidar.fov_deg-30": the named keys' values as a folder-name suffix (characters a
+    folder name should not hold become "-")."""
+    safe = lambda text: re.sub(r"[^A-Za-z0-9._-]+", "-", str(text)).strip("-") or "x"  # noqa: E731
+    return "_".join(f"{safe(k)}-{safe(values[k])}" for k in keys if k in values)
+
+
+def sweep_name(*keys) -> str:
+    """OmegaConf resolver `${sim_sweep_name:frames,lidar.fov_deg}`: this Hydra job's values of the
+    named overrides as a folder-name suffix (see _suffix)."""
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    # unresolved: the list holds this very out= override, whose value calls this resolver
+    task = OmegaConf.to_container(HydraConfig.get().overrides.task, resolve=False)
+    return _suffix(_job_values(task), [str(k) for k in keys])
+
+
+def _register_resolvers() -> None:
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver("sim_sweep_name"):
+        OmegaConf.register_new_resolver("sim_sweep_name", sweep_name)
+
+
+_register_resolvers()   # at import: sweep jobs run in other processes (joblib, Slurm) import this module
+
+
+def separate_sweep_outputs(argv: list[str]) -> list[str]:
+    """Overrides that give each job of a `-m` sweep its own dataset folder. Why: `out` names the
+    rig and seed only, so `-m frames=2,3` sent both jobs to one folder (the second refused it, or,
+    run in parallel, both wrote into it). Where jobs' `out` coincide: without an `out=` override
+    each job gets `<out>_<swept key>-<value>...` (printed); with one, the sweep stops with one line
+    before any job runs. Sweeps of more than 256 jobs are not checked."""
+    from hydra import compose, initialize_config_dir
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf import OmegaConf
+
+    overrides = [a for a in argv if not a.startswith("-") and not a.lstrip("+~").startswith(("hydra.", "hydra/"))]
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+        jobs = BasicSweeper.split_arguments(parsed, None)[0]
+    except Exception:  # a syntax or sweep type Hydra reports itself
+        return []
+    if not 2 <= len(jobs) <= 256:
+        return []
+    swept = [o.get_key_element().lstrip("+~") for o in parsed
+             if o.is_sweep_override() and len(list(o.sweep_string_iterator())) > 1]
+    outs: dict[str, list] = {}
+    try:
+        with initialize_config_dir(CONF_DIR, version_base="1.3"):
+            raw_out = OmegaConf.to_container(compose("config", overrides=[]), resolve=False)["out"]
+            for job in jobs:
+                outs.setdefault(str(compose("config", overrides=job).out), []).append(_job_values(job))
+    except Exception:  # an out= that needs Hydra's run-time values, a bad value: left to Hydra
+        return []
+    shared = {out: jobs for out, jobs in outs.items() if len(jobs) > 1}
+    if not shared:
+        return []
+    out, clash = next(iter(shared.items()))
+    if any(o.get_key_element().lstrip("+~") == "out" for o in parsed):
+        differ = [k for k in swept if clash[0].get(k) != clash[1].get(k)]
+        job = lambda values: " ".join(f"{k}={values.get(k)}" for k in differ)  # noqa: E731
+        print(f"config error: out: the sweep's jobs {job(clash[0])} and {job(clash[1])} "
+              f"would both write {out}; put the swept keys in out (e.g. out='{out}_${{{differ[0]}}}') or drop out=",
+              file=sys.stderr)
+        sys.exit(2)
+    # rig and seed are in the default out already
+    keys = [k for k in swept if not (k in ("rig", "seed") and "${" + ("rig.name" if k == "rig" else k) in raw_out)]
+    names = [f"{o}_{_suffix(values, keys)}" for o, jobs in shared.items() for values in jobs]
+    print(f"sweep: the jobs would share {out}; each writes its own folder instead "
+          f"({', '.join(names[:3])}{', ...' if len(names) > 3 else ''})", file=sys.stderr)
+    return [f"out='{raw_out}_${{sim_sweep_name:{','.join(keys)}}}'"]
+
+
 def cli() -> None:
     argv = sys.argv[1:]
     _precheck_overrides(argv)
-    if not any(a in ("-m", "--multirun") for a in argv) or _keeps_sweep_dir(argv):
+    if not any(a in ("-m", "--multirun") for a in argv):
+        main()
+        return
+    sys.argv += separate_sweep_outputs(argv)
+    if _keeps_sweep_dir(argv):
         main()
         return
     # a sweep's multirun.yaml and per-job folders go to a temporary folder, removed afterwards

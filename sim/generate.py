@@ -290,7 +290,29 @@ def generate_shard(cfg: SimConfig, out: Path, shard: int, progress=None, threads
     return hi - lo
 
 
-def prepare_output(out: str | Path, fingerprint: str, seed: int) -> bool:
+def first_difference(old, new, prefix: str = "") -> str | None:
+    """The dotted key of the first setting where two recorded configs (data_config dicts) differ,
+    with both values, e.g. "frames: 2 there, 3 here"; None when they agree."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in sorted(set(old) | set(new), key=str):
+            if key not in old or key not in new:
+                return f"{prefix}{key}: {'absent' if key not in old else 'set'} there, " \
+                       f"{'absent' if key not in new else 'set'} here"
+            found = first_difference(old[key], new[key], f"{prefix}{key}.")
+            if found:
+                return found
+        return None
+    if old != new:
+        return f"{prefix.rstrip('.') or 'config'}: {_short(old)} there, {_short(new)} here"
+    return None
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def prepare_output(out: str | Path, fingerprint: str, seed: int, config: dict | None = None) -> bool:
     """Check that `out` may receive this dataset, before anything is written; returns whether it
     already holds (part of) it. `out` must be absent, an empty folder, or a dataset of this config
     (meta.json with the same fingerprint); anything else stops with one line naming the path, and
@@ -324,8 +346,12 @@ def prepare_output(out: str | Path, fingerprint: str, seed: int) -> bool:
                            "not a dataset this run can resume: choose another out=") from None
     if not isinstance(old, dict) or old.get("fingerprint") != fingerprint:
         theirs = old.get("seed") if isinstance(old, dict) else None
-        raise DatasetError(f"{out}: already holds a dataset of another config or seed (its seed {theirs}, "
-                           f"this run's {seed}); choose another out= or delete that folder")
+        if theirs != seed:
+            why = f"another seed: {theirs} there, {seed} here"
+        else:  # name the setting (meta.json records the config); a code change alters the joints
+            diff = first_difference(old.get("config"), config) if config is not None else None
+            why = f"another config: {diff}" if diff else "another version of the joint definitions or config"
+        raise DatasetError(f"{out}: already holds a dataset of {why}; choose another out= or delete that folder")
     return True
 
 
@@ -352,7 +378,7 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
     workers = workers or cfg.output.workers
     preflight(cfg, out, workers)
     fingerprint = config_fingerprint(cfg)
-    resuming = prepare_output(out, fingerprint, cfg.seed)
+    resuming = prepare_output(out, fingerprint, cfg.seed, json.loads(json.dumps(data_config(cfg))))
     out = Path(out)
     meta_path = out / "meta.json"
     try:

@@ -106,6 +106,45 @@ def test_resume_refuses_a_checkpoint_of_another_config(tmp_path):
         load_checkpoint(tmp_path / "bad.pt")
 
 
+def test_resume_refuses_other_training_settings_or_data(tmp_path):
+    """A finished or interrupted run is resumed only by the same training: another seed, learning
+    rate, schedule length, augmentation or training set is refused, naming the setting, instead of
+    silently continuing (or returning) the other run's weights."""
+    import dataclasses
+    import warnings
+
+    path = tmp_path / "x.pt"
+    train(_samples(4), path, MODEL, CUBE, _cfg(1), AugmentConfig(enabled=False))
+    first = path.read_bytes()
+    cases = [(_samples(4), dataclasses.replace(_cfg(1), seed=2), AugmentConfig(enabled=False), "train.seed = 1"),
+             (_samples(4), dataclasses.replace(_cfg(1), lr=5e-4), AugmentConfig(enabled=False), "train.lr"),
+             (_samples(4), _cfg(3), AugmentConfig(enabled=False), "train.epochs = 1, this run has 3"),
+             (_samples(4), _cfg(1), AugmentConfig(), "augment.enabled = False"),
+             (_samples(5), _cfg(1), AugmentConfig(enabled=False), r"other training samples \(4, this run 5\)"),
+             (_samples(4)[::-1], _cfg(1), AugmentConfig(enabled=False), "same count, other content")]
+    for samples, cfg, aug, message in cases:
+        with pytest.raises(ValueError, match=message):
+            train(samples, path, MODEL, CUBE, cfg, aug)
+    assert path.read_bytes() == first                      # nothing was trained or written
+    # the same run again returns the finished checkpoint untouched; progress bars change nothing
+    train(_samples(4), path, MODEL, CUBE, dataclasses.replace(_cfg(1), progress=True), AugmentConfig(enabled=False))
+    assert path.read_bytes() == first
+    # under a constant learning rate a finished run may be trained further
+    const = dataclasses.replace(_cfg(1), lr_schedule="constant")
+    train(_samples(4), tmp_path / "c.pt", MODEL, CUBE, const, AugmentConfig(enabled=False))
+    hist = train(_samples(4), tmp_path / "c.pt", MODEL, CUBE, dataclasses.replace(const, epochs=2),
+                 AugmentConfig(enabled=False))
+    assert len(hist) == 2
+    # a checkpoint of an older version (no recorded settings) resumes, with a warning naming it
+    ck = load_checkpoint(path)
+    del ck["training"]
+    torch.save(ck, tmp_path / "old.pt")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        train(_samples(4), tmp_path / "old.pt", MODEL, CUBE, _cfg(1), AugmentConfig(enabled=False))
+    assert any("old.pt: checkpoint does not record its training settings" in str(w.message) for w in caught)
+
+
 def _ddp_worker(rank, world_size, init_file, out_dir):
     import torch.distributed as dist
 

@@ -83,6 +83,27 @@ def test_multirun_sweep_over_rigs_with_joblib_launcher(tmp_path):
     assert len(bb.frame(0).points) > 1000 and len(pa.frame(0).points) > 1000
 
 
+def test_sweep_over_a_key_out_does_not_name_gives_each_job_its_own_folder(tmp_path):
+    """`-m output.shard_frames=1,2` used to send both jobs to one folder (the second refused it;
+    in parallel both wrote into it): each job now writes `<out>_<key>-<value>`, said in one line;
+    with an explicit out= naming no swept key the sweep stops before any job runs."""
+    from sim.dataset import SimDataset
+
+    r = _run_sim(["-m", "output.shard_frames=1,2", f"paths.sim={tmp_path}/data"], tmp_path)
+    assert f"each writes its own folder instead ({tmp_path}/data/basketball_s0_output.shard_frames-1" in r.stderr
+    one, two = (SimDataset(tmp_path / f"data/basketball_s0_output.shard_frames-{k}") for k in (1, 2))
+    assert one.meta["shard_frames"] == 1 and two.meta["shard_frames"] == 2
+    assert not (tmp_path / "data/basketball_s0").exists()
+    env = dict(os.environ, PYOPENGL_PLATFORM=os.environ.get("PYOPENGL_PLATFORM", "egl"))
+    r = subprocess.run([sys.executable, "-m", "sim", "-m", "output.shard_frames=1,2", *SWEEP,
+                        f"out={tmp_path}/mine", f"hydra.sweep.dir={tmp_path}/multirun"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120, env=env)
+    assert r.returncode == 2 and not (tmp_path / "mine").exists()
+    assert r.stderr.strip() == (f"config error: out: the sweep's jobs output.shard_frames=1 and output.shard_frames=2 "
+                                f"would both write {tmp_path}/mine; put the swept keys in out (e.g. "
+                                f"out='{tmp_path}/mine_${{output.shard_frames}}') or drop out="), r.stderr
+
+
 def test_submitit_local_executor(tmp_path):
     from sim.dataset import SimDataset
 

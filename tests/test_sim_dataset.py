@@ -124,8 +124,11 @@ def test_interrupted_run_leaves_no_partial_shard_and_resumes(tiny_dataset, tmp_p
         assert tables_equal(pq.read_table(out / "shard-00001" / f"{t}.parquet"),
                             pq.read_table(tiny_dataset / "shard-00001" / f"{t}.parquet"))
     # a different config into the same directory is refused
-    with pytest.raises(ValueError, match="another config or seed"):
+    with pytest.raises(ValueError, match="another seed: 0 there, 3 here"):
         generate.generate_dataset(tiny_config("seed=3"), out=out)
+    # another setting at the same seed is named, with both values
+    with pytest.raises(ValueError, match=r"another config: lidar\.fov_deg: .* there, .* here"):
+        generate.generate_dataset(tiny_config("lidar.fov_deg=30"), out=out)
 
 
 def test_reader_api_and_plain_parquet_access(tiny_dataset):

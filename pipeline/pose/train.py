@@ -225,12 +225,72 @@ def batch_to(batch: dict, device) -> dict:
 
 # --- checkpoints --------------------------------------------------------------------------------
 def save_checkpoint(path, estimator: PoseEstimator, optimizer, epoch: int, history: list[float],
-                    logs: list[dict] | None = None):
+                    logs: list[dict] | None = None, training: dict | None = None):
+    """`training`: the run's `training_fingerprint` (what a resumed run must share with it)."""
     # atomic: a crash leaves the previous checkpoint intact
     save_checkpoint_file({"model": estimator.state_dict(), "optimizer": optimizer.state_dict() if optimizer else {},
                           "epoch": int(epoch), "history": [float(h) for h in history],
                           "logs": [{str(k): float(v) for k, v in d.items()} for d in (logs or [])],
-                          "model_cfg": asdict(estimator.model_cfg), "cube_cfg": asdict(estimator.cube_cfg)}, path)
+                          "model_cfg": asdict(estimator.model_cfg), "cube_cfg": asdict(estimator.cube_cfg),
+                          **({"training": training} if training is not None else {})}, path)
+
+
+def samples_digest(samples: Sequence[PersonSample]) -> str:
+    """sha256 of what training reads of each sample (points, cube centre, 2D detections, labels,
+    camera calibrations), in order: another split, crop or subset gives another digest."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for s in samples:
+        for arr in (s.points, s.center, s.det2d, s.joints15 if s.joints15 is not None else np.empty(0)):
+            arr = np.ascontiguousarray(arr, dtype=np.float64)
+            h.update(str(arr.shape).encode())
+            h.update(arr.tobytes())
+        for cam in s.cameras:
+            for arr in (cam.K, cam.R, cam.t, cam.dist):
+                h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+            h.update(f"{cam.width}x{cam.height}".encode())
+    return h.hexdigest()
+
+
+def training_fingerprint(train_cfg: "TrainConfig", aug_cfg: "AugmentConfig", samples, world_size: int,
+                         loss_fn) -> dict:
+    """What a run resumed from a checkpoint must share with the run that wrote it: the training
+    and augmentation settings (less progress bars and DataLoader workers, which change nothing;
+    less epochs under a constant learning rate, where a finished run may be trained further), the
+    training samples (samples_digest), the number of DDP ranks (each rank's shard) and the loss."""
+    train = asdict(train_cfg)
+    for key in ("progress", "num_workers") + (("epochs",) if train_cfg.lr_schedule == "constant" else ()):
+        train.pop(key)
+    loss = getattr(loss_fn, "__qualname__", type(loss_fn).__qualname__)
+    return {"train": train, "augment": asdict(aug_cfg), "samples": len(samples),
+            "samples_sha256": samples_digest(samples), "world_size": int(world_size),
+            "loss": f"{getattr(loss_fn, '__module__', '')}.{loss}"}
+
+
+def _check_resumable(path, saved: dict | None, expected: dict):
+    """A one-line UserError naming the first training setting where the checkpoint at `path`
+    differs from this run (a resumed run would mix two trainings, the result of neither). A
+    checkpoint written before fingerprints existed is resumed with a warning."""
+    if saved is None:
+        import warnings
+
+        warnings.warn(f"{path}: checkpoint does not record its training settings (written by an older "
+                      "version); resumed without checking them", RuntimeWarning, stacklevel=3)
+        return
+    for section in ("train", "augment"):
+        old, new = saved.get(section, {}), expected[section]
+        for key in sorted(set(old) | set(new)):
+            if old.get(key) != new.get(key):
+                raise UserError(f"{path}: checkpoint was trained with {section}.{key} = {old.get(key)!r}, this "
+                                f"run has {new.get(key)!r}; delete it or use a different output path")
+    what = {"samples": "training samples", "samples_sha256": "training samples (same count, other content)",
+            "world_size": "DDP ranks", "loss": "loss"}
+    for key, name in what.items():
+        if saved.get(key) != expected[key]:
+            detail = "" if key == "samples_sha256" else f" ({saved.get(key)!r}, this run {expected[key]!r})"
+            raise UserError(f"{path}: checkpoint was trained on other {name}{detail}; delete it or use a "
+                            "different output path")
 
 
 CHECKPOINT_KEYS = ("model", "model_cfg", "cube_cfg")
@@ -349,6 +409,7 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
             out.update(fit_many(samples, {k: models[k] for k in group},
                                 init={k: v for k, v in init.items() if k in group}, **kw))
         return {k: out[k] for k in models}
+    fingerprint = training_fingerprint(train_cfg, aug_cfg, samples, world_size, loss_fn)
     state = {}
     for key, (model_cfg, out_path) in models.items():
         out_path = Path(out_path)
@@ -364,6 +425,7 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
             if not all(k in ck for k in ("optimizer", "epoch", "history")):
                 raise UserError(f"{out_path}: cannot resume from this checkpoint (lacks optimizer, epoch "
                                 "or history); delete it or use a different output path")
+            _check_resumable(out_path, ck.get("training"), fingerprint)
             est.load_state_dict(ck["model"])
             opt.load_state_dict(ck["optimizer"])
             start, history = ck["epoch"] + 1, list(ck["history"])
@@ -433,7 +495,7 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
             st["history"].append(mean)
             st["logs"].append({n: v[0] / max(v[1], 1) for n, v in log_sums[k].items()})
             if rank == 0:
-                save_checkpoint(st["path"], st["est"], st["opt"], epoch, st["history"], st["logs"])
+                save_checkpoint(st["path"], st["est"], st["opt"], epoch, st["history"], st["logs"], fingerprint)
         if on_epoch_end is not None and rank == 0:
             on_epoch_end(epoch, {k: st["est"] for k, st in active.items()})
         if world_size > 1:
