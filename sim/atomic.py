@@ -1,7 +1,8 @@
 """Atomic file writes for every output of the project (dataset metadata, checkpoints, metrics):
 write to a temporary file in the same folder, then one os.replace, so a crash never leaves a
 half-written file under the real name. The temporary name ends in `.tmp` (and carries the process
-id, so parallel or DDP processes never share one); `.tmp` leftovers are what resume logic cleans."""
+id, so parallel or DDP processes never share one); the next write of the same file removes those
+of processes that are gone (killed before they could clean up)."""
 from __future__ import annotations
 
 import json
@@ -11,15 +12,68 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+def fsync_path(path) -> None:
+    """fsync a file or a folder (its entries: a rename in it); ignored where the file system
+    cannot (some network and FUSE mounts refuse fsync on folders)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def remove_dead_temporaries(folder, prefix: str) -> list[str]:
+    """Remove `<prefix>.<pid>.tmp` files or folders in `folder` whose process is gone: the
+    temporaries of runs killed before they could clean up (SIGKILL, power loss, an OOM kill),
+    which nothing would ever finish. A live process's temporary (a parallel writer) is kept.
+    Returns the names removed."""
+    import shutil
+
+    removed = []
+    try:
+        entries = [e for e in os.scandir(folder) if e.name.startswith(prefix + ".") and e.name.endswith(".tmp")]
+    except OSError:
+        return removed
+    for entry in entries:
+        pid = entry.name[len(prefix) + 1:-len(".tmp")]
+        if not pid.isdigit() or int(pid) == os.getpid() or _running(int(pid)):
+            continue
+        if entry.is_dir(follow_symlinks=False):
+            shutil.rmtree(entry.path, ignore_errors=True)
+        else:
+            Path(entry.path).unlink(missing_ok=True)
+        removed.append(entry.name)
+    return removed
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:     # another user's process
+        return True
+    return True
+
+
 @contextmanager
 def atomic_path(path):
-    """Yield a temporary path to write; on success it replaces `path`, on error it is removed."""
+    """Yield a temporary path to write; on success it replaces `path`, on error it is removed.
+    Temporaries of `path` left by killed processes are removed first (remove_dead_temporaries)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_dead_temporaries(path.parent, path.name)
     tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
     try:
         yield tmp
+        fsync_path(tmp)            # the content is on disk before the name points at it
         os.replace(tmp, path)
+        fsync_path(path.parent)    # and the rename too (a power loss keeps the old or the new file)
     finally:
         if tmp.exists():
             tmp.unlink()

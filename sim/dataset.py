@@ -172,6 +172,13 @@ class SimDataset:
         self.shard_frames = int(self.meta["shard_frames"])
         self._cache: OrderedDict[int, dict] = OrderedDict()
         self._cache_size = cache_shards
+        if "checksums" not in self.meta and not verify:
+            import warnings
+
+            # the writer lists the checksums last, once every shard is there
+            warnings.warn(f"{self.root}: an unfinished dataset (meta.json records no checksums): frames "
+                          "of shards not written yet raise; rerun the generator with the same config "
+                          "to complete it", RuntimeWarning, stacklevel=2)
         if verify:
             from sim.verify import verify_dataset
 

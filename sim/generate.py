@@ -355,6 +355,28 @@ def prepare_output(out: str | Path, fingerprint: str, seed: int, config: dict | 
     return True
 
 
+def _damaged_shards(out: Path, done: set[int]) -> set[int]:
+    """The complete shards of a dataset being resumed whose files no longer match their recorded
+    sha256 (a disk error, a partial copy, an edit): each is named in a warning and simulated again
+    (the same config and seed give the same bytes), instead of being kept and passed off as
+    verified. Reads every shard file once."""
+    import warnings
+
+    try:
+        recorded = json.loads((out / "meta.json").read_bytes()).get("checksums")
+    except (OSError, ValueError, AttributeError):
+        recorded = None
+    damaged = set()
+    for index in sorted(done):
+        files = shards.damaged_files(out, index, recorded if isinstance(recorded, dict) else None)
+        if files:
+            warnings.warn(f"{out / files[0]}: differs from its recorded sha256"
+                          f"{f' (and {len(files) - 1} more file(s) of the shard)' if len(files) > 1 else ''}; "
+                          "the shard is simulated again", RuntimeWarning, stacklevel=3)
+            damaged.add(index)
+    return damaged
+
+
 def _complete_shards(out: Path) -> set[int]:
     """Indices of the complete shards under `out`, from one listing (no stat per expected shard)."""
     done = set()
@@ -388,7 +410,9 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
         if resuming:  # a dataset of this config: only its own leftovers are removed
             shards.clean_partial(out)
         n_shards = -(-cfg.frames // cfg.output.shard_frames)
-        done = _complete_shards(out)
+        done = _complete_shards(out) & set(range(n_shards))
+        if resuming:
+            done -= _damaged_shards(out, done)
         todo = [s for s in range(n_shards) if s not in done]
         if not resuming or todo:
             cameras, lidars = build_cameras(cfg.rig), build_lidars(cfg.rig, cfg.lidar)
@@ -407,7 +431,7 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
         _simulate_shards(cfg, out, todo, workers)
     # complete: meta.json lists every shard file's sha256 (from the manifests written with each shard)
     meta = json.loads(meta_path.read_text())
-    if "checksums" not in meta:
+    if "checksums" not in meta or todo:
         shards.write_meta(meta_path, {**meta, "checksums": shards.shard_checksums(out, n_shards)})
     return out
 

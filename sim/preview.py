@@ -160,7 +160,7 @@ def layout_from_overrides(overrides, out) -> Path:
     img = draw_layout(build_cameras(cfg.rig), lidars, cfg.rig.bounds,
                       title=f"rig {cfg.rig.name}, seed {cfg.seed}: {len(cfg.rig.nodes)} nodes")
     out = Path(out or f"layout_{cfg.rig.name}_s{cfg.seed}.png")
-    img.save(out)
+    save_image(img, out)
     return out
 
 
@@ -186,8 +186,18 @@ def preview(path, frame: int = 0, out=None) -> Path:
             sheet.paste(t, (x, r * th))
             x += t.width
     out = Path(out or Path(path) / f"preview_{frame:05d}.png")
-    sheet.save(out)
+    save_image(sheet, out)
     return out
+
+
+def save_image(img: Image.Image, out: Path) -> None:
+    """Save atomically in the format of out's extension (PNG when it names none PIL knows), so an
+    interrupted preview never leaves half a picture under the real name."""
+    from sim.atomic import atomic_path
+
+    fmt = Image.registered_extensions().get(out.suffix.lower(), "PNG")
+    with atomic_path(out) as tmp:
+        img.save(tmp, format=fmt)
 
 
 @cli_entry

@@ -30,7 +30,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from sim.atomic import write_text_atomic
+from sim.atomic import fsync_path, write_text_atomic
 
 SCHEMA_VERSION = 1
 
@@ -185,9 +185,32 @@ def write_shard(root: Path, index: int, tables: dict[str, pa.Table], before_comm
                        row_group_size=200_000 if name == "points" else None, write_page_checksum=True)
     sums = {f"{name}.parquet": file_sha256(tmp / f"{name}.parquet") for name in TABLES}
     (tmp / CHECKSUMS).write_text(json.dumps(sums, indent=1, sort_keys=True))
+    for f in [*(f"{name}.parquet" for name in TABLES), CHECKSUMS, "."]:   # on disk before the rename
+        fsync_path(tmp / f)
     if before_commit is not None:
         before_commit()
     if final.exists():  # a complete shard from an earlier run with the same seed: replace it
         shutil.rmtree(final)
     os.replace(tmp, final)
+    fsync_path(root)
     return final
+
+
+def damaged_files(root: Path, index: int, recorded: dict | None = None) -> list[str]:
+    """The files of a complete shard whose sha256 differs from its manifest (or from meta.json's
+    `recorded` checksums, when given), each as "<shard>/<file>"; [] when all agree. A manifest
+    that is unreadable counts as damage of the whole shard."""
+    d = Path(root) / shard_name(index)
+    try:
+        manifest = json.loads((d / CHECKSUMS).read_text())
+    except (OSError, ValueError):
+        return [f"{shard_name(index)}/{CHECKSUMS}"]
+    bad = []
+    for name in TABLES:
+        key = f"{name}.parquet"
+        want = {manifest.get(key) if isinstance(manifest, dict) else None}
+        if recorded is not None:
+            want.add(recorded.get(f"{shard_name(index)}/{key}"))
+        if len(want) != 1 or file_sha256(d / key) not in want:
+            bad.append(f"{shard_name(index)}/{key}")
+    return bad

@@ -1,7 +1,6 @@
 """PointPillars: shapes, bad input, training (learns, checkpoints, resumes exactly), loading.
 
 Training data is the synthetic person-like fixture (pipeline.detect.synthetic), tiny sizes."""
-import warnings
 
 import numpy as np
 import pytest
@@ -151,6 +150,12 @@ def test_checkpoints_every_epoch_and_exact_resume(tmp_path):
     # so is another number of epochs: the one-cycle schedule spans the whole run
     with pytest.raises(ValueError, match="epochs: checkpoint .* was trained with 3"):
         train_detector(data, small_cfg(epochs=4), tmp_path / "b", progress=False)
+    # and other augmentation, or other training frames
+    with pytest.raises(ValueError, match="aug_flip: checkpoint .* was trained with True"):
+        train_detector(data, small_cfg(epochs=3, aug_copy_paste=2, aug_point_dropout=0.1, aug_flip=False),
+                       tmp_path / "b", progress=False)
+    with pytest.raises(ValueError, match="frames: checkpoint .* was trained on 3 frames, this run has 4"):
+        train_detector(SyntheticDataset(2, 4, **FRAME), cfg, tmp_path / "b", progress=False)
 
 
 def test_training_frames_may_be_plain_dicts(tmp_path):

@@ -168,7 +168,7 @@ def test_dataset_of_another_seed_is_refused_untouched(dataset, tmp_path, capsys)
     line = run_cli(capsys, ["rig=panoptic", "rig.num_people=2", "frames=4", "output.shard_frames=2",
                             "output.progress=false", "render.scale=0.1", "lidar.integration_s=0.05",
                             "seed=6", f"out={ds}"])
-    assert str(ds) in line and "already holds a dataset" in line and "seed 5" in line
+    assert str(ds) in line and "already holds a dataset of another seed: 5 there, 6 here" in line
     assert {p: p.stat().st_mtime_ns for p in ds.rglob("*")} == before
 
 

@@ -265,16 +265,24 @@ def test_an_interrupted_export_leaves_no_partial_copy(tiny_dataset, tmp_path, mo
     assert list(tmp_path.iterdir()) == []
 
 
-def test_fill_removes_the_temporaries_of_killed_runs(tmp_path):
+def test_temporaries_of_killed_runs_are_removed_by_the_next_write(tmp_path):
+    """A process killed mid-write (SIGKILL: no cleanup) leaves `<file>.<pid>.tmp` beside the file
+    (a checkpoint, a metrics file) or `.<out>.<pid>.tmp/` beside pipeline.pose2d.fill's copy: the
+    next write of the same file removes those of dead processes, keeps a live writer's."""
     import subprocess
     import sys
 
-    from pipeline.pose2d.fill import remove_stale_temporaries
+    from sim.atomic import remove_dead_temporaries, write_json_atomic
 
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
                           text=True, check=True).stdout.strip()         # a process id that has exited
     stale, live = tmp_path / f".filled.{dead}.tmp", tmp_path / f".filled.{os.getppid()}.tmp"
     for d in (stale, live, tmp_path / ".other.1.tmp"):
         (d / "shard-00000").mkdir(parents=True)
-    remove_stale_temporaries(tmp_path / "filled")
+    remove_dead_temporaries(tmp_path, ".filled")
     assert not stale.exists() and live.exists() and (tmp_path / ".other.1.tmp").exists()
+    for name in (f"fused.pt.{dead}.tmp", f"fused.pt.{os.getppid()}.tmp", f"other.pt.{dead}.tmp"):
+        (tmp_path / name).write_bytes(b"half a checkpoint")
+    write_json_atomic(tmp_path / "fused.pt", {"a": 1})
+    assert not (tmp_path / f"fused.pt.{dead}.tmp").exists()
+    assert (tmp_path / f"fused.pt.{os.getppid()}.tmp").exists() and (tmp_path / f"other.pt.{dead}.tmp").exists()

@@ -131,6 +131,41 @@ def test_interrupted_run_leaves_no_partial_shard_and_resumes(tiny_dataset, tmp_p
         generate.generate_dataset(tiny_config("lidar.fov_deg=30"), out=out)
 
 
+def test_rerun_into_a_damaged_dataset_simulates_the_damaged_shard_again(tiny_dataset, tmp_path, monkeypatch):
+    """Rerunning the generator into a complete dataset checks every shard file against its
+    recorded sha256: a damaged one is named and its shard simulated again, to the same bytes; the
+    intact shards are kept."""
+    import json
+    import shutil
+
+    from sim import generate
+
+    out = tmp_path / "copy"
+    shutil.copytree(tiny_dataset, out)
+    victim = out / "shard-00001" / "points.parquet"
+    data = bytearray(victim.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    victim.write_bytes(bytes(data))
+    done = []
+    orig = generate.generate_shard
+    monkeypatch.setattr(generate, "generate_shard", lambda c, o, s, **kw: done.append(s) or orig(c, o, s, **kw))
+    with pytest.warns(RuntimeWarning, match=r"shard-00001/points.parquet: differs from its recorded sha256"):
+        generate.generate_dataset(tiny_config(), out=out)
+    assert done == [1]
+    for f in sorted(p.relative_to(tiny_dataset) for p in tiny_dataset.rglob("*") if p.is_file()):
+        assert (out / f).read_bytes() == (tiny_dataset / f).read_bytes(), f
+    # an intact dataset: nothing simulated again
+    done.clear()
+    generate.generate_dataset(tiny_config(), out=out)
+    assert done == []
+    # a reader opening an unfinished dataset (no checksums yet) is told so
+    meta = json.loads((out / "meta.json").read_text())
+    del meta["checksums"]
+    shards.write_meta(out / "meta.json", meta)
+    with pytest.warns(RuntimeWarning, match="an unfinished dataset"):
+        SimDataset(out)
+
+
 def test_reader_api_and_plain_parquet_access(tiny_dataset):
     import duckdb
     import pandas as pd

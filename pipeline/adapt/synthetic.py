@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.atomic import write_json_atomic
 from sim.geometry import Camera
 
 
@@ -117,7 +118,7 @@ def main(argv=None):
     result["history"] = hist
     result["entropy"] = entropy
     result["config"] = {**vars(args), "pretrain_s": round(t_pre, 1), "adapt_s": round(t_adapt, 1)}
-    (out / "adapt.json").write_text(json.dumps(result, indent=1) + "\n")
+    write_json_atomic(out / "adapt.json", result, indent=1)   # atomic; an undefined figure is null
     print(json.dumps(result["target"], indent=1))
     print("Spearman(max entropy, MPJPE):", {k: v["spearman_max_entropy_vs_mpjpe"] for k, v in entropy.items()})
     print("per epoch test MPJPE:", [h["test_mpjpe"] for h in hist], "kept:", [h["kept_pseudo_labels"] for h in hist])

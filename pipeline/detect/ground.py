@@ -4,11 +4,11 @@ Neither detector assumes the floor is at z = 0: the real BasketBall floor is z =
 are taken relative to a plane fitted by a seeded, vectorised RANSAC over the lowest points."""
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.io.clouds import finite_rows
 from sim.errors import UserError
 from sim.rng import rng_for
 
@@ -46,12 +46,10 @@ def sanitize_points(points, intensity=None, *, name: str = "points"):
         intensity = np.asarray(intensity, dtype=np.float32).reshape(-1)
         if len(intensity) != len(xyz):
             raise UserError(f"{name}: {len(intensity)} intensities for {len(xyz)} points")
-    finite = np.isfinite(xyz).all(axis=1)
+    finite = finite_rows(xyz, name, stacklevel=2)
     if intensity is not None:
         intensity = np.where(np.isfinite(intensity), intensity, 0.0).astype(np.float32)
     if not finite.all():
-        warnings.warn(f"{name}: dropped {int((~finite).sum())} of {len(xyz)} points with "
-                      f"non-finite coordinates", RuntimeWarning, stacklevel=2)
         xyz = xyz[finite]
         intensity = None if intensity is None else intensity[finite]
     return np.ascontiguousarray(xyz), intensity

@@ -166,13 +166,24 @@ def save_atomic(obj: dict[str, Any], path: Path) -> None:
     save_checkpoint_file(obj, path)
 
 
-def _check_resumable(state, cfg: DetectorConfig, path: Path):
-    saved = state.get("config", {})
-    for key in MODEL_SHAPE_KEYS + ("seed", "batch_size", "lr", "epochs"):  # epochs: the LR schedule
-        old, new = saved.get(key), cfg.to_dict()[key]
+# What a resumed run must share with the run that wrote last.pt: the network's shape and every
+# setting of its training (epochs: the one-cycle schedule spans the run; num_threads: results
+# differ between thread counts; the grid range places the training targets).
+TRAINING_KEYS = ("seed", "batch_size", "lr", "epochs", "weight_decay", "heatmap_sigma", "num_threads",
+                 "x_range", "y_range", "aug_rotation", "aug_flip", "aug_scale", "aug_point_dropout",
+                 "aug_copy_paste")
+
+
+def _check_resumable(state, cfg: DetectorConfig, path: Path, num_frames: int):
+    saved, now = state.get("config", {}), cfg.to_dict()
+    for key in MODEL_SHAPE_KEYS + TRAINING_KEYS:
+        old, new = saved.get(key, now[key]), now[key]    # a key an older checkpoint lacks: not checked
         if old != new:
             raise UserError(f"{key}: checkpoint {path} was trained with {old!r}, config says {new!r}; "
                              f"use another out_dir or delete the checkpoints to start over")
+    if state.get("frames", num_frames) != num_frames:
+        raise UserError(f"frames: checkpoint {path} was trained on {state['frames']} frames, this run has "
+                        f"{num_frames}; use another out_dir or delete the checkpoints to start over")
 
 
 # ------------------------------------------------------------------------------------- training
@@ -214,7 +225,7 @@ def _train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool, progr
         # a damaged last.pt (atomic writes make it rare: a copied or hand-edited folder) is named
         state = load_checkpoint_file(last, "detector training", map_location=device,
                                      required=("model", "optimizer", "scheduler", "epoch", "config", "history"))
-        _check_resumable(state, cfg, last)
+        _check_resumable(state, cfg, last, len(source))
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])
@@ -273,7 +284,7 @@ def _train_detector(frames, cfg: DetectorConfig, out_dir, *, resume: bool, progr
         history.append({k: v / steps_per_epoch for k, v in totals.items()} | {"epoch": float(epoch)})
         state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(),
                  "scheduler": scheduler.state_dict(), "epoch": epoch, "config": cfg.to_dict(),
-                 "history": history}
+                 "history": history, "frames": len(source)}
         save_atomic(state, ckpt_dir / f"epoch_{epoch:03d}.pt")
         save_atomic(state, last)
     final_state = {"model": model.state_dict(), "config": cfg.to_dict(), "history": history}

@@ -4,14 +4,28 @@
 x, y, z (and an `intensity` field when present) are read; other fields are skipped. A malformed or
 inconsistent file (header that does not parse, fewer points than it declares, values that are not
 numbers) raises sim.errors.UserError naming the file; NaN/inf coordinates are returned as they are
-(pipeline.detect.ground.sanitize_points drops them with a warning)."""
+(`finite_rows`, which pipeline.detect.ground.sanitize_points and the LiCamPose importer use, drops
+them with a warning)."""
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from sim.errors import UserError
+
+
+def finite_rows(xyz: np.ndarray, name, stacklevel: int = 2) -> np.ndarray:
+    """(N,) mask of the rows with finite x, y, z, warning (naming `name`, with the count) when
+    some are not. The documented fallback of every reader of users' clouds (docs/detection.md):
+    LiDAR drivers write NaN for missing returns, so such rows are dropped, never kept (they would
+    poison every range and crop downstream) and never an error."""
+    finite = np.isfinite(np.asarray(xyz)[:, :3]).all(axis=1)
+    if not finite.all():
+        warnings.warn(f"{name}: dropped {int((~finite).sum())} of {len(finite)} points with non-finite "
+                      "coordinates", RuntimeWarning, stacklevel=stacklevel + 1)
+    return finite
 
 _PCD_TYPES = {("F", 4): "f4", ("F", 8): "f8", ("I", 1): "i1", ("I", 2): "i2", ("I", 4): "i4",
               ("I", 8): "i8", ("U", 1): "u1", ("U", 2): "u2", ("U", 4): "u4", ("U", 8): "u8"}

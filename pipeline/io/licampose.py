@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.io.clouds import read_cloud
+from pipeline.io.clouds import finite_rows, read_cloud
 from sim.dataset import DatasetError
 from sim.geometry import Camera, camera_from_projection
 from sim.rigs.calibration import CalibrationError, clip_matrix_projection, read_licampose
@@ -64,15 +64,10 @@ class LiCamPoseFrame:
 
 # --- file readers -------------------------------------------------------------------------------
 def _finite_rows(points: np.ndarray, path) -> np.ndarray:
-    """The rows with finite x, y, z. Documented fallback, as the detector's (docs/detection.md):
-    LiDAR drivers write NaN for missing returns, so such rows are dropped with a warning that names
-    the file and says how many, never kept (they would poison every range and crop downstream)."""
-    finite = np.isfinite(points[:, :3]).all(axis=1)
-    if finite.all():
-        return points
-    warnings.warn(f"{path}: dropped {int((~finite).sum())} of {len(points)} points with non-finite "
-                  "coordinates", RuntimeWarning, stacklevel=3)
-    return points[finite]
+    """The rows with finite x, y, z (pipeline.io.clouds.finite_rows: the others dropped with a
+    warning naming the file)."""
+    finite = finite_rows(points, path, stacklevel=3)
+    return points if finite.all() else points[finite]
 
 
 def read_pcd(path) -> np.ndarray:

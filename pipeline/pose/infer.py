@@ -35,6 +35,7 @@ from sim.atomic import atomic_path, json_text, write_json_atomic
 from sim.dataset import DatasetError
 from sim.errors import UserError, cli_entry
 from sim.geometry import Camera
+from sim.labels import keypoints_seen
 from sim.persons import build_person_samples
 from sim.skeleton import BONES15, JOINTS15
 
@@ -117,7 +118,7 @@ def missing_input(estimator, sample: PersonSample) -> str:
     Such a person is listed as not placed with this reason rather than given the network's output
     on an empty input (a pose at the cube centre that no evidence supports)."""
     lidar = estimator.uses_lidar and len(sample.points) > 0
-    camera = estimator.uses_camera and bool((np.nan_to_num(np.asarray(sample.det2d)[..., 2]) > 0).any())
+    camera = estimator.uses_camera and bool(keypoints_seen(sample.det2d).any())
     if lidar or camera:
         return ""
     modality = estimator.model_cfg.modality

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.atomic import remove_dead_temporaries
 from sim.dataset import DatasetError
 from sim.errors import UserError, cli_entry
 
@@ -70,21 +71,6 @@ def _shard_tables(ds, shard: int, estimator) -> dict:
     return tables   # write_shard checks every table against the documented schema
 
 
-def remove_stale_temporaries(out: Path) -> None:
-    """Remove the temporary copies `.<out name>.<pid>.tmp` of earlier runs that were killed before
-    they could clean up (SIGKILL, power loss): their process is gone, so nothing will finish them."""
-    for old in out.parent.glob(f".{out.name}.*.tmp"):
-        pid = old.name[len(out.name) + 2:-len(".tmp")]
-        if not pid.isdigit() or int(pid) == os.getpid():
-            continue
-        try:
-            os.kill(int(pid), 0)                 # still running (another fill into the same out): keep
-        except ProcessLookupError:
-            shutil.rmtree(old, ignore_errors=True)
-        except PermissionError:
-            pass
-
-
 def fill(dataset, out, estimator=None, threads: int = 2) -> Path:
     """Write the estimator-filled copy of `dataset` to `out` (see the module docstring)."""
     from sim import shards
@@ -105,7 +91,7 @@ def fill(dataset, out, estimator=None, threads: int = 2) -> Path:
         from pipeline.pose2d.estimator import BlazePoseEstimator
 
         estimator = BlazePoseEstimator(num_threads=threads)
-    remove_stale_temporaries(out)
+    remove_dead_temporaries(out.parent, f".{out.name}")   # copies of killed runs
     tmp = out.parent / f".{out.name}.{os.getpid()}.tmp"
     if tmp.exists():
         shutil.rmtree(tmp)

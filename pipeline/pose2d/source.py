@@ -11,13 +11,14 @@ import numpy as np
 
 from pipeline.crops import person_crops
 from pipeline.pose2d.frame import FramePoses2D, Target, estimate_frame
+from sim.labels import keypoints_seen
 
 CHOICES = ("auto", "estimator", "provided")
 NO_2D_NOTE = "no 2D pose in any view from the estimator: LiDAR evidence only"
 
 
 def _has_2d(det2d) -> bool:
-    return bool((np.nan_to_num(np.asarray(det2d)[..., 2]) > 0).any())
+    return bool(keypoints_seen(det2d).any())
 
 
 def wants_estimator(mode: str, provided_det2d) -> bool:
