@@ -7,7 +7,6 @@
 """
 from __future__ import annotations
 
-import re
 import sys
 from pathlib import Path
 
@@ -50,7 +49,10 @@ def run(cfg) -> Path:
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
 def main(cfg: DictConfig) -> None:
-    run(cfg)
+    from sim.errors import one_line_warnings
+
+    with one_line_warnings():
+        run(cfg)
 
 
 def _precheck_overrides(argv: list[str]) -> None:
@@ -90,10 +92,12 @@ def _job_values(overrides) -> dict[str, str]:
 
 
 def _suffix(values: dict[str, str], keys) -> str:
-    """"frames-2_lidar.fov_deg-30": the named keys' values as a folder-name suffix (characters a
-    folder name should not hold become "-")."""
-    safe = lambda text: re.sub(r"[^A-Za-z0-9._-]+", "-", str(text)).strip("-") or "x"  # noqa: E731
-    return "_".join(f"{safe(k)}-{safe(values[k])}" for k in keys if k in values)
+    """"frames-2_lidar.fov_deg-30": the named keys' values as a folder-name suffix. Characters a
+    folder name should not hold are %-escaped (`a/b` -> `a%2Fb`), so two values never give one name
+    (`-1` stays `-1`: `lidar.seed_offset--1`, `lidar.seed_offset-1`)."""
+    from urllib.parse import quote
+
+    return "_".join(f"{quote(k, safe='._-+')}-{quote(str(values[k]), safe='._-+')}" for k in keys if k in values)
 
 
 def sweep_name(*keys) -> str:
@@ -150,16 +154,30 @@ def separate_sweep_outputs(argv: list[str]) -> list[str]:
     if not shared:
         return []
     out, clash = next(iter(shared.items()))
-    if any(o.get_key_element().lstrip("+~") == "out" for o in parsed):
-        differ = [k for k in swept if clash[0].get(k) != clash[1].get(k)]
+    differ = [k for k in swept if len({values.get(k) for values in clash}) > 1]
+    user_out = next((o for o in parsed if o.get_key_element().lstrip("+~") == "out"), None)
+    if user_out is not None:
         job = lambda values: " ".join(f"{k}={values.get(k)}" for k in differ)  # noqa: E731
-        print(f"config error: out: the sweep's jobs {job(clash[0])} and {job(clash[1])} "
-              f"would both write {out}; put the swept keys in out (e.g. out='{out}_${{{differ[0]}}}') or drop out=",
-              file=sys.stderr)
+        written = user_out.input_line.split("=", 1)[1].strip("'\"")    # as typed, interpolations kept
+        hint = f"{written}_" + "_".join(f"${{{k}}}" for k in differ)
+        print(f"config error: out: the sweep's jobs {job(clash[0])} and {job(clash[1])} would both write "
+              f"{out}; put the swept keys in out (e.g. out='{hint}') or drop out=", file=sys.stderr)
         sys.exit(2)
-    # rig and seed are in the default out already
-    keys = [k for k in swept if not (k in ("rig", "seed") and "${" + ("rig.name" if k == "rig" else k) in raw_out)]
-    names = [f"{o}_{_suffix(values, keys)}" for o, jobs in shared.items() for values in jobs]
+    # the shortest suffix that gives every job of other settings its own folder: without rig and
+    # seed (in the default out already), else with every swept key
+    short = [k for k in swept if not (k in ("rig", "seed") and "${" + ("rig.name" if k == "rig" else k) in raw_out)]
+    for keys in (short, swept):
+        folders: dict[str, set] = {}
+        for o, jobs in outs.items():
+            for values in jobs:
+                folders.setdefault(f"{o}_{_suffix(values, keys)}", set()).add(tuple(values.get(k) for k in swept))
+        if all(len(settings) == 1 for settings in folders.values()):   # the same settings may share one
+            break
+    else:
+        print(f"config error: out: the sweep's jobs would share folders (e.g. {out}); set out= naming the "
+              f"swept keys ({', '.join(differ)})", file=sys.stderr)
+        sys.exit(2)
+    names = list(folders)
     print(f"sweep: the jobs would share {out}; each writes its own folder instead "
           f"({', '.join(names[:3])}{', ...' if len(names) > 3 else ''})", file=sys.stderr)
     return [f"out='{raw_out}_${{sim_sweep_name:{','.join(keys)}}}'"]

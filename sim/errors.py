@@ -6,6 +6,7 @@ Anything else is a bug in this project and keeps its full traceback.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import sys
 
@@ -20,14 +21,30 @@ def one_line(exc: BaseException) -> str:
 
 
 def cli_entry(fn):
-    """Wrap a `main(argv=None)` so that known errors print one line and exit 2."""
+    """Wrap a `main(argv=None)` so that known errors print one line and exit 2, and warnings (a
+    documented fallback taken: dropped NaN rows, a shard simulated again) print as one line each."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except UserError as e:
-            print(f"error: {one_line(e)}", file=sys.stderr)
-            sys.exit(2)
+        with one_line_warnings():
+            try:
+                return fn(*args, **kwargs)
+            except UserError as e:
+                print(f"error: {one_line(e)}", file=sys.stderr)
+                sys.exit(2)
 
     return wrapper
+
+
+@contextlib.contextmanager
+def one_line_warnings():
+    """Within: a warning prints as `warning: <message>` (one line) instead of Python's two lines
+    naming the source line of this project that raised it; restored afterwards."""
+    import warnings
+
+    before = warnings.formatwarning
+    warnings.formatwarning = lambda message, category, *rest, **kw: f"warning: {one_line(message)}\n"
+    try:
+        yield
+    finally:
+        warnings.formatwarning = before

@@ -370,11 +370,26 @@ def _damaged_shards(out: Path, done: set[int]) -> set[int]:
     for index in sorted(done):
         files = shards.damaged_files(out, index, recorded if isinstance(recorded, dict) else None)
         if files:
-            warnings.warn(f"{out / files[0]}: differs from its recorded sha256"
+            what = ("unreadable or not a manifest" if files[0].endswith(shards.CHECKSUMS)
+                    else "differs from its recorded sha256")
+            warnings.warn(f"{out / files[0]}: {what}"
                           f"{f' (and {len(files) - 1} more file(s) of the shard)' if len(files) > 1 else ''}; "
                           "the shard is simulated again", RuntimeWarning, stacklevel=3)
             damaged.add(index)
     return damaged
+
+
+def _warn_incomplete_shards(out: Path, complete: set[int], n_shards: int) -> None:
+    """A shard folder lacking a table or its manifest (shards are renamed into place whole, so:
+    a file deleted or lost since) is simulated again like a missing one, and said so."""
+    import warnings
+
+    for index in range(n_shards):
+        d = out / shards.shard_name(index)
+        if index not in complete and d.is_dir():
+            missing = [f for f in [*(f"{t}.parquet" for t in shards.TABLES), shards.CHECKSUMS] if not (d / f).is_file()]
+            warnings.warn(f"{d}: incomplete (no {', '.join(missing)}); the shard is simulated again",
+                          RuntimeWarning, stacklevel=3)
 
 
 def _complete_shards(out: Path) -> set[int]:
@@ -412,6 +427,7 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
         n_shards = -(-cfg.frames // cfg.output.shard_frames)
         done = _complete_shards(out) & set(range(n_shards))
         if resuming:
+            _warn_incomplete_shards(out, done, n_shards)
             done -= _damaged_shards(out, done)
         todo = [s for s in range(n_shards) if s not in done]
         if not resuming or todo:

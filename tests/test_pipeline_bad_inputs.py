@@ -388,7 +388,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(name, tmp_path, capsys,
         main(argv)
     err = capsys.readouterr().err
     assert exit_info.value.code == 2, err
-    lines = [ln for ln in err.splitlines() if ln.strip() and "Warning" not in ln and not ln.startswith("  ")]
+    lines = [ln for ln in err.splitlines() if ln.strip() and "Warning" not in ln and not ln.startswith(("  ", "warning: "))]
     assert len(lines) == 1 and lines[0].startswith("error: "), err
     assert "Traceback" not in err
     for needle in needles:

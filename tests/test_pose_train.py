@@ -99,7 +99,7 @@ def test_resume_after_interruption_matches_uninterrupted_run(tmp_path):
 def test_resume_refuses_a_checkpoint_of_another_config(tmp_path):
     path = tmp_path / "x.pt"
     train(_samples(4), path, MODEL, CUBE, _cfg(1), AugmentConfig(enabled=False))
-    with pytest.raises(ValueError, match="another model/cube config"):
+    with pytest.raises(ValueError, match="x.pt: checkpoint has model.width = 4, the config says 8"):
         train(_samples(4), path, PoseModelConfig(name="fast", width=8), CUBE, _cfg(2))
     (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="bad.pt"):
@@ -121,7 +121,9 @@ def test_resume_refuses_other_training_settings_or_data(tmp_path):
              (_samples(4), _cfg(3), AugmentConfig(enabled=False), "train.epochs = 1, this run has 3"),
              (_samples(4), _cfg(1), AugmentConfig(), "augment.enabled = False"),
              (_samples(5), _cfg(1), AugmentConfig(enabled=False), r"other training samples \(4, this run 5\)"),
-             (_samples(4)[::-1], _cfg(1), AugmentConfig(enabled=False), "same count, other content")]
+             (_samples(4)[::-1], _cfg(1), AugmentConfig(enabled=False), "same count, other content"),
+             (_samples(4), dataclasses.replace(_cfg(1), lr_schedule="constant"), AugmentConfig(enabled=False),
+              "train.lr_schedule = 'cosine', this run has 'constant'")]
     for samples, cfg, aug, message in cases:
         with pytest.raises(ValueError, match=message):
             train(samples, path, MODEL, CUBE, cfg, aug)
@@ -135,6 +137,20 @@ def test_resume_refuses_other_training_settings_or_data(tmp_path):
     hist = train(_samples(4), tmp_path / "c.pt", MODEL, CUBE, dataclasses.replace(const, epochs=2),
                  AugmentConfig(enabled=False))
     assert len(hist) == 2
+    # a loss is part of the training: another one, or the same with other arguments, is refused
+    import functools
+
+    from pipeline.pose.train import fit, supervised_l1
+
+    def weighted(batch, output, w=1.0):
+        loss, logs = supervised_l1(batch, output)
+        return w * loss, logs
+
+    fit(_samples(4), tmp_path / "w.pt", MODEL, CUBE, _cfg(1), AugmentConfig(enabled=False),
+        loss_fn=functools.partial(weighted, w=1.0))
+    with pytest.raises(ValueError, match="other loss"):
+        fit(_samples(4), tmp_path / "w.pt", MODEL, CUBE, _cfg(1), AugmentConfig(enabled=False),
+            loss_fn=functools.partial(weighted, w=5.0))
     # a checkpoint of an older version (no recorded settings) resumes, with a warning naming it
     ck = load_checkpoint(path)
     del ck["training"]

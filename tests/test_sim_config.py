@@ -104,6 +104,29 @@ def test_sweep_over_a_key_out_does_not_name_gives_each_job_its_own_folder(tmp_pa
                                 f"out='{tmp_path}/mine_${{output.shard_frames}}') or drop out="), r.stderr
 
 
+def test_sweep_folder_names_are_distinct_for_any_values(capsys):
+    """Values that differ only in a sign or in characters a folder name cannot hold still get
+    their own folders; rigs that share a name are told apart by the rig key (composed only, no
+    simulation)."""
+    import pytest
+
+    from sim.app import _suffix, separate_sweep_outputs
+
+    assert _suffix({"a": "-1"}, ["a"]) != _suffix({"a": "1"}, ["a"])
+    assert len({_suffix({"a": v}, ["a"]) for v in ("a b", "a-b", "a/b", "a_b")}) == 4
+    assert separate_sweep_outputs(["-m", "lidar.seed_offset=-1,1"]) == \
+        ["out='${paths.sim}/${rig.name}_s${seed}_${sim_sweep_name:lidar.seed_offset}'"]
+    assert "basketball_s0_lidar.seed_offset--1, data/sim/basketball_s0_lidar.seed_offset-1)" in capsys.readouterr().err
+    assert separate_sweep_outputs(["-m", "rig=single,pair", "rig.name=x"]) == \
+        ["out='${paths.sim}/${rig.name}_s${seed}_${sim_sweep_name:rig}'"]
+    assert "(data/sim/x_s0_rig-single, data/sim/x_s0_rig-pair)" in capsys.readouterr().err
+    # a sweep whose jobs already have their own folders is left as it is
+    assert separate_sweep_outputs(["-m", "rig=single,pair", "seed=1,2"]) == []
+    with pytest.raises(SystemExit):
+        separate_sweep_outputs(["-m", "frames=1,2", "seed=0,1", "out=/x/o_${seed}"])
+    assert "(e.g. out='/x/o_${seed}_${frames}')" in capsys.readouterr().err
+
+
 def test_submitit_local_executor(tmp_path):
     from sim.dataset import SimDataset
 

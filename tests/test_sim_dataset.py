@@ -158,6 +158,12 @@ def test_rerun_into_a_damaged_dataset_simulates_the_damaged_shard_again(tiny_dat
     done.clear()
     generate.generate_dataset(tiny_config(), out=out)
     assert done == []
+    # a table lost from a shard: named, and the shard simulated again
+    (out / "shard-00000" / "views.parquet").unlink()
+    with pytest.warns(RuntimeWarning, match=r"shard-00000: incomplete \(no views.parquet\)"):
+        generate.generate_dataset(tiny_config(), out=out)
+    assert done == [0]
+    assert (out / "shard-00000" / "views.parquet").read_bytes() == (tiny_dataset / "shard-00000" / "views.parquet").read_bytes()
     # a reader opening an unfinished dataset (no checksums yet) is told so
     meta = json.loads((out / "meta.json").read_text())
     del meta["checksums"]

@@ -262,10 +262,21 @@ def training_fingerprint(train_cfg: "TrainConfig", aug_cfg: "AugmentConfig", sam
     train = asdict(train_cfg)
     for key in ("progress", "num_workers") + (("epochs",) if train_cfg.lr_schedule == "constant" else ()):
         train.pop(key)
-    loss = getattr(loss_fn, "__qualname__", type(loss_fn).__qualname__)
     return {"train": train, "augment": asdict(aug_cfg), "samples": len(samples),
             "samples_sha256": samples_digest(samples), "world_size": int(world_size),
-            "loss": f"{getattr(loss_fn, '__module__', '')}.{loss}"}
+            "loss": loss_name(loss_fn)}
+
+
+def loss_name(loss_fn) -> str:
+    """A loss function's module and name, and for a functools.partial its arguments too (two
+    partials of one function with other weights are other losses). Lambdas and closures are told
+    apart by name only: give a loss a name to have it checked on resume."""
+    import functools
+
+    if isinstance(loss_fn, functools.partial):
+        return f"{loss_name(loss_fn.func)}(*{loss_fn.args!r}, **{sorted(loss_fn.keywords.items())!r})"
+    name = getattr(loss_fn, "__qualname__", type(loss_fn).__qualname__)
+    return f"{getattr(loss_fn, '__module__', type(loss_fn).__module__)}.{name}"
 
 
 def _check_resumable(path, saved: dict | None, expected: dict):
@@ -280,7 +291,9 @@ def _check_resumable(path, saved: dict | None, expected: dict):
         return
     for section in ("train", "augment"):
         old, new = saved.get(section, {}), expected[section]
-        for key in sorted(set(old) | set(new)):
+        # a key on one side only (epochs, recorded under a cosine schedule) comes after the keys
+        # of both: a changed lr_schedule is named as such, not as epochs
+        for key in sorted(set(old) | set(new), key=lambda k: (k not in old or k not in new, k)):
             if old.get(key) != new.get(key):
                 raise UserError(f"{path}: checkpoint was trained with {section}.{key} = {old.get(key)!r}, this "
                                 f"run has {new.get(key)!r}; delete it or use a different output path")
@@ -419,9 +432,9 @@ def fit_many(samples: Sequence[PersonSample], models: dict[str, tuple[PoseModelC
         start, history, logs = 0, [], []
         if out_path.exists():
             ck = load_checkpoint(out_path)
-            if ck.get("model_cfg") != asdict(model_cfg) or ck.get("cube_cfg") != asdict(cube_cfg):
-                raise UserError(f"{out_path}: checkpoint was trained with another model/cube config; "
-                                "delete it or use a different output path")
+            for saved, expected, section in ((ck["model_cfg"], model_cfg, "model"), (ck["cube_cfg"], cube_cfg, "cube")):
+                if err := _config_mismatch(out_path, saved, expected, section):
+                    raise err
             if not all(k in ck for k in ("optimizer", "epoch", "history")):
                 raise UserError(f"{out_path}: cannot resume from this checkpoint (lacks optimizer, epoch "
                                 "or history); delete it or use a different output path")
