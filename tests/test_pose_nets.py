@@ -71,3 +71,18 @@ def test_bench_reports_every_figure_at_a_tiny_grid():
               "pose_train_encode_ms_per_sample"):
         assert out[k] > 0 and np.isfinite(out[k])
     assert out["pose_bench_grid"] == 8
+
+
+def test_bench_help_prints_usage_without_running(capsys, monkeypatch):
+    """`python -m pipeline.pose.bench --help` used to start the whole benchmark (minutes)."""
+    import pytest
+
+    from pipeline.pose import bench
+
+    monkeypatch.setattr(bench, "run", lambda *a, **k: pytest.fail("--help ran the benchmark"))
+    with pytest.raises(SystemExit) as done:
+        bench.main(["--help"])
+    assert done.value.code == 0 and "usage: python -m pipeline.pose.bench" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as done:
+        bench.main(["--grid", "8"])
+    assert done.value.code == 2

@@ -166,6 +166,15 @@ def _run(paper_steps: int, fast_steps: int, grid: int) -> dict[str, float]:
             "pose_bench_grid": float(grid)}
 
 
-if __name__ == "__main__":
+def main(argv=None) -> None:
+    import argparse
+
+    # no options: the parser gives --help (which used to start the whole benchmark) and refuses typos
+    argparse.ArgumentParser(prog="python -m pipeline.pose.bench", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter).parse_args(argv)
     for name, value in run().items():
         print(f"{name}: {value:.3f}")
+
+
+if __name__ == "__main__":
+    main()
