@@ -61,14 +61,20 @@ def _seen(det2d: np.ndarray, min_keypoints: int) -> np.ndarray:
 
 
 def frame_det2d(root, fr, pose2d: str) -> np.ndarray:
-    """The frame's 2D poses (P, V, 15, 3) by `pose2d` (provided | auto | estimate); in `auto`, a
-    frame without any image keeps its provided poses (nothing to estimate from)."""
+    """The frame's 2D poses (P, V, 15, 3) by `pose2d` (provided | auto | estimator, also spelt
+    estimate); in `auto`, a frame without any image keeps its provided poses (nothing to estimate
+    from)."""
     from pipeline.pose2d.source import det2d_for_licampose
 
+    pose2d = POSE2D_ALIASES.get(pose2d, pose2d)
     if pose2d == "provided" or (pose2d == "auto" and all(p is None for p in fr.image_paths)):
         return np.asarray(fr.det2d, np.float64)
     det, _ = det2d_for_licampose(root, fr, pose2d)
     return np.asarray(det, np.float64)
+
+
+# `estimate` was this CLI's word (the 2D module and pipeline.pose.infer say `estimator`): both work
+POSE2D_ALIASES = {"estimate": "estimator"}
 
 
 def cloud_samples(fr, det2d, data_cfg, counts: dict, place_by_2d: bool = False) -> list:
@@ -276,7 +282,9 @@ def main(argv=None):
                          "section configures the clustering baseline of --persons detect (default: the defaults)")
     ap.add_argument("--persons", choices=PERSONS, default=None,
                     help="clouds (per-person clouds; default when present) or detect (detector + association)")
-    ap.add_argument("--pose2d", choices=("auto", "provided", "estimate"), default="auto")
+    ap.add_argument("--pose2d", choices=("auto", "provided", "estimator", "estimate"), default="auto",
+                    help="2D poses: the folder's (provided), those plus BlazePose where missing (auto), "
+                         "BlazePose for everyone (estimator; also spelt estimate)")
     ap.add_argument("--detector", default=None, help="PointPillars checkpoint for --persons detect "
                                                      "(default: the clustering baseline)")
     ap.add_argument("--frames", default=None, help="frame numbers in every folder, e.g. 0-99 (default: all)")

@@ -246,3 +246,20 @@ def test_capture_placement_command_scores_both_placements(target_dir, tmp_path, 
     assert res["cloud_boxes"]["mean_points"] > res["clouds"]["mean_points"]
     assert all(np.isfinite(res[p]["mpjpe"]) for p in ("clouds", "cloud_boxes"))
     assert "cloud_boxes:" in capsys.readouterr().out
+
+
+@pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/licampose_examples not present")
+def test_pose2d_estimator_on_a_real_capture_under_both_spellings(tmp_path, capsys):
+    """`--pose2d estimate` (this CLI's documented word) raised a ValueError traceback from the 2D
+    module, which says `estimator`: both spellings run the embedded BlazePose on the images, and
+    every person of frame 0 gets 2D poses (only person 001 has provided ones)."""
+    provided, _ = capture_samples([SHARED / "BasketBall_example"], TargetDataConfig(), pose2d="provided", frames=[0])
+    estimated, counts = capture_samples([SHARED / "BasketBall_example"], TargetDataConfig(), pose2d="estimator",
+                                        frames=[0])
+    assert len(provided) == 1 and len(estimated) == 3 and counts.get("no_detections", 0) == 0
+    alias, _ = capture_samples([SHARED / "BasketBall_example"], TargetDataConfig(), pose2d="estimate", frames=[0])
+    assert all(np.array_equal(a.det2d, b.det2d, equal_nan=True) for a, b in zip(estimated, alias))
+    pre = pose_ckpt(tmp_path, grid=8)
+    captures_main(["--checkpoint", pre, "--licampose", str(SHARED / "BasketBall_example"), "--out",
+                   str(tmp_path / "a" / "fused.pt"), "--pose2d", "estimate", "--epochs", "1", "--frames", "0"])
+    assert "adapt: 3 persons of 1 frames" in capsys.readouterr().out
