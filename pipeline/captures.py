@@ -252,7 +252,6 @@ def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose
         # how many views the 2D term averages over: under 3 the adaptation mostly did not help
         # (docs/adapt.md, "How many views"); adapt() warns, the log keeps the figure
         counts["views_per_joint"] = round(views_per_joint(samples), 2)
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
         _, history = adapt(samples, checkpoint, out, adapt_cfg)
     log = {"checkpoint": str(checkpoint), "folders": [str(r) for r in roots], "pose2d": pose2d,
            **counts, "history": history}

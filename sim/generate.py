@@ -25,6 +25,7 @@ from sim.labels import (detection_lists, fit_boxes, heading_yaw, occlusion_mask,
 from sim.rigs import build_cameras, build_lidars
 from sim.rng import rng_for
 from sim.skeleton import JOINTS15
+from sim.typed_config import first_difference
 
 
 def _png(array: np.ndarray) -> bytes:
@@ -290,21 +291,14 @@ def generate_shard(cfg: SimConfig, out: Path, shard: int, progress=None, threads
     return hi - lo
 
 
-def first_difference(old, new, prefix: str = "") -> str | None:
-    """The dotted key of the first setting where two recorded configs (data_config dicts) differ,
-    with both values, e.g. "frames: 2 there, 3 here"; None when they agree."""
-    if isinstance(old, dict) and isinstance(new, dict):
-        for key in sorted(set(old) | set(new), key=str):
-            if key not in old or key not in new:
-                return f"{prefix}{key}: {'absent' if key not in old else 'set'} there, " \
-                       f"{'absent' if key not in new else 'set'} here"
-            found = first_difference(old[key], new[key], f"{prefix}{key}.")
-            if found:
-                return found
+def config_difference(old, new) -> str | None:
+    """The first setting where two recorded configs (data_config dicts) differ, with both values,
+    e.g. "frames: 2 there, 3 here"; None when they agree."""
+    found = first_difference(old, new)
+    if found is None:
         return None
-    if old != new:
-        return f"{prefix.rstrip('.') or 'config'}: {_short(old)} there, {_short(new)} here"
-    return None
+    key, there, here = found
+    return f"{key}: {_short(there)} there, {_short(here)} here"
 
 
 def _short(value) -> str:
@@ -349,7 +343,7 @@ def prepare_output(out: str | Path, fingerprint: str, seed: int, config: dict | 
         if theirs != seed:
             why = f"another seed: {theirs} there, {seed} here"
         else:  # name the setting (meta.json records the config); a code change alters the joints
-            diff = first_difference(old.get("config"), config) if config is not None else None
+            diff = config_difference(old.get("config"), config) if config is not None else None
             why = f"another config: {diff}" if diff else "another version of the joint definitions or config"
         raise DatasetError(f"{out}: already holds a dataset of {why}; choose another out= or delete that folder")
     return True
@@ -359,8 +353,10 @@ def _damaged_shards(out: Path, done: set[int]) -> set[int]:
     """The complete shards of a dataset being resumed whose files no longer match their recorded
     sha256 (a disk error, a partial copy, an edit): each is named in a warning and simulated again
     (the same config and seed give the same bytes), instead of being kept and passed off as
-    verified. Reads every shard file once."""
+    verified (sim.verify's check of one shard: its messages). Reads every shard file once."""
     import warnings
+
+    from sim.verify import verify_shard
 
     try:
         recorded = json.loads((out / "meta.json").read_bytes()).get("checksums")
@@ -368,13 +364,10 @@ def _damaged_shards(out: Path, done: set[int]) -> set[int]:
         recorded = None
     damaged = set()
     for index in sorted(done):
-        files = shards.damaged_files(out, index, recorded if isinstance(recorded, dict) else None)
-        if files:
-            what = ("unreadable or not a manifest" if files[0].endswith(shards.CHECKSUMS)
-                    else "differs from its recorded sha256")
-            warnings.warn(f"{out / files[0]}: {what}"
-                          f"{f' (and {len(files) - 1} more file(s) of the shard)' if len(files) > 1 else ''}; "
-                          "the shard is simulated again", RuntimeWarning, stacklevel=3)
+        problems = verify_shard(out, index, recorded if isinstance(recorded, dict) else None)
+        if problems:
+            more = f" (and {len(problems) - 1} more problem(s) of the shard)" if len(problems) > 1 else ""
+            warnings.warn(f"{problems[0]}{more}; the shard is simulated again", RuntimeWarning, stacklevel=3)
             damaged.add(index)
     return damaged
 
@@ -414,8 +407,9 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
     out = cfg.out if out is None else out
     workers = workers or cfg.output.workers
     preflight(cfg, out, workers)
-    fingerprint = config_fingerprint(cfg)
-    resuming = prepare_output(out, fingerprint, cfg.seed, json.loads(json.dumps(data_config(cfg))))
+    config = data_config(cfg)
+    fingerprint = fingerprint_of(config)
+    resuming = prepare_output(out, fingerprint, cfg.seed, json.loads(json.dumps(config)))
     out = Path(out)
     meta_path = out / "meta.json"
     try:
@@ -438,7 +432,7 @@ def generate_dataset(cfg: SimConfig, out: str | Path | None = None, workers: int
                     "num_frames": cfg.frames, "shard_frames": cfg.output.shard_frames, "fps": cfg.fps,
                     "seed": cfg.seed, "images": bool(cfg.render.enabled), "rig": rig.to_dict(),
                     "joints15": list(JOINTS15),
-                    "config": data_config(cfg)}
+                    "config": config}
             # no timestamps: the same config and seed give byte-identical files (and DVC hashes)
             shards.write_meta(meta_path, meta)
     except OSError as e:

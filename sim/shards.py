@@ -194,23 +194,3 @@ def write_shard(root: Path, index: int, tables: dict[str, pa.Table], before_comm
     os.replace(tmp, final)
     fsync_path(root)
     return final
-
-
-def damaged_files(root: Path, index: int, recorded: dict | None = None) -> list[str]:
-    """The files of a complete shard whose sha256 differs from its manifest (or from meta.json's
-    `recorded` checksums, when given), each as "<shard>/<file>"; [] when all agree. A manifest
-    that is unreadable counts as damage of the whole shard."""
-    d = Path(root) / shard_name(index)
-    try:
-        manifest = json.loads((d / CHECKSUMS).read_text())
-    except (OSError, ValueError):
-        return [f"{shard_name(index)}/{CHECKSUMS}"]
-    bad = []
-    for name in TABLES:
-        key = f"{name}.parquet"
-        want = {manifest.get(key) if isinstance(manifest, dict) else None}
-        if recorded is not None:
-            want.add(recorded.get(f"{shard_name(index)}/{key}"))
-        if len(want) != 1 or file_sha256(d / key) not in want:
-            bad.append(f"{shard_name(index)}/{key}")
-    return bad

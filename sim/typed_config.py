@@ -225,3 +225,33 @@ def read_params(params_path) -> dict:
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: must be a YAML mapping of sections, got {type(data).__name__}")
     return data
+
+
+class _Absent:
+    """A key one side of a comparison lacks (first_difference's value for it)."""
+
+    def __repr__(self) -> str:
+        return "(absent)"
+
+
+ABSENT = _Absent()
+
+
+def first_difference(old, new, prefix: str = ""):
+    """The first setting where two recorded configs (nested plain mappings: meta.json's `config`,
+    a checkpoint's training record) differ, as (dotted key, old value, new value), a side lacking
+    the key giving ABSENT; None when they agree. Keys both sides have come first, in sorted order,
+    then the keys of one side: a changed schedule is named as such rather than as the setting that
+    only one schedule records. Every "trained / written with other settings" check uses it, so each
+    names the setting rather than saying "another config"."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in sorted(set(old) | set(new), key=lambda k: (k not in old or k not in new, str(k))):
+            if key not in old or key not in new:
+                return f"{prefix}{key}", old.get(key, ABSENT), new.get(key, ABSENT)
+            found = first_difference(old[key], new[key], f"{prefix}{key}.")
+            if found:
+                return found
+        return None
+    if old != new:
+        return prefix.rstrip(".") or "config", old, new
+    return None

@@ -56,6 +56,41 @@ def _full_read(path: Path) -> str | None:
     return None
 
 
+def verify_shard(root, index: int, recorded: dict | None) -> list[str]:
+    """One message per bad file of shard `index` under `root`, each naming the file; [] if all
+    good. Each table is compared with meta.json's `recorded` sha256 (None: the dataset is not
+    finished, then with the shard's own manifest; neither: every page's CRC is read) and its
+    schema with the documented one. Serves `python -m sim.verify` and the generator's check of a
+    dataset it is rerun into."""
+    problems: list[str] = []
+    d = Path(root) / shard_name(index)
+    manifest = _manifest(d, problems)
+    for name in TABLES:
+        path = d / f"{name}.parquet"
+        key = f"{shard_name(index)}/{name}.parquet"
+        if not path.is_file():
+            problems.append(f"{path}: missing")
+            continue
+        expected = recorded.get(key) if recorded is not None else None
+        if expected is None and manifest is not None:
+            expected = manifest.get(f"{name}.parquet")
+        if recorded is not None and manifest is not None and \
+                manifest.get(f"{name}.parquet") != recorded.get(key):
+            problems.append(f"{d / CHECKSUMS}: {name}.parquet: disagrees with meta.json")
+        if expected is None:
+            problem = _check_table(path, name) or _full_read(path)
+            if problem:
+                problems.append(f"{path}: {problem}")
+            continue
+        if file_sha256(path) != expected:
+            problems.append(f"{path}: content changed (its sha256 differs from the recorded one)")
+            continue
+        problem = _check_table(path, name)
+        if problem:
+            problems.append(f"{path}: {problem}")
+    return problems
+
+
 def verify_dataset(root) -> list[str]:
     """One message per bad file of the dataset under `root`, each naming the file; [] if all good."""
     from sim.dataset import DatasetError, read_meta
@@ -80,30 +115,7 @@ def verify_dataset(root) -> list[str]:
             lo = i * meta["shard_frames"]
             problems.append(f"{d}: shard missing (frames {lo}-{min(meta['num_frames'], lo + meta['shard_frames']) - 1})")
             continue
-        manifest = _manifest(d, problems)
-        for name in TABLES:
-            path = d / f"{name}.parquet"
-            key = f"{shard_name(i)}/{name}.parquet"
-            if not path.is_file():
-                problems.append(f"{path}: missing")
-                continue
-            expected = recorded.get(key) if recorded is not None else None
-            if expected is None and manifest is not None:
-                expected = manifest.get(f"{name}.parquet")
-            if recorded is not None and manifest is not None and \
-                    manifest.get(f"{name}.parquet") != recorded.get(key):
-                problems.append(f"{d / CHECKSUMS}: {name}.parquet: disagrees with meta.json")
-            if expected is None:
-                problem = _check_table(path, name) or _full_read(path)
-                if problem:
-                    problems.append(f"{path}: {problem}")
-                continue
-            if file_sha256(path) != expected:
-                problems.append(f"{path}: content changed (its sha256 differs from the recorded one)")
-                continue
-            problem = _check_table(path, name)
-            if problem:
-                problems.append(f"{path}: {problem}")
+        problems += verify_shard(root, i, recorded)
     return problems
 
 

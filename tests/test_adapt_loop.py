@@ -119,7 +119,7 @@ def test_bad_input(pretrained, tmp_path):
     adapt(target(), pretrained, tmp_path / "y.pt", AdaptConfig(**{**CFG, "epochs": 1}))
     # an output of another run is refused as a UserError (one line from the stage CLI, found when
     # adapting the same networks to a second target rig without deleting the first one's output)
-    with pytest.raises(UserError, match="another config is there.*delete it"):
+    with pytest.raises(UserError, match=r"another config is there \(pose\.adapt\.lr = 0\.\d+, this run 0\.5;.*delete it"):
         adapt(target(), pretrained, tmp_path / "y.pt", AdaptConfig(**{**CFG, "lr": 0.5}))
     with pytest.raises(UserError, match="another set of target persons.*delete it"):
         adapt(target(4), pretrained, tmp_path / "y.pt", AdaptConfig(**CFG))
@@ -199,7 +199,7 @@ def test_cosine_schedule_decays_and_resumes_mid_run(pretrained, tmp_path):
         adapt(target(), pretrained, tmp_path / "cut.pt", cfg, on_epoch_end=stop_at_second_epoch)
     resumed, hist = adapt(target(), pretrained, tmp_path / "cut.pt", cfg)
     assert len(hist) == 2 and digest(resumed.state_dict()) == digest(full.state_dict())
-    with pytest.raises(ValueError, match="another config"):
+    with pytest.raises(ValueError, match=r"another config is there \(pose\.adapt\.epochs = 2, this run 3"):
         adapt(target(), pretrained, tmp_path / "cos.pt", dataclasses.replace(cfg, epochs=3))
 
 

@@ -2,6 +2,8 @@
 
 Training data is the synthetic person-like fixture (pipeline.detect.synthetic), tiny sizes."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -145,15 +147,14 @@ def test_checkpoints_every_epoch_and_exact_resume(tmp_path):
         assert torch.equal(a[key], b[key]), key
     assert straight.read_bytes() == resumed.read_bytes()      # DVC hashes the file's bytes
     # resuming with an incompatible config is a clear error
-    with pytest.raises(ValueError, match="lr"):
-        train_detector(data, small_cfg(epochs=3, lr=1e-3), tmp_path / "b", progress=False)
+    with pytest.raises(ValueError, match=r"^lr: checkpoint .* was trained with 0\.005, config says 0\.001;"):
+        train_detector(data, replace(cfg, lr=1e-3), tmp_path / "b", progress=False)
     # so is another number of epochs: the one-cycle schedule spans the whole run
     with pytest.raises(ValueError, match="epochs: checkpoint .* was trained with 3"):
-        train_detector(data, small_cfg(epochs=4), tmp_path / "b", progress=False)
+        train_detector(data, replace(cfg, epochs=4), tmp_path / "b", progress=False)
     # and other augmentation, or other training frames
     with pytest.raises(ValueError, match="aug_flip: checkpoint .* was trained with True"):
-        train_detector(data, small_cfg(epochs=3, aug_copy_paste=2, aug_point_dropout=0.1, aug_flip=False),
-                       tmp_path / "b", progress=False)
+        train_detector(data, replace(cfg, aug_flip=False), tmp_path / "b", progress=False)
     with pytest.raises(ValueError, match="frames: checkpoint .* was trained on 3 frames, this run has 4"):
         train_detector(SyntheticDataset(2, 4, **FRAME), cfg, tmp_path / "b", progress=False)
 

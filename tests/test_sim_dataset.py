@@ -149,7 +149,7 @@ def test_rerun_into_a_damaged_dataset_simulates_the_damaged_shard_again(tiny_dat
     done = []
     orig = generate.generate_shard
     monkeypatch.setattr(generate, "generate_shard", lambda c, o, s, **kw: done.append(s) or orig(c, o, s, **kw))
-    with pytest.warns(RuntimeWarning, match=r"shard-00001/points.parquet: differs from its recorded sha256"):
+    with pytest.warns(RuntimeWarning, match=r"shard-00001/points.parquet: content changed"):
         generate.generate_dataset(tiny_config(), out=out)
     assert done == [1]
     for f in sorted(p.relative_to(tiny_dataset) for p in tiny_dataset.rglob("*") if p.is_file()):

@@ -164,3 +164,20 @@ def test_a_path_list_field_names_its_key_when_it_holds_no_path(section, key, val
         schema.from_dict({key: value})
     paths = {"train_data": "train_paths", "target_data": "target_paths"}[key]
     assert getattr(schema.from_dict({key: "data/x"}), paths)() == ["data/x"]
+
+
+def test_first_difference_names_the_setting_both_sides_have_first():
+    """The one "trained / written with other settings" comparison (datasets, pose and detector
+    checkpoints, adaptations): the dotted key of the first differing setting with both values, a
+    key only one side records named after the keys both have, nested mappings followed."""
+    from sim.typed_config import ABSENT, first_difference
+
+    assert first_difference({"a": 1, "b": {"c": [1, 2]}}, {"a": 1, "b": {"c": [1, 2]}}) is None
+    assert first_difference({"a": 1, "b": {"c": 2}}, {"a": 1, "b": {"c": 3}}) == ("b.c", 2, 3)
+    # a changed schedule is named, not the epochs only the cosine schedule records
+    old = {"train": {"lr_schedule": "cosine", "epochs": 4, "lr": 1e-3}}
+    new = {"train": {"lr_schedule": "constant", "lr": 1e-3}}
+    assert first_difference(old, new) == ("train.lr_schedule", "cosine", "constant")
+    assert first_difference({"x": 1}, {"x": 1, "y": 2}, "pose.adapt.") == ("pose.adapt.y", ABSENT, 2)
+    assert repr(ABSENT) == "(absent)"
+    assert first_difference(None, {"a": 1}) == ("config", None, {"a": 1})

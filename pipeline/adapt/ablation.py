@@ -57,7 +57,6 @@ def run_ablation(pose_cfg, cfg, variant: str = "fused", out: str | None = None, 
             table["direct"], table["dlt"] = r["target"]["direct"], r["target"]["dlt"]
             table["config"] = {**r["config"], "variant": variant, "settings": ABLATIONS}
     out = Path(out or Path(cfg.metrics).with_name(Path(cfg.metrics).stem + "_ablation.json"))
-    out.parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out, table)
     return table
 

@@ -55,6 +55,7 @@ from pipeline.checkpoints import save_checkpoint_file
 from sim.errors import UserError
 from sim.labels import keypoints_seen
 from sim.rng import rng_for
+from sim.typed_config import first_difference
 
 TERMS = ("2d", "3d", "prior")
 SELECT = ("heldout", "last")
@@ -261,9 +262,11 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
     plain_views: dict = {}
     if out_path.exists():
         ck = load_checkpoint(out_path)
-        if ck.get("adapt_cfg") != cfg.fingerprint():
-            raise UserError(f"{out_path}: an adaptation with another config is there (it resumes only its own "
-                            "run); delete it or use a different output path")
+        found = first_difference(ck.get("adapt_cfg"), cfg.fingerprint(), "pose.adapt.")
+        if found:
+            key, old, new = found
+            raise UserError(f"{out_path}: an adaptation with another config is there ({key} = {old!r}, this run "
+                            f"{new!r}; it resumes only its own run); delete it or use a different output path")
         if ck.get("model_cfg") != base["model_cfg"] or ck.get("cube_cfg") != base["cube_cfg"]:
             raise UserError(f"{out_path}: adapts another model/cube than {pretrained}; delete it or use a "
                             "different output path")

@@ -239,7 +239,6 @@ def _snapshot(cfg: AdaptStageConfig, variant: str):
         from pipeline.pose.train import save_checkpoint
 
         path = epoch_snapshot_path(cfg, variant, epoch)
-        path.parent.mkdir(parents=True, exist_ok=True)
         save_checkpoint(path, est, None, epoch, [])
         return {}
     return save
@@ -434,7 +433,6 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                            # per variant, the adapted weights kept: their epoch (0-based), -1 = the
                            # pretrained ones (pose.adapt.select; docs/adapt.md, "Held-out views")
                            "select": cfg.select, "selected_epoch": selected}
-        Path(cfg.metrics).parent.mkdir(parents=True, exist_ok=True)
         write_json_atomic(cfg.metrics, table)
         log = Path(cfg.out_dir) / "adapt_log.json"
         if log.is_file():   # per adaptation epoch: pseudo-labels kept (the bank's gate), test MPJPE

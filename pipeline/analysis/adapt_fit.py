@@ -90,7 +90,6 @@ def run(params: str, persons: list[int], epochs: list[int], variant: str = "fuse
             # its own run, not another's): the config's fingerprint in the name
             tag = hashlib.sha1(json.dumps(acfg.fingerprint(), sort_keys=True).encode()).hexdigest()[:8]
             out = Path(out_root) / f"{variant}_{k}seq_{n}_{tag}.pt"
-            out.parent.mkdir(parents=True, exist_ok=True)
             _, hist = adapt(subset, pretrained, out, acfg, on_epoch_end=score)
             # a resumed run scored its earlier epochs before: take them from its history
             result["runs"][f"{k}x{n}"] = [rows[0]] + [{"epoch": h["epoch"] + 1, "adapt_mpjpe": h.get("adapt_mpjpe"),
@@ -111,7 +110,6 @@ def main(argv=None):
     ap.add_argument("--out", default="metrics/adapt_fit.json")
     a = ap.parse_args(argv)
     result = run(a.params, a.persons, a.epochs, a.variant, sequences=a.sequences)
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(a.out, result)
     print(json.dumps(result))
 

@@ -109,7 +109,6 @@ def main(argv=None):
     ap.add_argument("--out", default="metrics/camera_only_rig.json")
     a = ap.parse_args(argv)
     result = run(a.params, a.rig)
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(a.out, result)
     print(json.dumps({k: result[k] for k in ("rig", "test_persons", "dlt", "direct", "adapted", "selected_epoch")}))
 

@@ -145,7 +145,6 @@ def main(argv=None):
         result["summary"] = summary(result["targets"])
     else:
         result = run(a.params, a.rig, a.variant)
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(a.out, result)
     print(json.dumps(result["summary"]))
 

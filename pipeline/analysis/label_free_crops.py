@@ -86,7 +86,6 @@ def main(argv=None):
     ap.add_argument("--out", default="metrics/label_free_crops.json")
     a = ap.parse_args(argv)
     result = run(a.params, a.run, a.variant)
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(a.out, result)
     print(json.dumps(result))
 

@@ -175,7 +175,6 @@ def main(argv=None):
     if a.steps < 1:
         raise UserError(f"--steps: must be >= 1, got {a.steps}")
     result = run(a.params, a.run, a.variant, tuple(s for s in a.starts.split(",") if s), a.steps)
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(a.out, result)
     print(json.dumps(result))
 

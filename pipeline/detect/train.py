@@ -20,6 +20,7 @@ from pipeline.checkpoints import save_checkpoint_file
 from pipeline.threads import torch_threads
 from sim.errors import UserError
 from sim.rng import rng_for
+from sim.typed_config import first_difference
 
 from .augment import augment_frame, collect_person_bank
 from .config import DetectorConfig
@@ -176,11 +177,13 @@ TRAINING_KEYS = ("seed", "batch_size", "lr", "epochs", "weight_decay", "heatmap_
 
 def _check_resumable(state, cfg: DetectorConfig, path: Path, num_frames: int):
     saved, now = state.get("config", {}), cfg.to_dict()
-    for key in MODEL_SHAPE_KEYS + TRAINING_KEYS:
-        old, new = saved.get(key, now[key]), now[key]    # a key an older checkpoint lacks: not checked
-        if old != new:
-            raise UserError(f"{key}: checkpoint {path} was trained with {old!r}, config says {new!r}; "
-                             f"use another out_dir or delete the checkpoints to start over")
+    keys = MODEL_SHAPE_KEYS + TRAINING_KEYS
+    # a key an older checkpoint lacks: not checked
+    found = first_difference({k: saved.get(k, now[k]) for k in keys}, {k: now[k] for k in keys})
+    if found:
+        key, old, new = found
+        raise UserError(f"{key}: checkpoint {path} was trained with {old!r}, config says {new!r}; "
+                        f"use another out_dir or delete the checkpoints to start over")
     if state.get("frames", num_frames) != num_frames:
         raise UserError(f"frames: checkpoint {path} was trained on {state['frames']} frames, this run has "
                         f"{num_frames}; use another out_dir or delete the checkpoints to start over")

@@ -300,8 +300,6 @@ def _evaluate(cfg: PoseStageConfig, ds) -> dict:
                        "test_persons": len(samples), "crops": crops,
                        # the rig the figures are on: the report's tables name it from here
                        "test_rig": getattr(ds, "rig_name", None)}
-    for path in (cfg.metrics, cfg.per_joint_csv):
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(cfg.metrics, table)
     lines = ["method,joint,mpjpe,pa_mpjpe,rr_mpjpe"] + [
         f"{r['method']},{r['joint']},{r['mpjpe']},{r['pa_mpjpe']},{r['rr_mpjpe']}" for r in per_joint]

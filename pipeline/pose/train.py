@@ -29,6 +29,7 @@ from pipeline.pose.volume import CubeConfig
 from sim.geometry import rotation_z
 from sim.errors import UserError, one_line
 from sim.rng import rng_for
+from sim.typed_config import first_difference
 
 
 @dataclass
@@ -289,14 +290,12 @@ def _check_resumable(path, saved: dict | None, expected: dict):
         warnings.warn(f"{path}: checkpoint does not record its training settings (written by an older "
                       "version); resumed without checking them", RuntimeWarning, stacklevel=3)
         return
-    for section in ("train", "augment"):
-        old, new = saved.get(section, {}), expected[section]
-        # a key on one side only (epochs, recorded under a cosine schedule) comes after the keys
-        # of both: a changed lr_schedule is named as such, not as epochs
-        for key in sorted(set(old) | set(new), key=lambda k: (k not in old or k not in new, k)):
-            if old.get(key) != new.get(key):
-                raise UserError(f"{path}: checkpoint was trained with {section}.{key} = {old.get(key)!r}, this "
-                                f"run has {new.get(key)!r}; delete it or use a different output path")
+    found = first_difference({s: saved.get(s, {}) for s in ("train", "augment")},
+                             {s: expected[s] for s in ("train", "augment")})
+    if found:
+        key, old, new = found
+        raise UserError(f"{path}: checkpoint was trained with {key} = {old!r}, this run has {new!r}; delete it "
+                        "or use a different output path")
     what = {"samples": "training samples", "samples_sha256": "training samples (same count, other content)",
             "world_size": "DDP ranks", "loss": "loss"}
     for key, name in what.items():
@@ -325,12 +324,11 @@ def _config_mismatch(path, saved: dict, expected, section: str):
     """A UserError naming the first setting where the checkpoint differs from `expected`. A key
     the checkpoint lacks (written before the setting existed) counts as that setting's default,
     which is what the checkpoint was trained with."""
-    want = asdict(expected)
-    saved = {**asdict(type(expected)()), **saved}
-    for key in sorted(set(want) | set(saved)):
-        if saved.get(key) != want.get(key):
-            return UserError(f"{path}: checkpoint has {section}.{key} = {saved.get(key)!r}, the config says "
-                             f"{want.get(key)!r} (another grid or variant; retrain or point to the right file)")
+    found = first_difference({**asdict(type(expected)()), **saved}, asdict(expected), f"{section}.")
+    if found:
+        key, old, new = found
+        return UserError(f"{path}: checkpoint has {key} = {old!r}, the config says {new!r} (another grid or "
+                         "variant; retrain or point to the right file)")
     return None
 
 

@@ -544,7 +544,6 @@ def write_rig_yaml(rig: dict, header: str, out) -> Path:
     out = Path(out)
     body = yaml.safe_dump(rig, sort_keys=False, default_flow_style=None, width=110)
     text = "".join(f"# {line}\n" for line in header.splitlines()) + body
-    out.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out, text)
     return out
 
