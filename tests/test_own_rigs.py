@@ -265,6 +265,24 @@ def test_an_interrupted_export_leaves_no_partial_copy(tiny_dataset, tmp_path, mo
     assert list(tmp_path.iterdir()) == []
 
 
+def test_export_removes_a_killed_exports_folder_and_keeps_a_live_ones(tiny_dataset, tmp_path):  # noqa: F811
+    """A `kill -9`ed export leaves `<out>.<pid>.tmp/`: the next export to that folder removes it
+    (its process is gone) and leaves a running export's (another pid) alone."""
+    import subprocess
+    import sys
+
+    from pipeline.io import licampose_export as ex
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True).stdout.strip()
+    stale, live = tmp_path / f"lc.{dead}.tmp", tmp_path / f"lc.{os.getppid()}.tmp"
+    for d in (stale, live):
+        (d / "points_ped").mkdir(parents=True)
+    ex.export(tiny_dataset, tmp_path / "lc", frames=[0])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lc", live.name]
+    assert (tmp_path / "lc" / "calibration.json").is_file()
+
+
 def test_temporaries_of_killed_runs_are_removed_by_the_next_write(tmp_path):
     """A process killed mid-write (SIGKILL: no cleanup) leaves `<file>.<pid>.tmp` beside the file
     (a checkpoint, a metrics file) or `.<out>.<pid>.tmp/` beside pipeline.pose2d.fill's copy: the

@@ -26,11 +26,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 from pathlib import Path
 
 import numpy as np
 
+from sim.atomic import remove_dead_temporaries
 from sim.errors import UserError, cli_entry
 
 FALSE_POSITIVE_ID = 10000
@@ -117,8 +119,11 @@ def export(dataset, out, frames=None) -> dict:
     bad = [f for f in frames if not 0 <= f < len(ds)]
     if bad:
         raise UserError(f"--frames: {dataset} holds frames 0 to {len(ds) - 1}, not {bad[0]}")
-    tmp = out.with_name(out.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
+    # this process's own temporary folder (a parallel export is left alone); those of killed
+    # exports are removed
+    out.parent.mkdir(parents=True, exist_ok=True)
+    remove_dead_temporaries(out.parent, out.name)
+    tmp = out.with_name(f"{out.name}.{os.getpid()}.tmp")
     for sub in ("points_pcd_roi", "points_ped"):
         (tmp / sub).mkdir(parents=True)
     try:
@@ -126,7 +131,11 @@ def export(dataset, out, frames=None) -> dict:
     except BaseException:            # an error or an interrupt leaves no partial copy behind
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    tmp.rename(out)
+    try:
+        os.rename(tmp, out)
+    except OSError:   # another export to `out` finished first: its copy is kept
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise UserError(f"{out}: appeared while this export ran (another export to it?); nothing replaced") from None
     return counts
 
 
