@@ -26,7 +26,7 @@ import pyarrow.parquet as pq
 
 from sim.errors import UserError
 from sim.geometry import Camera
-from sim.shards import SCHEMA_VERSION, TABLES, meta_digest, schema_problem, shard_name
+from sim.shards import CHECKSUMS, SCHEMA_VERSION, TABLES, meta_digest, schema_problem, shard_name
 
 
 class DatasetError(UserError):
@@ -157,6 +157,23 @@ def read_meta(meta_path: Path) -> tuple[dict, Rig]:
     return meta, rig
 
 
+def _check_frame_order(path: Path, frames: np.ndarray, lo: int, hi: int) -> None:
+    """Frames are read by slicing the rows of a table sorted by frame: rows out of order, or of a
+    frame outside the shard's lo..hi-1, would be given to the wrong frame or to none (a table
+    rewritten by hand, e.g. one's own detections in a shard column), so they are refused."""
+    if len(frames) and (np.any(np.diff(frames) < 0) or frames[0] < lo or frames[-1] >= hi):
+        what = ("rows not sorted by frame" if np.any(np.diff(frames) < 0) else
+                f"rows of frame {frames[0] if frames[0] < lo else frames[-1]}, outside this shard's frames {lo}-{hi - 1}")
+        raise DatasetError(f"{path}: {what} (the reader slices each frame's rows; sort the table by frame "
+                           "and keep each frame in its shard)")
+
+
+def _frame_rows(table: pa.Table, frames: np.ndarray, frame: int) -> pa.Table:
+    """The rows of `frame` of a table whose `frames` column is sorted (checked on load)."""
+    lo, hi = np.searchsorted(frames, frame, "left"), np.searchsorted(frames, frame, "right")
+    return table.slice(int(lo), int(hi - lo))
+
+
 class SimDataset:
     """Read a dataset directory: meta.json + complete shard directories.
 
@@ -240,23 +257,39 @@ class SimDataset:
             if name == "images" or (not labels and name in _LABEL_TABLES):
                 continue  # images: read lazily; label tables: never opened without labels
             if name in _OPTIONAL_TABLES and not (d / f"{name}.parquet").exists():
+                if self._lists_file(d, f"{name}.parquet"):   # written with it and lost since: not an old dataset
+                    raise DatasetError(f"{d / name}.parquet: missing (the dataset's checksums list it); rerun the "
+                                       "generator with the same config to repair the shard")
                 continue
             cols = None
             if not labels and name in _LABEL_COLS:
                 cols = self._columns(d / f"{name}.parquet", _LABEL_COLS[name])
             tables[name] = self._read(d / f"{name}.parquet", columns=cols)
-        shard = {"dir": d, "tables": tables,
-                 "offsets": {n: t.column("frame").to_numpy() for n, t in tables.items()}}
+        offsets = {n: t.column("frame").to_numpy() for n, t in tables.items()}
+        for name, frames in offsets.items():
+            _check_frame_order(d / f"{name}.parquet", frames, index * self.shard_frames,
+                               min(self.num_frames, (index + 1) * self.shard_frames))
+        shard = {"dir": d, "tables": tables, "offsets": offsets}
         self._cache[key] = shard
         while len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
         return shard
 
+    def _lists_file(self, d: Path, name: str) -> bool:
+        """Whether meta.json's checksums (or, before they are written, the shard's manifest) list
+        `name` of shard folder `d`."""
+        recorded = self.meta.get("checksums")
+        if isinstance(recorded, dict):
+            return f"{d.name}/{name}" in recorded
+        try:
+            manifest = json.loads((d / CHECKSUMS).read_text())
+        except (OSError, ValueError):
+            return False
+        return isinstance(manifest, dict) and name in manifest
+
     @staticmethod
     def _rows(shard: dict, name: str, frame: int) -> pa.Table:
-        frames = shard["offsets"][name]
-        lo, hi = np.searchsorted(frames, frame, "left"), np.searchsorted(frames, frame, "right")
-        return shard["tables"][name].slice(lo, hi - lo)
+        return _frame_rows(shard["tables"][name], shard["offsets"][name], frame)
 
     # --- public API ----------------------------------------------------------------------------
     def frame(self, i: int, labels: bool = True) -> Frame:
@@ -274,6 +307,9 @@ class SimDataset:
             views = self._rows(shard, "views", i)
             person_ids = per.column("person").to_numpy().astype(np.int64)
             P = len(person_ids)
+            if P != fr.column("num_people")[0].as_py():
+                raise DatasetError(f"{shard['dir']}/persons.parquet: frame {i} has {P} persons, frames.parquet "
+                                   f"says {fr.column('num_people')[0].as_py()}")
             if views.num_rows != P * V:
                 raise DatasetError(f"{shard['dir']}/views.parquet: frame {i} has {views.num_rows} rows, expected {P * V}")
             # rows are written sorted by (person order, view)
@@ -310,8 +346,9 @@ class SimDataset:
         d = self.root / shard_name(i // self.shard_frames)
         table = self._read(d / "images.parquet")
         frames = table.column("frame").to_numpy()
-        rows = table.slice(int(np.searchsorted(frames, i, "left")),
-                           int(np.searchsorted(frames, i, "right") - np.searchsorted(frames, i, "left")))
+        lo = (i // self.shard_frames) * self.shard_frames
+        _check_frame_order(d / "images.parquet", frames, lo, min(self.num_frames, lo + self.shard_frames))
+        rows = _frame_rows(table, frames, i)
         col = "depth_png" if depth else "rgb_png"
         out = []
         for v, blob in enumerate(rows.column(col).to_pylist()):

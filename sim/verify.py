@@ -133,7 +133,8 @@ def main(argv=None) -> None:
             print(" ".join(p.split()))
         bad += len(problems)
         if not problems:
-            files = sum(1 for _ in root.rglob("*.parquet"))
+            # the shards' tables only (not those of a leftover `shard-00002.tmp/`)
+            files = sum(1 for p in root.glob("shard-*/*.parquet") if not p.parent.name.endswith(".tmp"))
             print(f"ok: {root} ({files} table files, checksums match)")
     if bad:
         raise SystemExit(1)

@@ -233,6 +233,62 @@ def test_flipped_bytes_are_reported_by_verify_and_the_reader(table, dataset, tmp
         SimDataset(ds, verify=True)
 
 
+def test_rewritten_tables_with_rows_out_of_place_are_refused_naming_the_file(dataset, tmp_path, capsys):
+    """The reader slices each frame's rows from tables sorted by frame: a table rewritten out of
+    order gave one frame both frames' points and the other none, silently; rows of a frame of
+    another shard were never read. Both are one line naming the file."""
+    ds = copy_of(dataset, tmp_path)
+    points = ds / "shard-00001" / "points.parquet"
+    t = pq.read_table(points)
+    _rewrite(points, t.take(pa.array(range(t.num_rows - 1, -1, -1))))
+    with pytest.raises(DatasetError, match=f"{points}: rows not sorted by frame"):
+        SimDataset(ds).frame(2)
+    ds = copy_of(dataset, tmp_path / "b")
+    frames = ds / "shard-00000" / "detections.parquet"
+    t = pq.read_table(frames)
+    _rewrite(frames, t.set_column(t.schema.get_field_index("frame"), "frame",
+                                  pa.array(t.column("frame").to_numpy() + 2, t.schema.field("frame").type)))
+    with pytest.raises(DatasetError, match=rf"{frames}: rows of frame \d, outside this shard's frames 0-1"):
+        SimDataset(ds).frame(0, labels=False)
+
+
+def test_a_person_dropped_from_a_rewritten_shard_is_named(dataset, tmp_path):
+    """persons.parquet and views.parquet both rewritten without one person: the frame would
+    read one person fewer than frames.num_people records."""
+    import pyarrow.compute as pc
+
+    ds = copy_of(dataset, tmp_path)
+    d = ds / "shard-00000"
+    for name in ("persons", "views"):
+        t = pq.read_table(d / f"{name}.parquet")
+        _rewrite(d / f"{name}.parquet", t.filter(pc.invert(pc.and_(pc.equal(t["frame"], 0), pc.equal(t["person"], 0)))))
+    with pytest.raises(DatasetError, match=r"persons.parquet: frame 0 has 1 persons, frames.parquet says 2"):
+        SimDataset(ds).frame(0)
+    assert len(SimDataset(ds).frame(1).person_ids) == 2
+
+
+def test_a_lost_detections_table_is_missing_not_an_old_dataset(dataset, tmp_path, capsys):
+    """detections.parquet is optional for datasets written before it existed; one lost from a
+    shard whose checksums list it is named, not read as 'no detection lists'."""
+    ds = copy_of(dataset, tmp_path)
+    lost = ds / "shard-00001" / "detections.parquet"
+    lost.unlink()
+    with pytest.raises(DatasetError, match=f"{lost}: missing"):
+        SimDataset(ds).frame(2, labels=False)
+    assert SimDataset(ds).frame(0, labels=False).detections is not None
+    assert any(l.endswith(f"{lost}: missing") for l in verify_lines(capsys, ds))
+
+
+def test_verify_counts_the_shards_tables_only(dataset, tmp_path, capsys):
+    from sim.verify import main
+
+    ds = copy_of(dataset, tmp_path)
+    (ds / "shard-00005.tmp").mkdir()                       # a leftover of a killed writer
+    (ds / "shard-00005.tmp" / "points.parquet").write_bytes(b"x")
+    main([str(ds)])
+    assert only_line(capsys.readouterr().out) == f"ok: {ds} ({2 * len(shards.TABLES)} table files, checksums match)"
+
+
 def test_flipped_points_without_verify_fail_the_page_checksum(dataset, tmp_path):
     ds = copy_of(dataset, tmp_path)
     bad = ds / "shard-00001" / "points.parquet"

@@ -43,6 +43,10 @@ def test_every_person_gets_a_pose_and_entropy_including_bad_input():
         assert np.abs(p.joints - p.center).max() <= 1.0 + 1e-6
     assert poses[2].num_points == 0 and "camera evidence only" in poses[2].note
     assert np.allclose(poses[2].center, boxes[2, :3])    # falls back on the box centre
+    assert poses[0].note == poses[1].note == ""
+    det[0, :, :, 2] = 0                    # person 0: no 2D pose in any view
+    poses = estimate_poses(_estimator(), None, cams, det, person_points=clouds, boxes=boxes, person_ids=[7, 8, 9])
+    assert np.isfinite(poses[0].joints).all() and poses[0].note == "no 2D pose in any view: LiDAR evidence only"
 
 
 def test_without_points_or_boxes_the_cube_is_placed_by_triangulation():

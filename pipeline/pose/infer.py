@@ -143,6 +143,9 @@ def estimate_poses(estimator, points, cameras: list[Camera], det2d, boxes=None, 
     for i, s in enumerate(samples):
         if s is not None and (why := missing_input(estimator, s)):
             samples[i], notes[i] = None, why
+        elif s is not None and estimator.uses_camera and not keypoints_seen(s.det2d).any():
+            # the counterpart of "no LiDAR points: camera evidence only", so a user sees both
+            notes[i] = "; ".join(n for n in (notes[i], "no 2D pose in any view: LiDAR evidence only") if n)
     G = estimator.cube_cfg.grid
     out: list[PersonPose] = []
     todo = [i for i, s in enumerate(samples) if s is not None]
