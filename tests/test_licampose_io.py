@@ -102,3 +102,44 @@ def test_basketball_sync_joints_labels_are_reordered_to_z_up(tmp_path):
     neck = (zup[3] + zup[9]) / 2                 # the project's neck: the shoulder midpoint
     assert np.allclose(f.joints15[0], np.r_[neck[None], zup[1:]])
     assert np.isnan(f.joints15[1:]).all()        # other persons unlabelled
+
+
+def _same_frame(a, b):
+    assert list(a.person_ids) == list(b.person_ids)
+    assert np.array_equal(a.points, b.points)
+    for p, q in zip(a.person_points, b.person_points):
+        assert np.array_equal(p, q)
+    assert np.array_equal(a.det2d, b.det2d, equal_nan=True)
+
+
+@needs_examples
+def test_files_are_read_under_the_names_they_were_found_by(tmp_path):
+    """Frames and persons are found by number: a copy whose files are numbered without the
+    authors' zero padding (0.pcd, 0_1.ply, 0_1.json; person folder 03, view folder 01) reads the
+    same frame. It used to find them, then open padded names that did not exist: persons without
+    their clouds or 2D poses and a frame without its scene cloud, with no word said."""
+    import re
+    import shutil
+
+    root = tmp_path / "bb"
+    shutil.copytree(EXAMPLES / "BasketBall_example", root)
+    shutil.copytree(EXAMPLES / "datasets" / "calibrations", tmp_path / "datasets" / "calibrations")
+    for p in [*root.glob("points_ped/*.ply"), *root.glob("pose_2d_ped/camera_*/*.json"), *root.glob("points_pcd_roi/*.pcd")]:
+        p.rename(p.with_name(re.sub(r"\d+", lambda m: str(int(m.group())), p.name)))
+    assert (root / "points_pcd_roi" / "0.pcd").is_file() and (root / "points_ped" / "0_1.ply").is_file()
+    for frame in (0, 1):
+        _same_frame(load_licampose(root, frame), load_licampose(EXAMPLES / "BasketBall_example", frame))
+    assert load_licampose(root, 0).meta["scene_cloud"]
+    (root / "points_ped" / "000000_001.ply").write_bytes((root / "points_ped" / "0_1.ply").read_bytes())
+    with pytest.raises(ValueError, match=r"points_ped/0_1.ply: names the same frame and person as 000000_001.ply"):
+        load_licampose(root, 0)
+
+    sync = tmp_path / "sync"
+    shutil.copytree(EXAMPLES / "BasketBallSync_example", sync)
+    pid = sorted(d.name for d in (sync / "points_ped").iterdir())[-1]
+    (sync / "points_ped" / pid).rename(sync / "points_ped" / f"0{pid}")
+    for d in sorted((sync / "pred_2d_folder").glob("*/*")):
+        d.rename(d.with_name(f"0{d.name}"))
+    for p in sync.glob("points_ped/*/*.ply"):
+        p.rename(p.with_name(f"{int(p.stem)}.ply"))
+    _same_frame(load_licampose(sync, 0), load_licampose(EXAMPLES / "BasketBallSync_example", 0))

@@ -173,6 +173,26 @@ def _frame_numbers(paths, pattern: str) -> set[int]:
     return {int(m.group(1)) for p in paths if (m := re.fullmatch(pattern, p.name))}
 
 
+def _by_number(folder: Path, pattern: str, dirs: bool = False) -> dict[tuple[int, ...], Path]:
+    """The files (or with `dirs`, folders) of `folder` whose names fullmatch `pattern`, keyed by
+    its groups read as numbers: frames and persons are found by number (000001_002.ply and
+    1_2.ply are frame 1's person 2), so they are read under the names they were found by, never
+    looked up by a padded name that may not be theirs. Two names for one key are a DatasetError
+    naming both; a folder that does not exist has none."""
+    found: dict[tuple[int, ...], Path] = {}
+    if not folder.is_dir():
+        return found
+    for p in sorted(folder.iterdir()):
+        m = re.fullmatch(pattern, p.name)
+        if m and p.is_dir() == dirs:
+            key = tuple(int(g) for g in m.groups())
+            if key in found:
+                raise DatasetError(f"{p}: names the same {'frame and person' if len(key) > 1 else 'number'} as "
+                                   f"{found[key].name}; keep one of the two")
+            found[key] = p
+    return found
+
+
 _FRAME_SOURCES = {"basketball": "points_ped/, pose_2d_ped/, points_pcd_roi/",
                   "basketball_sync": "points_ped/<person>/, pred_2d_folder/<person>/<view>/"}
 
@@ -210,22 +230,17 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
     if uncalibrated:
         raise DatasetError(f"{root / 'pose_2d_ped' / uncalibrated[0]}: 2D poses for a view that {calib} "
                            f"does not calibrate (it has cameras {', '.join(keys)})")
-    ped_files = sorted((root / "points_ped").glob(f"{frame:06d}_*.ply"))
-    pose_ids = {int(m.group(1)) for p in (root / "pose_2d_ped").glob(f"camera_*/{frame:06d}_*.json")
-                if (m := re.search(r"_(\d+)\.json$", p.name))}
-    ids = sorted({int(p.stem.split("_")[1]) for p in ped_files} | pose_ids)
+    plys = {pid: p for (t, pid), p in _by_number(root / "points_ped", r"(\d+)_(\d+)\.ply").items() if t == frame}
+    poses = [{pid: p for (t, pid), p in _by_number(root / "pose_2d_ped" / f"camera_{key}",
+                                                   r"(\d+)_(\d+)\.json").items() if t == frame} for key in keys]
+    ids = sorted(set(plys).union(*poses))
     person_points, det = [], []
     for pid in ids:
-        ply = root / "points_ped" / f"{frame:06d}_{pid:03d}.ply"
-        person_points.append(read_ply_xyz(ply) if ply.is_file() else np.zeros((0, 3)))
-        views = []
-        for key in keys:
-            js = root / "pose_2d_ped" / f"camera_{key}" / f"{frame:06d}_{pid:03d}.json"
-            views.append(read_pose_json(js) if js.is_file() else _missing_det())
-        det.append(np.stack(views))
-    pcd = root / "points_pcd_roi" / f"{frame:06d}.pcd"
+        person_points.append(read_ply_xyz(plys[pid]) if pid in plys else np.zeros((0, 3)))
+        det.append(np.stack([read_pose_json(view[pid]) if pid in view else _missing_det() for view in poses]))
+    pcd = _by_number(root / "points_pcd_roi", r"(\d+)\.pcd").get((frame,))
     intensity = None
-    scene = pcd.is_file()
+    scene = pcd is not None
     if scene:
         cloud = read_pcd(pcd)
         points = cloud[:, :3].astype(np.float64)
@@ -270,25 +285,28 @@ def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
         except (ValueError, np.linalg.LinAlgError) as e:
             raise DatasetError(f"{p}: not a camera clip matrix ({' '.join(str(e).split())[:120]})") from None
     _check_frame(root, frame, _present_frames(root, "basketball_sync"), _FRAME_SOURCES["basketball_sync"])
-    views_2d = {d.name for d in (root / "pred_2d_folder").glob("*/*") if d.is_dir()}
-    uncalibrated = sorted(views_2d - {str(v) for v in view_ids})
+    views_2d = {int(d.name) for d in (root / "pred_2d_folder").glob("*/*") if d.is_dir() and d.name.isdigit()}
+    uncalibrated = sorted(views_2d - set(view_ids))
     if uncalibrated:
         raise DatasetError(f"{root / 'pred_2d_folder'}: 2D predictions for view {uncalibrated[0]}, which has no "
                            f"images/camera_{uncalibrated[0]}.txt (views {', '.join(map(str, view_ids))})")
-    ped_dirs = {int(d.name) for d in (root / "points_ped").glob("*") if d.is_dir() and d.name.isdigit()}
-    ped_dirs |= {int(d.name) for d in (root / "pred_2d_folder").glob("*") if d.is_dir() and d.name.isdigit()}
-    ids = sorted(ped_dirs)
+    cloud_dirs = {k[0]: d for k, d in _by_number(root / "points_ped", r"(\d+)", dirs=True).items()}
+    pose_dirs = {k[0]: d for k, d in _by_number(root / "pred_2d_folder", r"(\d+)", dirs=True).items()}
+    label_dirs = {k[0]: d for k, d in _by_number(root / "joints", r"(\d+)", dirs=True).items()}
+    ids = sorted(set(cloud_dirs) | set(pose_dirs))
     person_points, det, joints = [], [], []
     for pid in ids:
-        ply = root / "points_ped" / str(pid) / f"{frame:05d}.ply"
-        person_points.append(read_ply_xyz(ply) if ply.is_file() else np.zeros((0, 3)))
+        ply = _by_number(cloud_dirs[pid], r"(\d+)\.ply").get((frame,)) if pid in cloud_dirs else None
+        person_points.append(read_ply_xyz(ply) if ply is not None else np.zeros((0, 3)))
+        view_dirs = {k[0]: d for k, d in _by_number(pose_dirs[pid], r"(\d+)", dirs=True).items()} \
+            if pid in pose_dirs else {}
         views = []
         for vid in view_ids:
-            js = root / "pred_2d_folder" / str(pid) / str(vid) / f"{frame:05d}.json"
-            views.append(read_pose_json(js) if js.is_file() else _missing_det())
+            js = _by_number(view_dirs[vid], r"(\d+)\.json").get((frame,)) if vid in view_dirs else None
+            views.append(read_pose_json(js) if js is not None else _missing_det())
         det.append(np.stack(views))
-        jt = root / "joints" / str(pid) / f"joints_{frame}.txt"
-        if jt.is_file():
+        jt = _by_number(label_dirs[pid], r"joints_(\d+)\.txt").get((frame,)) if pid in label_dirs else None
+        if jt is not None:
             try:
                 j = np.loadtxt(jt, ndmin=2)
             except (ValueError, UnicodeDecodeError) as e:
