@@ -11,7 +11,7 @@ The study's `adapt` stage adapts to a simulated target rig; this command runs th
 Each folder is one sequence: its frames in time order (all of them, or --frames).
 
 Persons (--persons):
-- clouds (default when a folder has per-person clouds, points_ped/): each person's cloud places
+- clouds (default when a folder has per-person clouds, points_ped/, in any frame used): each person's cloud places
   its cube (with a scene cloud, points_pcd_roi/, the cube holds the scene's points in the
   enlarged box around the person's cloud, floor included, as a detector's box crops them), and
   its 2D poses are the files of its person id in every view. That grouping is the capture's own
@@ -32,8 +32,9 @@ everyone; pipeline.pose2d).
 Labels are never read: 3D joints in a folder (BasketBallSync joints/) are dropped before any
 sample is built (tested: a copy with joints/ added adapts to the same weights). Persons that
 cannot serve are counted in the log, never dropped silently: `few_points` (a cloud or box with
-fewer than pose.adapt.min_points points) and `no_detections` (2D poses in fewer than
-max(min_views, 1) views; a view counts with at least association.min_keypoints keypoints).
+fewer than pose.adapt.min_points points), `no_detections` (2D poses in fewer than
+max(min_views, 1) views; a view counts with at least association.min_keypoints keypoints) and,
+in detect mode, `frames_without_points` (no cloud to detect anyone in).
 
 Output: the adapted checkpoint --out (a pose checkpoint that pipeline.pose.infer reads; written
 after every epoch, and a rerun resumes from it), and beside it <out stem>_log.json: the folders,
@@ -175,7 +176,7 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
     `frames`: the frame numbers to use in every folder (None: all of them); cluster_cfg: the
     clustering baseline's DetectorConfig (capture_detector); place_by_2d: cloud_samples'."""
     from pipeline.adapt.data import detector_boxes
-    from pipeline.io.licampose import licampose_frames, load_licampose
+    from pipeline.io.licampose import cloud_frames, licampose_frames, load_licampose
 
     roots = [Path(r) for r in roots]
     if not roots:
@@ -198,17 +199,20 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
     samples = []
     for root in roots:
         mode = persons
+        if mode is None:   # over the folder's frames used; without any cloud, only a network that needs none (clouds)
+            person_clouds, scene_clouds = (found & set(frames_of[root]) for found in cloud_frames(root))
+            mode = "clouds" if person_clouds or (place_by_2d and not scene_clouds) else "detect"
         boxes_fn = None
         for f in frames_of[root]:
             fr = load_licampose(root, f)
             fr.joints15 = None              # labels, when a folder has them, are never used
-            if mode is None:   # without any cloud, only a network that needs none can go on (clouds)
-                mode = ("clouds" if any(len(p) for p in fr.person_points) or (place_by_2d and not len(fr.points))
-                        else "detect")
             det2d = frame_det2d(root, fr, pose2d)
             counts["frames"] += 1
             if mode == "clouds":
                 samples += cloud_samples(fr, det2d, data_cfg, counts, place_by_2d)
+                continue
+            if not len(fr.points):          # nothing to detect in: its 2D poses serve no one, said so
+                counts["frames_without_points"] = counts.get("frames_without_points", 0) + 1
                 continue
             if boxes_fn is None:            # one detector range for all folders, a background model per folder
                 if detector is None:
@@ -238,8 +242,13 @@ def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose
     from pipeline.pose.train import load_estimator
     from pipeline.threads import torch_threads as threads
 
+    from pipeline.cli import check_output_path
+
     if not Path(checkpoint).is_file():
         raise UserError(f"--checkpoint: {checkpoint} not found")
+    out = check_output_path(out, "--out")           # before any work, not after the first epoch
+    if out.exists() and out.resolve() == Path(checkpoint).resolve():
+        raise UserError(f"--out {out}: is the --checkpoint itself; write the adapted network to a new file")
     modality = load_estimator(checkpoint).model_cfg.modality
     if modality == "lidar_only":
         raise UserError(f"{checkpoint}: a lidar_only network cannot adapt (the 2D loss needs camera input); "
@@ -314,10 +323,14 @@ def main(argv=None):
     if "placed_by_2d" in log:
         skipped.append(f"{log['placed_by_2d']} placed by their triangulated 2D poses, "
                        f"{log.get('unplaced', 0)} not placeable")
+    if log.get("frames_without_points"):
+        skipped.append(f"{log['frames_without_points']} frame(s) without any point cloud to detect persons in")
     if log["samples"] > log["used"]:
         skipped.append(f"{log['samples'] - log['used']} left out by the seeded subset of pose.adapt.max_persons")
     kept = ("the pretrained ones" if last.get("selected_epoch", 0) < 0 else f"epoch {last['selected_epoch'] + 1}'s")
-    print(f"adapt: {log['used']} persons of {log['frames']} frames in {log['sequences']} folder(s)"
+    modes = sorted(set(log["persons_from"].values()))
+    print(f"adapt: {log['used']} persons (from {' / '.join(modes)}) of {log['frames']} frames in "
+          f"{log['sequences']} folder(s)"
           f" ({'; '.join(skipped)}; a detected joint in {log['views_per_joint']:.1f} views on average); "
           f"epoch {last['epoch'] + 1}: {last['kept_pseudo_labels']} pseudo-labels kept, "
           f"mean max entropy {last['mean_max_entropy']:.2f}; weights kept: {kept} "

@@ -141,7 +141,7 @@ def test_cli_adapts_resumes_and_repeats_in_fresh_processes(exported, tmp_path, c
     line = capsys.readouterr().out
     log = json.loads(log_path(out).read_text())
     assert log["frames"] == 3 and log["used"] >= 2 and len(log["history"]) == 1
-    assert f"adapt: {log['used']} persons of 3 frames in 1 folder(s)" in line
+    assert f"adapt: {log['used']} persons (from clouds) of 3 frames in 1 folder(s)" in line
     assert 1.0 <= log["views_per_joint"] <= 5 and f"{log['views_per_joint']:.1f} views on average" in line
     first = out.read_bytes()
     captures_main(args)                                      # finished: resumed, nothing retrained
@@ -175,6 +175,11 @@ def test_bad_inputs_are_one_line_errors(exported, tmp_path, capsys):
          "not a LiCamPose BasketBall or BasketBallSync folder"),
         (["--checkpoint", fused, "--licampose", str(exported), "--out", str(tmp_path / "x.pt"), "--frames", "a-b"],
          "--frames: expected"),
+        # output paths: refused before any work (one used to fail after a whole epoch, with a traceback)
+        (["--checkpoint", fused, "--licampose", str(exported), "--out", str(exported / "calibration.json" / "x.pt")],
+         "calibration.json is a file, not a folder"),
+        (["--checkpoint", fused, "--licampose", str(exported), "--out", str(tmp_path)], "is a folder, expected a file"),
+        (["--checkpoint", fused, "--licampose", str(exported), "--out", fused], "is the --checkpoint itself"),
     ]
     for argv, message in cases:
         with pytest.raises(SystemExit) as e:
@@ -262,4 +267,22 @@ def test_pose2d_estimator_on_a_real_capture_under_both_spellings(tmp_path, capsy
     pre = pose_ckpt(tmp_path, grid=8)
     captures_main(["--checkpoint", pre, "--licampose", str(SHARED / "BasketBall_example"), "--out",
                    str(tmp_path / "a" / "fused.pt"), "--pose2d", "estimate", "--epochs", "1", "--frames", "0"])
-    assert "adapt: 3 persons of 1 frames" in capsys.readouterr().out
+    assert "adapt: 3 persons (from clouds) of 1 frames" in capsys.readouterr().out
+
+
+def test_the_persons_path_is_chosen_over_the_whole_folder(exported, tmp_path):  # noqa: F811
+    """A folder with per-person clouds uses them (clouds) even when its first frame has none: the
+    choice used to be made on the first frame, which sent the whole folder to the detector. In
+    detect mode a frame without any cloud is counted, not passed over in silence."""
+    folder = tmp_path / "f"
+    shutil.copytree(exported, folder)
+    for p in folder.glob("points_ped/000000_*.ply"):
+        p.unlink()
+    cfg = TargetDataConfig(min_points=1)
+    _, counts = capture_samples([folder], cfg, pose2d="provided", frames=[0, 1])
+    assert counts["persons_from"] == {str(folder): "clouds"}
+    (folder / "points_pcd_roi" / "000001.pcd").unlink()
+    for p in folder.glob("points_ped/*.ply"):
+        p.unlink()
+    _, counts = capture_samples([folder], cfg, pose2d="provided", frames=[0, 1])
+    assert counts["persons_from"] == {str(folder): "detect"} and counts["frames_without_points"] == 1
