@@ -110,6 +110,8 @@ def _same_frame(a, b):
     for p, q in zip(a.person_points, b.person_points):
         assert np.array_equal(p, q)
     assert np.array_equal(a.det2d, b.det2d, equal_nan=True)
+    assert [p is None for p in a.image_paths] == [p is None for p in b.image_paths]
+    assert [p.read_bytes() for p in a.image_paths if p] == [p.read_bytes() for p in b.image_paths if p]
 
 
 @needs_examples
@@ -124,12 +126,13 @@ def test_files_are_read_under_the_names_they_were_found_by(tmp_path):
     root = tmp_path / "bb"
     shutil.copytree(EXAMPLES / "BasketBall_example", root)
     shutil.copytree(EXAMPLES / "datasets" / "calibrations", tmp_path / "datasets" / "calibrations")
-    for p in [*root.glob("points_ped/*.ply"), *root.glob("pose_2d_ped/camera_*/*.json"), *root.glob("points_pcd_roi/*.pcd")]:
+    for p in [*root.glob("points_ped/*.ply"), *root.glob("pose_2d_ped/camera_*/*.json"), *root.glob("points_pcd_roi/*.pcd"),
+              *root.glob("images/camera/camera_*/*.jpeg")]:
         p.rename(p.with_name(re.sub(r"\d+", lambda m: str(int(m.group())), p.name)))
     assert (root / "points_pcd_roi" / "0.pcd").is_file() and (root / "points_ped" / "0_1.ply").is_file()
     for frame in (0, 1):
         _same_frame(load_licampose(root, frame), load_licampose(EXAMPLES / "BasketBall_example", frame))
-    assert load_licampose(root, 0).meta["scene_cloud"]
+    assert load_licampose(root, 0).meta["scene_cloud"] and all(load_licampose(root, 0).image_paths)
     (root / "points_ped" / "000000_001.ply").write_bytes((root / "points_ped" / "0_1.ply").read_bytes())
     with pytest.raises(ValueError, match=r"points_ped/0_1.ply: names the same frame and person as 000000_001.ply"):
         load_licampose(root, 0)
@@ -142,4 +145,6 @@ def test_files_are_read_under_the_names_they_were_found_by(tmp_path):
         d.rename(d.with_name(f"0{d.name}"))
     for p in sync.glob("points_ped/*/*.ply"):
         p.rename(p.with_name(f"{int(p.stem)}.ply"))
+    for d in [d for d in (sync / "images").iterdir() if d.is_dir()]:
+        d.rename(d.with_name(f"00{d.name}"))
     _same_frame(load_licampose(sync, 0), load_licampose(EXAMPLES / "BasketBallSync_example", 0))

@@ -264,12 +264,12 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
             scene, intensity = False, None
     if not scene:
         points = np.concatenate(person_points) if person_points else np.zeros((0, 3))
-    images = [root / "images" / "camera" / f"camera_{key}" / f"{frame:05d}.jpeg" for key in keys]
+    images = [_by_number(root / "images" / "camera" / f"camera_{key}", r"(\d+)\.jpe?g").get((frame,)) for key in keys]
     return LiCamPoseFrame(
         layout="basketball", index=frame, cameras=cams, points=points, person_ids=np.array(ids, dtype=np.int64),
         person_points=person_points,
         det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
-        image_paths=[p if p.is_file() else None for p in images], intensity=intensity,
+        image_paths=images, intensity=intensity,
         meta={"calibration": str(calib), "scene_cloud": scene,
               "distortion": {key: {"k": [float(c.dist[i]) for i in (0, 1, 4)], "p": [float(c.dist[i]) for i in (2, 3)]}
                              for key, c in zip(keys, calibrated)}})
@@ -330,14 +330,16 @@ def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
         else:
             joints.append(np.full((NUM_JOINTS, 3), np.nan))
     have_labels = any(np.isfinite(j).any() for j in joints)
-    images = [root / "images" / str(v) / f"camera_{frame}.jpg" for v in view_ids]
+    image_dirs = {k[0]: d for k, d in _by_number(root / "images", r"(\d+)", dirs=True).items()}
+    images = [_by_number(image_dirs[v], r"camera_(\d+)\.jpe?g").get((frame,)) if v in image_dirs else None
+              for v in view_ids]
     return LiCamPoseFrame(
         layout="basketball_sync", index=frame, cameras=cams,
         points=np.concatenate(person_points) if person_points else np.zeros((0, 3)),
         person_ids=np.array(ids, dtype=np.int64), person_points=person_points,
         det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
         joints15=np.stack(joints) if have_labels else None,
-        image_paths=[p if p.is_file() else None for p in images], meta={"views": view_ids, "scene_cloud": False})
+        image_paths=images, meta={"views": view_ids, "scene_cloud": False})
 
 
 def load_licampose(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
