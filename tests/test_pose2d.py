@@ -217,6 +217,11 @@ def test_a_view_without_calibration_is_an_error_naming_it(tmp_path):
     with pytest.warns(RuntimeWarning, match=r"camera_1/00000.jpeg: image not found"):
         images = frame_images(ok, load_licampose(ok))
     assert images[0] is not None and images[0].size == (2048, 1536) and images[1] is None
+    # the image the loader found is read, whatever its zero padding
+    (ok / "images" / "camera" / "camera_0" / "00000.jpeg").rename(ok / "images" / "camera" / "camera_0" / "0.jpeg")
+    with pytest.warns(RuntimeWarning, match=r"camera_1/00000.jpeg: image not found"):
+        images = frame_images(ok, load_licampose(ok))
+    assert images[0] is not None and images[0].size == (2048, 1536)
     # no image in any view: one error naming the frame
     none = _tiny_basketball(tmp_path / "c", image_views=(), calibrated=(0, 1))
     with pytest.raises(ImageError, match=r"frame 0 has no image in any view"):

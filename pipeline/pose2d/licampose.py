@@ -27,6 +27,8 @@ class CalibrationError(UserError):
 
 
 def image_path(root, fr: LiCamPoseFrame, v: int) -> Path:
+    """Where view v's image of the frame is named by the authors' convention: the name a missing
+    image is reported under (the images read are the loader's, `fr.image_paths`, found by number)."""
     root = Path(root)
     if fr.layout == "basketball":
         return root / "images" / "camera" / f"camera_{v}" / f"{fr.index:05d}.jpeg"
@@ -58,13 +60,15 @@ def frame_images(root, fr: LiCamPoseFrame) -> list:
     one camera that dropped a frame does not cost the others; ImageError when no view has an
     image, or naming a file that exists but cannot be decoded."""
     check_views(root, fr)
-    paths = [image_path(root, fr, v) for v in range(len(fr.cameras))]
-    absent = [p for p in paths if not p.is_file()]
-    if paths and len(absent) == len(paths):
+    expected = [image_path(root, fr, v) for v in range(len(fr.cameras))]
+    found = (list(fr.image_paths) if len(fr.image_paths) == len(fr.cameras)
+             else [p if p.is_file() else None for p in expected])
+    absent = [e for f, e in zip(found, expected) if f is None]
+    if expected and len(absent) == len(expected):
         raise ImageError(f"{root}: frame {fr.index} has no image in any view (e.g. {absent[0]})")
     for p in absent:
         warnings.warn(f"{p}: image not found; that view gets no estimated 2D poses", RuntimeWarning, stacklevel=2)
-    return [None if p in absent else load_image(p, cam) for p, cam in zip(paths, fr.cameras)]
+    return [None if f is None else load_image(f, cam) for f, cam in zip(found, fr.cameras)]
 
 
 def targets_from_clouds(fr: LiCamPoseFrame) -> tuple[list[Target], np.ndarray]:
