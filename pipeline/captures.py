@@ -170,13 +170,26 @@ def capture_detector(lo, hi, checkpoint=None, cluster_cfg=None):
     return covering(det, ((lo[0], lo[1]), (hi[0], hi[1])))
 
 
+def _persons_path(root, frames, place_by_2d: bool) -> str:
+    """clouds when any of the frames has a per-person cloud file; else detect, unless no frame
+    holds a point at all and the network needs none (camera_only: each person placed by its 2D
+    poses). A LiDAR-less rig's export has empty scene files, so points are counted, not files."""
+    from pipeline.io.licampose import load_licampose, person_cloud_frames
+
+    if person_cloud_frames(root) & set(frames):
+        return "clouds"
+    if place_by_2d and not any(len(load_licampose(root, f).points) for f in frames):
+        return "clouds"
+    return "detect"
+
+
 def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "auto", frames=None,
                     detector_checkpoint=None, cluster_cfg=None, place_by_2d: bool = False) -> tuple[list, dict]:
     """(label-free samples, counts) of LiCamPose-layout folders (see the module docstring);
     `frames`: the frame numbers to use in every folder (None: all of them); cluster_cfg: the
     clustering baseline's DetectorConfig (capture_detector); place_by_2d: cloud_samples'."""
     from pipeline.adapt.data import detector_boxes
-    from pipeline.io.licampose import cloud_frames, licampose_frames, load_licampose
+    from pipeline.io.licampose import licampose_frames, load_licampose
 
     roots = [Path(r) for r in roots]
     if not roots:
@@ -199,9 +212,8 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
     samples = []
     for root in roots:
         mode = persons
-        if mode is None:   # over the folder's frames used; without any cloud, only a network that needs none (clouds)
-            person_clouds, scene_clouds = (found & set(frames_of[root]) for found in cloud_frames(root))
-            mode = "clouds" if person_clouds or (place_by_2d and not scene_clouds) else "detect"
+        if mode is None:   # over the folder's frames used, not from the first one
+            mode = _persons_path(root, frames_of[root], place_by_2d)
         boxes_fn = None
         for f in frames_of[root]:
             fr = load_licampose(root, f)

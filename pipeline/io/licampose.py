@@ -207,15 +207,13 @@ def _present_frames(root: Path, layout: str) -> set[int]:
             | _frame_numbers((root / "pred_2d_folder").glob("*/*/*.json"), r"(\d+)\.json"))
 
 
-def cloud_frames(root) -> tuple[set[int], set[int]]:
-    """(the frames with a per-person cloud file, the frames with a scene cloud file) of a
-    LiCamPose-layout folder: which persons path a folder supports is decided over all its
-    frames, not from whichever frame comes first."""
+def person_cloud_frames(root) -> set[int]:
+    """The frames with a per-person cloud file of a LiCamPose-layout folder (which persons path a
+    folder supports is decided over all its frames, not from whichever frame comes first)."""
     root = Path(root)
     if detect_layout(root) == "basketball":
-        return (_frame_numbers((root / "points_ped").glob("*.ply"), r"(\d+)_\d+\.ply"),
-                _frame_numbers((root / "points_pcd_roi").glob("*.pcd"), r"(\d+)\.pcd"))
-    return _frame_numbers((root / "points_ped").glob("*/*.ply"), r"(\d+)\.ply"), set()
+        return _frame_numbers((root / "points_ped").glob("*.ply"), r"(\d+)_\d+\.ply")
+    return _frame_numbers((root / "points_ped").glob("*/*.ply"), r"(\d+)\.ply")
 
 
 def licampose_frames(root) -> list[int]:
