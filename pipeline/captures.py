@@ -251,10 +251,9 @@ def run_captures(checkpoint, roots, out, adapt_cfg, data_cfg, persons=None, pose
     """Adapt `checkpoint` on the folders' persons into `out`; returns the log (also written)."""
     from pipeline.adapt.data import target_subset
     from pipeline.adapt.loop import adapt, views_per_joint
+    from pipeline.cli import check_output_path
     from pipeline.pose.train import load_estimator
     from pipeline.threads import torch_threads as threads
-
-    from pipeline.cli import check_output_path
 
     if not Path(checkpoint).is_file():
         raise UserError(f"--checkpoint: {checkpoint} not found")

@@ -29,6 +29,7 @@ nothing is dropped silently.
 from __future__ import annotations
 
 import json
+import os
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -178,32 +179,46 @@ def _by_number(folder: Path, pattern: str, dirs: bool = False) -> dict[tuple[int
     its groups read as numbers: frames and persons are found by number (000001_002.ply and
     1_2.ply are frame 1's person 2), so they are read under the names they were found by, never
     looked up by a padded name that may not be theirs. Two names for one key are a DatasetError
-    naming both; a folder that does not exist has none."""
+    naming both; a folder that does not exist has none. One listing, no stat per entry (the
+    folders hold every frame's files and are listed once per frame)."""
     found: dict[tuple[int, ...], Path] = {}
-    if not folder.is_dir():
+    try:
+        entries = sorted(os.scandir(folder), key=lambda e: e.name)
+    except (FileNotFoundError, NotADirectoryError):
         return found
-    for p in sorted(folder.iterdir()):
-        m = re.fullmatch(pattern, p.name)
-        if m and p.is_dir() == dirs:
+    for e in entries:
+        m = re.fullmatch(pattern, e.name)
+        if m and e.is_dir() == dirs:
             key = tuple(int(g) for g in m.groups())
             if key in found:
-                raise DatasetError(f"{p}: names the same {'frame and person' if len(key) > 1 else 'number'} as "
+                raise DatasetError(f"{e.path}: names the same {'frame and person' if len(key) > 1 else 'number'} as "
                                    f"{found[key].name}; keep one of the two")
-            found[key] = p
+            found[key] = Path(e.path)
     return found
+
+
+def _by_one_number(folder: Path, pattern: str, dirs: bool = False) -> dict[int, Path]:
+    """_by_number for a pattern of one number (a person, view or frame): {number: path}."""
+    return {key[0]: p for key, p in _by_number(folder, pattern, dirs).items()}
 
 
 _FRAME_SOURCES = {"basketball": "points_ped/, pose_2d_ped/, points_pcd_roi/",
                   "basketball_sync": "points_ped/<person>/, pred_2d_folder/<person>/<view>/"}
 
 
+def _person_cloud_frames(root: Path, layout: str) -> set[int]:
+    if layout == "basketball":
+        return _frame_numbers((root / "points_ped").glob("*.ply"), r"(\d+)_\d+\.ply")
+    return _frame_numbers((root / "points_ped").glob("*/*.ply"), r"(\d+)\.ply")
+
+
 def _present_frames(root: Path, layout: str) -> set[int]:
     """The frame numbers any per-frame file of the layout names (clouds, 2D poses)."""
     if layout == "basketball":
-        return (_frame_numbers((root / "points_ped").glob("*.ply"), r"(\d+)_\d+\.ply")
+        return (_person_cloud_frames(root, layout)
                 | _frame_numbers((root / "pose_2d_ped").glob("camera_*/*.json"), r"(\d+)_\d+\.json")
                 | _frame_numbers((root / "points_pcd_roi").glob("*.pcd"), r"(\d+)\.pcd"))
-    return (_frame_numbers((root / "points_ped").glob("*/*.ply"), r"(\d+)\.ply")
+    return (_person_cloud_frames(root, layout)
             | _frame_numbers((root / "pred_2d_folder").glob("*/*/*.json"), r"(\d+)\.json"))
 
 
@@ -211,9 +226,7 @@ def person_cloud_frames(root) -> set[int]:
     """The frames with a per-person cloud file of a LiCamPose-layout folder (which persons path a
     folder supports is decided over all its frames, not from whichever frame comes first)."""
     root = Path(root)
-    if detect_layout(root) == "basketball":
-        return _frame_numbers((root / "points_ped").glob("*.ply"), r"(\d+)_\d+\.ply")
-    return _frame_numbers((root / "points_ped").glob("*/*.ply"), r"(\d+)\.ply")
+    return _person_cloud_frames(root, detect_layout(root))
 
 
 def licampose_frames(root) -> list[int]:
@@ -247,7 +260,7 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
     for pid in ids:
         person_points.append(read_ply_xyz(plys[pid]) if pid in plys else np.zeros((0, 3)))
         det.append(np.stack([read_pose_json(view[pid]) if pid in view else _missing_det() for view in poses]))
-    pcd = _by_number(root / "points_pcd_roi", r"(\d+)\.pcd").get((frame,))
+    pcd = _by_one_number(root / "points_pcd_roi", r"(\d+)\.pcd").get(frame)
     intensity = None
     scene = pcd is not None
     if scene:
@@ -262,7 +275,7 @@ def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
             scene, intensity = False, None
     if not scene:
         points = np.concatenate(person_points) if person_points else np.zeros((0, 3))
-    images = [_by_number(root / "images" / "camera" / f"camera_{key}", r"(\d+)\.jpe?g").get((frame,)) for key in keys]
+    images = [_by_one_number(root / "images" / "camera" / f"camera_{key}", r"(\d+)\.jpe?g").get(frame) for key in keys]
     return LiCamPoseFrame(
         layout="basketball", index=frame, cameras=cams, points=points, person_ids=np.array(ids, dtype=np.int64),
         person_points=person_points,
@@ -299,22 +312,21 @@ def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
     if uncalibrated:
         raise DatasetError(f"{root / 'pred_2d_folder'}: 2D predictions for view {uncalibrated[0]}, which has no "
                            f"images/camera_{uncalibrated[0]}.txt (views {', '.join(map(str, view_ids))})")
-    cloud_dirs = {k[0]: d for k, d in _by_number(root / "points_ped", r"(\d+)", dirs=True).items()}
-    pose_dirs = {k[0]: d for k, d in _by_number(root / "pred_2d_folder", r"(\d+)", dirs=True).items()}
-    label_dirs = {k[0]: d for k, d in _by_number(root / "joints", r"(\d+)", dirs=True).items()}
+    cloud_dirs = _by_one_number(root / "points_ped", r"(\d+)", dirs=True)
+    pose_dirs = _by_one_number(root / "pred_2d_folder", r"(\d+)", dirs=True)
+    label_dirs = _by_one_number(root / "joints", r"(\d+)", dirs=True)
     ids = sorted(set(cloud_dirs) | set(pose_dirs))
     person_points, det, joints = [], [], []
     for pid in ids:
-        ply = _by_number(cloud_dirs[pid], r"(\d+)\.ply").get((frame,)) if pid in cloud_dirs else None
+        ply = _by_one_number(cloud_dirs[pid], r"(\d+)\.ply").get(frame) if pid in cloud_dirs else None
         person_points.append(read_ply_xyz(ply) if ply is not None else np.zeros((0, 3)))
-        view_dirs = {k[0]: d for k, d in _by_number(pose_dirs[pid], r"(\d+)", dirs=True).items()} \
-            if pid in pose_dirs else {}
+        view_dirs = _by_one_number(pose_dirs[pid], r"(\d+)", dirs=True) if pid in pose_dirs else {}
         views = []
         for vid in view_ids:
-            js = _by_number(view_dirs[vid], r"(\d+)\.json").get((frame,)) if vid in view_dirs else None
+            js = _by_one_number(view_dirs[vid], r"(\d+)\.json").get(frame) if vid in view_dirs else None
             views.append(read_pose_json(js) if js is not None else _missing_det())
         det.append(np.stack(views))
-        jt = _by_number(label_dirs[pid], r"joints_(\d+)\.txt").get((frame,)) if pid in label_dirs else None
+        jt = _by_one_number(label_dirs[pid], r"joints_(\d+)\.txt").get(frame) if pid in label_dirs else None
         if jt is not None:
             try:
                 j = np.loadtxt(jt, ndmin=2)
@@ -328,8 +340,8 @@ def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
         else:
             joints.append(np.full((NUM_JOINTS, 3), np.nan))
     have_labels = any(np.isfinite(j).any() for j in joints)
-    image_dirs = {k[0]: d for k, d in _by_number(root / "images", r"(\d+)", dirs=True).items()}
-    images = [_by_number(image_dirs[v], r"camera_(\d+)\.jpe?g").get((frame,)) if v in image_dirs else None
+    image_dirs = _by_one_number(root / "images", r"(\d+)", dirs=True)
+    images = [_by_one_number(image_dirs[v], r"camera_(\d+)\.jpe?g").get(frame) if v in image_dirs else None
               for v in view_ids]
     return LiCamPoseFrame(
         layout="basketball_sync", index=frame, cameras=cams,
