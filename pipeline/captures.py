@@ -144,18 +144,17 @@ def detected_samples(fr, det2d, boxes_fn, data_cfg, counts: dict) -> list:
     return out
 
 
-def cloud_extent(roots, frames_of) -> tuple[np.ndarray, np.ndarray]:
-    """x/y/z minimum and maximum over every frame's cloud of the folders (the detector's range)."""
-    from pipeline.io.licampose import load_licampose
-
+def cloud_extent(folders, frames_of) -> tuple[np.ndarray, np.ndarray]:
+    """x/y/z minimum and maximum over every frame's cloud of the folders (LiCamPoseFolders, by
+    root in frames_of; the detector's range). Reads the clouds only."""
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-    for root in roots:
+    for root, folder in folders.items():
         for f in frames_of[root]:
-            pts = load_licampose(root, f).points
+            pts = folder.points(f)[0]
             if len(pts):
                 lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
     if not np.isfinite(lo).all():
-        raise UserError(f"{roots[0]}: --persons detect: no frame holds a point cloud to detect persons in")
+        raise UserError(f"{next(iter(folders))}: --persons detect: no frame holds a point cloud to detect persons in")
     return lo, hi
 
 
@@ -170,15 +169,14 @@ def capture_detector(lo, hi, checkpoint=None, cluster_cfg=None):
     return covering(det, ((lo[0], lo[1]), (hi[0], hi[1])))
 
 
-def _persons_path(root, frames, place_by_2d: bool) -> str:
+def _persons_path(folder, frames, place_by_2d: bool) -> str:
     """clouds when any of the frames has a per-person cloud file; else detect, unless no frame
     holds a point at all and the network needs none (camera_only: each person placed by its 2D
-    poses). A LiDAR-less rig's export has empty scene files, so points are counted, not files."""
-    from pipeline.io.licampose import load_licampose, person_cloud_frames
-
-    if person_cloud_frames(root) & set(frames):
+    poses). A LiDAR-less rig's export has empty scene files, so points are counted, not files
+    (only the clouds are read: the frames are loaded once, by capture_samples)."""
+    if folder.person_cloud_frames & set(frames):
         return "clouds"
-    if place_by_2d and not any(len(load_licampose(root, f).points) for f in frames):
+    if place_by_2d and not any(len(folder.points(f)[0]) for f in frames):
         return "clouds"
     return "detect"
 
@@ -189,16 +187,17 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
     `frames`: the frame numbers to use in every folder (None: all of them); cluster_cfg: the
     clustering baseline's DetectorConfig (capture_detector); place_by_2d: cloud_samples'."""
     from pipeline.adapt.data import detector_boxes
-    from pipeline.io.licampose import licampose_frames, load_licampose
+    from pipeline.io.licampose import LiCamPoseFolder
 
     roots = [Path(r) for r in roots]
     if not roots:
         raise UserError("--licampose: give at least one folder")
     if persons is not None and persons not in PERSONS:
         raise UserError(f"--persons: must be one of {', '.join(PERSONS)}, got {persons!r}")
-    frames_of = {}
-    for root in roots:   # every folder and frame checked before any work
-        have = licampose_frames(root)
+    frames_of, folders = {}, {}
+    for root in roots:   # every folder and frame checked before any work; each listed once
+        folders[root] = LiCamPoseFolder(root)
+        have = folders[root].frames
         if frames is None:
             frames_of[root] = have
         else:
@@ -213,10 +212,10 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
     for root in roots:
         mode = persons
         if mode is None:   # over the folder's frames used, not from the first one
-            mode = _persons_path(root, frames_of[root], place_by_2d)
+            mode = _persons_path(folders[root], frames_of[root], place_by_2d)
         boxes_fn = None
         for f in frames_of[root]:
-            fr = load_licampose(root, f)
+            fr = folders[root].load(f)
             fr.joints15 = None              # labels, when a folder has them, are never used
             det2d = frame_det2d(root, fr, pose2d)
             counts["frames"] += 1
@@ -228,7 +227,7 @@ def capture_samples(roots, data_cfg, persons: str | None = None, pose2d: str = "
                 continue
             if boxes_fn is None:            # one detector range for all folders, a background model per folder
                 if detector is None:
-                    detector = capture_detector(*cloud_extent(roots, frames_of), detector_checkpoint, cluster_cfg)
+                    detector = capture_detector(*cloud_extent(folders, frames_of), detector_checkpoint, cluster_cfg)
                 boxes_fn = detector_boxes(detector)
             samples += detected_samples(fr, det2d, boxes_fn, data_cfg, counts)
         counts.setdefault("persons_from", {})[str(root)] = mode

@@ -148,3 +148,58 @@ def test_files_are_read_under_the_names_they_were_found_by(tmp_path):
     for d in [d for d in (sync / "images").iterdir() if d.is_dir()]:
         d.rename(d.with_name(f"00{d.name}"))
     _same_frame(load_licampose(sync, 0), load_licampose(EXAMPLES / "BasketBallSync_example", 0))
+
+
+@needs_examples
+def test_a_folder_loads_every_frame_as_load_licampose_does():
+    from pipeline.io.licampose import LiCamPoseFolder, licampose_frames
+
+    for name in ("BasketBall_example", "BasketBallSync_example"):
+        root = EXAMPLES / name
+        folder = LiCamPoseFolder(root)
+        assert folder.frames == licampose_frames(root) and len(folder.frames) > 1
+        for f in folder.frames:
+            a, b = folder.load(f), load_licampose(root, f)
+            _same_frame(a, b)
+            assert a.meta == b.meta and a.image_paths == b.image_paths
+        a.cameras[0].K[0, 0] = -1.0                      # a caller changing its frame's camera
+        assert folder.load(folder.frames[0]).cameras[0].K[0, 0] > 0
+
+
+def test_a_sequence_is_listed_once_however_many_frames_are_read(tmp_path, monkeypatch):
+    """Reading a sequence frame after frame through one LiCamPoseFolder lists each folder once
+    (load_licampose per frame lists them all again: seconds a frame on a long, crowded capture,
+    `python -m pipeline.io.licampose_bench`)."""
+    import os
+
+    from pipeline.io import licampose
+    from pipeline.io.licampose_bench import write_sequence
+
+    listings = []
+    scandir = os.scandir
+    monkeypatch.setattr(licampose.os, "scandir", lambda path: listings.append(str(path)) or scandir(path))
+    counts = {}
+    for frames in (2, 6):
+        root = tmp_path / f"seq{frames}"
+        write_sequence(root, frames, persons=2, views=2)
+        listings.clear()
+        folder = licampose.LiCamPoseFolder(root)
+        loaded = [folder.load(f) for f in folder.frames]
+        assert [fr.index for fr in loaded] == list(range(frames))
+        assert all(len(fr.person_ids) == 2 and fr.det2d.shape == (2, 2, 15, 3) for fr in loaded)
+        assert len(listings) == len(set(listings))         # no folder listed twice
+        counts[frames] = len(listings)
+        listings.clear()
+        load_licampose(root, 0)
+        per_call = len(listings)
+    assert counts[2] == counts[6] == per_call
+
+
+def test_the_listing_benchmark_prints_both_ways(capsys):
+    from pipeline.io.licampose_bench import main
+
+    main(["--frames", "3", "--persons", "1", "--views", "1", "--sample", "2"])
+    out = capsys.readouterr().out
+    for key in ("licampose_bench_listing_s", "licampose_bench_folder_ms_per_frame",
+                "licampose_bench_per_call_ms_per_frame"):
+        assert f"{key}: " in out

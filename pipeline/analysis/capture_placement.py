@@ -6,7 +6,7 @@ LiCamPose importer, as a user's own capture would be:
         --checkpoint data/pose/fused.pt [--frames 0-19] [--tta-views 8] [--out metrics/capture_placement.json]
 
 The split is exported to the BasketBall layout (pipeline.io.licampose_export, in a temporary
-folder) and each frame is read back with pipeline.io.licampose.load_licampose, so the persons,
+folder) and each frame is read back with pipeline.io.licampose.LiCamPoseFolder, so the persons,
 clouds, 2D poses and cameras are exactly what the capture commands (pipeline.pose.infer
 --licampose, pipeline.captures) see. Every exported person with a cloud and 2D poses in two views
 is then estimated twice by the one sample builder (sim.persons.build_person_samples):
@@ -49,7 +49,7 @@ def placement_samples(fr, det2d, placement: str, enlarge: float = 0.2) -> list:
 
 
 def measure(dataset, checkpoint, frames=None, tta_views: int = 8, enlarge: float = 0.2) -> dict:
-    from pipeline.io.licampose import load_licampose
+    from pipeline.io.licampose import LiCamPoseFolder
     from pipeline.io.licampose_export import export
     from pipeline.metrics import pose_report
     from pipeline.pose.predict import predict
@@ -65,8 +65,9 @@ def measure(dataset, checkpoint, frames=None, tta_views: int = 8, enlarge: float
         root = Path(tmp) / "capture"
         export(dataset, root, frames)
         per = {p: ([], []) for p in PLACEMENTS}     # placement -> (samples, labels)
+        folder = LiCamPoseFolder(root)
         for i in frames:
-            fr = load_licampose(root, i)
+            fr = folder.load(i)
             truth = ds.frame(i, labels=True)
             label = {int(pid) + 1: j for pid, j in zip(truth.person_ids, truth.joints15)}   # exported id = id + 1
             for p in PLACEMENTS:

@@ -28,11 +28,13 @@ nothing is dropped silently.
 """
 from __future__ import annotations
 
+import copy
 import json
 import os
 import re
 import warnings
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -160,20 +162,6 @@ def _find_calibration(root: Path, name: str) -> Path:
                      f"../datasets/calibrations/{name}/)")
 
 
-def _check_frame(root: Path, frame: int, present: set[int], what: str):
-    """DatasetError unless `frame` is one of the frames found in the folder."""
-    if frame in present:
-        return
-    if not present:
-        raise DatasetError(f"{root}: no frames found ({what})")
-    raise DatasetError(f"{root}: frame {frame} not found ({len(present)} frames, {min(present)} to "
-                       f"{max(present)}, in {what})")
-
-
-def _frame_numbers(paths, pattern: str) -> set[int]:
-    return {int(m.group(1)) for p in paths if (m := re.fullmatch(pattern, p.name))}
-
-
 def _by_number(folder: Path, pattern: str, dirs: bool = False) -> dict[tuple[int, ...], Path]:
     """The files (or with `dirs`, folders) of `folder` whose names fullmatch `pattern`, keyed by
     its groups read as numbers: frames and persons are found by number (000001_002.ply and
@@ -206,155 +194,264 @@ _FRAME_SOURCES = {"basketball": "points_ped/, pose_2d_ped/, points_pcd_roi/",
                   "basketball_sync": "points_ped/<person>/, pred_2d_folder/<person>/<view>/"}
 
 
-def _person_cloud_frames(root: Path, layout: str) -> set[int]:
-    if layout == "basketball":
-        return _frame_numbers((root / "points_ped").glob("*.ply"), r"(\d+)_\d+\.ply")
-    return _frame_numbers((root / "points_ped").glob("*/*.ply"), r"(\d+)\.ply")
+def _by_frame(files: dict[tuple[int, int], Path]) -> dict[int, dict[int, Path]]:
+    """{(frame, person): path} -> {frame: {person: path}}."""
+    out: dict[int, dict[int, Path]] = {}
+    for (t, pid), p in files.items():
+        out.setdefault(t, {})[pid] = p
+    return out
 
 
-def _present_frames(root: Path, layout: str) -> set[int]:
-    """The frame numbers any per-frame file of the layout names (clouds, 2D poses)."""
-    if layout == "basketball":
-        return (_person_cloud_frames(root, layout)
-                | _frame_numbers((root / "pose_2d_ped").glob("camera_*/*.json"), r"(\d+)_\d+\.json")
-                | _frame_numbers((root / "points_pcd_roi").glob("*.pcd"), r"(\d+)\.pcd"))
-    return (_person_cloud_frames(root, layout)
-            | _frame_numbers((root / "pred_2d_folder").glob("*/*/*.json"), r"(\d+)\.json"))
+class LiCamPoseFolder:
+    """One LiCamPose-layout folder (a sequence) with each of its folders listed once: its frames,
+    the frames with per-person clouds, and any frame loaded by dictionary lookups. Loading frame
+    after frame through load_licampose lists every folder again each time (tens of ms per
+    10,000-file folder, so seconds a frame on a long, crowded capture); the commands that iterate
+    a sequence's frames hold one of these instead. A snapshot of the listing when first needed:
+    files added afterwards are not seen (make a new one)."""
+
+    def __init__(self, root, calibration=None):
+        self.root = Path(root)
+        self.layout = detect_layout(self.root)
+        self._calibration = calibration
+
+    # --- the listings, each made once ---------------------------------------------------------
+    @cached_property
+    def _clouds(self) -> dict:
+        """basketball {frame: {person: ply}}; basketball_sync {person: {frame: ply}}."""
+        if self.layout == "basketball":
+            return _by_frame(_by_number(self.root / "points_ped", r"(\d+)_(\d+)\.ply"))
+        return {pid: _by_one_number(d, r"(\d+)\.ply")
+                for pid, d in _by_one_number(self.root / "points_ped", r"(\d+)", dirs=True).items()}
+
+    @cached_property
+    def _poses(self) -> dict:
+        """basketball {view key: {frame: {person: json}}}; basketball_sync {person: {view: {frame: json}}}."""
+        if self.layout == "basketball":
+            views = sorted(d for d in (self.root / "pose_2d_ped").glob("camera_*") if d.is_dir())
+            return {d.name.removeprefix("camera_"): _by_frame(_by_number(d, r"(\d+)_(\d+)\.json")) for d in views}
+        return {pid: {vid: _by_one_number(v, r"(\d+)\.json") for vid, v in _by_one_number(d, r"(\d+)", dirs=True).items()}
+                for pid, d in _by_one_number(self.root / "pred_2d_folder", r"(\d+)", dirs=True).items()}
+
+    @cached_property
+    def _scenes(self) -> dict[int, Path]:
+        """basketball {frame: pcd} (BasketBallSync has no scene clouds)."""
+        if self.layout == "basketball":
+            return _by_one_number(self.root / "points_pcd_roi", r"(\d+)\.pcd")
+        return {}
+
+    @cached_property
+    def _labels(self) -> dict[int, dict[int, Path]]:
+        """basketball_sync {person: {frame: joints txt}}."""
+        if self.layout == "basketball":
+            return {}
+        return {pid: _by_one_number(d, r"joints_(\d+)\.txt")
+                for pid, d in _by_one_number(self.root / "joints", r"(\d+)", dirs=True).items()}
+
+    @cached_property
+    def _images(self) -> dict:
+        """{view key (basketball) / view number (basketball_sync): {frame: image}}."""
+        if self.layout == "basketball":
+            return {d.name.removeprefix("camera_"): _by_one_number(d, r"(\d+)\.jpe?g")
+                    for d in (self.root / "images" / "camera").glob("camera_*") if d.is_dir()}
+        return {v: _by_one_number(d, r"camera_(\d+)\.jpe?g")
+                for v, d in _by_one_number(self.root / "images", r"(\d+)", dirs=True).items()}
+
+    # --- frames ---------------------------------------------------------------------------------
+    @cached_property
+    def person_cloud_frames(self) -> set[int]:
+        """The frames with a per-person cloud file."""
+        if self.layout == "basketball":
+            return set(self._clouds)
+        return {t for frames in self._clouds.values() for t in frames}
+
+    @cached_property
+    def frames(self) -> list[int]:
+        """The frame numbers any per-frame file names (clouds, 2D poses), in time order; a
+        DatasetError naming the folder when it holds none."""
+        present = set(self.person_cloud_frames)
+        if self.layout == "basketball":
+            present |= {t for frames in self._poses.values() for t in frames} | set(self._scenes)
+        else:
+            present |= {t for views in self._poses.values() for frames in views.values() for t in frames}
+        if not present:
+            raise DatasetError(f"{self.root}: no frames found ({_FRAME_SOURCES[self.layout]})")
+        return sorted(present)
+
+    def _check_frame(self, frame: int):
+        """DatasetError unless `frame` is one of the frames found in the folder."""
+        present = self.frames
+        if frame not in set(present):
+            raise DatasetError(f"{self.root}: frame {frame} not found ({len(present)} frames, {present[0]} to "
+                               f"{present[-1]}, in {_FRAME_SOURCES[self.layout]})")
+
+    # --- cameras --------------------------------------------------------------------------------
+    @cached_property
+    def _calibrated(self) -> tuple[Path, list]:
+        """basketball: (calibration.json, its cameras as read)."""
+        calib = Path(self._calibration) if self._calibration else _find_calibration(self.root, "BasketBall")
+        return calib, _read_calibration(calib)
+
+    @cached_property
+    def _cameras(self) -> list[Camera]:
+        if self.layout == "basketball":
+            return [_camera(c, apply_distortion=False) for c in self._calibrated[1]]
+        return [cam for _, cam in self._clip_cameras]
+
+    @cached_property
+    def _clip_cameras(self) -> list[tuple[int, Camera]]:
+        """basketball_sync: [(view number, camera)] from images/camera_<view>.txt, by view."""
+        mats = sorted((self.root / "images").glob("camera_*.txt"), key=lambda p: int(p.stem.split("_")[1]))
+        if not mats:
+            raise DatasetError(f"{self.root}/images: no camera_<view>.txt clip matrices")
+        cams = []
+        for p in mats:
+            vid = int(p.stem.split("_")[1])
+            try:
+                M = np.loadtxt(p)
+            except (ValueError, UnicodeDecodeError) as e:
+                raise DatasetError(f"{p}: not a 4x4 matrix ({' '.join(str(e).split())[:120]})") from None
+            if M.shape != (4, 4):
+                raise DatasetError(f"{p}: expected a 4x4 matrix, got shape {M.shape}")
+            if not np.isfinite(M).all():
+                raise DatasetError(f"{p}: the clip matrix holds NaN or inf")
+            try:
+                cams.append((vid, camera_from_clip_matrix(M, name=f"view_{vid}")))
+            except (ValueError, np.linalg.LinAlgError) as e:
+                raise DatasetError(f"{p}: not a camera clip matrix ({' '.join(str(e).split())[:120]})") from None
+        return cams
+
+    def cameras(self) -> list[Camera]:
+        """The folder's cameras (copies: a caller may change its frame's cameras)."""
+        return copy.deepcopy(self._cameras)
+
+    def _view_keys(self) -> list:
+        """basketball: the calibration's camera numbers (str); basketball_sync: the view numbers."""
+        if self.layout == "basketball":
+            return [c.name.removeprefix("camera_") for c in self._cameras]
+        return [vid for vid, _ in self._clip_cameras]
+
+    def _check_views(self):
+        """DatasetError when 2D poses are given for a view that has no camera."""
+        keys = self._view_keys()
+        if self.layout == "basketball":
+            uncalibrated = [v for v in sorted(self._poses) if v not in keys]
+            if uncalibrated:
+                raise DatasetError(f"{self.root / 'pose_2d_ped' / ('camera_' + uncalibrated[0])}: 2D poses for a view "
+                                   f"that {self._calibrated[0]} does not calibrate (it has cameras {', '.join(keys)})")
+        else:
+            uncalibrated = sorted({vid for views in self._poses.values() for vid in views} - set(keys))
+            if uncalibrated:
+                raise DatasetError(f"{self.root / 'pred_2d_folder'}: 2D predictions for view {uncalibrated[0]}, which "
+                                   f"has no images/camera_{uncalibrated[0]}.txt (views {', '.join(map(str, keys))})")
+
+    # --- one frame ------------------------------------------------------------------------------
+    def _person_clouds(self, frame: int) -> dict[int, Path]:
+        if self.layout == "basketball":
+            return self._clouds.get(frame, {})
+        return {pid: files[frame] for pid, files in self._clouds.items() if frame in files}
+
+    def points(self, frame: int, person_points=None) -> tuple[np.ndarray, np.ndarray | None, bool]:
+        """(points, intensity or None, scene_cloud) of a frame: its scene cloud when it has one,
+        else every person's cloud. `person_points`: the frame's person clouds when already read
+        (else read only when needed)."""
+        pcd = self._scenes.get(frame)
+        if pcd is not None:
+            cloud = read_pcd(pcd)
+            if not len(cloud):
+                if person_points is None:
+                    person_points = [read_ply_xyz(p) for _, p in sorted(self._person_clouds(frame).items())]
+                if any(len(p) for p in person_points):
+                    # documented fallback (docs/pose.md): an empty scene file beside non-empty person
+                    # clouds is a failed export, not an empty scene; the persons' clouds stand in for it
+                    warnings.warn(f"{pcd}: the scene cloud holds no points; using the per-person clouds "
+                                  "(points_ped/) instead", RuntimeWarning, stacklevel=3)
+                    cloud = None
+            if cloud is not None:
+                return cloud[:, :3].astype(np.float64), cloud[:, 3].copy() if cloud.shape[1] > 3 else None, True
+        if person_points is None:
+            person_points = [read_ply_xyz(p) for _, p in sorted(self._person_clouds(frame).items())]
+        return (np.concatenate(person_points) if person_points else np.zeros((0, 3))), None, False
+
+    def load(self, frame: int = 0) -> LiCamPoseFrame:
+        """Frame `frame` (a DatasetError naming the folder when it does not hold it)."""
+        cams = self.cameras()
+        self._check_frame(frame)
+        self._check_views()
+        keys = self._view_keys()
+        if self.layout == "basketball":
+            return self._load_basketball(frame, cams, keys)
+        return self._load_basketball_sync(frame, cams, keys)
+
+    def _load_basketball(self, frame: int, cams: list[Camera], keys: list[str]) -> LiCamPoseFrame:
+        plys = self._person_clouds(frame)
+        poses = [self._poses.get(key, {}).get(frame, {}) for key in keys]
+        ids = sorted(set(plys).union(*poses))
+        person_points, det = [], []
+        for pid in ids:
+            person_points.append(read_ply_xyz(plys[pid]) if pid in plys else np.zeros((0, 3)))
+            det.append(np.stack([read_pose_json(view[pid]) if pid in view else _missing_det() for view in poses]))
+        points, intensity, scene = self.points(frame, [p for pid, p in zip(ids, person_points) if pid in plys])
+        images = [self._images.get(key, {}).get(frame) for key in keys]
+        calib, calibrated = self._calibrated
+        return LiCamPoseFrame(
+            layout="basketball", index=frame, cameras=cams, points=points, person_ids=np.array(ids, dtype=np.int64),
+            person_points=person_points,
+            det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
+            image_paths=images, intensity=intensity,
+            meta={"calibration": str(calib), "scene_cloud": scene,
+                  "distortion": {key: {"k": [float(c.dist[i]) for i in (0, 1, 4)], "p": [float(c.dist[i]) for i in (2, 3)]}
+                                 for key, c in zip(keys, calibrated)}})
+
+    def _load_basketball_sync(self, frame: int, cams: list[Camera], view_ids: list[int]) -> LiCamPoseFrame:
+        ids = sorted(set(self._clouds) | set(self._poses))
+        person_points, det, joints = [], [], []
+        for pid in ids:
+            ply = self._clouds.get(pid, {}).get(frame)
+            person_points.append(read_ply_xyz(ply) if ply is not None else np.zeros((0, 3)))
+            views = self._poses.get(pid, {})
+            det.append(np.stack([read_pose_json(views[vid][frame]) if frame in views.get(vid, {}) else _missing_det()
+                                 for vid in view_ids]))
+            jt = self._labels.get(pid, {}).get(frame)
+            joints.append(_read_joints(jt) if jt is not None else np.full((NUM_JOINTS, 3), np.nan))
+        have_labels = any(np.isfinite(j).any() for j in joints)
+        images = [self._images.get(v, {}).get(frame) for v in view_ids]
+        return LiCamPoseFrame(
+            layout="basketball_sync", index=frame, cameras=cams,
+            points=np.concatenate(person_points) if person_points else np.zeros((0, 3)),
+            person_ids=np.array(ids, dtype=np.int64), person_points=person_points,
+            det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
+            joints15=np.stack(joints) if have_labels else None,
+            image_paths=images, meta={"views": view_ids, "scene_cloud": False})
+
+
+def _read_joints(path: Path) -> np.ndarray:
+    """A BasketBallSync joints_<t>.txt: 15 rows of Unity x y z -> (15, 3) in (x, z, y), the neck
+    the shoulder midpoint."""
+    try:
+        j = np.loadtxt(path, ndmin=2)
+    except (ValueError, UnicodeDecodeError) as e:
+        raise DatasetError(f"{path}: not rows of x y z ({' '.join(str(e).split())[:120]})") from None
+    if j.shape != (NUM_JOINTS, 3):
+        raise DatasetError(f"{path}: expected 15 rows of x y z, got {j.shape}")
+    j = j[:, [0, 2, 1]]
+    j[NECK] = neck_from_shoulders(j)
+    return j
 
 
 def person_cloud_frames(root) -> set[int]:
     """The frames with a per-person cloud file of a LiCamPose-layout folder (which persons path a
     folder supports is decided over all its frames, not from whichever frame comes first)."""
-    root = Path(root)
-    return _person_cloud_frames(root, detect_layout(root))
+    return LiCamPoseFolder(root).person_cloud_frames
 
 
 def licampose_frames(root) -> list[int]:
     """The frame numbers of a LiCamPose-layout folder, in time order (a DatasetError naming the
     folder when it holds none)."""
-    root = Path(root)
-    layout = detect_layout(root)
-    present = _present_frames(root, layout)
-    if not present:
-        raise DatasetError(f"{root}: no frames found ({_FRAME_SOURCES[layout]})")
-    return sorted(present)
-
-
-def load_basketball(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
-    root = Path(root)
-    calib = Path(calibration) if calibration else _find_calibration(root, "BasketBall")
-    calibrated = _read_calibration(calib)
-    cams = [_camera(c, apply_distortion=False) for c in calibrated]
-    keys = [c.name.removeprefix("camera_") for c in cams]       # the calibration's camera numbers
-    _check_frame(root, frame, _present_frames(root, "basketball"), _FRAME_SOURCES["basketball"])
-    pose_views = sorted(d.name for d in (root / "pose_2d_ped").glob("camera_*") if d.is_dir())
-    uncalibrated = [v for v in pose_views if v.removeprefix("camera_") not in keys]
-    if uncalibrated:
-        raise DatasetError(f"{root / 'pose_2d_ped' / uncalibrated[0]}: 2D poses for a view that {calib} "
-                           f"does not calibrate (it has cameras {', '.join(keys)})")
-    plys = {pid: p for (t, pid), p in _by_number(root / "points_ped", r"(\d+)_(\d+)\.ply").items() if t == frame}
-    poses = [{pid: p for (t, pid), p in _by_number(root / "pose_2d_ped" / f"camera_{key}",
-                                                   r"(\d+)_(\d+)\.json").items() if t == frame} for key in keys]
-    ids = sorted(set(plys).union(*poses))
-    person_points, det = [], []
-    for pid in ids:
-        person_points.append(read_ply_xyz(plys[pid]) if pid in plys else np.zeros((0, 3)))
-        det.append(np.stack([read_pose_json(view[pid]) if pid in view else _missing_det() for view in poses]))
-    pcd = _by_one_number(root / "points_pcd_roi", r"(\d+)\.pcd").get(frame)
-    intensity = None
-    scene = pcd is not None
-    if scene:
-        cloud = read_pcd(pcd)
-        points = cloud[:, :3].astype(np.float64)
-        intensity = cloud[:, 3].copy() if cloud.shape[1] > 3 else None
-        if len(points) == 0 and any(len(p) for p in person_points):
-            # documented fallback (docs/pose.md): an empty scene file beside non-empty person
-            # clouds is a failed export, not an empty scene; the persons' clouds stand in for it
-            warnings.warn(f"{pcd}: the scene cloud holds no points; using the per-person clouds "
-                          "(points_ped/) instead", RuntimeWarning, stacklevel=2)
-            scene, intensity = False, None
-    if not scene:
-        points = np.concatenate(person_points) if person_points else np.zeros((0, 3))
-    images = [_by_one_number(root / "images" / "camera" / f"camera_{key}", r"(\d+)\.jpe?g").get(frame) for key in keys]
-    return LiCamPoseFrame(
-        layout="basketball", index=frame, cameras=cams, points=points, person_ids=np.array(ids, dtype=np.int64),
-        person_points=person_points,
-        det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
-        image_paths=images, intensity=intensity,
-        meta={"calibration": str(calib), "scene_cloud": scene,
-              "distortion": {key: {"k": [float(c.dist[i]) for i in (0, 1, 4)], "p": [float(c.dist[i]) for i in (2, 3)]}
-                             for key, c in zip(keys, calibrated)}})
-
-
-def load_basketball_sync(root, frame: int = 0) -> LiCamPoseFrame:
-    root = Path(root)
-    mats = sorted((root / "images").glob("camera_*.txt"), key=lambda p: int(p.stem.split("_")[1]))
-    if not mats:
-        raise DatasetError(f"{root}/images: no camera_<view>.txt clip matrices")
-    view_ids = [int(p.stem.split("_")[1]) for p in mats]
-    cams = []
-    for p, vid in zip(mats, view_ids):
-        try:
-            M = np.loadtxt(p)
-        except (ValueError, UnicodeDecodeError) as e:
-            raise DatasetError(f"{p}: not a 4x4 matrix ({' '.join(str(e).split())[:120]})") from None
-        if M.shape != (4, 4):
-            raise DatasetError(f"{p}: expected a 4x4 matrix, got shape {M.shape}")
-        if not np.isfinite(M).all():
-            raise DatasetError(f"{p}: the clip matrix holds NaN or inf")
-        try:
-            cams.append(camera_from_clip_matrix(M, name=f"view_{vid}"))
-        except (ValueError, np.linalg.LinAlgError) as e:
-            raise DatasetError(f"{p}: not a camera clip matrix ({' '.join(str(e).split())[:120]})") from None
-    _check_frame(root, frame, _present_frames(root, "basketball_sync"), _FRAME_SOURCES["basketball_sync"])
-    views_2d = {int(d.name) for d in (root / "pred_2d_folder").glob("*/*") if d.is_dir() and d.name.isdigit()}
-    uncalibrated = sorted(views_2d - set(view_ids))
-    if uncalibrated:
-        raise DatasetError(f"{root / 'pred_2d_folder'}: 2D predictions for view {uncalibrated[0]}, which has no "
-                           f"images/camera_{uncalibrated[0]}.txt (views {', '.join(map(str, view_ids))})")
-    cloud_dirs = _by_one_number(root / "points_ped", r"(\d+)", dirs=True)
-    pose_dirs = _by_one_number(root / "pred_2d_folder", r"(\d+)", dirs=True)
-    label_dirs = _by_one_number(root / "joints", r"(\d+)", dirs=True)
-    ids = sorted(set(cloud_dirs) | set(pose_dirs))
-    person_points, det, joints = [], [], []
-    for pid in ids:
-        ply = _by_one_number(cloud_dirs[pid], r"(\d+)\.ply").get(frame) if pid in cloud_dirs else None
-        person_points.append(read_ply_xyz(ply) if ply is not None else np.zeros((0, 3)))
-        view_dirs = _by_one_number(pose_dirs[pid], r"(\d+)", dirs=True) if pid in pose_dirs else {}
-        views = []
-        for vid in view_ids:
-            js = _by_one_number(view_dirs[vid], r"(\d+)\.json").get(frame) if vid in view_dirs else None
-            views.append(read_pose_json(js) if js is not None else _missing_det())
-        det.append(np.stack(views))
-        jt = _by_one_number(label_dirs[pid], r"joints_(\d+)\.txt").get(frame) if pid in label_dirs else None
-        if jt is not None:
-            try:
-                j = np.loadtxt(jt, ndmin=2)
-            except (ValueError, UnicodeDecodeError) as e:
-                raise DatasetError(f"{jt}: not rows of x y z ({' '.join(str(e).split())[:120]})") from None
-            if j.shape != (NUM_JOINTS, 3):
-                raise DatasetError(f"{jt}: expected 15 rows of x y z, got {j.shape}")
-            j = j[:, [0, 2, 1]]
-            j[NECK] = neck_from_shoulders(j)
-            joints.append(j)
-        else:
-            joints.append(np.full((NUM_JOINTS, 3), np.nan))
-    have_labels = any(np.isfinite(j).any() for j in joints)
-    image_dirs = _by_one_number(root / "images", r"(\d+)", dirs=True)
-    images = [_by_one_number(image_dirs[v], r"camera_(\d+)\.jpe?g").get(frame) if v in image_dirs else None
-              for v in view_ids]
-    return LiCamPoseFrame(
-        layout="basketball_sync", index=frame, cameras=cams,
-        points=np.concatenate(person_points) if person_points else np.zeros((0, 3)),
-        person_ids=np.array(ids, dtype=np.int64), person_points=person_points,
-        det2d=np.stack(det) if det else np.zeros((0, len(cams), NUM_JOINTS, 3)),
-        joints15=np.stack(joints) if have_labels else None,
-        image_paths=images, meta={"views": view_ids, "scene_cloud": False})
+    return LiCamPoseFolder(root).frames
 
 
 def load_licampose(root, frame: int = 0, calibration=None) -> LiCamPoseFrame:
-    """Load one frame of a LiCamPose-layout folder (layout detected automatically)."""
-    layout = detect_layout(root)
-    if layout == "basketball":
-        return load_basketball(root, frame, calibration)
-    return load_basketball_sync(root, frame)
+    """Load one frame of a LiCamPose-layout folder (layout detected automatically); to read a
+    sequence frame after frame, hold one LiCamPoseFolder (it lists the folders once)."""
+    return LiCamPoseFolder(root, calibration).load(frame)
