@@ -161,8 +161,9 @@ def _check_frame_order(path: Path, frames: np.ndarray, lo: int, hi: int) -> None
     """Frames are read by slicing the rows of a table sorted by frame: rows out of order, or of a
     frame outside the shard's lo..hi-1, would be given to the wrong frame or to none (a table
     rewritten by hand, e.g. one's own detections in a shard column), so they are refused."""
-    if len(frames) and (np.any(np.diff(frames) < 0) or frames[0] < lo or frames[-1] >= hi):
-        what = ("rows not sorted by frame" if np.any(np.diff(frames) < 0) else
+    unsorted = bool(len(frames)) and bool(np.any(np.diff(frames) < 0))
+    if len(frames) and (unsorted or frames[0] < lo or frames[-1] >= hi):
+        what = ("rows not sorted by frame" if unsorted else
                 f"rows of frame {frames[0] if frames[0] < lo else frames[-1]}, outside this shard's frames {lo}-{hi - 1}")
         raise DatasetError(f"{path}: {what} (the reader slices each frame's rows; sort the table by frame "
                            "and keep each frame in its shard)")
@@ -242,15 +243,20 @@ class SimDataset:
             raise DatasetError(f"{path}: {problem}")
         return table
 
+    def _shard_frames(self, index: int) -> tuple[int, int]:
+        """The frames lo..hi-1 of shard `index`."""
+        lo = index * self.shard_frames
+        return lo, min(self.num_frames, lo + self.shard_frames)
+
     def _shard(self, index: int, labels: bool) -> dict:
         key = (index, labels)
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
         d = self.root / shard_name(index)
+        lo, hi = self._shard_frames(index)
         if not d.is_dir():
-            lo = index * self.shard_frames
-            raise DatasetError(f"{d}: shard missing (frames {lo}-{lo + self.shard_frames - 1}); "
+            raise DatasetError(f"{d}: shard missing (frames {lo}-{hi - 1}); "
                                "rerun the generator with the same config to resume")
         tables = {}
         for name in TABLES:
@@ -267,8 +273,7 @@ class SimDataset:
             tables[name] = self._read(d / f"{name}.parquet", columns=cols)
         offsets = {n: t.column("frame").to_numpy() for n, t in tables.items()}
         for name, frames in offsets.items():
-            _check_frame_order(d / f"{name}.parquet", frames, index * self.shard_frames,
-                               min(self.num_frames, (index + 1) * self.shard_frames))
+            _check_frame_order(d / f"{name}.parquet", frames, lo, hi)
         shard = {"dir": d, "tables": tables, "offsets": offsets}
         self._cache[key] = shard
         while len(self._cache) > self._cache_size:
@@ -346,8 +351,7 @@ class SimDataset:
         d = self.root / shard_name(i // self.shard_frames)
         table = self._read(d / "images.parquet")
         frames = table.column("frame").to_numpy()
-        lo = (i // self.shard_frames) * self.shard_frames
-        _check_frame_order(d / "images.parquet", frames, lo, min(self.num_frames, lo + self.shard_frames))
+        _check_frame_order(d / "images.parquet", frames, *self._shard_frames(i // self.shard_frames))
         rows = _frame_rows(table, frames, i)
         col = "depth_png" if depth else "rgb_png"
         out = []

@@ -191,6 +191,16 @@ stages:
       - ${paths.metrics}/adapt_random_rigs_entropy.json:
           cache: false
     plots:
+      - ${paths.metrics}/adapt_random_rigs_persons.csv:
+          cache: false
+          x: max_entropy
+          y: mpjpe
+          template: scatter
+      - ${paths.metrics}/adapt_random_rigs_lambda.csv:
+          cache: false
+          x: lambda
+          y: kept_fraction
+          template: linear
       - ${paths.metrics}/adapt_random_rigs_epochs.csv:
           cache: false
           x: epoch
