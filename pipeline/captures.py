@@ -2,7 +2,7 @@
 
     python -m pipeline.captures --checkpoint data/pose/fused.pt \\
         --licampose /data/court/seq1 /data/court/seq2 --out data/adapt_court/fused.pt
-    python -m pipeline.pose.infer --checkpoint data/adapt_court/fused.pt --licampose /data/court/seq1
+    python -m pipeline.pose.infer --checkpoint data/adapt_court/fused.pt --licampose /data/court/seq1 --frames all --out poses/
 
 The study's `adapt` stage adapts to a simulated target rig; this command runs the same adaptation
 (pipeline.adapt.loop: L = w1 L2D + w2 1(H_max < lambda) L3D + w3 Lprior, the settings of

@@ -21,6 +21,20 @@ def check_output_path(path, option: str) -> Path:
     return path
 
 
+def check_output_folder(path, option: str) -> Path:
+    """An output folder the command will write files into: refused before any work when it is a
+    file or lies under one."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UserError(f"{option} {path}: is a file, expected a folder")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UserError(f"{option} {path}: {parent} is a file, not a folder")
+            break
+    return path
+
+
 def parse_frames(text: str | None, option: str = "--frames") -> list[int] | None:
     """'0-99', '0,5,7', '3' or a mix ('0-9,20') -> frame numbers in that order; None -> None (all)."""
     if text is None:

@@ -10,6 +10,7 @@ from pipeline.pose.nets import PoseModelConfig
 from pipeline.pose.samples import detections_from_joints, synthetic_cameras, synthetic_points, synthetic_skeleton
 from pipeline.pose.train import save_checkpoint
 from pipeline.pose.volume import CubeConfig
+from tests.simdata import tiny_dataset  # noqa: F401  (fixture)
 
 
 def _frame(seed=0):
@@ -126,3 +127,77 @@ def test_cli_scores_poses_when_labels_exist(tmp_path):
     assert doc["metrics"]["count"] == 1 and doc["metrics"]["mpjpe"] > 0
     est_joints = np.array(doc["persons"][0]["joints15"])
     assert doc["metrics"]["mpjpe"] == pytest.approx(1000 * np.linalg.norm(est_joints - gt, axis=1).mean(), rel=1e-3)
+
+
+def _sequence_folder(tmp_path, frames=4):
+    """A synthetic BasketBall-layout sequence, plus one frame holding only a scene cloud."""
+    from pipeline.io.licampose_bench import write_sequence
+    from pipeline.io.licampose_export import write_pcd
+
+    root = tmp_path / "seq"
+    write_sequence(root, frames, persons=2, views=2)
+    write_pcd(root / "points_pcd_roi" / f"{frames:06d}.pcd", np.random.default_rng(1).normal(size=(50, 3)), np.zeros(50))
+    return root
+
+
+def test_cli_infers_a_sequence_resumes_and_refuses_another_run(tmp_path, capsys):
+    """--frames: one file a frame (each the single-frame CLI's document) and a summary; a rerun into
+    the same folder, in a fresh process after a frame file was lost, keeps the frames done and
+    writes the same bytes; a run with other settings is refused, naming the setting."""
+    import subprocess
+    import sys
+
+    root = _sequence_folder(tmp_path)
+    ck = tmp_path / "m.pt"
+    save_checkpoint(ck, _estimator(), None, 0, [])
+    out = tmp_path / "poses"
+    args = ["--checkpoint", str(ck), "--licampose", str(root), "--pose2d", "provided"]
+    main(args + ["--frames", "all", "--out", str(out)])
+    files = sorted(p.name for p in out.iterdir())
+    assert files == [f"{t:06d}.json" for t in range(5)] + ["summary.json"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 5 and summary["persons"] == 8 and summary["frames_without_persons"] == 1
+    assert summary["persons_not_placed"] == 0 and summary["bones_in_range"].endswith(" of 112")
+    for t in (0, 3):
+        single = tmp_path / f"single{t}.json"
+        main(args + ["--frame", str(t), "--out", str(single)])
+        doc = json.loads((out / f"{t:06d}.json").read_text())
+        assert doc.pop("run") == summary["run"] and doc == json.loads(single.read_text())
+    assert json.loads((out / "000004.json").read_text())["persons"] == []
+
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    (out / "000002.json").unlink()
+    r = subprocess.run([sys.executable, "-m", "pipeline.pose.infer", *args, "--frames", "all", "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "4 of 5 frames were already in" in r.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+    def error(argv):
+        with pytest.raises(SystemExit):
+            main(args + argv)
+        return capsys.readouterr().err
+
+    capsys.readouterr()
+    assert "000000.json: written by another run (tta_views = 1, this run 2)" in error(
+        ["--frames", "0-1", "--out", str(out), "--tta-views", "2"])
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert "seq has no frame 5 (5 frames, 0 to 4)" in error(["--frames", "3-9", "--out", str(tmp_path / "other")])
+    assert not (tmp_path / "other").exists()
+    assert "--frames: give --out" in error(["--frames", "all"])
+    (tmp_path / "afile").write_text("x")
+    assert "afile: is a file, expected a folder" in error(["--frames", "all", "--out", str(tmp_path / "afile")])
+
+
+def test_cli_sequence_on_simulated_data_pools_the_frames_metrics(tmp_path, tiny_dataset):  # noqa: F811
+    ck = tmp_path / "m.pt"
+    save_checkpoint(ck, _estimator(), None, 0, [])
+    out = tmp_path / "poses"
+    main(["--checkpoint", str(ck), "--sim", str(tiny_dataset), "--frames", "all", "--out", str(out),
+          "--render", str(tmp_path / "overlays")])
+    summary = json.loads((out / "summary.json").read_text())
+    docs = [json.loads((out / f"{t:06d}.json").read_text()) for t in range(4)]
+    n = sum(d["metrics"]["count"] for d in docs)
+    assert summary["metrics"]["count"] == n == summary["persons"] == 8
+    assert summary["metrics"]["mpjpe"] == pytest.approx(sum(d["metrics"]["mpjpe"] * d["metrics"]["count"] for d in docs) / n)
+    assert sorted(p.name for p in (tmp_path / "overlays").iterdir()) == [f"{t:06d}.jpg" for t in range(4)]

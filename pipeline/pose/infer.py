@@ -1,4 +1,4 @@
-"""Inference: 3D poses with per-joint entropy for every person of one frame, and a CLI.
+"""Inference: 3D poses with per-joint entropy for every person of a frame, and a CLI (a frame or a sequence).
 
     from pipeline.pose.infer import estimate_poses
     poses = estimate_poses(estimator, points, cameras, det2d, boxes=boxes)
@@ -16,6 +16,13 @@ CLI (user data in the LiCamPose layouts, or a simulated dataset):
     python -m pipeline.pose.infer --checkpoint data/pose/fused.pt --licampose DIR [--frame 0]
         [--out poses.json] [--render overlay.jpg] [--pose2d auto|estimator|provided] [--bare-clouds]
     python -m pipeline.pose.infer --checkpoint data/pose/fused.pt --sim data/sim/test --frame 0
+    python -m pipeline.pose.infer --checkpoint data/pose/fused.pt --licampose DIR --frames all --out poses/
+A sequence (--frames all | 0-99 | 0,5,7): --out is a folder, one JSON a frame (<frame:06d>.json,
+each the single-frame document plus the run's identity) and summary.json (counts, plausible
+bones, person-weighted metrics when the data hold labels); --render a folder of overlays. Each
+frame file is written atomically as it is done, so an interrupted run resumes: a rerun keeps the
+frames written with the same identity (source, checkpoint contents, --pose2d, --tta-views,
+--bare-clouds, --calibration) and refuses to mix in another's, naming the setting.
 2D poses (--pose2d, pipeline.pose2d.source): auto uses the data's own and runs the embedded 2D
 estimator on the images for the persons that have none.
 """
@@ -237,20 +244,206 @@ def pose2d_mode(estimator, cameras, args) -> str:
     return args.pose2d if estimator.uses_camera and len(cameras) else "provided"
 
 
+@dataclass
+class FrameResult:
+    """One frame's estimates and what the document, the scoring and the overlay need of it."""
+    poses: list[PersonPose]
+    det2d: np.ndarray
+    cameras: list[Camera]
+    images: list
+    labels: np.ndarray | None
+    missing_images: list[str]
+    pose2d: str                # the --pose2d mode the frame was run with (pose2d_mode)
+
+
+def _licampose_frame(est, folder, frame: int, args, pose2d: str | None) -> FrameResult:
+    from pipeline.pose2d.source import det2d_for_licampose
+
+    fr = folder.load(frame)
+    mode = pose2d or pose2d_mode(est, fr.cameras, args)
+    if len(fr.person_ids):
+        det, notes2d = det2d_for_licampose(args.licampose, fr, mode)
+        poses = estimate_poses(est, fr.points, fr.cameras, det, person_points=fr.person_points,
+                               person_ids=fr.person_ids, tta_views=args.tta_views,
+                               crop_scene=bool(fr.meta.get("scene_cloud")) and not args.bare_clouds)
+    else:   # an empty frame of a sequence (the single-frame CLI refuses it before)
+        det, notes2d, poses = np.zeros((0, len(fr.cameras), 15, 3)), [], []
+    _add_notes(poses, notes2d)
+    missing = [c.name or str(v) for v, (c, im) in enumerate(zip(fr.cameras, fr.image_paths)) if im is None]
+    return FrameResult(poses, det, fr.cameras, fr.image_paths, fr.joints15, missing, mode)
+
+
+def _sim_frame(est, ds, frame: int, args, pose2d: str | None, render: bool) -> FrameResult:
+    from pipeline.pose2d.source import det2d_for_sim
+
+    fr = ds.frame(frame, labels=True)
+    mode = pose2d or pose2d_mode(est, fr.cameras, args)
+    det, notes2d = det2d_for_sim(fr, mode)
+    poses = estimate_poses(est, fr.points, fr.cameras, det, boxes=fr.boxes, person_ids=fr.person_ids,
+                           tta_views=args.tta_views)
+    _add_notes(poses, notes2d)
+    images, missing = [None] * len(fr.cameras), []
+    if render:   # decoded in memory; a corrupt images.parquet is an error naming it
+        if ds.meta.get("images", False):
+            images = fr.images()
+        else:
+            missing = [c.name or str(v) for v, c in enumerate(fr.cameras)]
+    return FrameResult(poses, det, fr.cameras, images, fr.joints15, missing, mode)
+
+
+def _add_notes(poses, notes2d):
+    for pose, note in zip(poses, notes2d):   # a person without estimated 2D keeps its LiDAR evidence
+        pose.note = "; ".join(n for n in (pose.note, note) if n)
+
+
+def frame_document(frame: int, args, res: FrameResult) -> dict:
+    """The JSON document of one frame: every person (placed or with the reason it is not), the
+    plausible-bone count, and the metrics when the data hold 3D labels."""
+    poses, labels = res.poses, res.labels
+    doc = {"frame": frame, "checkpoint": str(args.checkpoint), "pose2d": args.pose2d,
+           "persons": [p.to_dict() for p in poses]}
+    not_placed = [p.person_id for p in poses if not np.isfinite(p.joints).all()]
+    if not_placed:
+        doc["persons_not_placed"] = not_placed
+    if labels is not None and poses:  # 3D labels exist (simulated data, BasketBallSync joints/): score them
+        from pipeline.metrics import pose_report
+
+        joints = np.stack([p.joints for p in poses])
+        labelled = np.isfinite(labels).all(axis=(1, 2)) & np.isfinite(joints).all(axis=(1, 2))
+        if labelled.any():
+            rep = pose_report(joints[labelled], labels[labelled])
+            doc["metrics"] = {k: rep[k] for k in ("mpjpe", "pa_mpjpe", "rr_mpjpe", "count")}
+    placed = [p for p in poses if np.isfinite(p.joints).all()]
+    doc["bones_in_range"] = f"{sum(p.bones_in_range() for p in placed)} of {len(BONES15) * len(placed)}"
+    return doc
+
+
+def _not_placed_note(res: FrameResult) -> str | None:
+    bad = [p for p in res.poses if not np.isfinite(p.joints).all()]
+    if not bad:
+        return None
+    reasons = sorted({p.note.split(";")[0] for p in bad})
+    return (f"{len(bad)} of {len(res.poses)} persons could not be estimated ({'; '.join(reasons)}): "
+            f"ids {[p.person_id for p in bad]}")
+
+
+def _sha256(path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def run_identity(args) -> dict:
+    """What a sequence's per-frame files were computed with (the checkpoint by content, not by
+    path): a rerun into the same --out keeps the frames done with the same identity and refuses
+    to mix frames of another."""
+    return {"source": str(args.licampose or args.sim), "checkpoint_sha256": _sha256(args.checkpoint),
+            "pose2d": args.pose2d, "tta_views": args.tta_views, "bare_clouds": bool(args.bare_clouds),
+            "calibration": args.calibration}
+
+
+def _done_frame(path: Path, run: dict) -> dict | None:
+    """The document of a frame a previous run into the same --out wrote with the same identity;
+    None when there is none (or it is unreadable: written atomically, so damaged since, and
+    estimated again with a warning). Another identity is a UserError naming the setting."""
+    import json
+    import warnings
+
+    from sim.typed_config import first_difference
+
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+        if not isinstance(doc, dict) or not isinstance(doc.get("persons"), list):
+            raise ValueError("not a frame document")
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        warnings.warn(f"{path}: unreadable ({' '.join(str(e).split())[:80]}); the frame is estimated again",
+                      RuntimeWarning, stacklevel=2)
+        return None
+    diff = first_difference(doc.get("run"), run)
+    if diff:
+        key, old, new = diff
+        raise UserError(f"{path}: written by another run ({key} = {old!r}, this run {new!r}); give another "
+                        "--out or remove that folder's frame files")
+    return doc
+
+
+def _sequence_summary(docs: list[dict], run: dict, frames: list[int]) -> dict:
+    """Totals over a sequence's frame documents (computed from the files, so a resumed run gives
+    the same summary as an uninterrupted one). Metrics: person-weighted means of the frames'."""
+    persons = sum(len(d["persons"]) for d in docs)
+    summary = {"frames": len(frames), "first_frame": frames[0], "last_frame": frames[-1], "run": run,
+               "persons": persons, "frames_without_persons": sum(not d["persons"] for d in docs),
+               "persons_not_placed": sum(len(d.get("persons_not_placed", [])) for d in docs)}
+    scored = [d["metrics"] for d in docs if "metrics" in d]
+    if scored:
+        n = sum(m["count"] for m in scored)
+        # a figure a frame leaves undefined (null: e.g. PA-MPJPE of a collapsed pose) stays undefined
+        summary["metrics"] = {k: None if any(m[k] is None for m in scored) else sum(m[k] * m["count"] for m in scored) / n
+                              for k in ("mpjpe", "pa_mpjpe", "rr_mpjpe")}
+        summary["metrics"]["count"] = n
+    good = [d["bones_in_range"].split(" of ") for d in docs]
+    summary["bones_in_range"] = f"{sum(int(a) for a, _ in good)} of {sum(int(b) for _, b in good)}"
+    return summary
+
+
+def infer_sequence(est, source, frames: list[int], args, load_frame) -> dict:
+    """Every frame of `frames` into args.out/<frame>.json (atomic, one file a frame, resumable:
+    frames already written with the same run identity are kept) and args.out/summary.json;
+    overlays into args.render/<frame>.jpg when asked. Returns the summary."""
+    import json
+
+    from tqdm import tqdm
+
+    out = Path(args.out)
+    run = run_identity(args)
+    docs, pose2d, kept = [], None, 0
+    for frame in tqdm(frames, desc="infer", unit="frame", disable=not sys.stderr.isatty()):
+        path = out / f"{frame:06d}.json"
+        doc = _done_frame(path, run)
+        render_path = Path(args.render) / f"{frame:06d}.jpg" if args.render else None
+        if doc is not None and (render_path is None or render_path.is_file()):
+            docs.append(doc)
+            kept += 1
+            continue
+        res = load_frame(frame, pose2d)
+        pose2d = res.pose2d        # decided once (pose2d_mode): every frame of a sequence has its rig
+        doc = {**frame_document(frame, args, res), "run": run}
+        write_json_atomic(path, doc, indent=1)
+        if render_path is not None:
+            render_overlay(res.images, res.cameras, res.poses, render_path, det2d=res.det2d)
+        docs.append(json.loads(json_text(doc)))     # as a resumed run reads it back
+    summary = _sequence_summary(docs, run, frames)
+    write_json_atomic(out / "summary.json", summary, indent=1)
+    if kept:
+        print(f"note: {kept} of {len(frames)} frames were already in {out} (same run) and kept", file=sys.stderr)
+    return summary
+
+
 @cli_entry
 def main(argv=None):
-    from pipeline.cli import check_output_path
+    from pipeline.cli import check_output_folder, check_output_path, parse_frames
     from pipeline.pose.train import load_estimator
 
     ap = argparse.ArgumentParser(prog="python -m pipeline.pose.infer",
-                                 description="Estimate 3D poses (with per-joint entropy) for one frame.")
+                                 description="Estimate 3D poses (with per-joint entropy) for one frame or a sequence.")
     ap.add_argument("--checkpoint", required=True, help="a .pt written by the pretrain stage")
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--licampose", help="folder in the LiCamPose BasketBall / BasketBallSync layout")
     src.add_argument("--sim", help="dataset folder written by `python -m sim` (ground-truth boxes used)")
-    ap.add_argument("--frame", type=int, default=0)
+    which = ap.add_mutually_exclusive_group()
+    which.add_argument("--frame", type=int, default=0)
+    which.add_argument("--frames", default=None,
+                       help="a sequence: 'all', or e.g. 0-99 or 0,5,7; --out is then a folder (one JSON a "
+                            "frame + summary.json, resumable) and --render a folder of overlays")
     ap.add_argument("--calibration", default=None, help="calibration.json (BasketBall; default: found)")
-    ap.add_argument("--out", default=None, help="write poses as JSON here (default: stdout)")
+    ap.add_argument("--out", default=None, help="write poses as JSON here (default: stdout; with --frames: "
+                                                "a folder, required)")
     ap.add_argument("--render", default=None, help="write an overlay picture of the poses here")
     ap.add_argument("--tta-views", type=int, default=1,
                     help="test-time views averaged per person (rotations about z + sub-voxel shifts; "
@@ -265,73 +458,68 @@ def main(argv=None):
     # every input and output is checked before the network runs
     if args.tta_views < 1:
         raise UserError(f"--tta-views: must be >= 1, got {args.tta_views}")
-    for option, path in (("--out", args.out), ("--render", args.render)):
-        if path:
-            check_output_path(path, option)
+    sequence = args.frames is not None
+    if sequence:
+        if not args.out:
+            raise UserError("--frames: give --out, the folder the frames' poses are written to")
+        check_output_folder(args.out, "--out")
+        if args.render:
+            check_output_folder(args.render, "--render")
+    else:
+        for option, path in (("--out", args.out), ("--render", args.render)):
+            if path:
+                check_output_path(path, option)
     est = load_estimator(args.checkpoint)
     if args.licampose:
-        from pipeline.io.licampose import load_licampose
+        from pipeline.io.licampose import LiCamPoseFolder
 
-        fr = load_licampose(args.licampose, args.frame, args.calibration)
-        if len(fr.person_ids) == 0:
-            raise DatasetError(f"{args.licampose}: frame {args.frame} holds no persons "
-                               "(no per-person cloud and no 2D pose file for it)")
-        # every person of the frame is estimated (or listed with the reason it cannot be placed)
-        from pipeline.pose2d.source import det2d_for_licampose
-
-        det, notes2d = det2d_for_licampose(args.licampose, fr, pose2d_mode(est, fr.cameras, args))
-        poses = estimate_poses(est, fr.points, fr.cameras, det, person_points=fr.person_points,
-                               person_ids=fr.person_ids, tta_views=args.tta_views,
-                               crop_scene=bool(fr.meta.get("scene_cloud")) and not args.bare_clouds)
-        cams, images, labels = fr.cameras, fr.image_paths, fr.joints15
-        missing_images = [c.name or str(v) for v, (c, im) in enumerate(zip(cams, images)) if im is None]
+        folder = LiCamPoseFolder(args.licampose, args.calibration)
+        have = folder.frames
+        load = lambda f, mode: _licampose_frame(est, folder, f, args, mode)   # noqa: E731
     else:
         from sim.dataset import SimDataset
 
         ds = SimDataset(args.sim)
-        if not 0 <= args.frame < len(ds):
-            raise DatasetError(f"--frame {args.frame}: {args.sim} holds frames 0 to {len(ds) - 1}")
-        fr = ds.frame(args.frame, labels=True)
-        from pipeline.pose2d.source import det2d_for_sim
-
-        det, notes2d = det2d_for_sim(fr, pose2d_mode(est, fr.cameras, args))
-        poses = estimate_poses(est, fr.points, fr.cameras, det, boxes=fr.boxes, person_ids=fr.person_ids,
-                               tta_views=args.tta_views)
-        cams, labels = fr.cameras, fr.joints15
-        images, missing_images = [None] * len(cams), []
-        if args.render:   # decoded in memory; a corrupt images.parquet is an error naming it
-            if ds.meta.get("images", False):
-                images = fr.images()
-            else:
-                missing_images = [c.name or str(v) for v, c in enumerate(cams)]
-    for pose, note in zip(poses, notes2d):   # a person without estimated 2D keeps its LiDAR evidence
-        pose.note = "; ".join(n for n in (pose.note, note) if n)
-    doc = {"frame": args.frame, "checkpoint": str(args.checkpoint), "pose2d": args.pose2d,
-           "persons": [p.to_dict() for p in poses]}
-    not_placed = [p.person_id for p in poses if not np.isfinite(p.joints).all()]
-    if not_placed:
-        doc["persons_not_placed"] = not_placed
-        reasons = sorted({p.note.split(";")[0] for p in poses if not np.isfinite(p.joints).all()})
-        print(f"note: {len(not_placed)} of {len(poses)} persons could not be estimated ({'; '.join(reasons)}): "
-              f"ids {not_placed}", file=sys.stderr)
-    if labels is not None:  # 3D labels exist (simulated data, BasketBallSync joints/): score them
-        from pipeline.metrics import pose_report
-
-        labelled = np.isfinite(labels).all(axis=(1, 2)) & np.isfinite(np.stack([p.joints for p in poses])).all(axis=(1, 2))
-        if labelled.any():
-            rep = pose_report(np.stack([p.joints for p in poses])[labelled], labels[labelled])
-            doc["metrics"] = {k: rep[k] for k in ("mpjpe", "pa_mpjpe", "rr_mpjpe", "count")}
-    placed = [p for p in poses if np.isfinite(p.joints).all()]
-    doc["bones_in_range"] = f"{sum(p.bones_in_range() for p in placed)} of {len(BONES15) * len(placed)}"
-    print(f"plausible bones (0.05-0.7 m): {doc['bones_in_range']} over {len(placed)} persons", file=sys.stderr)
+        have = list(range(len(ds)))
+        load = lambda f, mode: _sim_frame(est, ds, f, args, mode, render=bool(args.render))   # noqa: E731
+    source = args.licampose or args.sim
+    if sequence:
+        frames = have if args.frames.strip() == "all" else parse_frames(args.frames)
+        missing = sorted(set(frames) - set(have))
+        if missing:
+            raise DatasetError(f"--frames: {source} has no frame {missing[0]} ({len(have)} frames, "
+                               f"{have[0]} to {have[-1]})")
+        summary = infer_sequence(est, source, frames, args, load)
+        print(f"{summary['frames']} frames, {summary['persons']} persons ({summary['persons_not_placed']} not "
+              f"placed, {summary['frames_without_persons']} frames without persons); plausible bones (0.05-0.7 m): "
+              f"{summary['bones_in_range']}; written to {args.out}", file=sys.stderr)
+        if "metrics" in summary:
+            m = summary["metrics"]
+            figures = ", ".join(f"{k} {'undefined' if m[k] is None else f'{m[k]:.1f} mm'}" for k in ("mpjpe", "pa_mpjpe"))
+            print(f"{figures} over {m['count']} labelled persons", file=sys.stderr)
+        return
+    if args.frame not in set(have):
+        raise DatasetError(f"--frame {args.frame}: {source} holds frames {have[0]} to {have[-1]}"
+                           if args.sim else f"{source}: frame {args.frame} not found ({len(have)} frames, "
+                           f"{have[0]} to {have[-1]})")
+    res = load(args.frame, None)
+    if not res.poses and args.licampose:
+        raise DatasetError(f"{args.licampose}: frame {args.frame} holds no persons "
+                           "(no per-person cloud and no 2D pose file for it)")
+    doc = frame_document(args.frame, args, res)
+    note = _not_placed_note(res)
+    if note:
+        print(f"note: {note}", file=sys.stderr)
+    print(f"plausible bones (0.05-0.7 m): {doc['bones_in_range']} over "
+          f"{sum(np.isfinite(p.joints).all() for p in res.poses)} persons", file=sys.stderr)
     if args.out:
         write_json_atomic(args.out, doc, indent=1)
     else:
         sys.stdout.write(json_text(doc, indent=1))
     if args.render:
-        if missing_images:
-            print(f"note: no image for view(s) {', '.join(missing_images)}: drawn on grey", file=sys.stderr)
-        render_overlay(images, cams, poses, args.render, det2d=det)
+        if res.missing_images:
+            print(f"note: no image for view(s) {', '.join(res.missing_images)}: drawn on grey", file=sys.stderr)
+        render_overlay(res.images, res.cameras, res.poses, args.render, det2d=res.det2d)
         print(f"overlay written to {args.render}")
 
 
