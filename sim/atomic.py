@@ -1,13 +1,16 @@
 """Atomic file writes for every output of the project (dataset metadata, checkpoints, metrics):
 write to a temporary file in the same folder, then one os.replace, so a crash never leaves a
-half-written file under the real name. The temporary name ends in `.tmp` (and carries the process
-id, so parallel or DDP processes never share one); the next write of the same file removes those
-of processes that are gone (killed before they could clean up)."""
+half-written file under the real name. The temporary name ends in `.tmp` and carries the process
+id and the host (`<name>.<pid>@<host>.tmp`, temp_name), so parallel or DDP processes, on one
+machine or several sharing a file system, never share one; the next write of the same file removes
+those of this machine's processes that are gone (killed before they could clean up). Another
+machine's are kept: whether their process lives cannot be told from here."""
 from __future__ import annotations
 
 import json
 import math
 import os
+import socket
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -27,11 +30,28 @@ def fsync_path(path) -> None:
         os.close(fd)
 
 
+_HOST = socket.gethostname() or "localhost"
+
+
+def temp_name(name: str) -> str:
+    """The temporary name this process writes `name` under: `<name>.<pid>@<host>.tmp`."""
+    return f"{name}.{os.getpid()}@{_HOST}.tmp"
+
+
+def _dead_local(token: str) -> bool:
+    """Whether a temporary's `<pid>@<host>` (or, as written before the host was recorded, `<pid>`)
+    is a process of this machine that is gone."""
+    pid, at, host = token.partition("@")
+    if not pid.isdigit() or (at and host != _HOST):
+        return False        # not this writer's name, or another machine's writer: kept
+    return int(pid) != os.getpid() and not _running(int(pid))
+
+
 def remove_dead_temporaries(folder, prefix: str) -> list[str]:
-    """Remove `<prefix>.<pid>.tmp` files or folders in `folder` whose process is gone: the
-    temporaries of runs killed before they could clean up (SIGKILL, power loss, an OOM kill),
-    which nothing would ever finish. A live process's temporary (a parallel writer) is kept.
-    Returns the names removed."""
+    """Remove `<prefix>.<pid>@<host>.tmp` (temp_name) files or folders in `folder` whose process,
+    one of this machine's, is gone: the temporaries of runs killed before they could clean up
+    (SIGKILL, power loss, an OOM kill), which nothing would ever finish. A live process's temporary
+    (a parallel writer) is kept, and so is another machine's. Returns the names removed."""
     import shutil
 
     removed = []
@@ -40,8 +60,7 @@ def remove_dead_temporaries(folder, prefix: str) -> list[str]:
     except OSError:
         return removed
     for entry in entries:
-        pid = entry.name[len(prefix) + 1:-len(".tmp")]
-        if not pid.isdigit() or int(pid) == os.getpid() or _running(int(pid)):
+        if not _dead_local(entry.name[len(prefix) + 1:-len(".tmp")]):
             continue
         if entry.is_dir(follow_symlinks=False):
             shutil.rmtree(entry.path, ignore_errors=True)
@@ -68,7 +87,7 @@ def atomic_path(path):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_dead_temporaries(path.parent, path.name)
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp = path.with_name(temp_name(path.name))
     try:
         yield tmp
         fsync_path(tmp)            # the content is on disk before the name points at it

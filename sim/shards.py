@@ -146,8 +146,9 @@ def shard_complete(root: Path, index: int) -> bool:
 
 
 # The only temporary names this writer creates in a dataset folder: `shard-00000.tmp/` (write_shard)
-# and `meta.json.<pid>.tmp` (sim.atomic). Nothing else is ever deleted, whatever its name.
-_OWN_TEMP = re.compile(r"shard-\d{5,}\.tmp|meta\.json\.\d+\.tmp")
+# and `meta.json.<pid>@<host>.tmp` (sim.atomic.temp_name; `meta.json.<pid>.tmp` before the host was
+# recorded). Nothing else is ever deleted, whatever its name.
+_OWN_TEMP = re.compile(r"shard-\d{5,}\.tmp|meta\.json\.\d+(@[A-Za-z0-9._-]+)?\.tmp")
 
 
 def is_own_temp(name: str) -> bool:

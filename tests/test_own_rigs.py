@@ -304,3 +304,23 @@ def test_temporaries_of_killed_runs_are_removed_by_the_next_write(tmp_path):
     write_json_atomic(tmp_path / "fused.pt", {"a": 1})
     assert not (tmp_path / f"fused.pt.{dead}.tmp").exists()
     assert (tmp_path / f"fused.pt.{os.getppid()}.tmp").exists() and (tmp_path / f"other.pt.{dead}.tmp").exists()
+
+
+def test_another_machines_temporaries_are_kept(tmp_path):
+    """On a file system shared by several machines (a cluster's), a pid says nothing about another
+    host's process: its `<file>.<pid>@<host>.tmp` is kept, this machine's dead writer's removed."""
+    import subprocess
+    import sys
+
+    from sim import atomic
+    from sim.shards import is_own_temp
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True).stdout.strip()
+    mine, theirs = f"m.json.{dead}@{atomic._HOST}.tmp", f"m.json.{dead}@node-17.cluster.tmp"
+    for name in (mine, theirs):
+        (tmp_path / name).write_text("half")
+    atomic.write_json_atomic(tmp_path / "m.json", {"a": 1})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.json", theirs]
+    assert atomic.temp_name("m.json") == f"m.json.{os.getpid()}@{atomic._HOST}.tmp"
+    assert is_own_temp(f"meta.json.{dead}@{atomic._HOST}.tmp") and is_own_temp(f"meta.json.{dead}.tmp")

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.atomic import remove_dead_temporaries
+from sim.atomic import remove_dead_temporaries, temp_name
 from sim.errors import UserError, cli_entry
 
 FALSE_POSITIVE_ID = 10000
@@ -123,7 +123,7 @@ def export(dataset, out, frames=None) -> dict:
     # exports are removed
     out.parent.mkdir(parents=True, exist_ok=True)
     remove_dead_temporaries(out.parent, out.name)
-    tmp = out.with_name(f"{out.name}.{os.getpid()}.tmp")
+    tmp = out.with_name(temp_name(out.name))
     for sub in ("points_pcd_roi", "points_ped"):
         (tmp / sub).mkdir(parents=True)
     try:

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.atomic import remove_dead_temporaries
+from sim.atomic import remove_dead_temporaries, temp_name
 from sim.dataset import DatasetError
 from sim.errors import UserError, cli_entry
 
@@ -92,7 +92,7 @@ def fill(dataset, out, estimator=None, threads: int = 2) -> Path:
 
         estimator = BlazePoseEstimator(num_threads=threads)
     remove_dead_temporaries(out.parent, f".{out.name}")   # copies of killed runs
-    tmp = out.parent / f".{out.name}.{os.getpid()}.tmp"
+    tmp = out.parent / temp_name(f".{out.name}")
     if tmp.exists():
         shutil.rmtree(tmp)
     try:
