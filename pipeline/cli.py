@@ -7,17 +7,22 @@ from pathlib import Path
 from sim.errors import UserError
 
 
+def _check_under_a_folder(path: Path, option: str) -> None:
+    """The nearest existing parent of `path` is a folder (the output can be created there)."""
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UserError(f"{option} {path}: {parent} is a file, not a folder")
+            return
+
+
 def check_output_path(path, option: str) -> Path:
     """An output file the command will write (atomically, folders created): refused before any
     work when it names a folder or lies under an existing file, so nothing is computed in vain."""
     path = Path(path)
     if path.is_dir():
         raise UserError(f"{option} {path}: is a folder, expected a file name")
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise UserError(f"{option} {path}: {parent} is a file, not a folder")
-            break
+    _check_under_a_folder(path, option)
     return path
 
 
@@ -27,11 +32,7 @@ def check_output_folder(path, option: str) -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise UserError(f"{option} {path}: is a file, expected a folder")
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise UserError(f"{option} {path}: {parent} is a file, not a folder")
-            break
+    _check_under_a_folder(path, option)
     return path
 
 

@@ -327,21 +327,13 @@ def _not_placed_note(res: FrameResult) -> str | None:
             f"ids {[p.person_id for p in bad]}")
 
 
-def _sha256(path) -> str:
-    import hashlib
-
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def run_identity(args) -> dict:
     """What a sequence's per-frame files were computed with (the checkpoint by content, not by
     path): a rerun into the same --out keeps the frames done with the same identity and refuses
     to mix frames of another."""
-    return {"source": str(args.licampose or args.sim), "checkpoint_sha256": _sha256(args.checkpoint),
+    from sim.shards import file_sha256
+
+    return {"source": str(args.licampose or args.sim), "checkpoint_sha256": file_sha256(args.checkpoint),
             "pose2d": args.pose2d, "tta_views": args.tta_views, "bare_clouds": bool(args.bare_clouds),
             "calibration": args.calibration}
 
