@@ -254,3 +254,30 @@ def test_bench_reports_the_per_person_view_time():
 
     figures = run(threads=1, repeats=2)
     assert 0 < figures["pose2d_ms_per_person_view_min"] <= figures["pose2d_ms_per_person_view"] < 10_000
+
+
+def test_written_poses_go_to_the_view_folder_their_calibration_key_names(tmp_path):
+    """A calibration keyed "5", "7" (not 0, 1): the estimated 2D poses must be written under
+    pose_2d_ped/camera_5/ and camera_7/, which the importer reads back for the same views; they
+    went to camera_0/ and camera_1/, folders no camera calibrates (the importer refused them)."""
+    import shutil
+
+    from pipeline.io.licampose import load_licampose
+    from pipeline.io.licampose_bench import write_sequence
+    from pipeline.pose2d.licampose import write_poses
+
+    root = tmp_path / "seq"
+    write_sequence(root, 1, persons=2, views=2)
+    calib = json.loads((root / "calibration.json").read_text())
+    (root / "calibration.json").write_text(json.dumps({"5": calib["0"], "7": calib["1"]}))
+    for old, new in (("0", "5"), ("1", "7")):
+        (root / "pose_2d_ped" / f"camera_{old}").rename(root / "pose_2d_ped" / f"camera_{new}")
+    fr = load_licampose(root, 0)
+    assert [c.name for c in fr.cameras] == ["camera_5", "camera_7"]
+    out = tmp_path / "out"
+    written = write_poses(out, fr, fr.det2d, fr.person_ids)
+    assert sorted({p.parent.name for p in written}) == ["camera_5", "camera_7"]
+    shutil.copy(root / "calibration.json", out / "calibration.json")
+    back = load_licampose(out, 0)
+    assert np.array_equal(back.person_ids, fr.person_ids)
+    np.testing.assert_allclose(back.det2d, fr.det2d, atol=1e-3)

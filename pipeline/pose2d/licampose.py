@@ -170,9 +170,13 @@ def estimate_folder(root, fr: LiCamPoseFrame, estimator, persons: str | None = N
 
 
 def pose_path(out, fr: LiCamPoseFrame, person_id: int, v: int) -> Path:
+    """Where view v's 2D pose of a person goes in the frame's layout: BasketBall's view folder is
+    named by the calibration's camera key (camera_<key>, the key that calibrates it, which need not
+    be the view's position v), BasketBallSync's by the view number."""
     out = Path(out)
     if fr.layout == "basketball":
-        return out / "pose_2d_ped" / f"camera_{v}" / f"{fr.index:06d}_{int(person_id):03d}.json"
+        key = fr.cameras[v].name.removeprefix("camera_") or str(v)
+        return out / "pose_2d_ped" / f"camera_{key}" / f"{fr.index:06d}_{int(person_id):03d}.json"
     return out / "pred_2d_folder" / str(int(person_id)) / str(fr.meta["views"][v]) / f"{fr.index:05d}.json"
 
 
