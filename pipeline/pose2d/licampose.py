@@ -26,12 +26,18 @@ class CalibrationError(UserError):
     """A view with images but no calibration."""
 
 
+def _view_folder(fr: LiCamPoseFrame, v: int) -> str:
+    """BasketBall's folder of view v: camera_<the calibration key of its camera>, which need not
+    be the view's position v."""
+    return f"camera_{fr.cameras[v].name.removeprefix('camera_') or v}"
+
+
 def image_path(root, fr: LiCamPoseFrame, v: int) -> Path:
     """Where view v's image of the frame is named by the authors' convention: the name a missing
     image is reported under (the images read are the loader's, `fr.image_paths`, found by number)."""
     root = Path(root)
     if fr.layout == "basketball":
-        return root / "images" / "camera" / f"camera_{v}" / f"{fr.index:05d}.jpeg"
+        return root / "images" / "camera" / _view_folder(fr, v) / f"{fr.index:05d}.jpeg"
     return root / "images" / str(fr.meta["views"][v]) / f"camera_{fr.index}.jpg"
 
 
@@ -170,13 +176,11 @@ def estimate_folder(root, fr: LiCamPoseFrame, estimator, persons: str | None = N
 
 
 def pose_path(out, fr: LiCamPoseFrame, person_id: int, v: int) -> Path:
-    """Where view v's 2D pose of a person goes in the frame's layout: BasketBall's view folder is
-    named by the calibration's camera key (camera_<key>, the key that calibrates it, which need not
-    be the view's position v), BasketBallSync's by the view number."""
+    """Where view v's 2D pose of a person goes in the frame's layout (BasketBall: _view_folder;
+    BasketBallSync: the view number)."""
     out = Path(out)
     if fr.layout == "basketball":
-        key = fr.cameras[v].name.removeprefix("camera_") or str(v)
-        return out / "pose_2d_ped" / f"camera_{key}" / f"{fr.index:06d}_{int(person_id):03d}.json"
+        return out / "pose_2d_ped" / _view_folder(fr, v) / f"{fr.index:06d}_{int(person_id):03d}.json"
     return out / "pred_2d_folder" / str(int(person_id)) / str(fr.meta["views"][v]) / f"{fr.index:05d}.json"
 
 
