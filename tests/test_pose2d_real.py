@@ -92,3 +92,40 @@ def test_infer_uses_the_estimator_for_persons_without_2d(frame, estimator, tmp_p
     doc = json.loads(out.read_text())
     assert doc["pose2d"] == "estimator" and [p["person_id"] for p in doc["persons"]] == [1, 2, 3]
     assert all(np.isfinite(np.array(p["joints15"])).all() for p in doc["persons"])
+
+
+def test_cli_sequence_writes_every_frame_resumes_and_pools_the_figures(tmp_path, capsys):
+    """--frames all: each frame's poses are the single-frame run's, byte for byte; a frame without
+    images (the example's frame 1) is skipped and listed; a rerun keeps the frames done; other
+    settings are refused naming the setting; the comparison is pooled over the frames' joints."""
+    from pipeline.pose2d.__main__ import main
+
+    seq, single = tmp_path / "seq", tmp_path / "single"
+    main([str(BASKETBALL), "--frames", "all", "--out", str(seq), "--compare-provided"])
+    captured = capsys.readouterr()
+    text = captured.out
+    assert text.startswith("1 of 2 frames (0 kept from an earlier run), 3 persons")
+    assert "note: 1 frames skipped (no image in any view): [1]" in captured.err
+    pooled = dict(line.split(": ", 1) for line in text.splitlines() if line.startswith("pose2d_"))
+    entry = json.loads((seq / "pose2d_frames" / "000000.json").read_text())
+    assert not (seq / "pose2d_frames" / "000001.json").exists()
+    assert float(pooled["pose2d_mean_px_vs_provided"]) == pytest.approx(entry["compared"]["mean_px"], abs=0.005)
+    main([str(BASKETBALL), "--frame", "0", "--out", str(single), "--compare-provided"])
+    assert pooled == dict(line.split(": ", 1) for line in capsys.readouterr().out.splitlines()
+                          if line.startswith("pose2d_") and "ms_per" not in line)
+    files = sorted(p.relative_to(seq) for p in (seq / "pose_2d_ped").rglob("*.json"))
+    assert files == sorted(p.relative_to(single) for p in (single / "pose_2d_ped").rglob("*.json")) and files
+    assert all((seq / f).read_bytes() == (single / f).read_bytes() for f in files)
+    summary = json.loads((seq / "pose2d_summary.json").read_text())
+    assert summary["frames"] == [0] and summary["persons"] == 3
+    assert summary["frames_skipped"] == {"1": "no image in any view"}
+
+    capsys.readouterr()
+    main([str(BASKETBALL), "--frames", "all", "--out", str(seq)])
+    assert capsys.readouterr().out.startswith("1 of 2 frames (1 kept from an earlier run)")
+    with pytest.raises(SystemExit):
+        main([str(BASKETBALL), "--frames", "0", "--out", str(seq), "--passes", "1"])
+    assert "000000.json: written with other settings (passes = 2, this run 1)" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([str(BASKETBALL), "--frames", "0-5", "--out", str(tmp_path / "x")])
+    assert "has no frame 2 (2 frames, 0 to 1)" in capsys.readouterr().err
