@@ -61,16 +61,13 @@ def _seen(det2d: np.ndarray, min_keypoints: int) -> np.ndarray:
     return keypoints_seen(det2d).sum(-1) >= min_keypoints
 
 
-def frame_det2d(root, fr, pose2d: str) -> np.ndarray:
+def frame_det2d(root, fr, pose2d: str, estimator=None) -> np.ndarray:
     """The frame's 2D poses (P, V, 15, 3) by `pose2d` (provided | auto | estimator, also spelt
-    estimate); in `auto`, a frame without any image keeps its provided poses (nothing to estimate
-    from)."""
+    estimate; pipeline.pose2d.source: in `auto`, a frame without any image keeps its provided
+    poses, nothing to estimate from)."""
     from pipeline.pose2d.source import det2d_for_licampose
 
-    pose2d = POSE2D_ALIASES.get(pose2d, pose2d)
-    if pose2d == "provided" or (pose2d == "auto" and all(p is None for p in fr.image_paths)):
-        return np.asarray(fr.det2d, np.float64)
-    det, _ = det2d_for_licampose(root, fr, pose2d)
+    det, _ = det2d_for_licampose(root, fr, POSE2D_ALIASES.get(pose2d, pose2d), estimator)
     return np.asarray(det, np.float64)
 
 

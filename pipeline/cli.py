@@ -36,8 +36,18 @@ def check_output_folder(path, option: str) -> Path:
     return path
 
 
+def check_outside(path, source, option: str) -> Path:
+    """An output that must not lie in the input folder `source` (its files would be mixed with the
+    input's, and some read back as input: an overlay named like a frame's image)."""
+    path, root = Path(path).resolve(), Path(source).resolve()
+    if path == root or root in path.parents:
+        raise UserError(f"{option} {path}: inside the input folder {root}; write the outputs elsewhere")
+    return path
+
+
 def parse_frames(text: str | None, option: str = "--frames") -> list[int] | None:
-    """'0-99', '0,5,7', '3' or a mix ('0-9,20') -> frame numbers in that order; None -> None (all)."""
+    """'0-99', '0,5,7', '3' or a mix ('0-9,20') -> the frame numbers, each once, in time order;
+    None -> None (all)."""
     if text is None:
         return None
     out: list[int] = []
@@ -49,4 +59,4 @@ def parse_frames(text: str | None, option: str = "--frames") -> list[int] | None
         raise UserError(f"{option}: expected e.g. 0-99 or 0,5,7, got {text!r}") from None
     if not out:
         raise UserError(f"{option}: no frame in {text!r}")
-    return out
+    return sorted(set(out))

@@ -203,3 +203,42 @@ def test_the_listing_benchmark_prints_both_ways(capsys):
     for key in ("licampose_bench_listing_s", "licampose_bench_folder_ms_per_frame",
                 "licampose_bench_per_call_ms_per_frame"):
         assert f"{key}: " in out
+
+
+@needs_examples
+def test_sync_frames_list_their_own_persons_and_stray_matrices_are_no_cameras(tmp_path):
+    """A BasketBallSync person folder lists a person, not every frame's: a frame holds the persons
+    with a file for it. images/camera_1_old.txt is not a view (it became a fifth camera, paired
+    with the wrong 2D poses); two files numbering one view are one line naming both; --calibration
+    on a Sync folder, a missing calibration and an empty uncalibrated view folder are handled."""
+    import shutil
+
+    from pipeline.io.licampose import LiCamPoseFolder
+
+    sync = tmp_path / "sync"
+    shutil.copytree(EXAMPLES / "BasketBallSync_example", sync)
+    folder = LiCamPoseFolder(sync)
+    for t in folder.frames:
+        fr = folder.load(t)
+        for k, pid in enumerate(fr.person_ids):
+            has = (len(fr.person_points[k]) or (fr.det2d[k, ..., 2] > 0).any()
+                   or (fr.joints15 is not None and np.isfinite(fr.joints15[k]).any()))
+            assert has, f"frame {t} lists person {pid} without any file for it"
+    n_cams = len(folder.load(0).cameras)
+    shutil.copy(sync / "images" / "camera_2.txt", sync / "images" / "camera_1_old.txt")
+    assert len(load_licampose(sync, 0).cameras) == n_cams
+    shutil.copy(sync / "images" / "camera_2.txt", sync / "images" / "camera_01.txt")
+    with pytest.raises(ValueError, match=r"camera_1.txt: names the same number as camera_01.txt|camera_01.txt: names the same number as camera_1.txt"):
+        load_licampose(sync, 0)
+    with pytest.raises(ValueError, match="is for the BasketBall layout"):
+        LiCamPoseFolder(EXAMPLES / "BasketBallSync_example", calibration=tmp_path / "c.json")
+
+    bb = tmp_path / "bb"
+    shutil.copytree(EXAMPLES / "BasketBall_example", bb)
+    shutil.copytree(EXAMPLES / "datasets" / "calibrations", tmp_path / "datasets" / "calibrations")
+    (bb / "pose_2d_ped" / "camera_7").mkdir()          # an empty folder is no view's poses
+    assert len(load_licampose(bb, 0).cameras) == 4
+    with pytest.raises(ValueError, match=r"nope.json: calibration file not found"):
+        load_licampose(bb, 0, calibration=tmp_path / "nope.json")
+    with pytest.raises(ValueError, match=r"is a folder, expected a calibration.json file"):
+        load_licampose(bb, 0, calibration=tmp_path)

@@ -129,3 +129,25 @@ def test_cli_sequence_writes_every_frame_resumes_and_pools_the_figures(tmp_path,
     with pytest.raises(SystemExit):
         main([str(BASKETBALL), "--frames", "0-5", "--out", str(tmp_path / "x")])
     assert "has no frame 2 (2 frames, 0 to 1)" in capsys.readouterr().err
+
+
+def test_infer_auto_over_a_sequence_keeps_frames_without_images(tmp_path, capsys):
+    """--pose2d auto (the default) on the BasketBall example, whose frame 1 has no image and no
+    2D pose: its persons are estimated from their clouds and their notes say why (it stopped the
+    sequence: no image to estimate from); frame 0's are estimated from its images."""
+    from pipeline.pose.estimator import PoseEstimator
+    from pipeline.pose.infer import main
+    from pipeline.pose.nets import PoseModelConfig
+    from pipeline.pose.train import save_checkpoint
+    from pipeline.pose.volume import CubeConfig
+    from pipeline.pose2d.source import NO_IMAGE_NOTE
+
+    ck = tmp_path / "m.pt"
+    save_checkpoint(ck, PoseEstimator(PoseModelConfig(name="fast", width=4), CubeConfig(grid=8)).eval(), None, 0, [])
+    out = tmp_path / "poses"
+    main(["--checkpoint", str(ck), "--licampose", str(BASKETBALL), "--frames", "all", "--out", str(out)])
+    one = json.loads((out / "000001.json").read_text())
+    assert [p["person_id"] for p in one["persons"]] == [1, 2, 3]
+    assert all(NO_IMAGE_NOTE in p["note"] for p in one["persons"])
+    zero = json.loads((out / "000000.json").read_text())
+    assert not any(NO_IMAGE_NOTE in p["note"] for p in zero["persons"])

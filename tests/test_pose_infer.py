@@ -162,7 +162,7 @@ def test_cli_infers_a_sequence_resumes_and_refuses_another_run(tmp_path, capsys)
         single = tmp_path / f"single{t}.json"
         main(args + ["--frame", str(t), "--out", str(single)])
         doc = json.loads((out / f"{t:06d}.json").read_text())
-        assert doc.pop("run") == summary["run"] and doc == json.loads(single.read_text())
+        assert doc.pop("run") == summary["run"] and len(doc.pop("inputs")) == 64 and doc == json.loads(single.read_text())
     assert json.loads((out / "000004.json").read_text())["persons"] == []
 
     before = {p.name: p.read_bytes() for p in out.iterdir()}
@@ -201,3 +201,58 @@ def test_cli_sequence_on_simulated_data_pools_the_frames_metrics(tmp_path, tiny_
     assert summary["metrics"]["count"] == n == summary["persons"] == 8
     assert summary["metrics"]["mpjpe"] == pytest.approx(sum(d["metrics"]["mpjpe"] * d["metrics"]["count"] for d in docs) / n)
     assert sorted(p.name for p in (tmp_path / "overlays").iterdir()) == [f"{t:06d}.jpg" for t in range(4)]
+
+
+def test_sequence_folder_guards(tmp_path, capsys):
+    """A frame whose input files changed is estimated again; a folder holding another run's frames
+    (even other frames than this run's) or files this command did not write is refused before any
+    work; outputs inside the input folder are refused; the summary covers every frame of the
+    folder; --frames lists each frame once."""
+    import os
+
+    from pipeline.cli import parse_frames
+    from pipeline.io.licampose_bench import write_sequence
+
+    root = tmp_path / "seq"
+    write_sequence(root, 3, persons=1, views=2)
+    ck = tmp_path / "m.pt"
+    save_checkpoint(ck, _estimator(), None, 0, [])
+    args = ["--checkpoint", str(ck), "--licampose", str(root), "--pose2d", "provided"]
+    out = tmp_path / "poses"
+
+    def error(argv):
+        with pytest.raises(SystemExit):
+            main(args + argv)
+        return capsys.readouterr().err
+
+    main(args + ["--frames", "0-1", "--out", str(out)])
+    first = (out / "000001.json").read_bytes()
+    pose = root / "pose_2d_ped" / "camera_0" / "000001_001.json"
+    kp = json.loads(pose.read_text())
+    pose.write_text(json.dumps([[u + 40.0, v, s] for u, v, s in kp]))
+    os.utime(pose, ns=(os.stat(pose).st_atime_ns, os.stat(pose).st_mtime_ns + 10**9))
+    capsys.readouterr()
+    main(args + ["--frames", "2", "--out", str(out)])       # another frame: the folder's summary covers all
+    assert json.loads((out / "summary.json").read_text())["frames"] == 3
+    assert "holds 3 frames of this run" in capsys.readouterr().err
+    main(args + ["--frames", "all", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert "2 of 3 frames were already in" in err and "1 frames estimated again: their input files changed" in err
+    assert (out / "000001.json").read_bytes() != first
+
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert "written by another run (tta_views = 1, this run 2)" in error(
+        ["--frames", "2", "--out", str(out), "--tta-views", "2"])      # frame 2 alone would not overlap
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "000000.json").write_text("[1, 2, 3]")
+    assert "000000.json: not a document of pipeline.pose.infer" in error(["--frames", "0", "--out", str(mine)])
+    (mine / "000000.json").unlink()
+    (mine / "summary.json").write_text('{"mine": 1}')
+    assert "summary.json: not a document of pipeline.pose.infer" in error(["--frames", "0", "--out", str(mine)])
+    assert json.loads((mine / "summary.json").read_text()) == {"mine": 1}
+    assert "inside the input folder" in error(["--frames", "0", "--out", str(root / "poses")])
+    assert "inside the input folder" in error(["--frames", "0", "--out", str(out), "--render", str(root / "images")])
+    assert "inside the input folder" in error(["--frame", "0", "--out", str(root / "p.json")])
+    assert parse_frames("0-2,1") == [0, 1, 2] and parse_frames("5,0") == [0, 5]

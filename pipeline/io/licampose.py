@@ -213,6 +213,9 @@ class LiCamPoseFolder:
     def __init__(self, root, calibration=None):
         self.root = Path(root)
         self.layout = detect_layout(self.root)
+        if calibration is not None and self.layout == "basketball_sync":
+            raise DatasetError(f"{self.root}: a BasketBallSync folder is calibrated by its images/camera_<view>.txt "
+                               f"clip matrices; --calibration ({calibration}) is for the BasketBall layout")
         self._calibration = calibration
 
     # --- the listings, each made once ---------------------------------------------------------
@@ -290,6 +293,10 @@ class LiCamPoseFolder:
     def _calibrated(self) -> tuple[Path, list]:
         """basketball: (calibration.json, its cameras as read)."""
         calib = Path(self._calibration) if self._calibration else _find_calibration(self.root, "BasketBall")
+        if not calib.exists():
+            raise DatasetError(f"{calib}: calibration file not found")
+        if not calib.is_file():
+            raise DatasetError(f"{calib}: is a folder, expected a calibration.json file")
         return calib, _read_calibration(calib)
 
     @cached_property
@@ -299,14 +306,18 @@ class LiCamPoseFolder:
         return [cam for _, cam in self._clip_cameras]
 
     @cached_property
+    def _clip_matrix_files(self) -> dict[int, Path]:
+        """basketball_sync: {view: images/camera_<view>.txt} (camera_1_old.txt is no view's)."""
+        return _by_one_number(self.root / "images", r"camera_(\d+)\.txt")
+
+    @cached_property
     def _clip_cameras(self) -> list[tuple[int, Camera]]:
         """basketball_sync: [(view number, camera)] from images/camera_<view>.txt, by view."""
-        mats = sorted((self.root / "images").glob("camera_*.txt"), key=lambda p: int(p.stem.split("_")[1]))
+        mats = self._clip_matrix_files
         if not mats:
             raise DatasetError(f"{self.root}/images: no camera_<view>.txt clip matrices")
         cams = []
-        for p in mats:
-            vid = int(p.stem.split("_")[1])
+        for vid, p in sorted(mats.items()):
             try:
                 M = np.loadtxt(p)
             except (ValueError, UnicodeDecodeError) as e:
@@ -334,13 +345,14 @@ class LiCamPoseFolder:
     def _check_views(self):
         """DatasetError when 2D poses are given for a view that has no camera."""
         keys = self._view_keys()
-        if self.layout == "basketball":
-            uncalibrated = [v for v in sorted(self._poses) if v not in keys]
+        if self.layout == "basketball":   # a view folder holding no pose is no evidence of a view
+            uncalibrated = [v for v in sorted(self._poses) if v not in keys and self._poses[v]]
             if uncalibrated:
                 raise DatasetError(f"{self.root / 'pose_2d_ped' / ('camera_' + uncalibrated[0])}: 2D poses for a view "
                                    f"that {self._calibrated[0]} does not calibrate (it has cameras {', '.join(keys)})")
         else:
-            uncalibrated = sorted({vid for views in self._poses.values() for vid in views} - set(keys))
+            uncalibrated = sorted({vid for views in self._poses.values() for vid, files in views.items() if files}
+                                  - set(keys))
             if uncalibrated:
                 raise DatasetError(f"{self.root / 'pred_2d_folder'}: 2D predictions for view {uncalibrated[0]}, which "
                                    f"has no images/camera_{uncalibrated[0]}.txt (views {', '.join(map(str, keys))})")
@@ -403,8 +415,31 @@ class LiCamPoseFolder:
                   "distortion": {key: {"k": [float(c.dist[i]) for i in (0, 1, 4)], "p": [float(c.dist[i]) for i in (2, 3)]}
                                  for key, c in zip(keys, calibrated)}})
 
+    def _sync_persons(self, frame: int) -> list[int]:
+        """The persons of a BasketBallSync frame: those with a cloud, a 2D pose in some view or a
+        3D label for it (a person folder lists a person, not every frame's)."""
+        return sorted({pid for pid, files in self._clouds.items() if frame in files}
+                      | {pid for pid, views in self._poses.items() if any(frame in files for files in views.values())}
+                      | {pid for pid, files in self._labels.items() if frame in files})
+
+    def frame_files(self, frame: int) -> list[Path]:
+        """Every file a load of `frame` reads (clouds, 2D poses, scene cloud, images, labels, and
+        the calibration): what a result computed from the frame depends on."""
+        if self.layout == "basketball":
+            files = [*self._person_clouds(frame).values(),
+                     *(p for views in self._poses.values() for p in views.get(frame, {}).values()),
+                     *([self._scenes[frame]] if frame in self._scenes else []),
+                     *(files[frame] for files in self._images.values() if frame in files), self._calibrated[0]]
+        else:
+            files = [*(files[frame] for files in self._clouds.values() if frame in files),
+                     *(f[frame] for views in self._poses.values() for f in views.values() if frame in f),
+                     *(files[frame] for files in self._labels.values() if frame in files),
+                     *(files[frame] for files in self._images.values() if frame in files),
+                     *self._clip_matrix_files.values()]
+        return sorted(set(files))
+
     def _load_basketball_sync(self, frame: int, cams: list[Camera], view_ids: list[int]) -> LiCamPoseFrame:
-        ids = sorted(set(self._clouds) | set(self._poses))
+        ids = self._sync_persons(frame)
         person_points, det, joints = [], [], []
         for pid in ids:
             ply = self._clouds.get(pid, {}).get(frame)

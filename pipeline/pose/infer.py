@@ -29,6 +29,8 @@ estimator on the images for the persons that have none.
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -328,46 +330,81 @@ def _not_placed_note(res: FrameResult) -> str | None:
 
 
 def run_identity(args) -> dict:
-    """What a sequence's per-frame files were computed with (the checkpoint by content, not by
-    path): a rerun into the same --out keeps the frames done with the same identity and refuses
-    to mix frames of another."""
+    """What a sequence's per-frame files were computed with (the source by its resolved path, the
+    checkpoint by content): a rerun into the same --out keeps the frames done with the same
+    identity and refuses a folder holding another's. The frames' input files are checked one by
+    one (frame_inputs), so a frame whose files changed is estimated again."""
     from sim.shards import file_sha256
 
-    return {"source": str(args.licampose or args.sim), "checkpoint_sha256": file_sha256(args.checkpoint),
+    return {"source": str(Path(args.licampose or args.sim).resolve()), "checkpoint_sha256": file_sha256(args.checkpoint),
             "pose2d": args.pose2d, "tta_views": args.tta_views, "bare_clouds": bool(args.bare_clouds),
-            "calibration": args.calibration}
+            "calibration": str(Path(args.calibration).resolve()) if args.calibration else None}
 
 
-def _done_frame(path: Path, run: dict) -> dict | None:
-    """The document of a frame a previous run into the same --out wrote with the same identity;
-    None when there is none (or it is unreadable: written atomically, so damaged since, and
-    estimated again with a warning). Another identity is a UserError naming the setting."""
+def files_digest(paths) -> str:
+    """A digest of files by name, size and modification time (not content: a frame's images and
+    clouds are read in full only when the frame is estimated)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for p in paths:
+        st = os.stat(p)
+        h.update(f"{p}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()
+
+
+def sim_frame_inputs(ds, frame: int) -> str:
+    """A simulated frame's inputs: the dataset's fingerprint and its shard's recorded checksums."""
+    import hashlib
+
+    from sim.shards import shard_name
+
+    shard = shard_name(frame // ds.shard_frames)
+    sums = {k: v for k, v in (ds.meta.get("checksums") or {}).items() if k.startswith(shard + "/")}
+    return hashlib.sha256(json_text({"fingerprint": ds.meta.get("fingerprint"), "checksums": sums}).encode()).hexdigest()
+
+
+FRAME_FILE = re.compile(r"\d{6}\.json")
+
+
+def existing_documents(out: Path, run: dict) -> dict[int, dict]:
+    """{frame: document} of the frame files already in --out, all checked before any work: a file
+    of that name that is not a frame document of this command, or one written by another run, is
+    a UserError (it would be overwritten, or the folder would mix runs); so is a summary.json
+    that is not one."""
     import json
-    import warnings
 
     from sim.typed_config import first_difference
 
-    if not path.is_file():
-        return None
-    try:
-        doc = json.loads(path.read_text())
-        if not isinstance(doc, dict) or not isinstance(doc.get("persons"), list):
-            raise ValueError("not a frame document")
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        warnings.warn(f"{path}: unreadable ({' '.join(str(e).split())[:80]}); the frame is estimated again",
-                      RuntimeWarning, stacklevel=2)
-        return None
-    diff = first_difference(doc.get("run"), run)
-    if diff:
-        key, old, new = diff
-        raise UserError(f"{path}: written by another run ({key} = {old!r}, this run {new!r}); give another "
-                        "--out or remove that folder's frame files")
-    return doc
+    docs = {}
+    if not out.is_dir():
+        return docs
+    names = sorted(e.name for e in os.scandir(out) if FRAME_FILE.fullmatch(e.name) or e.name == "summary.json")
+    for name in names:
+        path = out / name
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            raise UserError(f"{path}: not a document of pipeline.pose.infer ({' '.join(str(e).split())[:80]}); "
+                            "it would be overwritten: give another --out or remove it") from None
+        if not isinstance(doc, dict) or "run" not in doc or (name != "summary.json" and not isinstance(doc.get("persons"), list)):
+            raise UserError(f"{path}: not a document of pipeline.pose.infer; it would be overwritten: give another "
+                            "--out or remove it")
+        diff = first_difference(doc["run"], run)
+        if diff:
+            key, old, new = diff
+            raise UserError(f"{path}: written by another run ({key} = {old!r}, this run {new!r}); give another "
+                            "--out or remove that folder's frame files")
+        if name != "summary.json":
+            docs[int(name[:6])] = doc
+    return docs
 
 
-def _sequence_summary(docs: list[dict], run: dict, frames: list[int]) -> dict:
-    """Totals over a sequence's frame documents (computed from the files, so a resumed run gives
-    the same summary as an uninterrupted one). Metrics: person-weighted means of the frames'."""
+def _sequence_summary(docs: list[dict], run: dict) -> dict:
+    """Totals over the frame documents of the folder (computed from them as written, so a resumed
+    run gives the same summary as an uninterrupted one). Metrics: person-weighted means of the
+    frames'."""
+    frames = [d["frame"] for d in docs]
     persons = sum(len(d["persons"]) for d in docs)
     summary = {"frames": len(frames), "first_frame": frames[0], "last_frame": frames[-1], "run": run,
                "persons": persons, "frames_without_persons": sum(not d["persons"] for d in docs),
@@ -384,9 +421,10 @@ def _sequence_summary(docs: list[dict], run: dict, frames: list[int]) -> dict:
     return summary
 
 
-def infer_sequence(est, source, frames: list[int], args, load_frame) -> dict:
+def infer_sequence(est, frames: list[int], args, load_frame, frame_inputs) -> dict:
     """Every frame of `frames` into args.out/<frame>.json (atomic, one file a frame, resumable:
-    frames already written with the same run identity are kept) and args.out/summary.json;
+    a frame already written by the same run from the same input files is kept; one whose files
+    changed is estimated again) and args.out/summary.json over every frame file of the folder;
     overlays into args.render/<frame>.jpg when asked. Returns the summary."""
     import json
 
@@ -394,32 +432,46 @@ def infer_sequence(est, source, frames: list[int], args, load_frame) -> dict:
 
     out = Path(args.out)
     run = run_identity(args)
-    docs, pose2d, kept = [], None, 0
+    done = existing_documents(out, run)      # before any work
+    pose2d, kept, redone, notes = None, 0, 0, set()
     for frame in tqdm(frames, desc="infer", unit="frame", disable=not sys.stderr.isatty()):
-        path = out / f"{frame:06d}.json"
-        doc = _done_frame(path, run)
+        inputs = frame_inputs(frame)
+        old = done.get(frame)
         render_path = Path(args.render) / f"{frame:06d}.jpg" if args.render else None
-        if doc is not None and (render_path is None or render_path.is_file()):
-            docs.append(doc)
+        if old is not None and old.get("inputs") == inputs and (render_path is None or render_path.is_file()):
             kept += 1
             continue
+        redone += old is not None and old.get("inputs") != inputs
         res = load_frame(frame, pose2d)
         pose2d = res.pose2d        # decided once (pose2d_mode): every frame of a sequence has its rig
-        doc = {**frame_document(frame, args, res), "run": run}
-        write_json_atomic(path, doc, indent=1)
+        doc = {**frame_document(frame, args, res), "run": run, "inputs": inputs}
+        write_json_atomic(out / f"{frame:06d}.json", doc, indent=1)
+        if not res.poses:
+            notes.add("frames without persons (persons come from the folder's per-person clouds and 2D pose files)")
         if render_path is not None:
+            if res.missing_images:
+                notes.add("overlays of views without an image drawn on grey")
             render_overlay(res.images, res.cameras, res.poses, render_path, det2d=res.det2d)
-        docs.append(json.loads(json_text(doc)))     # as a resumed run reads it back
-    summary = _sequence_summary(docs, run, frames)
+        done[frame] = json.loads(json_text(doc))     # as a resumed run reads it back
+    summary = _sequence_summary([done[f] for f in sorted(done)], run)
     write_json_atomic(out / "summary.json", summary, indent=1)
     if kept:
-        print(f"note: {kept} of {len(frames)} frames were already in {out} (same run) and kept", file=sys.stderr)
+        print(f"note: {kept} of {len(frames)} frames were already in {out} (same run, same input files) and kept",
+              file=sys.stderr)
+    if redone:
+        print(f"note: {redone} frames estimated again: their input files changed since they were written",
+              file=sys.stderr)
+    for note in sorted(notes):
+        print(f"note: {note}", file=sys.stderr)
+    if summary["frames"] > len(frames):
+        print(f"note: {out} holds {summary['frames']} frames of this run; summary.json covers them all",
+              file=sys.stderr)
     return summary
 
 
 @cli_entry
 def main(argv=None):
-    from pipeline.cli import check_output_folder, check_output_path, parse_frames
+    from pipeline.cli import check_output_folder, check_output_path, check_outside, parse_frames
     from pipeline.pose.train import load_estimator
 
     ap = argparse.ArgumentParser(prog="python -m pipeline.pose.infer",
@@ -461,6 +513,9 @@ def main(argv=None):
         for option, path in (("--out", args.out), ("--render", args.render)):
             if path:
                 check_output_path(path, option)
+    for option, path in (("--out", args.out), ("--render", args.render)):
+        if path:   # the input's own files would be mixed with the outputs (and read back as input)
+            check_outside(path, args.licampose or args.sim, option)
     est = load_estimator(args.checkpoint)
     if args.licampose:
         from pipeline.io.licampose import LiCamPoseFolder
@@ -468,12 +523,14 @@ def main(argv=None):
         folder = LiCamPoseFolder(args.licampose, args.calibration)
         have = folder.frames
         load = lambda f, mode: _licampose_frame(est, folder, f, args, mode)   # noqa: E731
+        inputs = lambda f: files_digest(folder.frame_files(f))                  # noqa: E731
     else:
         from sim.dataset import SimDataset
 
         ds = SimDataset(args.sim)
         have = list(range(len(ds)))
         load = lambda f, mode: _sim_frame(est, ds, f, args, mode, render=bool(args.render))   # noqa: E731
+        inputs = lambda f: sim_frame_inputs(ds, f)                                          # noqa: E731
     source = args.licampose or args.sim
     if sequence:
         frames = have if args.frames.strip() == "all" else parse_frames(args.frames)
@@ -481,7 +538,7 @@ def main(argv=None):
         if missing:
             raise DatasetError(f"--frames: {source} has no frame {missing[0]} ({len(have)} frames, "
                                f"{have[0]} to {have[-1]})")
-        summary = infer_sequence(est, source, frames, args, load)
+        summary = infer_sequence(est, frames, args, load, inputs)
         print(f"{summary['frames']} frames, {summary['persons']} persons ({summary['persons_not_placed']} not "
               f"placed, {summary['frames_without_persons']} frames without persons); plausible bones (0.05-0.7 m): "
               f"{summary['bones_in_range']}; written to {args.out}", file=sys.stderr)

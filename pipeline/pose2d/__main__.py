@@ -149,6 +149,7 @@ def _sequence(args, root: Path, out: Path, est) -> None:
 
 @cli_entry
 def main(argv=None) -> None:
+    from pipeline.cli import check_outside
     from pipeline.io.licampose import load_licampose
     from pipeline.pose2d import licampose as lio
     from pipeline.pose2d.compare import compare_2d
@@ -182,6 +183,7 @@ def main(argv=None) -> None:
     out = Path(args.out) if args.out else Path("data/pose2d") / root.resolve().name
     if out.resolve() == root.resolve():
         raise UserError(f"--out {out}: is the input folder; its provided 2D poses would be overwritten")
+    check_outside(out, root, "--out")    # written poses inside it would be read back as the folder's own
     if args.frames is not None:
         from pipeline.cli import check_output_folder
 

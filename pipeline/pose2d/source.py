@@ -2,10 +2,13 @@
 on the images (`python -m pipeline.pose.infer --pose2d auto|estimator|provided`).
 
 auto: each person keeps its provided 2D poses when it has any; the persons without any (all of
-them in a raw capture of images and clouds) get the estimator's. A person the estimator finds in
+them in a raw capture of images and clouds) get the estimator's, in frames that have images (in a
+frame without any image they keep none, and their note says so). A person the estimator finds in
 no view keeps its LiDAR evidence, and its PersonPose note says so (never silently dropped).
 """
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
@@ -15,6 +18,15 @@ from sim.labels import keypoints_seen
 
 CHOICES = ("auto", "estimator", "provided")
 NO_2D_NOTE = "no 2D pose in any view from the estimator: LiDAR evidence only"
+NO_IMAGE_NOTE = "no 2D pose provided and no image in this frame to estimate one from: LiDAR evidence only"
+
+
+@functools.lru_cache(maxsize=1)
+def default_estimator():
+    """The pinned BlazePose estimator, loaded once per process: a sequence's frames share it."""
+    from pipeline.pose2d.estimator import BlazePoseEstimator
+
+    return BlazePoseEstimator()
 
 
 def _has_2d(det2d) -> bool:
@@ -53,10 +65,13 @@ def det2d_for_licampose(root, fr, mode: str = "auto", estimator=None) -> tuple[n
     given = [_has_2d(d) for d in fr.det2d]
     if mode == "provided" or (mode == "auto" and all(given)):
         return fr.det2d, [""] * len(fr.person_ids)
-    from pipeline.pose2d.estimator import BlazePoseEstimator
+    if mode == "auto" and all(p is None for p in fr.image_paths):
+        # nothing to estimate from in this frame (a capture's images cover some frames only): the
+        # provided poses stand, and the persons without any are said to have none
+        return fr.det2d, ["" if g else NO_IMAGE_NOTE for g in given]
     from pipeline.pose2d.licampose import estimate_folder
 
-    fp = estimate_folder(root, fr, estimator or BlazePoseEstimator(), persons="clouds")
+    fp = estimate_folder(root, fr, estimator or default_estimator(), persons="clouds")
     det, notes = fp.det2d_for(fr.person_ids)
     notes = _notes(notes)
     if mode == "auto":  # persons with provided 2D keep theirs
@@ -70,7 +85,5 @@ def det2d_for_sim(fr, mode: str = "auto", estimator=None, boxes=None) -> tuple[n
     """(det2d (P, V, 15, 3) for fr.person_ids, a 2D note per person)."""
     if not wants_estimator(mode, fr.det2d):
         return fr.det2d, [""] * len(fr.person_ids)
-    from pipeline.pose2d.estimator import BlazePoseEstimator
-
-    res = estimate_sim_frame(estimator or BlazePoseEstimator(), fr, boxes=boxes)
+    res = estimate_sim_frame(estimator or default_estimator(), fr, boxes=boxes)
     return res.det2d, _notes(res.notes)
