@@ -256,3 +256,18 @@ def test_sequence_folder_guards(tmp_path, capsys):
     assert "inside the input folder" in error(["--frames", "0", "--out", str(out), "--render", str(root / "images")])
     assert "inside the input folder" in error(["--frame", "0", "--out", str(root / "p.json")])
     assert parse_frames("0-2,1") == [0, 1, 2] and parse_frames("5,0") == [0, 5]
+
+
+def test_a_file_gone_during_a_sequence_is_one_line(tmp_path):
+    from pipeline.io.licampose import LiCamPoseFolder
+    from pipeline.io.licampose_bench import write_sequence
+    from pipeline.pose.infer import files_digest
+    from sim.dataset import DatasetError
+
+    root = tmp_path / "seq"
+    write_sequence(root, 2, persons=1, views=1)
+    folder = LiCamPoseFolder(root)
+    assert len(files_digest(folder.frame_files(1))) == 64
+    (root / "points_ped" / "000001_001.ply").unlink()          # after the folder was listed
+    with pytest.raises(DatasetError, match=r"000001_001.ply: No such file or directory \(it was in the folder"):
+        files_digest(folder.frame_files(1))

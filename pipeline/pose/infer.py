@@ -348,7 +348,10 @@ def files_digest(paths) -> str:
 
     h = hashlib.sha256()
     for p in paths:
-        st = os.stat(p)
+        try:
+            st = os.stat(p)
+        except OSError as e:    # listed when the run began, gone since (a folder changed under a run)
+            raise DatasetError(f"{p}: {e.strerror or 'cannot be read'} (it was in the folder when the run began)") from None
         h.update(f"{p}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
     return h.hexdigest()
 
