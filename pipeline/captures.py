@@ -61,13 +61,13 @@ def _seen(det2d: np.ndarray, min_keypoints: int) -> np.ndarray:
     return keypoints_seen(det2d).sum(-1) >= min_keypoints
 
 
-def frame_det2d(root, fr, pose2d: str, estimator=None) -> np.ndarray:
+def frame_det2d(root, fr, pose2d: str) -> np.ndarray:
     """The frame's 2D poses (P, V, 15, 3) by `pose2d` (provided | auto | estimator, also spelt
     estimate; pipeline.pose2d.source: in `auto`, a frame without any image keeps its provided
     poses, nothing to estimate from)."""
     from pipeline.pose2d.source import det2d_for_licampose
 
-    det, _ = det2d_for_licampose(root, fr, POSE2D_ALIASES.get(pose2d, pose2d), estimator)
+    det, _ = det2d_for_licampose(root, fr, POSE2D_ALIASES.get(pose2d, pose2d))
     return np.asarray(det, np.float64)
 
 

@@ -281,10 +281,14 @@ class LiCamPoseFolder:
             raise DatasetError(f"{self.root}: no frames found ({_FRAME_SOURCES[self.layout]})")
         return sorted(present)
 
+    @cached_property
+    def _frame_set(self) -> frozenset[int]:
+        return frozenset(self.frames)
+
     def _check_frame(self, frame: int):
         """DatasetError unless `frame` is one of the frames found in the folder."""
         present = self.frames
-        if frame not in set(present):
+        if frame not in self._frame_set:
             raise DatasetError(f"{self.root}: frame {frame} not found ({len(present)} frames, {present[0]} to "
                                f"{present[-1]}, in {_FRAME_SOURCES[self.layout]})")
 
@@ -368,22 +372,24 @@ class LiCamPoseFolder:
         else every person's cloud. `person_points`: the frame's person clouds when already read
         (else read only when needed)."""
         pcd = self._scenes.get(frame)
-        if pcd is not None:
-            cloud = read_pcd(pcd)
-            if not len(cloud):
-                if person_points is None:
-                    person_points = [read_ply_xyz(p) for _, p in sorted(self._person_clouds(frame).items())]
-                if any(len(p) for p in person_points):
-                    # documented fallback (docs/pose.md): an empty scene file beside non-empty person
-                    # clouds is a failed export, not an empty scene; the persons' clouds stand in for it
-                    warnings.warn(f"{pcd}: the scene cloud holds no points; using the per-person clouds "
-                                  "(points_ped/) instead", RuntimeWarning, stacklevel=3)
-                    cloud = None
-            if cloud is not None:
-                return cloud[:, :3].astype(np.float64), cloud[:, 3].copy() if cloud.shape[1] > 3 else None, True
+        cloud = read_pcd(pcd) if pcd is not None else None
+        if cloud is not None and not len(cloud):
+            if person_points is None:
+                person_points = self._read_person_clouds(frame)
+            if any(len(p) for p in person_points):
+                # documented fallback (docs/pose.md): an empty scene file beside non-empty person
+                # clouds is a failed export, not an empty scene; the persons' clouds stand in for it
+                warnings.warn(f"{pcd}: the scene cloud holds no points; using the per-person clouds "
+                              "(points_ped/) instead", RuntimeWarning, stacklevel=3)
+                cloud = None
+        if cloud is not None:
+            return cloud[:, :3].astype(np.float64), cloud[:, 3].copy() if cloud.shape[1] > 3 else None, True
         if person_points is None:
-            person_points = [read_ply_xyz(p) for _, p in sorted(self._person_clouds(frame).items())]
+            person_points = self._read_person_clouds(frame)
         return (np.concatenate(person_points) if person_points else np.zeros((0, 3))), None, False
+
+    def _read_person_clouds(self, frame: int) -> list[np.ndarray]:
+        return [read_ply_xyz(p) for _, p in sorted(self._person_clouds(frame).items())]
 
     def load(self, frame: int = 0) -> LiCamPoseFrame:
         """Frame `frame` (a DatasetError naming the folder when it does not hold it)."""
@@ -425,17 +431,17 @@ class LiCamPoseFolder:
     def frame_files(self, frame: int) -> list[Path]:
         """Every file a load of `frame` reads (clouds, 2D poses, scene cloud, images, labels, and
         the calibration): what a result computed from the frame depends on."""
+        images = [by_frame[frame] for by_frame in self._images.values() if frame in by_frame]
         if self.layout == "basketball":
             files = [*self._person_clouds(frame).values(),
                      *(p for views in self._poses.values() for p in views.get(frame, {}).values()),
-                     *([self._scenes[frame]] if frame in self._scenes else []),
-                     *(files[frame] for files in self._images.values() if frame in files), self._calibrated[0]]
+                     *([self._scenes[frame]] if frame in self._scenes else []), *images, self._calibrated[0]]
         else:
-            files = [*(files[frame] for files in self._clouds.values() if frame in files),
-                     *(f[frame] for views in self._poses.values() for f in views.values() if frame in f),
-                     *(files[frame] for files in self._labels.values() if frame in files),
-                     *(files[frame] for files in self._images.values() if frame in files),
-                     *self._clip_matrix_files.values()]
+            files = [*self._person_clouds(frame).values(),
+                     *(by_frame[frame] for views in self._poses.values() for by_frame in views.values()
+                       if frame in by_frame),
+                     *(by_frame[frame] for by_frame in self._labels.values() if frame in by_frame),
+                     *images, *self._clip_matrix_files.values()]
         return sorted(set(files))
 
     def _load_basketball_sync(self, frame: int, cams: list[Camera], view_ids: list[int]) -> LiCamPoseFrame:
