@@ -60,3 +60,19 @@ def parse_frames(text: str | None, option: str = "--frames") -> list[int] | None
     if not out:
         raise UserError(f"{option}: no frame in {text!r}")
     return sorted(set(out))
+
+
+def select_frames(text: str, have: list[int], source, option: str = "--frames") -> list[int]:
+    """A sequence's frames: 'all' -> every frame of `have` (the source's frames, in time order), else
+    parse_frames(text), each of which the source must hold (DatasetError naming the first it lacks)."""
+    from sim.dataset import DatasetError
+    if not have:
+        raise DatasetError(f"{option}: {source} holds no frames")
+    if text.strip() == "all":
+        return list(have)
+    frames = parse_frames(text, option)
+    missing = sorted(set(frames) - set(have))
+    if missing:
+        raise DatasetError(f"{option}: {source} has no frame {missing[0]} ({len(have)} frames, "
+                           f"{have[0]} to {have[-1]})")
+    return frames

@@ -203,6 +203,21 @@ def test_cli_sequence_on_simulated_data_pools_the_frames_metrics(tmp_path, tiny_
     assert sorted(p.name for p in (tmp_path / "overlays").iterdir()) == [f"{t:06d}.jpg" for t in range(4)]
 
 
+def test_a_frame_the_source_lacks_is_one_line(tmp_path, tiny_dataset, capsys):  # noqa: F811
+    from pipeline.io.licampose_bench import write_sequence
+
+    ck = tmp_path / "m.pt"
+    save_checkpoint(ck, _estimator(), None, 0, [])
+    root = tmp_path / "seq"
+    write_sequence(root, 2, persons=1, views=2)
+    for source, frame, message in ((["--sim", str(tiny_dataset)], "4", "--frame 4: "), (["--sim", str(tiny_dataset)], "-1", "--frame -1: "),
+                                   (["--licampose", str(root)], "7", "frame 7 not found (2 frames, 0 to 1")):
+        with pytest.raises(SystemExit):
+            main(["--checkpoint", str(ck), *source, "--frame", frame])
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
+
+
 def test_sequence_folder_guards(tmp_path, capsys):
     """A frame whose input files changed is estimated again; a folder holding another run's frames
     (even other frames than this run's) or files this command did not write is refused before any
@@ -256,6 +271,19 @@ def test_sequence_folder_guards(tmp_path, capsys):
     assert "inside the input folder" in error(["--frames", "0", "--out", str(out), "--render", str(root / "images")])
     assert "inside the input folder" in error(["--frame", "0", "--out", str(root / "p.json")])
     assert parse_frames("0-2,1") == [0, 1, 2] and parse_frames("5,0") == [0, 5]
+
+
+def test_select_frames():
+    """--frames of infer and pose2d: 'all' is the source's frames; a spec must name frames it holds."""
+    from pipeline.cli import select_frames
+    from sim.dataset import DatasetError
+
+    assert select_frames(" all ", [2, 4, 9], "seq") == [2, 4, 9]
+    assert select_frames("9,2", [2, 4, 9], "seq") == [2, 9]
+    with pytest.raises(DatasetError, match=r"--frames: seq has no frame 3 \(3 frames, 2 to 9\)"):
+        select_frames("2-4", [2, 4, 9], "seq")
+    with pytest.raises(DatasetError, match="--frames: seq holds no frames"):
+        select_frames("all", [], "seq")
 
 
 def test_a_file_gone_during_a_sequence_is_one_line(tmp_path):

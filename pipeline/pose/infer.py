@@ -40,7 +40,7 @@ import numpy as np
 from pipeline.baselines.dlt import triangulate_joints
 from pipeline.pose.predict import predict
 from pipeline.pose.samples import PersonSample
-from sim.atomic import atomic_path, json_text, write_json_atomic
+from sim.atomic import atomic_path, json_text, write_json_atomic, write_text_atomic
 from sim.dataset import DatasetError
 from sim.errors import UserError, cli_entry
 from sim.geometry import Camera
@@ -448,14 +448,15 @@ def infer_sequence(est, frames: list[int], args, load_frame, frame_inputs) -> di
         res = load_frame(frame, pose2d)
         pose2d = res.pose2d        # decided once (pose2d_mode): every frame of a sequence has its rig
         doc = {**frame_document(frame, args, res), "run": run, "inputs": inputs}
-        write_json_atomic(out / f"{frame:06d}.json", doc, indent=1)
+        text = json_text(doc, indent=1)
+        write_text_atomic(out / f"{frame:06d}.json", text)
         if not res.poses:
             notes.add("frames without persons (persons come from the folder's per-person clouds and 2D pose files)")
         if render_path is not None:
             if res.missing_images:
                 notes.add("overlays of views without an image drawn on grey")
             render_overlay(res.images, res.cameras, res.poses, render_path, det2d=res.det2d)
-        done[frame] = json.loads(json_text(doc))     # as a resumed run reads it back
+        done[frame] = json.loads(text)     # as a resumed run reads it back
     summary = _sequence_summary([done[f] for f in sorted(done)], run)
     write_json_atomic(out / "summary.json", summary, indent=1)
     if kept:
@@ -474,7 +475,7 @@ def infer_sequence(est, frames: list[int], args, load_frame, frame_inputs) -> di
 
 @cli_entry
 def main(argv=None):
-    from pipeline.cli import check_output_folder, check_output_path, check_outside, parse_frames
+    from pipeline.cli import check_output_folder, check_output_path, check_outside, select_frames
     from pipeline.pose.train import load_estimator
 
     ap = argparse.ArgumentParser(prog="python -m pipeline.pose.infer",
@@ -536,12 +537,7 @@ def main(argv=None):
         inputs = lambda f: sim_frame_inputs(ds, f)                                          # noqa: E731
     source = args.licampose or args.sim
     if sequence:
-        frames = have if args.frames.strip() == "all" else parse_frames(args.frames)
-        missing = sorted(set(frames) - set(have))
-        if missing:
-            raise DatasetError(f"--frames: {source} has no frame {missing[0]} ({len(have)} frames, "
-                               f"{have[0]} to {have[-1]})")
-        summary = infer_sequence(est, frames, args, load, inputs)
+        summary = infer_sequence(est, select_frames(args.frames, have, source), args, load, inputs)
         print(f"{summary['frames']} frames, {summary['persons']} persons ({summary['persons_not_placed']} not "
               f"placed, {summary['frames_without_persons']} frames without persons); plausible bones (0.05-0.7 m): "
               f"{summary['bones_in_range']}; written to {args.out}", file=sys.stderr)
@@ -550,10 +546,8 @@ def main(argv=None):
             figures = ", ".join(f"{k} {'undefined' if m[k] is None else f'{m[k]:.1f} mm'}" for k in ("mpjpe", "pa_mpjpe"))
             print(f"{figures} over {m['count']} labelled persons", file=sys.stderr)
         return
-    if args.frame not in set(have):
-        raise DatasetError(f"--frame {args.frame}: {source} holds frames {have[0]} to {have[-1]}"
-                           if args.sim else f"{source}: frame {args.frame} not found ({len(have)} frames, "
-                           f"{have[0]} to {have[-1]})")
+    if args.sim and not 0 <= args.frame < len(have):   # a LiCamPose folder's load checks its own frames
+        raise DatasetError(f"--frame {args.frame}: {source} holds frames 0 to {len(have) - 1}")
     res = load(args.frame, None)
     if not res.poses and args.licampose:
         raise DatasetError(f"{args.licampose}: frame {args.frame} holds no persons "

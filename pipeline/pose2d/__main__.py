@@ -80,7 +80,7 @@ def _sequence(args, root: Path, out: Path, est) -> None:
     rest), then OUT/pose2d_summary.json over them all. Documented fallback: a frame without any
     image, or (persons from the detector) without a point cloud, is skipped and listed in the
     summary (`frames_skipped`, with the reason), not written, so a rerun tries it again."""
-    from pipeline.cli import parse_frames
+    from pipeline.cli import select_frames
     from pipeline.io.licampose import LiCamPoseFolder
     from pipeline.pose2d import licampose as lio
     from pipeline.pose2d.compare import compare_2d
@@ -89,11 +89,7 @@ def _sequence(args, root: Path, out: Path, est) -> None:
     from sim.typed_config import first_difference
 
     folder = LiCamPoseFolder(root, args.calibration)
-    have = folder.frames
-    frames = have if args.frames.strip() == "all" else parse_frames(args.frames)
-    missing = sorted(set(frames) - set(have))
-    if missing:
-        raise UserError(f"--frames: {root} has no frame {missing[0]} ({len(have)} frames, {have[0]} to {have[-1]})")
+    frames = select_frames(args.frames, folder.frames, root)
     settings = {"dir": str(root), "model_sha256": MODEL_SHA256, "passes": args.passes, "persons": args.persons,
                 "detector_checkpoint": args.detector_checkpoint, "mask": not args.no_mask,
                 "flag_threshold": args.flag_threshold, "left_right": not args.no_left_right,
