@@ -61,9 +61,14 @@ def load_checkpoint_file(path, kind: str, required=(), map_location="cpu") -> di
         raise UserError(f"{path}: not a {kind} checkpoint (refused by torch.load(weights_only=True): "
                         f"{reason[:160]})") from None
     except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile, KeyError, AttributeError) as err:
-        first = (str(err).splitlines() or [type(err).__name__])[0]
-        raise UserError(f"{path}: not a readable {kind} checkpoint ({size} bytes; truncated or "
-                        f"another format: {first[:160]})") from None
+        with open(path, "rb") as f:
+            head = f.read(4)
+        if head != b"PK\x03\x04" and head[:1] != b"\x80":   # torch.save's zip archive, or its legacy pickle
+            raise UserError(f"{path}: not a {kind} checkpoint ({size} bytes that do not start as a "
+                            "torch.save file)") from None
+        first = (str(err).splitlines() or [type(err).__name__])[0].split(". ")[0]   # torch's first sentence
+        raise UserError(f"{path}: a truncated or damaged {kind} checkpoint ({size} bytes; torch.load: "
+                        f"{first[:160]})") from None
     if not isinstance(state, dict):
         raise UserError(f"{path}: not a {kind} checkpoint (holds a {type(state).__name__}, not a dict)")
     missing = [k for k in required if k not in state]

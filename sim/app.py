@@ -121,6 +121,48 @@ def _register_resolvers() -> None:
 _register_resolvers()   # at import: sweep jobs run in other processes (joblib, Slurm) import this module
 
 
+def _sweep_jobs(argv: list[str]) -> tuple[list, list[list[str]]]:
+    """A `-m` command line's parsed overrides and its jobs (each a list of overrides), as Hydra's
+    basic sweeper splits them; ([], []) for a line Hydra reports itself (syntax, sweep type)."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    overrides = [a for a in argv if not a.startswith("-") and not a.lstrip("+~").startswith(("hydra.", "hydra/"))]
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+        return parsed, BasicSweeper.split_arguments(parsed, None)[0]
+    except Exception:
+        return [], []
+
+
+def check_sweep_jobs(argv: list[str]) -> None:
+    """Validate every job of a `-m` sweep before the first runs: a bad value in one job
+    (`frames=2,abc`) stopped the sweep only when that job came, after the jobs before it had
+    written their datasets. One line naming the job and the key, exit 2. Sweeps of more than 256
+    jobs are checked by each job as it starts; so is a config that needs Hydra's run-time values."""
+    from hydra import compose, initialize_config_dir
+
+    from sim.config import ConfigError, load_config
+    from sim.errors import one_line
+
+    parsed, jobs = _sweep_jobs(argv)
+    if not 2 <= len(jobs) <= 256:
+        return
+    swept = [o.get_key_element().lstrip("+~") for o in parsed
+             if o.is_sweep_override() and len(list(o.sweep_string_iterator())) > 1]
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        for job in jobs:
+            try:
+                load_config(compose("config", overrides=job))
+            except ConfigError as e:
+                values = _job_values(job)
+                name = " ".join(f"{k}={values.get(k)}" for k in swept)
+                print(f"config error: sweep job {name}: {one_line(e)} (no job was run)", file=sys.stderr)
+                sys.exit(2)
+            except Exception:  # Hydra's run-time values (${hydra:...}) or its own errors: left to the job
+                continue
+
+
 def separate_sweep_outputs(argv: list[str]) -> list[str]:
     """Overrides that give each job of a `-m` sweep its own dataset folder. Why: `out` names the
     rig and seed only, so `-m frames=2,3` sent both jobs to one folder (the second refused it, or,
@@ -128,16 +170,9 @@ def separate_sweep_outputs(argv: list[str]) -> list[str]:
     each job gets `<out>_<swept key>-<value>...` (printed); with one, the sweep stops with one line
     before any job runs. Sweeps of more than 256 jobs are not checked."""
     from hydra import compose, initialize_config_dir
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-    from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf import OmegaConf
 
-    overrides = [a for a in argv if not a.startswith("-") and not a.lstrip("+~").startswith(("hydra.", "hydra/"))]
-    try:
-        parsed = OverridesParser.create().parse_overrides(overrides)
-        jobs = BasicSweeper.split_arguments(parsed, None)[0]
-    except Exception:  # a syntax or sweep type Hydra reports itself
-        return []
+    parsed, jobs = _sweep_jobs(argv)
     if not 2 <= len(jobs) <= 256:
         return []
     swept = [o.get_key_element().lstrip("+~") for o in parsed
@@ -189,6 +224,7 @@ def cli() -> None:
     if not any(a in ("-m", "--multirun") for a in argv):
         main()
         return
+    check_sweep_jobs(argv)
     sys.argv += separate_sweep_outputs(argv)
     if _keeps_sweep_dir(argv):
         main()

@@ -96,6 +96,7 @@ class Frame:
 _LABEL_COLS = {"points": ["person", "part"], "frames": ["num_people"]}
 _LABEL_TABLES = ("persons", "views")     # every row is a true person (or person-view)
 _OPTIONAL_TABLES = ("detections",)      # absent in datasets written before it existed
+_BOX_COLUMNS = ("box_cx", "box_cy", "box_cz", "box_l", "box_w", "box_h", "box_yaw")
 
 
 def _fixed_to_numpy(col: pa.ChunkedArray, shape: tuple) -> np.ndarray:
@@ -154,7 +155,36 @@ def read_meta(meta_path: Path) -> tuple[dict, Rig]:
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
         raise DatasetError(f"{meta_path}: rig: malformed calibration ({type(e).__name__}: "
                            f"{' '.join(str(e).split())})") from None
+    problem = rig_problem(rig)
+    if problem:
+        raise DatasetError(f"{meta_path}: {problem}")
     return meta, rig
+
+
+def rig_problem(rig: Rig) -> str | None:
+    """What makes a rig's calibration unusable, naming its key (`rig.cameras[1].K: holds NaN or
+    infinite values`), or None. Checked on open: a NaN in a camera would pass every reader and
+    surface as an SVD failure deep inside triangulation, or as silently wrong projections."""
+    from sim.config import check_rotation
+
+    for c, cam in enumerate(rig.cameras):
+        key = f"rig.cameras[{c}]"
+        for name in ("K", "R", "t", "dist"):
+            if not np.all(np.isfinite(getattr(cam, name))):
+                return f"{key}.{name}: holds NaN or infinite values"
+        if cam.width <= 0 or cam.height <= 0:
+            return f"{key}: image size {cam.width}x{cam.height}: expected positive width and height"
+        if not (cam.K[0, 0] > 0 and cam.K[1, 1] > 0):
+            return f"{key}.K: focal lengths {cam.K[0, 0]:g}, {cam.K[1, 1]:g}: expected positive"
+        try:
+            check_rotation(cam.R, f"{key}.R")
+        except ValueError as e:
+            return str(e)
+    for n, lidar in enumerate(rig.lidars):
+        pose = np.asarray(lidar.pose)
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            return f"rig.lidars[{n}].pose: expected a finite 4x4 matrix"
+    return None
 
 
 def _check_frame_order(path: Path, frames: np.ndarray, lo: int, hi: int) -> None:
@@ -305,6 +335,10 @@ class SimDataset:
         if fr.num_rows != 1:
             raise DatasetError(f"{shard['dir']}: frame {i} missing from frames.parquet")
         pts = self._rows(shard, "points", i)
+        stated = fr.column("num_points")[0].as_py()
+        if pts.num_rows != stated:   # rows lost from (or added to) points.parquet: not an empty scene
+            raise DatasetError(f"{shard['dir']}/points.parquet: frame {i} has {pts.num_rows} points, "
+                               f"frames.parquet says {stated}")
         V = self.num_views
         person_ids = det2d = None
         if labels:
@@ -317,25 +351,49 @@ class SimDataset:
                                    f"says {fr.column('num_people')[0].as_py()}")
             if views.num_rows != P * V:
                 raise DatasetError(f"{shard['dir']}/views.parquet: frame {i} has {views.num_rows} rows, expected {P * V}")
-            # rows are written sorted by (person order, view)
+            # rows are sliced into (person, view) in the order persons.parquet lists the persons:
+            # a table rewritten in another order (one's own det2d) would pair views wrongly
+            if not (np.array_equal(views.column("person").to_numpy(), np.repeat(person_ids, V))
+                    and np.array_equal(views.column("view").to_numpy(), np.tile(np.arange(V), P))):
+                raise DatasetError(f"{shard['dir']}/views.parquet: frame {i}: rows not in (person, view) order "
+                                   "(each person of persons.parquet in its order, views 0..V-1); sort the table so")
+            for c in _BOX_COLUMNS:
+                bad = ~np.isfinite(per.column(c).to_numpy())
+                if bad.any():
+                    raise DatasetError(f"{shard['dir']}/persons.parquet: frame {i} person "
+                                       f"{person_ids[np.argmax(bad)]}: {c} is not finite")
             det2d = _fixed_to_numpy(views.column("det2d"), (15, 3)).reshape(P, V, 15, 3)
         detections = None
         if "detections" in shard["tables"]:
             rows = self._rows(shard, "detections", i)   # sorted by (view, index)
             view = rows.column("view").to_numpy()
+            if len(view) and not (0 <= view.min() and view.max() < V):
+                raise DatasetError(f"{shard['dir']}/detections.parquet: frame {i}: view "
+                                   f"{view.min() if view.min() < 0 else view.max()} of a rig with {V} cameras")
             dets = _fixed_to_numpy(rows.column("det2d"), (15, 3)) if rows.num_rows else np.zeros((0, 15, 3), np.float32)
             detections = [dets[view == v] for v in range(V)]
         xyz = np.stack([pts.column(c).to_numpy() for c in ("x", "y", "z")], axis=1).astype(np.float32)
-        f = Frame(index=i, time=float(fr.column("time")[0].as_py()), points=xyz,
-                  point_lidar=pts.column("lidar").to_numpy(), point_intensity=pts.column("intensity").to_numpy(),
+        lidar = pts.column("lidar").to_numpy()
+        if len(lidar) and not (0 <= lidar.min() and lidar.max() < len(self.rig.lidars)):
+            raise DatasetError(f"{shard['dir']}/points.parquet: frame {i}: points of LiDAR "
+                               f"{lidar.min() if lidar.min() < 0 else lidar.max()}, the rig in meta.json "
+                               f"lists {len(self.rig.lidars)}")
+        keep = np.isfinite(xyz).all(1)
+        if not keep.all():   # the simulator writes none; an edited or imported shard may
+            import warnings
+
+            warnings.warn(f"{shard['dir']}/points.parquet: frame {i}: dropped {int((~keep).sum())} of {len(keep)} "
+                          "points with non-finite coordinates", RuntimeWarning, stacklevel=2)
+        cut = (lambda a: a) if keep.all() else (lambda a: a[keep])
+        f = Frame(index=i, time=float(fr.column("time")[0].as_py()), points=cut(xyz),
+                  point_lidar=cut(lidar), point_intensity=cut(pts.column("intensity").to_numpy()),
                   cameras=self.rig.cameras, person_ids=person_ids, det2d=det2d, detections=detections)
         if labels:
-            f.point_person = pts.column("person").to_numpy()
-            f.point_part = pts.column("part").to_numpy()
+            f.point_person = cut(pts.column("person").to_numpy())
+            f.point_part = cut(pts.column("part").to_numpy())
             f.joints15 = _fixed_to_numpy(per.column("joints15"), (15, 3))
             f.coco17 = _fixed_to_numpy(per.column("coco17"), (17, 3))
-            f.boxes = np.stack([per.column(c).to_numpy() for c in
-                                ("box_cx", "box_cy", "box_cz", "box_l", "box_w", "box_h", "box_yaw")], axis=1)
+            f.boxes = np.stack([per.column(c).to_numpy() for c in _BOX_COLUMNS], axis=1)
             f.joints2d = _fixed_to_numpy(views.column("joints2d"), (15, 2)).reshape(P, V, 15, 2)
             f.in_image = _fixed_to_numpy(views.column("in_image"), (15,)).reshape(P, V, 15)
             f.visible = _fixed_to_numpy(views.column("visible"), (15,)).reshape(P, V, 15)
@@ -353,6 +411,10 @@ class SimDataset:
         frames = table.column("frame").to_numpy()
         _check_frame_order(d / "images.parquet", frames, *self._shard_frames(i // self.shard_frames))
         rows = _frame_rows(table, frames, i)
+        views = rows.column("view").to_numpy()
+        if not np.array_equal(views, np.arange(self.num_views)):   # each image goes with its camera
+            raise DatasetError(f"{d / 'images.parquet'}: frame {i}: views {views.tolist()} stored, expected one "
+                               f"image for each of the rig's {self.num_views} cameras in order (0..{self.num_views - 1})")
         col = "depth_png" if depth else "rgb_png"
         out = []
         for v, blob in enumerate(rows.column(col).to_pylist()):

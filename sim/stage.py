@@ -191,12 +191,9 @@ def main(argv=None) -> None:
 
     workers = _workers(args.workers)
 
-    try:
-        params = yaml.safe_load(Path(args.params).read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
-        raise ConfigError(f"{args.params}: {str(e).splitlines()[0]}") from None
-    if not isinstance(params, dict):
-        raise ConfigError(f"{args.params}: expected a mapping of config sections")
+    from sim.typed_config import read_params
+
+    params = read_params(args.params)
     try:
         configs = split_configs(params, args.out_root, args.section)
     except ConfigError as e:

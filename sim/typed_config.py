@@ -208,6 +208,42 @@ def to_plain(obj):
     return obj
 
 
+class DuplicateKeyError(ValueError):
+    """A YAML mapping that gives one key twice (unique_key_loader)."""
+
+
+def unique_key_loader():
+    """yaml.SafeLoader that refuses a key given twice in one mapping: PyYAML keeps the last one
+    silently, so a setting edited in one place and left in another would be ignored without a word
+    (a merge key `<<:` may still be overridden, as YAML intends)."""
+    global _UNIQUE_KEY_LOADER
+    if _UNIQUE_KEY_LOADER is None:
+        import yaml
+
+        class UniqueKeyLoader(yaml.SafeLoader):
+            def construct_mapping(self, node, deep=False):
+                seen = {}
+                for key_node, _ in node.value:
+                    if key_node.tag == "tag:yaml.org,2002:merge":
+                        continue
+                    key = self.construct_object(key_node, deep=deep)
+                    try:
+                        first = seen.get(key)
+                    except TypeError:          # an unhashable key: the base class reports it
+                        continue
+                    if first is not None:
+                        raise DuplicateKeyError(f"key {key!r} given twice in one mapping (lines {first + 1} and "
+                                                f"{key_node.start_mark.line + 1}); keep one")
+                    seen[key] = key_node.start_mark.line
+                return super().construct_mapping(node, deep)
+
+        _UNIQUE_KEY_LOADER = UniqueKeyLoader
+    return _UNIQUE_KEY_LOADER
+
+
+_UNIQUE_KEY_LOADER = None
+
+
 def read_params(params_path) -> dict:
     """A params file (params.yaml, or one composed by `python -m sim.params --out`) as a mapping of
     sections; ConfigError naming the file when it is missing, unreadable or not a mapping."""
@@ -219,7 +255,9 @@ def read_params(params_path) -> dict:
     if not p.is_file():
         raise ConfigError(f"{p}: params file not found")
     try:
-        data = yaml.safe_load(p.read_text()) or {}
+        data = yaml.load(p.read_text(), Loader=unique_key_loader()) or {}
+    except DuplicateKeyError as err:
+        raise ConfigError(f"{p}: {err}") from None
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         raise ConfigError(f"{p}: cannot read parameters ({one_line(err)[:200]})") from None
     if not isinstance(data, dict):

@@ -31,6 +31,17 @@ def test_nan_and_zero_confidence_views_are_skipped():
     assert np.abs(est - joints).max() < 1e-6
 
 
+def test_a_camera_with_a_nan_calibration_is_skipped_not_an_svd_failure():
+    from pipeline.baselines.dlt import triangulate_points
+
+    joints, cams, det = _setup(4)
+    P = np.stack([c.projection_matrix() for c in cams])
+    P[2, 0, 0] = np.nan
+    est = triangulate_points(P, det[..., :2], det[..., 2])
+    assert np.abs(est - joints).max() < 1e-6          # from the three cameras left
+    assert np.isnan(triangulate_joints(cams, det, origin=[np.nan, 0.0, 0.0])).all()
+
+
 def test_joint_seen_once_is_nan():
     joints, cams, det = _setup(3)
     det[1:, 7] = np.nan

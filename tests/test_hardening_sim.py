@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -387,6 +388,12 @@ def _meta_fault(ds: Path, fault: str) -> None:
             meta["rig"]["cameras"] = [{"name": "c0"}]
         elif fault == "schema_99":
             meta["schema_version"] = 99
+        elif fault == "nan_K":
+            meta["rig"]["cameras"][1]["K"][0][0] = float("nan")
+        elif fault == "R_scaled":
+            meta["rig"]["cameras"][0]["R"] = (2 * np.asarray(meta["rig"]["cameras"][0]["R"])).tolist()
+        elif fault == "lidar_pose_inf":
+            meta["rig"]["lidars"][0]["pose"][0][3] = float("inf")
         shards.write_meta(path, meta)  # consistent digest: the key check itself must catch it
 
 
@@ -395,7 +402,8 @@ def _meta_fault(ds: Path, fault: str) -> None:
     ("digit", "meta_sha256"), ("missing", "not found"), ("no_rig", "missing key 'rig'"),
     ("no_num_frames", "missing key 'num_frames'"), ("frames_text", "num_frames: expected an integer"),
     ("shard_frames_zero", "shard_frames: expected an integer >= 1"), ("rig_malformed", "rig: malformed"),
-    ("schema_99", "schema_version 99"),
+    ("schema_99", "schema_version 99"), ("nan_K", r"rig.cameras\[1\].K: holds NaN or infinite values"),
+    ("R_scaled", r"rig.cameras\[0\].R: not a rotation matrix"), ("lidar_pose_inf", r"rig.lidars\[0\].pose: expected a finite"),
 ])
 def test_meta_json_faults_name_the_file(fault, what, dataset, tmp_path, capsys):
     ds = copy_of(dataset, tmp_path)
@@ -405,7 +413,7 @@ def test_meta_json_faults_name_the_file(fault, what, dataset, tmp_path, capsys):
         SimDataset(ds)
     assert "\n" not in str(e.value)
     lines = verify_lines(capsys, ds)
-    assert len(lines) == 1 and lines[0].startswith(f"{meta}: ") and what in lines[0]
+    assert len(lines) == 1 and lines[0].startswith(f"{meta}: ") and re.search(what, lines[0])
 
 
 def test_damaged_manifest_is_reported(dataset, tmp_path, capsys):
@@ -475,3 +483,88 @@ def test_stage_bad_params_end_to_end(tmp_path):
     r = _cmd(["-m", "sim.stage", "--params", str(params), "--out-root", str(tmp_path / "data")], tmp_path)
     assert r.returncode == 2 and "splits.a" in only_line(r.stderr)
     assert not (tmp_path / "data").exists()
+
+
+def _frame_rows_reversed(t: pa.Table, frame: int) -> pa.Table:
+    """`t` with the rows of `frame` in reverse order (still sorted by frame)."""
+    rows = np.flatnonzero(t.column("frame").to_numpy() == frame)
+    order = np.arange(t.num_rows)
+    order[rows] = rows[::-1]
+    return t.take(pa.array(order))
+
+
+def _set_column(t: pa.Table, name: str, values) -> pa.Table:
+    i = t.schema.get_field_index(name)
+    return t.set_column(i, t.schema.field(i), pa.array(values, t.schema.field(i).type))
+
+
+def test_rows_of_a_frame_in_another_order_are_refused_not_paired_wrongly(dataset, tmp_path):
+    """views.parquet and images.parquet are sliced by position into (person, view) and view: a
+    table rewritten in another order gave each person's detections, or each image, to the wrong
+    camera, silently (190 mm instead of 38 in an audit). Refused naming the file and frame."""
+    ds = copy_of(dataset, tmp_path)
+    views = ds / "shard-00000" / "views.parquet"
+    _rewrite(views, _frame_rows_reversed(pq.read_table(views), 1))
+    with pytest.raises(DatasetError, match=f"{views}: frame 1: rows not in \\(person, view\\) order"):
+        SimDataset(ds).frame(1)
+    SimDataset(ds).frame(0)                     # the frames left in order still read
+    images = ds / "shard-00000" / "images.parquet"
+    t = pq.read_table(images)
+    _rewrite(images, _frame_rows_reversed(t, 0))
+    with pytest.raises(DatasetError, match=f"{images}: frame 0: views \\[4, 3, 2, 1, 0\\] stored"):
+        SimDataset(ds).frame(0, labels=False).images()
+    keep = ~((t.column("frame").to_numpy() == 0) & (t.column("view").to_numpy() == 1))
+    _rewrite(images, t.filter(pa.array(keep)))        # an image lost: the next would take its camera
+    with pytest.raises(DatasetError, match=f"{images}: frame 0: views \\[0, 2, 3, 4\\] stored, expected one image "
+                                           "for each of the rig's 5 cameras"):
+        SimDataset(ds).frame(0).images()
+    dets = ds / "shard-00000" / "detections.parquet"
+    t = pq.read_table(dets)
+    _rewrite(dets, _set_column(t, "view", np.where(t.column("frame").to_numpy() == 1, 7, t.column("view").to_numpy())))
+    with pytest.raises(DatasetError, match=f"{dets}: frame 1: view 7 of a rig with 5 cameras"):
+        SimDataset(ds).frame(1, labels=False)
+
+
+def test_a_nan_box_and_lost_points_are_named(dataset, tmp_path):
+    ds = copy_of(dataset, tmp_path)
+    persons = ds / "shard-00000" / "persons.parquet"
+    t = pq.read_table(persons)
+    cx = t.column("box_cx").to_numpy().copy()
+    cx[t.column("frame").to_numpy() == 1] = np.nan
+    _rewrite(persons, _set_column(t, "box_cx", cx))
+    person = int(t.column("person").to_numpy()[t.column("frame").to_numpy() == 1][0])
+    with pytest.raises(DatasetError, match=f"{persons}: frame 1 person {person}: box_cx is not finite"):
+        SimDataset(ds).frame(1)
+    points = ds / "shard-00000" / "points.parquet"
+    t = pq.read_table(points)
+    stated = int((t.column("frame").to_numpy() == 0).sum())
+    _rewrite(points, t.filter(pa.array(t.column("frame").to_numpy() != 0)))   # not an empty scene
+    for labels in (True, False):
+        with pytest.raises(DatasetError, match=f"{points}: frame 0 has 0 points, frames.parquet says {stated}"):
+            SimDataset(ds).frame(0, labels=labels)
+
+
+def test_points_with_nan_coordinates_are_dropped_with_a_warning(dataset, tmp_path):
+    """The simulator writes none; an edited or imported shard may: dropped, said, every per-point
+    array kept in step (the LiCamPose reader and the detector do the same)."""
+    ds = copy_of(dataset, tmp_path)
+    points = ds / "shard-00000" / "points.parquet"
+    t = pq.read_table(points)
+    x = t.column("x").to_numpy().copy()
+    rows = np.flatnonzero(t.column("frame").to_numpy() == 1)
+    x[rows[::10]] = np.nan
+    _rewrite(points, _set_column(t, "x", x))
+    whole = SimDataset(dataset).frame(1)
+    with pytest.warns(RuntimeWarning, match=f"{points}: frame 1: dropped {len(rows[::10])} of {len(rows)} points "
+                                            "with non-finite coordinates"):
+        fr = SimDataset(ds).frame(1)
+    keep = np.ones(len(rows), bool)
+    keep[::10] = False
+    assert np.isfinite(fr.points).all() and np.array_equal(fr.points, whole.points[keep])
+    for name in ("point_lidar", "point_intensity", "point_person", "point_part"):
+        assert np.array_equal(getattr(fr, name), getattr(whole, name)[keep])
+    lidar = t.column("lidar").to_numpy().copy()
+    lidar[rows[0]] = 9
+    _rewrite(points, _set_column(t, "lidar", lidar))
+    with pytest.raises(DatasetError, match=f"{points}: frame 1: points of LiDAR 9, the rig in meta.json lists"):
+        SimDataset(ds).frame(1, labels=False)

@@ -50,6 +50,22 @@ def test_every_person_gets_a_pose_and_entropy_including_bad_input():
     assert np.isfinite(poses[0].joints).all() and poses[0].note == "no 2D pose in any view: LiDAR evidence only"
 
 
+def test_a_person_without_a_complete_label_is_left_out_of_the_metrics_and_listed():
+    from types import SimpleNamespace
+
+    from pipeline.pose.infer import FrameResult, frame_document
+
+    joints, cams, clouds, det, boxes = _frame()
+    poses = estimate_poses(_estimator(), None, cams, det, person_points=clouds, boxes=boxes, person_ids=[7, 8, 9])
+    labels = joints.copy()
+    labels[1, 4] = np.nan
+    res = FrameResult(poses, det, cams, [], labels, [], "provided")
+    doc = frame_document(0, SimpleNamespace(checkpoint="m.pt", pose2d="provided"), res)
+    assert doc["persons_without_labels"] == [8] and doc["metrics"]["count"] == 2
+    res.labels = joints
+    assert "persons_without_labels" not in frame_document(0, SimpleNamespace(checkpoint="m.pt", pose2d="provided"), res)
+
+
 def test_without_points_or_boxes_the_cube_is_placed_by_triangulation():
     joints, cams, clouds, det, boxes = _frame(1)
     samples, notes = person_samples(None, cams, det)

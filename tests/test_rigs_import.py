@@ -245,12 +245,13 @@ def test_bad_opencv_and_cli_errors_are_one_line_and_write_nothing(tmp_path):
         read_opencv(bad)
     out = tmp_path / "rig" / "x.yaml"
     for args, key in ((["import", str(bad), "--format", "opencv"], "cam0.R: not a rotation"),
-                      (["import", str(tmp_path / "none.json"), "--format", "licampose"], "not found"),
+                      (["import", str(tmp_path / "none.json"), "--format", "licampose"],
+                       f"{tmp_path / 'none.json'}: calibration file not found"),
                       (["import", str(bad), "--format", "opencv", "--lidar", "hdl64"], "--lidar: unknown model")):
         r = subprocess.run([sys.executable, "-m", "sim.rigs", *args, "--out", str(out)],
                            capture_output=True, text=True, cwd=ROOT, timeout=120)
         lines = [l for l in r.stderr.splitlines() if l.strip()]
-        assert r.returncode == 2 and len(lines) == 1 and key in lines[0], r.stderr
+        assert r.returncode == 2 and len(lines) == 1 and key in lines[0] and "not JSON" not in lines[0], r.stderr
         assert not out.exists()
 
 

@@ -127,6 +127,23 @@ def test_sweep_folder_names_are_distinct_for_any_values(capsys):
     assert "(e.g. out='/x/o_${seed}_${frames}')" in capsys.readouterr().err
 
 
+def test_a_sweep_with_one_bad_job_stops_before_any_job_runs(tmp_path, capsys):
+    """`-m frames=2,abc` wrote the frames=2 dataset before failing on abc: every job's config is
+    now validated first (composed only, no simulation)."""
+    import pytest
+
+    from sim.app import check_sweep_jobs
+
+    with pytest.raises(SystemExit) as e:
+        check_sweep_jobs(["-m", "frames=2,abc", "seed=0,1", f"out={tmp_path}/o_${{frames}}_${{seed}}"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("config error: sweep job frames=abc seed=0: ") and "frames" in err[40:]
+    assert err.endswith("(no job was run)") and "\n" not in err
+    check_sweep_jobs(["-m", "frames=2,3", "seed=0,1"])           # good jobs pass silently
+    assert capsys.readouterr().err == "" and not list(tmp_path.iterdir())
+
+
 def test_submitit_local_executor(tmp_path):
     from sim.dataset import SimDataset
 

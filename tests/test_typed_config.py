@@ -131,6 +131,8 @@ def test_paths_section_moves_every_location_at_once():
     (None, "params file not found"),
     ("detect: [1\n", "cannot read parameters"),
     ("- a\n- b\n", "must be a YAML mapping of sections, got list"),
+    ("pose:\n  epochs: 3\n  lr: 0.1\n  epochs: 5\n", "key 'epochs' given twice in one mapping (lines 2 and 4); keep one"),
+    ("detect: {a: 1, a: 2}\n", "key 'a' given twice in one mapping (lines 1 and 1)"),
 ])
 def test_every_stage_reads_params_through_one_reader(tmp_path, text, message):
     """sim.typed_config.read_params: the pose, adapt and detect stages report a bad params file the
@@ -143,7 +145,9 @@ def test_every_stage_reads_params_through_one_reader(tmp_path, text, message):
     p = tmp_path / "params.yaml"
     if text is not None:
         p.write_text(text)
-    for read in (read_params, load_params, load_stage_config, load_configs):
+    from pipeline.detect.rigs import rig_splits
+
+    for read in (read_params, load_params, load_stage_config, load_configs, lambda p: rig_splits(p, "detect_rig_splits")):
         with pytest.raises(ConfigError) as e:
             read(p)
         assert str(e.value).startswith(f"{p}: {message}") and "\n" not in str(e.value)

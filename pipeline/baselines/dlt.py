@@ -19,7 +19,7 @@ def triangulate_dlt(projections: np.ndarray, uv: np.ndarray, weights: np.ndarray
                     min_views: int = 2) -> np.ndarray:
     """Triangulate one point from V views. projections (V,3,4), uv (V,2), weights (V,).
 
-    Views with non-finite uv or weight <= 0 are skipped; fewer than `min_views` usable views, or a
+    Views with non-finite uv, weight <= 0 or a non-finite projection are skipped; fewer than `min_views` usable views, or a
     solution at infinity, gives NaN (3,)."""
     uv = np.asarray(uv, dtype=np.float64)
     return triangulate_points(projections, uv[:, None], np.asarray(weights, dtype=np.float64)[:, None],
@@ -32,9 +32,11 @@ def triangulate_points(projections: np.ndarray, uv: np.ndarray, weights: np.ndar
     (V,J,2), weights (V,J) -> (J,3), NaN rows as in triangulate_dlt. One batched SVD: an unusable
     view contributes zero rows, which leave A^T A, and so the solution, unchanged."""
     P = np.asarray(projections, dtype=np.float64)
+    usable_camera = np.isfinite(P).all((1, 2))    # a camera with a NaN calibration (or origin) places nothing
+    P = np.where(usable_camera[:, None, None], P, 0.0)
     uv = np.asarray(uv, dtype=np.float64)
     w = np.nan_to_num(np.asarray(weights, dtype=np.float64), nan=0.0)
-    ok = np.isfinite(uv).all(-1) & (w > 0)                               # (V, J)
+    ok = np.isfinite(uv).all(-1) & (w > 0) & usable_camera[:, None]     # (V, J)
     J = uv.shape[1]
     out = np.full((J, 3), np.nan)
     solvable = ok.sum(0) >= min_views

@@ -19,12 +19,11 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-import yaml
-
 from pipeline.cli import check_output_path
 from sim.atomic import write_json_atomic
 from sim.config import ConfigError
 from sim.errors import UserError, cli_entry
+from sim.typed_config import read_params
 
 from . import covering, rig_area
 from .background import sequence_detector
@@ -37,8 +36,7 @@ BACKGROUND_SUFFIX = "+background"
 
 def rig_splits(params_path, section: str) -> list[str]:
     """The split names under `section` of the params file, in file order (one-line errors)."""
-    params = yaml.safe_load(Path(params_path).read_text()) or {}
-    splits = params.get(section) if isinstance(params, dict) else None
+    splits = read_params(params_path).get(section)
     if not isinstance(splits, dict) or not splits:
         raise ConfigError(f"{params_path}: {section}: no rig splits listed (a mapping of split names)")
     return list(splits)

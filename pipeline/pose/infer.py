@@ -311,13 +311,21 @@ def frame_document(frame: int, args, res: FrameResult) -> dict:
         from pipeline.metrics import pose_report
 
         joints = np.stack([p.joints for p in poses])
-        labelled = np.isfinite(labels).all(axis=(1, 2)) & np.isfinite(joints).all(axis=(1, 2))
+        has_label = np.isfinite(labels).all(axis=(1, 2))
+        if not has_label.all():      # left out of the metrics, and said so (_unscored_note)
+            doc["persons_without_labels"] = [p.person_id for p, ok in zip(poses, has_label) if not ok]
+        labelled = has_label & np.isfinite(joints).all(axis=(1, 2))
         if labelled.any():
             rep = pose_report(joints[labelled], labels[labelled])
             doc["metrics"] = {k: rep[k] for k in ("mpjpe", "pa_mpjpe", "rr_mpjpe", "count")}
     placed = [p for p in poses if np.isfinite(p.joints).all()]
     doc["bones_in_range"] = f"{sum(p.bones_in_range() for p in placed)} of {len(BONES15) * len(placed)}"
     return doc
+
+
+def _unscored_note(count: int) -> str:
+    return (f"{count} persons have no complete 3D label (a non-finite joint in the data's labels): "
+            "left out of the metrics (persons_without_labels)")
 
 
 def _not_placed_note(res: FrameResult) -> str | None:
@@ -411,7 +419,8 @@ def _sequence_summary(docs: list[dict], run: dict) -> dict:
     persons = sum(len(d["persons"]) for d in docs)
     summary = {"frames": len(frames), "first_frame": frames[0], "last_frame": frames[-1], "run": run,
                "persons": persons, "frames_without_persons": sum(not d["persons"] for d in docs),
-               "persons_not_placed": sum(len(d.get("persons_not_placed", [])) for d in docs)}
+               "persons_not_placed": sum(len(d.get("persons_not_placed", [])) for d in docs),
+               "persons_without_labels": sum(len(d.get("persons_without_labels", [])) for d in docs)}
     scored = [d["metrics"] for d in docs if "metrics" in d]
     if scored:
         n = sum(m["count"] for m in scored)
@@ -467,6 +476,8 @@ def infer_sequence(est, frames: list[int], args, load_frame, frame_inputs) -> di
               file=sys.stderr)
     for note in sorted(notes):
         print(f"note: {note}", file=sys.stderr)
+    if summary["persons_without_labels"]:
+        print(f"note: {_unscored_note(summary['persons_without_labels'])}", file=sys.stderr)
     if summary["frames"] > len(frames):
         print(f"note: {out} holds {summary['frames']} frames of this run; summary.json covers them all",
               file=sys.stderr)
@@ -553,9 +564,10 @@ def main(argv=None):
         raise DatasetError(f"{args.licampose}: frame {args.frame} holds no persons "
                            "(no per-person cloud and no 2D pose file for it)")
     doc = frame_document(args.frame, args, res)
-    note = _not_placed_note(res)
-    if note:
-        print(f"note: {note}", file=sys.stderr)
+    for note in (_not_placed_note(res),
+                 doc.get("persons_without_labels") and _unscored_note(len(doc["persons_without_labels"]))):
+        if note:
+            print(f"note: {note}", file=sys.stderr)
     print(f"plausible bones (0.05-0.7 m): {doc['bones_in_range']} over "
           f"{sum(np.isfinite(p.joints).all() for p in res.poses)} persons", file=sys.stderr)
     if args.out:

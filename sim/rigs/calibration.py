@@ -156,8 +156,9 @@ def read_licampose(path, image_size=DEFAULT_IMAGE_SIZE, *, snap_rotation: bool =
     optional `width` / `height` (pixels; pipeline.io.licampose_export writes them, the LiCamPose
     files have none) override `image_size` for that camera."""
     path = Path(path)
+    text = _load_text(path)        # outside the try: its own errors are ValueErrors too
     try:
-        calib = json.loads(_load_text(path))
+        calib = json.loads(text)
     except ValueError as e:
         raise CalibrationError(f"{path}: not JSON ({' '.join(str(e).split())[:100]})") from None
     if not isinstance(calib, dict) or not calib:
