@@ -5,6 +5,7 @@ one-line sim.errors.UserError naming it.
 torch.load always runs with weights_only=True: a checkpoint holding pickled code is refused."""
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -61,14 +62,19 @@ def load_checkpoint_file(path, kind: str, required=(), map_location="cpu") -> di
         raise UserError(f"{path}: not a {kind} checkpoint (refused by torch.load(weights_only=True): "
                         f"{reason[:160]})") from None
     except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile, KeyError, AttributeError) as err:
-        with open(path, "rb") as f:
-            head = f.read(4)
+        try:
+            with open(path, "rb") as f:
+                head = f.read(4)
+        except OSError as e:
+            raise UserError(f"{path}: unreadable {kind} checkpoint ({e.strerror})") from None
         if head != b"PK\x03\x04" and head[:1] != b"\x80":   # torch.save's zip archive, or its legacy pickle
             raise UserError(f"{path}: not a {kind} checkpoint ({size} bytes that do not start as a "
                             "torch.save file)") from None
-        first = (str(err).splitlines() or [type(err).__name__])[0].split(". ")[0]   # torch's first sentence
-        raise UserError(f"{path}: a truncated or damaged {kind} checkpoint ({size} bytes; torch.load: "
-                        f"{first[:160]})") from None
+        # torch's reason without its C++ source location ("[enforce fail at inline_container.cc:N] . ")
+        reason = re.sub(r"^\[enforce fail at [^\]]*\]\s*\.?\s*", "", " ".join(str(err).split())).split(". ")[0]
+        reason = reason or type(err).__name__    # (its first sentence: the rest is miniz's advice)
+        raise UserError(f"{path}: a truncated or damaged {kind} checkpoint, or a zip archive torch.save did not "
+                        f"write ({size} bytes; torch.load: {reason[:200]})") from None
     if not isinstance(state, dict):
         raise UserError(f"{path}: not a {kind} checkpoint (holds a {type(state).__name__}, not a dict)")
     missing = [k for k in required if k not in state]

@@ -135,13 +135,34 @@ def _sweep_jobs(argv: list[str]) -> tuple[list, list[list[str]]]:
         return [], []
 
 
+_COMPOSED: dict = {}
+
+
+def _compose_jobs(jobs: list[list[str]]) -> list:
+    """Each job's composed config (or the exception composing it raised), once a command line:
+    the sweep checks (check_sweep_jobs, separate_sweep_outputs) both need them."""
+    key = tuple(map(tuple, jobs))
+    if key not in _COMPOSED:
+        from hydra import compose, initialize_config_dir
+
+        out = []
+        with initialize_config_dir(CONF_DIR, version_base="1.3"):
+            for job in jobs:
+                try:
+                    out.append(compose("config", overrides=job))
+                except Exception as e:   # Hydra's own errors: each job reports its own
+                    out.append(e)
+        _COMPOSED.clear()
+        _COMPOSED[key] = out
+    return _COMPOSED[key]
+
+
 def check_sweep_jobs(argv: list[str]) -> None:
     """Validate every job of a `-m` sweep before the first runs: a bad value in one job
     (`frames=2,abc`) stopped the sweep only when that job came, after the jobs before it had
-    written their datasets. One line naming the job and the key, exit 2. Sweeps of more than 256
-    jobs are checked by each job as it starts; so is a config that needs Hydra's run-time values."""
-    from hydra import compose, initialize_config_dir
-
+    written their datasets. One line naming the job (or "every job", when the key is not swept)
+    and the key, exit 2. Sweeps of more than 256 jobs are checked by each job as it starts; so is a
+    config that needs Hydra's run-time values."""
     from sim.config import ConfigError, load_config
     from sim.errors import one_line
 
@@ -150,17 +171,21 @@ def check_sweep_jobs(argv: list[str]) -> None:
         return
     swept = [o.get_key_element().lstrip("+~") for o in parsed
              if o.is_sweep_override() and len(list(o.sweep_string_iterator())) > 1]
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        for job in jobs:
-            try:
-                load_config(compose("config", overrides=job))
-            except ConfigError as e:
-                values = _job_values(job)
-                name = " ".join(f"{k}={values.get(k)}" for k in swept)
-                print(f"config error: sweep job {name}: {one_line(e)} (no job was run)", file=sys.stderr)
-                sys.exit(2)
-            except Exception:  # Hydra's run-time values (${hydra:...}) or its own errors: left to the job
-                continue
+    for job, cfg in zip(jobs, _compose_jobs(jobs)):
+        if isinstance(cfg, Exception):
+            continue
+        try:
+            load_config(cfg)
+        except ConfigError as e:
+            text = one_line(e)
+            key = text.split(":", 1)[0]
+            values = _job_values(job)
+            bad = [k for k in swept if key == k or key.startswith(k + ".")]
+            name = f"sweep job {' '.join(f'{k}={values.get(k)}' for k in bad)}" if bad else "every sweep job"
+            print(f"config error: {name}: {text} (no job was run)", file=sys.stderr)
+            sys.exit(2)
+        except Exception:  # Hydra's run-time values (${hydra:...}): left to the job
+            continue
 
 
 def separate_sweep_outputs(argv: list[str]) -> list[str]:
@@ -181,8 +206,10 @@ def separate_sweep_outputs(argv: list[str]) -> list[str]:
     try:
         with initialize_config_dir(CONF_DIR, version_base="1.3"):
             raw_out = OmegaConf.to_container(compose("config", overrides=[]), resolve=False)["out"]
-            for job in jobs:
-                outs.setdefault(str(compose("config", overrides=job).out), []).append(_job_values(job))
+        for job, cfg in zip(jobs, _compose_jobs(jobs)):
+            if isinstance(cfg, Exception):
+                raise cfg
+            outs.setdefault(str(cfg.out), []).append(_job_values(job))
     except Exception:  # an out= that needs Hydra's run-time values, a bad value: left to Hydra
         return []
     shared = {out: jobs for out, jobs in outs.items() if len(jobs) > 1}

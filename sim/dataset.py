@@ -220,6 +220,7 @@ class SimDataset:
         self.shard_frames = int(self.meta["shard_frames"])
         self._cache: OrderedDict[int, dict] = OrderedDict()
         self._cache_size = cache_shards
+        self._warned: set = set()     # shards whose non-finite points were said
         if "checksums" not in self.meta and not verify:
             import warnings
 
@@ -378,13 +379,16 @@ class SimDataset:
             raise DatasetError(f"{shard['dir']}/points.parquet: frame {i}: points of LiDAR "
                                f"{lidar.min() if lidar.min() < 0 else lidar.max()}, the rig in meta.json "
                                f"lists {len(self.rig.lidars)}")
-        keep = np.isfinite(xyz).all(1)
-        if not keep.all():   # the simulator writes none; an edited or imported shard may
-            import warnings
+        cut = lambda a: a   # noqa: E731
+        if not np.isfinite(xyz).all():   # the simulator writes none; an edited or imported shard may
+            keep = np.isfinite(xyz).all(1)   # (the row mask only here: it costs ~0.6 ms a frame)
+            cut = lambda a: a[keep]   # noqa: E731
+            if shard["dir"] not in self._warned:
+                import warnings
 
-            warnings.warn(f"{shard['dir']}/points.parquet: frame {i}: dropped {int((~keep).sum())} of {len(keep)} "
-                          "points with non-finite coordinates", RuntimeWarning, stacklevel=2)
-        cut = (lambda a: a) if keep.all() else (lambda a: a[keep])
+                self._warned.add(shard["dir"])
+                warnings.warn(f"{shard['dir']}/points.parquet: frame {i}: dropped {int((~keep).sum())} of {len(keep)} "
+                              "points with non-finite coordinates (said once a shard)", RuntimeWarning, stacklevel=2)
         f = Frame(index=i, time=float(fr.column("time")[0].as_py()), points=cut(xyz),
                   point_lidar=cut(lidar), point_intensity=cut(pts.column("intensity").to_numpy()),
                   cameras=self.rig.cameras, person_ids=person_ids, det2d=det2d, detections=detections)

@@ -214,28 +214,39 @@ class DuplicateKeyError(ValueError):
 
 def unique_key_loader():
     """yaml.SafeLoader that refuses a key given twice in one mapping: PyYAML keeps the last one
-    silently, so a setting edited in one place and left in another would be ignored without a word
-    (a merge key `<<:` may still be overridden, as YAML intends)."""
+    silently, so a setting edited in one place and left in another would be ignored without a word.
+    Checked on the composed node tree, before any merge key (`<<:`) is expanded, so a merged key
+    may still be overridden, as YAML intends."""
     global _UNIQUE_KEY_LOADER
     if _UNIQUE_KEY_LOADER is None:
         import yaml
 
+        def check(root) -> None:
+            stack, seen_nodes = [root], set()
+            while stack:
+                node = stack.pop()
+                if id(node) in seen_nodes:     # an alias: checked where it was defined
+                    continue
+                seen_nodes.add(id(node))
+                if isinstance(node, yaml.MappingNode):
+                    keys: dict = {}
+                    for key, value in node.value:
+                        stack += [key, value]
+                        if not isinstance(key, yaml.ScalarNode) or key.tag == "tag:yaml.org,2002:merge":
+                            continue
+                        if (key.tag, key.value) in keys:
+                            raise DuplicateKeyError(f"key {key.value!r} given twice in one mapping (lines "
+                                                    f"{keys[key.tag, key.value] + 1} and {key.start_mark.line + 1}); keep one")
+                        keys[key.tag, key.value] = key.start_mark.line
+                elif isinstance(node, yaml.SequenceNode):
+                    stack += node.value
+
         class UniqueKeyLoader(yaml.SafeLoader):
-            def construct_mapping(self, node, deep=False):
-                seen = {}
-                for key_node, _ in node.value:
-                    if key_node.tag == "tag:yaml.org,2002:merge":
-                        continue
-                    key = self.construct_object(key_node, deep=deep)
-                    try:
-                        first = seen.get(key)
-                    except TypeError:          # an unhashable key: the base class reports it
-                        continue
-                    if first is not None:
-                        raise DuplicateKeyError(f"key {key!r} given twice in one mapping (lines {first + 1} and "
-                                                f"{key_node.start_mark.line + 1}); keep one")
-                    seen[key] = key_node.start_mark.line
-                return super().construct_mapping(node, deep)
+            def get_single_node(self):
+                node = super().get_single_node()
+                if node is not None:
+                    check(node)
+                return node
 
         _UNIQUE_KEY_LOADER = UniqueKeyLoader
     return _UNIQUE_KEY_LOADER

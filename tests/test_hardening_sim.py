@@ -553,11 +553,18 @@ def test_points_with_nan_coordinates_are_dropped_with_a_warning(dataset, tmp_pat
     x = t.column("x").to_numpy().copy()
     rows = np.flatnonzero(t.column("frame").to_numpy() == 1)
     x[rows[::10]] = np.nan
+    x[np.flatnonzero(t.column("frame").to_numpy() == 0)[0]] = np.inf
     _rewrite(points, _set_column(t, "x", x))
     whole = SimDataset(dataset).frame(1)
+    reader = SimDataset(ds)
     with pytest.warns(RuntimeWarning, match=f"{points}: frame 1: dropped {len(rows[::10])} of {len(rows)} points "
                                             "with non-finite coordinates"):
-        fr = SimDataset(ds).frame(1)
+        fr = reader.frame(1)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")       # said once a shard: a damaged shard does not flood a training run
+        assert len(reader.frame(0).points) == len(SimDataset(dataset).frame(0).points) - 1
     keep = np.ones(len(rows), bool)
     keep[::10] = False
     assert np.isfinite(fr.points).all() and np.array_equal(fr.points, whole.points[keep])

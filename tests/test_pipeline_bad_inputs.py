@@ -255,6 +255,8 @@ CASES = {
     "infer_ckpt_empty": lambda t, s: (INF, ["--checkpoint", str(write(t / "e.pt", b"")), "--sim", str(t)], ["e.pt", "empty"]),
     "infer_ckpt_truncated": lambda t, s: (INF, ["--checkpoint", truncated(t, pose_ckpt(t), "half.pt"), "--sim", str(t)],
                                           ["half.pt", "truncated"]),
+    "infer_ckpt_npz": lambda t, s: (INF, ["--checkpoint", _npz(t / "w.pt"), "--sim", str(t)],
+                                    ["w.pt", "a zip archive torch.save did not write", "not in a subdirectory: a.npy)"]),
     "infer_ckpt_detector_kind": lambda t, s: (INF, ["--checkpoint", detector_ckpt(t), "--sim", str(t)],
                                               ["det.pt", "not a pose checkpoint"]),
     "infer_ckpt_weights_mismatch": lambda t, s: (INF, ["--checkpoint", str(_mismatched_pose_ckpt(t)), "--sim", str(t)],
@@ -314,6 +316,13 @@ CASES = {
     # analysis
     "analysis_ckpt_missing": lambda t, s: (analysis_main, ["--data", str(t), "--checkpoint", str(t / "no.pt")], ["no.pt"]),
 }
+
+
+def _npz(path: Path) -> str:
+    """A zip archive that torch.save did not write (numpy's), named like a checkpoint."""
+    with open(path, "wb") as f:
+        np.savez(f, a=np.zeros(3))
+    return str(path)
 
 
 def _mkdir(path: Path) -> str:

@@ -138,10 +138,18 @@ def test_a_sweep_with_one_bad_job_stops_before_any_job_runs(tmp_path, capsys):
         check_sweep_jobs(["-m", "frames=2,abc", "seed=0,1", f"out={tmp_path}/o_${{frames}}_${{seed}}"])
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("config error: sweep job frames=abc seed=0: ") and "frames" in err[40:]
+    assert err.startswith("config error: sweep job frames=abc: frames: ")
     assert err.endswith("(no job was run)") and "\n" not in err
     check_sweep_jobs(["-m", "frames=2,3", "seed=0,1"])           # good jobs pass silently
-    assert capsys.readouterr().err == "" and not list(tmp_path.iterdir())
+    assert capsys.readouterr().err == ""
+    with pytest.raises(SystemExit):                              # a bad key no job sweeps: every job's
+        check_sweep_jobs(["-m", "frames=2,3", "rig.num_people=-1"])
+    assert capsys.readouterr().err.startswith("config error: every sweep job: rig.num_people")
+    env = dict(os.environ, PYOPENGL_PLATFORM=os.environ.get("PYOPENGL_PLATFORM", "egl"))
+    r = subprocess.run([sys.executable, "-m", "sim", "-m", "frames=1,abc", *SWEEP[:1], *SWEEP[2:],
+                        f"out={tmp_path}/o_${{frames}}"], capture_output=True, text=True, cwd=ROOT, timeout=300, env=env)
+    assert r.returncode == 2 and "sweep job frames=abc" in r.stderr, r.stderr[-2000:]
+    assert not list(tmp_path.iterdir())                          # the good job did not run either
 
 
 def test_submitit_local_executor(tmp_path):

@@ -127,6 +127,16 @@ def test_paths_section_moves_every_location_at_once():
                              f"write ${{paths.NAME}} (docs/configs.md, Paths): {literal[:3]}")
 
 
+def test_merge_keys_may_override_what_they_merge():
+    import yaml
+
+    from sim.typed_config import unique_key_loader
+
+    text = ("a: {base: &base {x: 1}, mid: &mid {<<: *base, x: 2}}\n"
+            "outer: {<<: *mid, y: 3}\nlist: [*base, {<<: [*base, *mid], x: 4}]\n")
+    assert yaml.load(text, Loader=unique_key_loader()) == yaml.safe_load(text)
+
+
 @pytest.mark.parametrize("text, message", [
     (None, "params file not found"),
     ("detect: [1\n", "cannot read parameters"),

@@ -324,7 +324,7 @@ def frame_document(frame: int, args, res: FrameResult) -> dict:
 
 
 def _unscored_note(count: int) -> str:
-    return (f"{count} persons have no complete 3D label (a non-finite joint in the data's labels): "
+    return (f"{count} {'person has' if count == 1 else 'persons have'} no complete 3D label (a non-finite joint in the data's labels): "
             "left out of the metrics (persons_without_labels)")
 
 
@@ -558,7 +558,8 @@ def main(argv=None):
             print(f"{figures} over {m['count']} labelled persons", file=sys.stderr)
         return
     if args.sim and not 0 <= args.frame < len(have):   # a LiCamPose folder's load checks its own frames
-        raise DatasetError(f"--frame {args.frame}: {source} holds frames 0 to {len(have) - 1}")
+        raise DatasetError(f"--frame {args.frame}: {source} holds " +
+                           (f"frames 0 to {len(have) - 1}" if have else "no frames"))
     res = load(args.frame, None)
     if not res.poses and args.licampose:
         raise DatasetError(f"{args.licampose}: frame {args.frame} holds no persons "

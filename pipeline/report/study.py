@@ -25,6 +25,7 @@ from pipeline.report.document import Document, Figure, Heading, Note, Para, Tabl
 from pipeline.report.inputs import Inputs, get, number, read_csv, read_json, resolve_inputs, section
 from sim.atomic import atomic_path, write_text_atomic
 from sim.errors import UserError, cli_entry
+from sim.typed_config import read_params
 
 # the command that writes each input, for the notes in place of what is absent
 RUN = {
@@ -487,9 +488,7 @@ def inputs_table(inp: Inputs) -> Table:
 
 
 def build(inp: Inputs, overlays: bool = True) -> Document:
-    import yaml
-
-    params = yaml.safe_load(inp.params.read_text()) or {}
+    params = read_params(inp.params)
     det = read_json(inp.detect)
     pose = read_json(inp.pose)
     pan = read_json(inp.pose_panoptic)
