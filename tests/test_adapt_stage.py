@@ -3,6 +3,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import yaml
 
@@ -213,7 +214,6 @@ def test_target_data_may_be_several_sequences(study):
 def test_gt_box_twins_differ_from_the_detector_samples_by_the_crop_only(study):
     """gt_box_samples: each evaluated person again, cropped by its own ground-truth box, with the
     same linked 2D detections, cameras, label and order."""
-    import numpy as np
 
     from pipeline.adapt.stage import _detector, _open, gt_box_samples, test_samples
 
@@ -292,3 +292,26 @@ def test_heldout_views_analysis_agrees_with_the_stage(study, tmp_path):
     again = tmp_path / "again.json"
     heldout_main(["--summarise", str(out), "--out", str(again)])
     assert json.loads(again.read_text()) == r
+    # --tta-views: the one-view figures unchanged, the held-out persons and the test persons also
+    # scored with the test-time views, and the choices of both scores against the latter
+    tta = tmp_path / "tta.json"
+    heldout_main(["--params", str(params), "--out", str(tta), "--tta-views", "2"])
+    rt = json.loads(tta.read_text())
+    tt = rt["targets"]["params"]
+    assert [(row["test_mpjpe"], row["heldout"]) for row in tt["rows"]] == \
+        [(row["test_mpjpe"], row["heldout"]) for row in t["rows"]]
+    assert tt["select"] == t["select"] and rt["tta_views"] == 2
+    for row in tt["rows"]:
+        assert np.isfinite(row["test_mpjpe_tta"]) and row["test_mpjpe_tta"] != row["test_mpjpe"]
+        assert row["heldout_tta"]["inf"] is not None and row["heldout_tta"]["inf"] != row["heldout"]["inf"]
+    cap = f"{rt['default_cap']:g}"
+    assert tt["select_tta"][cap]["one_view_score"]["epoch"] == t["select"][cap]["epoch"]
+    kt = tt["select_tta"][cap]["tta_score"]["epoch"]
+    assert kt == int(np.argmin([row["heldout_tta"][cap] for row in tt["rows"]]))
+    assert tt["select_tta"][cap]["tta_score"]["test_mpjpe_tta"] == tt["rows"][kt]["test_mpjpe_tta"]
+    assert set(rt["summary"]["tta"][cap]) == {"one_view_score", "tta_score"}
+    heldout_main(["--summarise", str(tta), "--out", str(again)])
+    assert json.loads(again.read_text()) == rt
+    with pytest.raises(SystemExit) as e:
+        heldout_main(["--params", str(params), "--out", str(tta), "--tta-views", "0"])
+    assert e.value.code == 2

@@ -2,6 +2,7 @@
 pose.adapt.select (docs/adapt.md, "Held-out views").
 
     python -m pipeline.analysis.heldout_views --params params.yaml [--rig NAME ...] [--variant fused]
+                                              [--tta-views 8]
 
 Per target rig: the study's label-free adaptation persons (pipeline.adapt.stage.adapt_data), the
 variant adapted from the study's pretrained checkpoint with the study's settings and
@@ -9,7 +10,10 @@ variant adapted from the study's pretrained checkpoint with the study's settings
 every epoch (and before the first) the held-out error at several per-joint caps, beside the MPJPE
 of the labelled test persons (one view; labels read only to score). For each cap, the epoch (0 =
 the pretrained weights) the selection would keep and its MPJPE, against the last epoch's (the
-paper's) and the best of the two. Without --rig: the params' own target (pose.adapt.target_data,
+paper's) and the best of the two. `--tta-views N` scores every epoch also as the study evaluates
+(N test-time views: pose.tta_views): the test MPJPE so, and the held-out error of the held-out
+persons so predicted (from the views kept), and compares the one-view score's choice (adapt()'s)
+with that score's (`select_tta`, `summary.tta`). Without --rig: the params' own target (pose.adapt.target_data,
 test_data); with --rig NAME (a conf/rig option, repeatable): five adaptation sequences (seeds
 2000-2004) and a test sequence (seed 3000) of 20 frames of that rig are simulated first (no images,
 in a temporary folder removed afterwards), as the study's target splits are. The adaptation's
@@ -38,11 +42,11 @@ def _mpjpe(joints, gt) -> float:
     return round(float(1000 * np.nanmean(np.linalg.norm(joints - gt, axis=-1))), 2)
 
 
-def run_target(pose_cfg, cfg, variant: str, work: Path, name: str) -> dict:
+def run_target(pose_cfg, cfg, variant: str, work: Path, name: str, tta_views: int = 1) -> dict:
     from pipeline.adapt.loop import adapt, pseudo_labels
     from pipeline.adapt.stage import _detector, _open, adapt_data, test_samples
     from pipeline.adapt.validation import heldout_error, hold_out_views
-    from pipeline.pose.predict import predict_many
+    from pipeline.pose.predict import predict_many_views
     from pipeline.pose.train import load_estimator
 
     pretrained = Path(pose_cfg.out_dir) / f"{variant}.pt"
@@ -54,55 +58,100 @@ def run_target(pose_cfg, cfg, variant: str, work: Path, name: str) -> dict:
     gt = np.stack([s.joints15 for s in test])
     acfg = replace(cfg.adapt_config(), select="last", progress=False)
     train, held = hold_out_views(samples, acfg.heldout_fraction, acfg.seed)   # the views adapt() holds out
-    errors = lambda joints: {f"{c:g}": heldout_error(joints, held, c) for c in CAPS}   # noqa: E731
-    direct = load_estimator(pretrained)
-    rows = [{"epoch": 0, "test_mpjpe": _mpjpe(predict_many({"d": direct}, test)["d"][0], gt),
-             "heldout": errors(pseudo_labels(direct, train)[0])}]
+    errors = lambda joints, h=held: {f"{c:g}": heldout_error(joints, h, c) for c in CAPS}   # noqa: E731
+    # --tta-views: the held-out persons predicted as the evaluation predicts (from the views the
+    # adaptation kept, each in tta_views poses of the cube), indexed 0.. among themselves
+    held_samples = [train[h.index] for h in held]
+    held_tta = [replace(h, index=j) for j, h in enumerate(held)]
+    rows = []
 
     def score(epoch, est, bank):
         est.eval()
-        rows.append({"epoch": epoch + 1, "test_mpjpe": _mpjpe(predict_many({"a": est}, test)["a"][0], gt),
-                     "heldout": errors(bank["joints"])})
+        row = {"epoch": epoch + 1}
+        avg, one = predict_many_views({"m": est}, test, tta_views=max(tta_views, 1))
+        row["test_mpjpe"] = _mpjpe(one["m"][0], gt)            # one view, bit for bit predict_many's
+        row["heldout"] = errors(bank["joints"] if bank is not None else pseudo_labels(est, train)[0])
+        if tta_views > 1:
+            row["test_mpjpe_tta"] = _mpjpe(avg["m"][0], gt)
+            row["heldout_tta"] = errors(predict_many_views({"m": est}, held_samples, tta_views=tta_views)[0]["m"][0],
+                                        held_tta)
+        rows.append(row)
         return {}
 
+    score(-1, load_estimator(pretrained), None)
     adapt(samples, pretrained, work / f"{name}_{variant}.pt", acfg, on_epoch_end=score)
     target = {"persons": len(samples), "held_out": len(held), "test_persons": len(test), "counts": counts,
-              "rows": rows}
+              "tta_views": tta_views, "rows": rows}
     selections(target)
     m, kept = [r["test_mpjpe"] for r in rows], target["select"][f"{acfg.heldout_cap:g}"]["epoch"]
     print(f"heldout_views: {name}: {len(held)} of {len(samples)} persons with a view held out; test MPJPE "
           f"per epoch {m}; at cap {acfg.heldout_cap:g} keeps epoch {kept}", flush=True)
+    if tta_views > 1:
+        mt = [r["test_mpjpe_tta"] for r in rows]
+        kt = target["select_tta"][f"{acfg.heldout_cap:g}"]
+        print(f"heldout_views: {name}: with {tta_views} test-time views: test MPJPE per epoch {mt}; at cap "
+              f"{acfg.heldout_cap:g} the one-view score keeps epoch {kt['one_view_score']['epoch']}, the "
+              f"{tta_views}-view score epoch {kt['tta_score']['epoch']}", flush=True)
     return target
+
+
+def _keep(errors: list) -> int:
+    """The epoch adapt() keeps: the lowest held-out error, ties to the earliest; without any
+    held-out view the pretrained weights (0)."""
+    return 0 if errors[0] is None else int(np.argmin(errors))
 
 
 def selections(target: dict) -> None:
     """Per cap, the epoch (0 = the pretrained weights) the selection keeps and its test MPJPE, as
-    adapt() chooses: the lowest held-out error, ties to the earliest; without any held-out view the
-    pretrained weights. Beside them the last epoch's MPJPE and the better of the two."""
-    m = [r["test_mpjpe"] for r in target["rows"]]
+    adapt() chooses. Beside them the last epoch's MPJPE and the better of the two. With test-time
+    views (rows holding test_mpjpe_tta and heldout_tta) also `select_tta`: per cap, against the
+    test MPJPE with those views, the epoch kept by the one-view held-out score (adapt()'s) and by
+    the held-out score with the same test-time views, and `*_tta` beside the last/better figures."""
+    rows = target["rows"]
+    m = [r["test_mpjpe"] for r in rows]
     target["select"] = {}
     for c in CAPS:
-        e = [r["heldout"][f"{c:g}"] for r in target["rows"]]
-        k = 0 if e[0] is None else int(np.argmin(e))
+        k = _keep([r["heldout"][f"{c:g}"] for r in rows])
         target["select"][f"{c:g}"] = {"epoch": k, "test_mpjpe": m[k]}
     target["last_mpjpe"], target["best_of_pretrained_and_last"] = m[-1], min(m[0], m[-1])
+    if not all("test_mpjpe_tta" in r and "heldout_tta" in r for r in rows):
+        return
+    mt = [r["test_mpjpe_tta"] for r in rows]
+    target["select_tta"] = {}
+    for c in CAPS:
+        k1 = _keep([r["heldout"][f"{c:g}"] for r in rows])
+        kt = _keep([r["heldout_tta"][f"{c:g}"] for r in rows])
+        target["select_tta"][f"{c:g}"] = {"one_view_score": {"epoch": k1, "test_mpjpe_tta": mt[k1]},
+                                          "tta_score": {"epoch": kt, "test_mpjpe_tta": mt[kt]}}
+    target["last_mpjpe_tta"], target["best_of_pretrained_and_last_tta"] = mt[-1], min(mt[0], mt[-1])
 
 
 def summary(targets: dict) -> dict:
     """Per cap, over the targets: how often the selection kept the better of the pretrained and
-    the last epoch's weights, and the sum of its MPJPE above that better one (mm)."""
+    the last epoch's weights, and the sum of its MPJPE above that better one (mm). With test-time
+    views on every target also `tta`: the same against the test MPJPE with those views, for the
+    one-view held-out score and for the score with the test-time views."""
+    def excess(keep, best):
+        return {"targets": len(keep), "excess_mm": round(float(np.sum(np.subtract(keep, best))), 2),
+                "at_or_below_best": int(np.sum(np.less_equal(keep, best)))}
+
     out = {}
+    best = [t["best_of_pretrained_and_last"] for t in targets.values()]
     for c in CAPS:
-        keep = [t["select"][f"{c:g}"]["test_mpjpe"] for t in targets.values()]
-        best = [t["best_of_pretrained_and_last"] for t in targets.values()]
-        out[f"{c:g}"] = {"targets": len(keep), "excess_mm": round(float(np.sum(np.subtract(keep, best))), 2),
-                         "at_or_below_best": int(np.sum(np.less_equal(keep, best)))}
+        out[f"{c:g}"] = excess([t["select"][f"{c:g}"]["test_mpjpe"] for t in targets.values()], best)
     out["last_epoch_excess_mm"] = round(float(sum(t["last_mpjpe"] - t["best_of_pretrained_and_last"]
                                                   for t in targets.values())), 2)
+    if targets and all("select_tta" in t for t in targets.values()):
+        best = [t["best_of_pretrained_and_last_tta"] for t in targets.values()]
+        out["tta"] = {f"{c:g}": {score: excess([t["select_tta"][f"{c:g}"][score]["test_mpjpe_tta"]
+                                                for t in targets.values()], best)
+                                 for score in ("one_view_score", "tta_score")} for c in CAPS}
+        out["tta"]["last_epoch_excess_mm"] = round(float(sum(
+            t["last_mpjpe_tta"] - t["best_of_pretrained_and_last_tta"] for t in targets.values())), 2)
     return out
 
 
-def run(params: str, rigs: list[str], variant: str = "fused") -> dict:
+def run(params: str, rigs: list[str], variant: str = "fused", tta_views: int = 1) -> dict:
     from pipeline.adapt.stage import load_configs
     from pipeline.analysis.views import simulated_sequence
     from pipeline.threads import torch_threads
@@ -112,13 +161,13 @@ def run(params: str, rigs: list[str], variant: str = "fused") -> dict:
     with tempfile.TemporaryDirectory(prefix="heldout_views_") as tmp, torch_threads(pose_cfg.torch_threads):
         work = Path(tmp)
         if not rigs:
-            targets["params"] = run_target(pose_cfg, cfg, variant, work, "params")
+            targets["params"] = run_target(pose_cfg, cfg, variant, work, "params", tta_views)
         for rig in rigs:
             adapt_paths = [str(simulated_sequence(rig, work / rig / f"adapt_{s}", s, FRAMES)) for s in ADAPT_SEEDS]
             test_path = str(simulated_sequence(rig, work / rig / "test", TEST_SEED, FRAMES))
             targets[rig] = run_target(pose_cfg, replace(cfg, target_data=adapt_paths, test_data=test_path),
-                                      variant, work, rig)
-    return {"variant": variant, "heldout_fraction": cfg.heldout_fraction, "default_cap": cfg.heldout_cap,
+                                      variant, work, rig, tta_views)
+    return {"variant": variant, "tta_views": tta_views, "heldout_fraction": cfg.heldout_fraction, "default_cap": cfg.heldout_cap,
             "targets": targets, "summary": summary(targets)}
 
 
@@ -130,6 +179,9 @@ def main(argv=None):
     ap.add_argument("--rig", action="append", default=[], metavar="NAME",
                     help="a conf/rig option to simulate the target splits of (repeatable)")
     ap.add_argument("--variant", default="fused", choices=["fused", "camera_only"])
+    ap.add_argument("--tta-views", type=int, default=1, metavar="N",
+                    help="also score every epoch with N test-time views (pose.tta_views; the study evaluates "
+                         "with 8): the test MPJPE and the held-out error of the held-out persons so predicted")
     ap.add_argument("--out", default="metrics/heldout_views.json")
     ap.add_argument("--summarise", metavar="FILE", default=None,
                     help="recompute the selections and the summary of a written result FILE (its rows, the "
@@ -144,7 +196,9 @@ def main(argv=None):
             raise UserError(f"--summarise {a.summarise}: not a result of this command ({e})") from None
         result["summary"] = summary(result["targets"])
     else:
-        result = run(a.params, a.rig, a.variant)
+        if a.tta_views < 1:
+            raise UserError(f"--tta-views: must be >= 1, got {a.tta_views}")
+        result = run(a.params, a.rig, a.variant, a.tta_views)
     write_json_atomic(a.out, result)
     print(json.dumps(result["summary"]))
 
