@@ -64,17 +64,18 @@ def run_target(pose_cfg, cfg, variant: str, work: Path, name: str, tta_views: in
     held_samples = [train[h.index] for h in held]
     held_tta = [replace(h, index=j) for j, h in enumerate(held)]
     rows = []
+    caches = {"test": {}, "held": {}}   # each batch's encoded inputs, kept from one epoch to the next
 
     def score(epoch, est, bank):
         est.eval()
         row = {"epoch": epoch + 1}
-        avg, one = predict_many_views({"m": est}, test, tta_views=max(tta_views, 1))
+        avg, one = predict_many_views({"m": est}, test, tta_views=tta_views, encodings=caches["test"])
         row["test_mpjpe"] = _mpjpe(one["m"][0], gt)            # one view, bit for bit predict_many's
         row["heldout"] = errors(bank["joints"] if bank is not None else pseudo_labels(est, train)[0])
         if tta_views > 1:
             row["test_mpjpe_tta"] = _mpjpe(avg["m"][0], gt)
-            row["heldout_tta"] = errors(predict_many_views({"m": est}, held_samples, tta_views=tta_views)[0]["m"][0],
-                                        held_tta)
+            held_avg = predict_many_views({"m": est}, held_samples, tta_views=tta_views, encodings=caches["held"])[0]
+            row["heldout_tta"] = errors(held_avg["m"][0], held_tta)
         rows.append(row)
         return {}
 
