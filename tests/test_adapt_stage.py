@@ -271,7 +271,7 @@ def test_loss_floor_scores_the_loss_minimised_from_each_start(study, capsys):
     assert e.value.code == 2 and "--starts" in capsys.readouterr().err
 
 
-def test_heldout_views_analysis_agrees_with_the_stage(study, tmp_path):
+def test_heldout_views_analysis_agrees_with_the_stage(study, tmp_path, capsys):
     """pipeline.analysis.heldout_views adapts as the stage does: its selection at the default cap
     is the epoch the adapt stage kept (the analysis counts the pretrained weights as epoch 0)."""
     from pipeline.analysis.heldout_views import CAPS
@@ -312,6 +312,19 @@ def test_heldout_views_analysis_agrees_with_the_stage(study, tmp_path):
     assert set(rt["summary"]["tta"][cap]) == {"one_view_score", "tta_score"}
     heldout_main(["--summarise", str(tta), "--out", str(again)])
     assert json.loads(again.read_text()) == rt
+    # results of several runs (groups of rigs) merge into one; a target twice, or other settings, refused
+    other = dict(rt, targets={"other_rig": tt})
+    (tmp_path / "other.json").write_text(json.dumps(other))
+    heldout_main(["--summarise", str(tta), str(tmp_path / "other.json"), "--out", str(again)])
+    merged = json.loads(again.read_text())
+    assert set(merged["targets"]) == {"params", "other_rig"} and merged["summary"][cap]["targets"] == 2
+    assert merged["summary"]["tta"][cap]["tta_score"]["targets"] == 2
+    for bad, says in ((rt, "already in an earlier file"), (dict(other, tta_views=1), "other settings"),
+                      ({"targets": 3}, "not a result")):
+        (tmp_path / "bad.json").write_text(json.dumps(bad))
+        with pytest.raises(SystemExit) as e:
+            heldout_main(["--summarise", str(tta), str(tmp_path / "bad.json"), "--out", str(again)])
+        assert e.value.code == 2 and says in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
         heldout_main(["--params", str(params), "--out", str(tta), "--tta-views", "0"])
     assert e.value.code == 2

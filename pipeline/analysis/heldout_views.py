@@ -19,7 +19,8 @@ test_data); with --rig NAME (a conf/rig option, repeatable): five adaptation seq
 in a temporary folder removed afterwards), as the study's target splits are. The adaptation's
 training does not depend on `select`, so the default cap's row is what the adapt stage keeps.
 Writes --out (default metrics/heldout_views.json); checkpoints in a temporary folder. `--summarise
-FILE` recomputes the selections and the summary of a written result from its rows.
+FILE [FILE ...]` recomputes the selections and the summary of written results from their rows,
+their targets merged into one result (runs over several groups of rigs, each its own command).
 """
 from __future__ import annotations
 
@@ -172,6 +173,36 @@ def run(params: str, rigs: list[str], variant: str = "fused", tta_views: int = 1
             "targets": targets, "summary": summary(targets)}
 
 
+# what every merged file must agree on: the runs were made alike
+SETTINGS = ("variant", "tta_views", "heldout_fraction", "default_cap")
+
+
+def merged_results(paths: list[str]) -> dict:
+    """The results written to `paths`, their targets merged (a target in two files, or files made
+    with other settings, refused), the selections and the summary recomputed from the rows."""
+    result, first = None, None
+    for path in paths:
+        try:
+            part = json.loads(Path(path).read_text())
+            for t in part["targets"].values():
+                selections(t)
+            settings = {k: part.get(k, 1 if k == "tta_views" else None) for k in SETTINGS}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+            raise UserError(f"--summarise {path}: not a result of this command ({e})") from None
+        if result is None:
+            result, first = {**part, "targets": dict(part["targets"])}, settings
+            continue
+        other = {k: v for k, v in settings.items() if first[k] != v}
+        if other:
+            raise UserError(f"--summarise {path}: made with other settings than {paths[0]} ({other})")
+        twice = sorted(set(part["targets"]) & set(result["targets"]))
+        if twice:
+            raise UserError(f"--summarise {path}: target(s) {twice} already in an earlier file")
+        result["targets"].update(part["targets"])
+    result["summary"] = summary(result["targets"])
+    return result
+
+
 @cli_entry
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m pipeline.analysis.heldout_views", description=__doc__,
@@ -184,18 +215,12 @@ def main(argv=None):
                     help="also score every epoch with N test-time views (pose.tta_views; the study evaluates "
                          "with 8): the test MPJPE and the held-out error of the held-out persons so predicted")
     ap.add_argument("--out", default="metrics/heldout_views.json")
-    ap.add_argument("--summarise", metavar="FILE", default=None,
-                    help="recompute the selections and the summary of a written result FILE (its rows, the "
-                         "measurements, unchanged) into --out, adapting nothing")
+    ap.add_argument("--summarise", metavar="FILE", nargs="+", default=None,
+                    help="recompute the selections and the summary of written results (their rows, the "
+                         "measurements, unchanged; the targets of several files merged) into --out, adapting nothing")
     a = ap.parse_args(argv)
     if a.summarise:
-        try:
-            result = json.loads(Path(a.summarise).read_text())
-            for t in result["targets"].values():
-                selections(t)
-        except (OSError, ValueError, KeyError, TypeError) as e:
-            raise UserError(f"--summarise {a.summarise}: not a result of this command ({e})") from None
-        result["summary"] = summary(result["targets"])
+        result = merged_results(a.summarise)
     else:
         if a.tta_views < 1:
             raise UserError(f"--tta-views: must be >= 1, got {a.tta_views}")
