@@ -214,7 +214,6 @@ def test_target_data_may_be_several_sequences(study):
 def test_gt_box_twins_differ_from_the_detector_samples_by_the_crop_only(study):
     """gt_box_samples: each evaluated person again, cropped by its own ground-truth box, with the
     same linked 2D detections, cameras, label and order."""
-
     from pipeline.adapt.stage import _detector, _open, gt_box_samples, test_samples
 
     root, params = study

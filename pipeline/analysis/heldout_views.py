@@ -121,7 +121,7 @@ def selections(target: dict) -> None:
     mt = [r["test_mpjpe_tta"] for r in rows]
     target["select_tta"] = {}
     for c in CAPS:
-        k1 = _keep([r["heldout"][f"{c:g}"] for r in rows])
+        k1 = target["select"][f"{c:g}"]["epoch"]     # adapt()'s choice, made above
         kt = _keep([r["heldout_tta"][f"{c:g}"] for r in rows])
         target["select_tta"][f"{c:g}"] = {"one_view_score": {"epoch": k1, "test_mpjpe_tta": mt[k1]},
                                           "tta_score": {"epoch": kt, "test_mpjpe_tta": mt[kt]}}
@@ -137,19 +137,21 @@ def summary(targets: dict) -> dict:
         return {"targets": len(keep), "excess_mm": round(float(np.sum(np.subtract(keep, best))), 2),
                 "at_or_below_best": int(np.sum(np.less_equal(keep, best)))}
 
+    def last_excess(suffix=""):
+        return round(float(sum(t["last_mpjpe" + suffix] - t["best_of_pretrained_and_last" + suffix]
+                               for t in targets.values())), 2)
+
     out = {}
     best = [t["best_of_pretrained_and_last"] for t in targets.values()]
     for c in CAPS:
         out[f"{c:g}"] = excess([t["select"][f"{c:g}"]["test_mpjpe"] for t in targets.values()], best)
-    out["last_epoch_excess_mm"] = round(float(sum(t["last_mpjpe"] - t["best_of_pretrained_and_last"]
-                                                  for t in targets.values())), 2)
+    out["last_epoch_excess_mm"] = last_excess()
     if targets and all("select_tta" in t for t in targets.values()):
         best = [t["best_of_pretrained_and_last_tta"] for t in targets.values()]
         out["tta"] = {f"{c:g}": {score: excess([t["select_tta"][f"{c:g}"][score]["test_mpjpe_tta"]
                                                 for t in targets.values()], best)
                                  for score in ("one_view_score", "tta_score")} for c in CAPS}
-        out["tta"]["last_epoch_excess_mm"] = round(float(sum(
-            t["last_mpjpe_tta"] - t["best_of_pretrained_and_last_tta"] for t in targets.values())), 2)
+        out["tta"]["last_epoch_excess_mm"] = last_excess("_tta")
     return out
 
 
