@@ -178,7 +178,8 @@ def test_cli_infers_a_sequence_resumes_and_refuses_another_run(tmp_path, capsys)
         single = tmp_path / f"single{t}.json"
         main(args + ["--frame", str(t), "--out", str(single)])
         doc = json.loads((out / f"{t:06d}.json").read_text())
-        assert doc.pop("run") == summary["run"] and len(doc.pop("inputs")) == 64 and doc == json.loads(single.read_text())
+        assert doc.pop("run") == summary["run"] and len(doc.pop("inputs")) == 64 and doc.pop("code") == summary["code"]
+        assert doc == json.loads(single.read_text())
     assert json.loads((out / "000004.json").read_text())["persons"] == []
 
     before = {p.name: p.read_bytes() for p in out.iterdir()}
@@ -287,6 +288,48 @@ def test_sequence_folder_guards(tmp_path, capsys):
     assert "inside the input folder" in error(["--frames", "0", "--out", str(out), "--render", str(root / "images")])
     assert "inside the input folder" in error(["--frame", "0", "--out", str(root / "p.json")])
     assert parse_frames("0-2,1") == [0, 1, 2] and parse_frames("5,0") == [0, 5]
+
+
+def test_frames_written_by_other_code_are_estimated_again(tmp_path, capsys):
+    """After an upgrade (other sources, torch or numpy), a rerun into the same folder estimates the
+    frames of its selection again instead of keeping the old code's beside the new; frames outside
+    the selection that other code wrote (or a version that recorded no code) are left out of the
+    summary and named."""
+    from pipeline.io.licampose_bench import write_sequence
+    from pipeline.pose.infer import code_identity
+
+    root = tmp_path / "seq"
+    write_sequence(root, 4, persons=1, views=2)
+    ck = tmp_path / "m.pt"
+    save_checkpoint(ck, _estimator(), None, 0, [])
+    args = ["--checkpoint", str(ck), "--licampose", str(root), "--pose2d", "provided"]
+    out = tmp_path / "poses"
+    main(args + ["--frames", "all", "--out", str(out)])
+    code = code_identity()
+    assert code["toolkit"] == "0.1.0" and len(code["sources_sha256"]) == 64 and code["torch"] and code["numpy"]
+    assert json.loads((out / "summary.json").read_text())["code"] == code
+    before = {t: (out / f"{t:06d}.json").read_bytes() for t in range(4)}
+    for t, change in ((0, {"torch": "2.0.0"}), (1, {"sources_sha256": "0" * 64}), (3, None)):
+        doc = json.loads(before[t])
+        if change is None:
+            del doc["code"]            # written before frames recorded their code
+        else:
+            doc["code"] = {**doc["code"], **change}
+        (out / f"{t:06d}.json").write_text(json.dumps(doc))
+    capsys.readouterr()
+    main(args + ["--frames", "0-2", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert "1 of 3 frames were already in" in err
+    assert "2 frames estimated again: they were written by other code" in err
+    assert "1 frames of " in err and "(3) were written by other code and are left out of summary.json; " \
+        "estimate them again with --frames 3" in err
+    for t in range(3):          # the same code and inputs as the first run: the same bytes
+        assert (out / f"{t:06d}.json").read_bytes() == before[t]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 3 and summary["last_frame"] == 2 and summary["code"] == code
+    main(args + ["--frames", "3", "--out", str(out)])
+    assert (out / "000003.json").read_bytes() == before[3]
+    assert json.loads((out / "summary.json").read_text())["frames"] == 4
 
 
 def test_select_frames():

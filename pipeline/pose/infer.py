@@ -22,7 +22,9 @@ each the single-frame document plus the run's identity) and summary.json (counts
 bones, person-weighted metrics when the data hold labels); --render a folder of overlays. Each
 frame file is written atomically as it is done, so an interrupted run resumes: a rerun keeps the
 frames written with the same identity (source, checkpoint contents, --pose2d, --tta-views,
---bare-clouds, --calibration) and refuses to mix in another's, naming the setting.
+--bare-clouds, --calibration) and refuses to mix in another's, naming the setting; a frame written
+by other code (an upgraded or edited toolkit, another torch or numpy: code_identity) or from input
+files changed since is estimated again.
 2D poses (--pose2d, pipeline.pose2d.source): auto uses the data's own and runs the embedded 2D
 estimator on the images for the persons that have none.
 """
@@ -349,6 +351,32 @@ def run_identity(args) -> dict:
             "calibration": str(Path(args.calibration).resolve()) if args.calibration else None}
 
 
+def code_identity() -> dict:
+    """What code estimates a frame: the toolkit's version, a digest of its sources (every .py file
+    of the sim and pipeline packages, by path and content: an upgrade or a local edit changes it)
+    and the versions of torch and numpy. A frame written by other code is estimated again (a
+    resumed run must not keep frames of the old code beside frames of the new)."""
+    import hashlib
+    import importlib.metadata
+
+    import torch
+
+    import pipeline
+    import sim
+
+    h = hashlib.sha256()
+    for package in (sim, pipeline):
+        root = Path(package.__file__).parent
+        for path in sorted(root.rglob("*.py")):
+            h.update(f"{package.__name__}/{path.relative_to(root).as_posix()}\0".encode())
+            h.update(path.read_bytes())
+    try:
+        version = importlib.metadata.version("licam")
+    except importlib.metadata.PackageNotFoundError:    # run from a source tree that is not installed
+        version = None
+    return {"toolkit": version, "sources_sha256": h.hexdigest(), "torch": torch.__version__, "numpy": np.__version__}
+
+
 def files_digest(paths) -> str:
     """A digest of files by name, size and modification time (not content: a frame's images and
     clouds are read in full only when the frame is estimated)."""
@@ -411,13 +439,24 @@ def existing_documents(out: Path, run: dict) -> dict[int, dict]:
     return docs
 
 
-def _sequence_summary(docs: list[dict], run: dict) -> dict:
+def _frame_list(frames: list[int]) -> str:
+    """Frames as --frames takes them, runs of consecutive frames as first-last: 0-3,7."""
+    runs = []
+    for f in frames:
+        if runs and f == runs[-1][1] + 1:
+            runs[-1][1] = f
+        else:
+            runs.append([f, f])
+    return ",".join(str(a) if a == b else f"{a}-{b}" for a, b in runs)
+
+
+def _sequence_summary(docs: list[dict], run: dict, code: dict) -> dict:
     """Totals over the frame documents of the folder (computed from them as written, so a resumed
     run gives the same summary as an uninterrupted one). Metrics: person-weighted means of the
     frames'."""
     frames = [d["frame"] for d in docs]
     persons = sum(len(d["persons"]) for d in docs)
-    summary = {"frames": len(frames), "first_frame": frames[0], "last_frame": frames[-1], "run": run,
+    summary = {"frames": len(frames), "first_frame": frames[0], "last_frame": frames[-1], "run": run, "code": code,
                "persons": persons, "frames_without_persons": sum(not d["persons"] for d in docs),
                "persons_not_placed": sum(len(d.get("persons_not_placed", [])) for d in docs),
                "persons_without_labels": sum(len(d.get("persons_without_labels", [])) for d in docs)}
@@ -443,20 +482,23 @@ def infer_sequence(est, frames: list[int], args, load_frame, frame_inputs) -> di
     from tqdm import tqdm
 
     out = Path(args.out)
-    run = run_identity(args)
+    run, code = run_identity(args), code_identity()
     done = existing_documents(out, run)      # before any work
-    pose2d, kept, redone, notes = None, 0, 0, set()
+    pose2d, kept, redone, recoded, notes = None, 0, 0, 0, set()
     for frame in tqdm(frames, desc="infer", unit="frame", disable=not sys.stderr.isatty()):
         inputs = frame_inputs(frame)
         old = done.get(frame)
         render_path = Path(args.render) / f"{frame:06d}.jpg" if args.render else None
-        if old is not None and old.get("inputs") == inputs and (render_path is None or render_path.is_file()):
+        if old is not None and old.get("inputs") == inputs and old.get("code") == code and \
+                (render_path is None or render_path.is_file()):
             kept += 1
             continue
-        redone += old is not None and old.get("inputs") != inputs
+        if old is not None:
+            redone += old.get("inputs") != inputs
+            recoded += old.get("inputs") == inputs and old.get("code") != code
         res = load_frame(frame, pose2d)
         pose2d = res.pose2d        # decided once (pose2d_mode): every frame of a sequence has its rig
-        doc = {**frame_document(frame, args, res), "run": run, "inputs": inputs}
+        doc = {**frame_document(frame, args, res), "run": run, "inputs": inputs, "code": code}
         text = json_text(doc, indent=1)
         write_text_atomic(out / f"{frame:06d}.json", text)
         if not res.poses:
@@ -466,7 +508,9 @@ def infer_sequence(est, frames: list[int], args, load_frame, frame_inputs) -> di
                 notes.add("overlays of views without an image drawn on grey")
             render_overlay(res.images, res.cameras, res.poses, render_path, det2d=res.det2d)
         done[frame] = json.loads(text)     # as a resumed run reads it back
-    summary = _sequence_summary([done[f] for f in sorted(done)], run)
+    # frames of the folder outside this selection that other code wrote stay, but out of the summary
+    stale = sorted(f for f, d in done.items() if d.get("code") != code)
+    summary = _sequence_summary([done[f] for f in sorted(done) if f not in stale], run, code)
     write_json_atomic(out / "summary.json", summary, indent=1)
     if kept:
         print(f"note: {kept} of {len(frames)} frames were already in {out} (same run, same input files) and kept",
@@ -474,6 +518,12 @@ def infer_sequence(est, frames: list[int], args, load_frame, frame_inputs) -> di
     if redone:
         print(f"note: {redone} frames estimated again: their input files changed since they were written",
               file=sys.stderr)
+    if recoded:
+        print(f"note: {recoded} frames estimated again: they were written by other code (the toolkit's "
+              "sources, torch or numpy differ)", file=sys.stderr)
+    if stale:
+        print(f"note: {len(stale)} frames of {out} ({_frame_list(stale)}) were written by other code and are left "
+              f"out of summary.json; estimate them again with --frames {_frame_list(stale)}", file=sys.stderr)
     for note in sorted(notes):
         print(f"note: {note}", file=sys.stderr)
     if summary["persons_without_labels"]:
