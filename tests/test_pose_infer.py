@@ -235,6 +235,18 @@ def test_a_frame_the_source_lacks_is_one_line(tmp_path, tiny_dataset, capsys):  
         assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
 
 
+def _one_person_sequence(tmp_path, frames: int):
+    """A LiCamPose folder of `frames` frames (one person, two views) and the infer arguments that
+    estimate it with an untrained checkpoint from its provided 2D poses."""
+    from pipeline.io.licampose_bench import write_sequence
+
+    root = tmp_path / "seq"
+    write_sequence(root, frames, persons=1, views=2)
+    ck = tmp_path / "m.pt"
+    save_checkpoint(ck, _estimator(), None, 0, [])
+    return root, ["--checkpoint", str(ck), "--licampose", str(root), "--pose2d", "provided"]
+
+
 def test_sequence_folder_guards(tmp_path, capsys):
     """A frame whose input files changed is estimated again; a folder holding another run's frames
     (even other frames than this run's) or files this command did not write is refused before any
@@ -243,13 +255,8 @@ def test_sequence_folder_guards(tmp_path, capsys):
     import os
 
     from pipeline.cli import parse_frames
-    from pipeline.io.licampose_bench import write_sequence
 
-    root = tmp_path / "seq"
-    write_sequence(root, 3, persons=1, views=2)
-    ck = tmp_path / "m.pt"
-    save_checkpoint(ck, _estimator(), None, 0, [])
-    args = ["--checkpoint", str(ck), "--licampose", str(root), "--pose2d", "provided"]
+    root, args = _one_person_sequence(tmp_path, 3)
     out = tmp_path / "poses"
 
     def error(argv):
@@ -295,14 +302,9 @@ def test_frames_written_by_other_code_are_estimated_again(tmp_path, capsys):
     frames of its selection again instead of keeping the old code's beside the new; frames outside
     the selection that other code wrote (or a version that recorded no code) are left out of the
     summary and named."""
-    from pipeline.io.licampose_bench import write_sequence
     from pipeline.pose.infer import code_identity
 
-    root = tmp_path / "seq"
-    write_sequence(root, 4, persons=1, views=2)
-    ck = tmp_path / "m.pt"
-    save_checkpoint(ck, _estimator(), None, 0, [])
-    args = ["--checkpoint", str(ck), "--licampose", str(root), "--pose2d", "provided"]
+    _, args = _one_person_sequence(tmp_path, 4)
     out = tmp_path / "poses"
     main(args + ["--frames", "all", "--out", str(out)])
     code = code_identity()
