@@ -292,11 +292,22 @@ def test_heldout_views_analysis_agrees_with_the_stage(study, tmp_path, capsys):
     heldout_main(["--summarise", str(out), "--out", str(again)])
     assert json.loads(again.read_text()) == r
     # --tta-views: the one-view figures unchanged, the held-out persons and the test persons also
-    # scored with the test-time views, and the choices of both scores against the latter
+    # scored with the test-time views, and the choices of both scores against the latter;
+    # --interpolate: the pretrained and the last weights mixed, alpha 0 and 1 being those two
     tta = tmp_path / "tta.json"
-    heldout_main(["--params", str(params), "--out", str(tta), "--tta-views", "2"])
+    heldout_main(["--params", str(params), "--out", str(tta), "--tta-views", "2", "--interpolate", "1", "0.5", "0"])
     rt = json.loads(tta.read_text())
     tt = rt["targets"]["params"]
+    inter = tt["interpolated"]
+    assert rt["interpolate"] == [0, 0.5, 1] and [row["alpha"] for row in inter] == [0, 0.5, 1]
+    for row, end in ((inter[0], tt["rows"][0]), (inter[-1], tt["rows"][-1])):
+        assert {k: v for k, v in row.items() if k != "alpha"} == {k: v for k, v in end.items() if k != "epoch"}
+    assert inter[1]["test_mpjpe_tta"] not in (inter[0]["test_mpjpe_tta"], inter[2]["test_mpjpe_tta"])
+    assert tt["select_alpha"][f"{rt['default_cap']:g}"] in (0, 0.5, 1)
+    si = rt["summary"]["interpolated"]
+    assert si["scored"] == "test_mpjpe_tta" and si["alpha"]["1"]["excess_mm"] == \
+        round(tt["last_mpjpe_tta"] - tt["best_of_pretrained_and_last_tta"], 2)
+    assert si["best_alpha_per_target"]["excess_mm"] <= min(v["excess_mm"] for v in si["alpha"].values())
     assert [(row["test_mpjpe"], row["heldout"]) for row in tt["rows"]] == \
         [(row["test_mpjpe"], row["heldout"]) for row in t["rows"]]
     assert tt["select"] == t["select"] and rt["tta_views"] == 2
@@ -324,6 +335,7 @@ def test_heldout_views_analysis_agrees_with_the_stage(study, tmp_path, capsys):
         with pytest.raises(SystemExit) as e:
             heldout_main(["--summarise", str(tta), str(tmp_path / "bad.json"), "--out", str(again)])
         assert e.value.code == 2 and says in capsys.readouterr().err
-    with pytest.raises(SystemExit) as e:
-        heldout_main(["--params", str(params), "--out", str(tta), "--tta-views", "0"])
-    assert e.value.code == 2
+    for bad, says in ((["--tta-views", "0"], "--tta-views"), (["--interpolate", "1.5"], "--interpolate")):
+        with pytest.raises(SystemExit) as e:
+            heldout_main(["--params", str(params), "--out", str(tta), *bad])
+        assert e.value.code == 2 and says in capsys.readouterr().err

@@ -21,6 +21,10 @@ training does not depend on `select`, so the default cap's row is what the adapt
 Writes --out (default metrics/heldout_views.json); checkpoints in a temporary folder. `--summarise
 FILE [FILE ...]` recomputes the selections and the summary of written results from their rows,
 their targets merged into one result (runs over several groups of rigs, each its own command).
+`--interpolate ALPHA ...` scores, after the last epoch, the pretrained and the adapted weights
+averaged with each ALPHA (robust fine-tuning's weight averaging; `interpolated`, `select_alpha`,
+`summary.interpolated`): does a mix keep the adaptation's one-view gain and lose less with the
+test-time views, and can the held-out views choose the mix?
 """
 from __future__ import annotations
 
@@ -43,7 +47,15 @@ def _mpjpe(joints, gt) -> float:
     return round(float(1000 * np.nanmean(np.linalg.norm(joints - gt, axis=-1))), 2)
 
 
-def run_target(pose_cfg, cfg, variant: str, work: Path, name: str, tta_views: int = 1) -> dict:
+def interpolated_state(pretrained: dict, adapted: dict, alpha: float) -> dict:
+    """(1 - alpha) x pretrained + alpha x adapted, tensor by tensor (weights and BatchNorm running
+    statistics; counters taken from the adapted): alpha 0 and 1 give the two state dicts exactly."""
+    return {k: (1 - alpha) * v + alpha * adapted[k] if v.is_floating_point() else adapted[k].clone()
+            for k, v in pretrained.items()}
+
+
+def run_target(pose_cfg, cfg, variant: str, work: Path, name: str, tta_views: int = 1,
+               interpolate: tuple = ()) -> dict:
     from pipeline.adapt.loop import adapt, pseudo_labels
     from pipeline.adapt.stage import _detector, _open, adapt_data, test_samples
     from pipeline.adapt.validation import heldout_error, hold_out_views
@@ -67,9 +79,9 @@ def run_target(pose_cfg, cfg, variant: str, work: Path, name: str, tta_views: in
     rows = []
     caches = {"test": {}, "held": {}}   # each batch's encoded inputs, kept from one epoch to the next
 
-    def score(epoch, est, bank):
+    def measure(est, bank) -> dict:
         est.eval()
-        row = {"epoch": epoch + 1}
+        row = {}
         avg, one = predict_many_views({"m": est}, test, tta_views=tta_views, encodings=caches["test"])
         row["test_mpjpe"] = _mpjpe(one["m"][0], gt)            # one view, bit for bit predict_many's
         row["heldout"] = errors(bank["joints"] if bank is not None else pseudo_labels(est, train)[0])
@@ -77,13 +89,26 @@ def run_target(pose_cfg, cfg, variant: str, work: Path, name: str, tta_views: in
             row["test_mpjpe_tta"] = _mpjpe(avg["m"][0], gt)
             held_avg = predict_many_views({"m": est}, held_samples, tta_views=tta_views, encodings=caches["held"])[0]
             row["heldout_tta"] = errors(held_avg["m"][0], held_tta)
-        rows.append(row)
+        return row
+
+    def score(epoch, est, bank):
+        rows.append({"epoch": epoch + 1, **measure(est, bank)})
         return {}
 
-    score(-1, load_estimator(pretrained), None)
-    adapt(samples, pretrained, work / f"{name}_{variant}.pt", acfg, on_epoch_end=score)
+    start = load_estimator(pretrained)
+    score(-1, start, None)
+    last, _ = adapt(samples, pretrained, work / f"{name}_{variant}.pt", acfg, on_epoch_end=score)
     target = {"persons": len(samples), "held_out": len(held), "test_persons": len(test), "counts": counts,
               "tta_views": tta_views, "rows": rows}
+    if interpolate:
+        # the pretrained and the last epoch's weights averaged (as robust fine-tuning does),
+        # scored as the epochs are; the held-out errors are the label-free score of each alpha
+        ends = [{k: v.detach().clone() for k, v in e.state_dict().items()} for e in (start, last)]
+        target["interpolated"] = []
+        for alpha in interpolate:
+            est = load_estimator(pretrained)
+            est.load_state_dict(interpolated_state(*ends, alpha))
+            target["interpolated"].append({"alpha": alpha, **measure(est, None)})
     selections(target)
     m, kept = [r["test_mpjpe"] for r in rows], target["select"][f"{acfg.heldout_cap:g}"]["epoch"]
     print(f"heldout_views: {name}: {len(held)} of {len(samples)} persons with a view held out; test MPJPE "
@@ -126,6 +151,11 @@ def selections(target: dict) -> None:
         target["select_tta"][f"{c:g}"] = {"one_view_score": {"epoch": k1, "test_mpjpe_tta": mt[k1]},
                                           "tta_score": {"epoch": kt, "test_mpjpe_tta": mt[kt]}}
     target["last_mpjpe_tta"], target["best_of_pretrained_and_last_tta"] = mt[-1], min(mt[0], mt[-1])
+    if target.get("interpolated"):
+        inter = target["interpolated"]
+        # the alpha the one-view held-out score at each cap would keep (ties to the smallest alpha)
+        target["select_alpha"] = {f"{c:g}": inter[_keep([r["heldout"][f"{c:g}"] for r in inter])]["alpha"]
+                                  for c in CAPS}
 
 
 def summary(targets: dict) -> dict:
@@ -152,10 +182,38 @@ def summary(targets: dict) -> dict:
                                                 for t in targets.values()], best)
                                  for score in ("one_view_score", "tta_score")} for c in CAPS}
         out["tta"]["last_epoch_excess_mm"] = last_excess("_tta")
+    if targets and all(t.get("interpolated") for t in targets.values()):
+        out["interpolated"] = interpolation_summary(targets)
     return out
 
 
-def run(params: str, rigs: list[str], variant: str = "fused", tta_views: int = 1) -> dict:
+def interpolation_summary(targets: dict) -> dict:
+    """Over the targets, against the better of the pretrained and the last epoch's weights (with
+    the test-time views where the rows hold them): each alpha's summed excess (mm; negative: below
+    that better one), the alpha chosen per target by the one-view held-out score at each cap, and
+    the best alpha per target (with labels: the bound)."""
+    tta = all("test_mpjpe_tta" in r for t in targets.values() for r in t["interpolated"])
+    key, best_key = ("test_mpjpe_tta", "best_of_pretrained_and_last_tta") if tta else \
+        ("test_mpjpe", "best_of_pretrained_and_last")
+
+    def excess(figures):
+        best = [t[best_key] for t in targets.values()]
+        return {"excess_mm": round(float(np.sum(np.subtract(figures, best))), 2),
+                "at_or_below_best": int(np.sum(np.less_equal(figures, best)))}
+
+    def at(t, alpha):
+        return next(r[key] for r in t["interpolated"] if r["alpha"] == alpha)
+
+    alphas = [r["alpha"] for r in next(iter(targets.values()))["interpolated"]]
+    out = {"scored": key, "targets": len(targets),
+           "alpha": {f"{a:g}": excess([at(t, a) for t in targets.values()]) for a in alphas},
+           "selected_by_heldout": {f"{c:g}": excess([at(t, t["select_alpha"][f"{c:g}"]) for t in targets.values()])
+                                   for c in CAPS},
+           "best_alpha_per_target": excess([min(r[key] for r in t["interpolated"]) for t in targets.values()])}
+    return out
+
+
+def run(params: str, rigs: list[str], variant: str = "fused", tta_views: int = 1, interpolate: tuple = ()) -> dict:
     from pipeline.adapt.stage import load_configs
     from pipeline.analysis.views import simulated_sequence
     from pipeline.threads import torch_threads
@@ -165,18 +223,18 @@ def run(params: str, rigs: list[str], variant: str = "fused", tta_views: int = 1
     with tempfile.TemporaryDirectory(prefix="heldout_views_") as tmp, torch_threads(pose_cfg.torch_threads):
         work = Path(tmp)
         if not rigs:
-            targets["params"] = run_target(pose_cfg, cfg, variant, work, "params", tta_views)
+            targets["params"] = run_target(pose_cfg, cfg, variant, work, "params", tta_views, interpolate)
         for rig in rigs:
             adapt_paths = [str(simulated_sequence(rig, work / rig / f"adapt_{s}", s, FRAMES)) for s in ADAPT_SEEDS]
             test_path = str(simulated_sequence(rig, work / rig / "test", TEST_SEED, FRAMES))
             targets[rig] = run_target(pose_cfg, replace(cfg, target_data=adapt_paths, test_data=test_path),
-                                      variant, work, rig, tta_views)
+                                      variant, work, rig, tta_views, interpolate)
     return {"variant": variant, "tta_views": tta_views, "heldout_fraction": cfg.heldout_fraction, "default_cap": cfg.heldout_cap,
-            "targets": targets, "summary": summary(targets)}
+            "interpolate": list(interpolate), "targets": targets, "summary": summary(targets)}
 
 
 # what every merged file must agree on: the runs were made alike
-SETTINGS = ("variant", "tta_views", "heldout_fraction", "default_cap")
+SETTINGS = ("variant", "tta_views", "heldout_fraction", "default_cap", "interpolate")
 
 
 def merged_results(paths: list[str]) -> dict:
@@ -188,7 +246,7 @@ def merged_results(paths: list[str]) -> dict:
             part = json.loads(Path(path).read_text())
             for t in part["targets"].values():
                 selections(t)
-            settings = {k: part.get(k, 1 if k == "tta_views" else None) for k in SETTINGS}
+            settings = {k: part.get(k, {"tta_views": 1, "interpolate": []}.get(k)) for k in SETTINGS}
         except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
             raise UserError(f"--summarise {path}: not a result of this command ({e})") from None
         if result is None:
@@ -216,6 +274,9 @@ def main(argv=None):
     ap.add_argument("--tta-views", type=int, default=1, metavar="N",
                     help="also score every epoch with N test-time views (pose.tta_views; the study evaluates "
                          "with 8): the test MPJPE and the held-out error of the held-out persons so predicted")
+    ap.add_argument("--interpolate", type=float, nargs="+", default=[], metavar="ALPHA",
+                    help="also score the pretrained and the last epoch's weights averaged, (1 - ALPHA) x "
+                         "pretrained + ALPHA x adapted, for each ALPHA in [0, 1] (e.g. 0 0.25 0.5 0.75 1)")
     ap.add_argument("--out", default="metrics/heldout_views.json")
     ap.add_argument("--summarise", metavar="FILE", nargs="+", default=None,
                     help="recompute the selections and the summary of written results (their rows, the "
@@ -226,7 +287,10 @@ def main(argv=None):
     else:
         if a.tta_views < 1:
             raise UserError(f"--tta-views: must be >= 1, got {a.tta_views}")
-        result = run(a.params, a.rig, a.variant, a.tta_views)
+        bad = [x for x in a.interpolate if not 0 <= x <= 1]
+        if bad:
+            raise UserError(f"--interpolate: every ALPHA must be in [0, 1], got {bad}")
+        result = run(a.params, a.rig, a.variant, a.tta_views, tuple(sorted(set(a.interpolate))))
     write_json_atomic(a.out, result)
     print(json.dumps(result["summary"]))
 
