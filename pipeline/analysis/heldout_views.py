@@ -158,14 +158,19 @@ def selections(target: dict) -> None:
                                   for c in CAPS}
 
 
+def _excess(figures, best) -> dict:
+    """The figures' summed excess over `best` (mm, per target) and how many are at or below it."""
+    return {"excess_mm": round(float(np.sum(np.subtract(figures, best))), 2),
+            "at_or_below_best": int(np.sum(np.less_equal(figures, best)))}
+
+
 def summary(targets: dict) -> dict:
     """Per cap, over the targets: how often the selection kept the better of the pretrained and
     the last epoch's weights, and the sum of its MPJPE above that better one (mm). With test-time
     views on every target also `tta`: the same against the test MPJPE with those views, for the
     one-view held-out score and for the score with the test-time views."""
     def excess(keep, best):
-        return {"targets": len(keep), "excess_mm": round(float(np.sum(np.subtract(keep, best))), 2),
-                "at_or_below_best": int(np.sum(np.less_equal(keep, best)))}
+        return {"targets": len(keep), **_excess(keep, best)}
 
     def last_excess(suffix=""):
         return round(float(sum(t["last_mpjpe" + suffix] - t["best_of_pretrained_and_last" + suffix]
@@ -197,9 +202,7 @@ def interpolation_summary(targets: dict) -> dict:
         ("test_mpjpe", "best_of_pretrained_and_last")
 
     def excess(figures):
-        best = [t[best_key] for t in targets.values()]
-        return {"excess_mm": round(float(np.sum(np.subtract(figures, best))), 2),
-                "at_or_below_best": int(np.sum(np.less_equal(figures, best)))}
+        return _excess(figures, [t[best_key] for t in targets.values()])
 
     def at(t, alpha):
         return next(r[key] for r in t["interpolated"] if r["alpha"] == alpha)
