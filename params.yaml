@@ -355,6 +355,10 @@ pose:
     heldout_fraction: 0.25
     heldout_cap: 0.05
     select: heldout
+    mix_alphas:
+    - 0.25
+    - 0.5
+    - 0.75
     association:
       max_cost: 0.25
       min_points: 5

@@ -284,6 +284,7 @@ def log_path(out) -> Path:
 def main(argv=None):
     from dataclasses import replace
 
+    from pipeline.adapt.loop import kept_weights
     from pipeline.adapt.stage import AdaptStageConfig, load_configs
     from pipeline.cli import parse_frames
 
@@ -334,7 +335,7 @@ def main(argv=None):
         skipped.append(f"{log['frames_without_points']} frame(s) without any point cloud to detect persons in")
     if log["samples"] > log["used"]:
         skipped.append(f"{log['samples'] - log['used']} left out by the seeded subset of pose.adapt.max_persons")
-    kept = ("the pretrained ones" if last.get("selected_epoch", 0) < 0 else f"epoch {last['selected_epoch'] + 1}'s")
+    kept = kept_weights(last.get("selected_epoch", last["epoch"]), last.get("selected_alpha", 1.0))
     modes = sorted(set(log["persons_from"].values()))
     print(f"adapt: {log['used']} persons (from {' / '.join(modes)}) of {log['frames']} frames in "
           f"{log['sequences']} folder(s)"

@@ -71,6 +71,8 @@ def test_adapt_then_evaluate_writes_the_metrics(study):
     assert m["config"]["select"] == "heldout" and m["config"]["selected_epoch"] == log["selected_epoch"]
     assert set(log["selected_epoch"]) == {"fused", "camera_only"}
     assert all(-1 <= k < 1 for k in log["selected_epoch"].values())
+    assert m["config"]["selected_alpha"] == log["selected_alpha"] and set(log["selected_alpha"]) == set(log["selected_epoch"])
+    assert all(a in (0.25, 0.5, 0.75, 1.0) for a in log["selected_alpha"].values())   # pose.adapt.mix_alphas, 1 = none
     # the second figure: the same persons on ground-truth-box crops (DLT reads the 2D detections only)
     g = m["gt_boxes"]   # pose.adapt.gt_boxes: the first variant by default
     assert set(g["target"]) == {"dlt", "direct", "adapted", "oracle"} and set(g["variants"]) == {"fused"}

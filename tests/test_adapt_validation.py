@@ -83,7 +83,7 @@ def test_heldout_error_sees_depth_that_the_kept_views_cannot():
 
 def test_selection_keeps_the_epoch_with_the_lowest_heldout_error(pretrained, tmp_path):
     snaps = []
-    est, hist = adapt(target(), pretrained, tmp_path / "a.pt", AdaptConfig(**CFG, heldout_fraction=0.5),
+    est, hist = adapt(target(), pretrained, tmp_path / "a.pt", AdaptConfig(**CFG, heldout_fraction=0.5, mix_alphas=[]),
                       on_epoch_end=lambda e, m, bank: snaps.append(digest(m.state_dict())) or {})
     errors = [hist[0]["heldout_2d_pretrained"]] + [h["heldout_2d"] for h in hist]
     assert hist[0]["heldout_views"] > 0 and all(e is not None for e in errors)
@@ -96,6 +96,58 @@ def test_selection_keeps_the_epoch_with_the_lowest_heldout_error(pretrained, tmp
                             AdaptConfig(**CFG, heldout_fraction=0.5, select="last"))
     assert digest(last.state_dict()) == snaps[-1] and hist_last[-1]["selected_epoch"] == 2
     assert [h["heldout_2d"] for h in hist_last] == [h["heldout_2d"] for h in hist]
+
+
+def test_a_mix_of_the_pretrained_and_last_weights_is_kept_when_it_predicts_the_heldout_views_best(
+        pretrained, tmp_path, monkeypatch, capsys):
+    # held-out errors in the order adapt() asks: pretrained, epochs 1-3, then the mixes 0.25, 0.5, 0.75
+    errors = [0.05, 0.04, 0.045, 0.03, 0.029, 0.02, 0.025]
+    calls = iter(errors)
+    monkeypatch.setattr(loop, "heldout_error", lambda joints, held, cap: next(calls))
+    states = []
+    est, hist = adapt(target(), pretrained, tmp_path / "a.pt", AdaptConfig(**CFG),
+                      on_epoch_end=lambda e, m, bank: states.append({k: v.clone() for k, v in m.state_dict().items()}))
+    assert hist[-1]["mix_heldout_2d"] == {"0.25": 0.029, "0.5": 0.02, "0.75": 0.025}
+    assert (hist[-1]["selected_epoch"], hist[-1]["selected_alpha"], hist[-1]["selected_heldout_2d"]) == (2, 0.5, 0.02)
+    assert [h["selected_alpha"] for h in hist[:-1]] == [1.0, 1.0]
+    want = loop.interpolated_state(load_estimator(pretrained).state_dict(), states[-1], 0.5)
+    assert digest(est.state_dict()) == digest(want) == digest(load_estimator(tmp_path / "a.pt").state_dict())
+    ck = load_checkpoint(tmp_path / "a.pt")
+    assert (ck["selected_epoch"], ck["selected_alpha"]) == (2, 0.5) and digest(ck["last_model"]) == digest(states[-1])
+    assert ck["epoch_selection"]["epoch"] == 2 and digest(ck["epoch_selection"]["state"]) == digest(states[-1])
+    assert "kept the pretrained and epoch 3's weights averaged (0.5 / 0.5)" in capsys.readouterr().err
+    # the finished run resumed: nothing trained or scored again, the same weights
+    again, hist_again = adapt(target(), pretrained, tmp_path / "a.pt", AdaptConfig(**CFG))
+    assert digest(again.state_dict()) == digest(want) and hist_again == hist
+    # a mix that is not better than the epochs' choice is not kept; [] scores none
+    calls = iter([0.05, 0.04, 0.045, 0.03, 0.03, 0.031, 0.035])
+    est, hist = adapt(target(), pretrained, tmp_path / "b.pt", AdaptConfig(**CFG))
+    assert (hist[-1]["selected_epoch"], hist[-1]["selected_alpha"]) == (2, 1.0)
+    assert digest(est.state_dict()) == digest(states[-1]) and "last_model" not in load_checkpoint(tmp_path / "b.pt")
+    calls = iter([0.05, 0.04, 0.045, 0.03])
+    _, hist = adapt(target(), pretrained, tmp_path / "c.pt", AdaptConfig(**CFG, mix_alphas=[]))
+    assert "mix_heldout_2d" not in hist[-1]
+
+
+def test_more_epochs_after_a_mix_was_kept_go_on_from_the_epochs_choice(pretrained, tmp_path, monkeypatch):
+    real = loop._select_mix
+
+    def mix_always(est, pre, selected, train, held, cfg, encodings, epoch):   # a mix beats every epoch
+        _, mixes = real(est, pre, selected, train, held, cfg, encodings, epoch)
+        state = loop.interpolated_state(pre, {k: v.clone() for k, v in est.state_dict().items()}, 0.5)
+        return {"epoch": epoch, "alpha": 0.5, "error": -1.0, "state": state}, mixes
+
+    cfg = dict(CFG, heldout_fraction=0.5)
+    full, hist = adapt(target(), pretrained, tmp_path / "a.pt", AdaptConfig(**cfg))
+    monkeypatch.setattr(loop, "_select_mix", mix_always)
+    adapt(target(), pretrained, tmp_path / "b.pt", AdaptConfig(**{**cfg, "epochs": 1}))
+    assert load_checkpoint(tmp_path / "b.pt")["selected_alpha"] == 0.5
+    monkeypatch.setattr(loop, "_select_mix", real)
+    longer, hist_b = adapt(target(), pretrained, tmp_path / "b.pt", AdaptConfig(**cfg))
+    assert digest(longer.state_dict()) == digest(full.state_dict())
+    assert (tmp_path / "a.pt").read_bytes() == (tmp_path / "b.pt").read_bytes()
+    assert [hist_b[-1][k] for k in ("selected_epoch", "selected_alpha", "mix_heldout_2d")] == \
+        [hist[-1][k] for k in ("selected_epoch", "selected_alpha", "mix_heldout_2d")]
 
 
 def test_pretrained_weights_kept_when_no_epoch_predicts_the_heldout_views_better(pretrained, tmp_path,
@@ -131,6 +183,9 @@ def test_config_errors():
     with pytest.raises(ValueError, match="heldout_cap"):
         AdaptConfig(heldout_cap=0.0)
     AdaptConfig(heldout_fraction=0.0, select="last")
+    for bad in ([0.5, 0.25], [0.0, 0.5], [1.0], [0.5, 0.5], ["x"]):
+        with pytest.raises(ValueError, match="mix_alphas"):
+            AdaptConfig(mix_alphas=bad)
 
 
 def test_no_view_to_hold_out_warns_and_keeps_the_pretrained_weights(pretrained, tmp_path, capsys):

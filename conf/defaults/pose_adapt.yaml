@@ -27,6 +27,8 @@ augment: true                           # random views in the training steps (Ad
 heldout_fraction: 0.25
 heldout_cap: 0.05
 select: heldout                         # heldout | last
+# with select heldout, also the pretrained and last epoch's weights averaged (AdaptConfig.mix_alphas)
+mix_alphas: [0.25, 0.5, 0.75]
 association:
   max_cost: 0.25                        # gate on the normalised cost (fraction of the projected height)
   min_points: 5                         # fewer LiDAR points: anchors from the box instead

@@ -24,6 +24,13 @@ output weights are those, among the pretrained ones and every epoch's, that pred
 views best; how often that is the right choice, measured over many target rigs, is in
 docs/adapt.md ("Held-out views"; pipeline.analysis.heldout_views). Without any view to hold out
 (a one-camera rig) nothing says the adaptation helped, and the pretrained weights stay.
+After the last epoch, with `mix_alphas`, the pretrained and the last epoch's weights averaged,
+(1 - alpha) x pretrained + alpha x last (robust fine-tuning's weight averaging), are scored alike
+and kept where one predicts the held-out views better still: measured over the target rigs with
+the study's 8 test-time views, the adaptation alone lost to the better of the pretrained and the
+last epoch's weights where a mix did not (docs/adapt.md, "The pretrained and the adapted weights
+averaged"). The weights kept are (1 - selected_alpha) x pretrained + selected_alpha x the weights
+of epoch `selected_epoch` (-1: the pretrained ones; selected_alpha 1: that epoch's as they are).
 The training is the same for either `select`.
 
 Determinism and resume: the batch order of epoch e is rng_for(seed, "adapt_shuffle", e); the
@@ -91,6 +98,10 @@ class AdaptConfig(ScheduleSettings):
     heldout_fraction: float = 0.25
     heldout_cap: float = 0.05
     select: str = "heldout"
+    # with select "heldout": after the last epoch also the pretrained and the last epoch's weights
+    # averaged with each alpha, (1 - alpha) x pretrained + alpha x last, are candidates ([] = the
+    # epochs only); docs/adapt.md, "The pretrained and the adapted weights averaged"
+    mix_alphas: list = field(default_factory=lambda: [0.25, 0.5, 0.75])
 
     def __post_init__(self):
         if isinstance(self.loss, dict):
@@ -107,6 +118,10 @@ class AdaptConfig(ScheduleSettings):
             raise ValueError(f"select: must be one of {list(SELECT)}, got {self.select!r}")
         if self.select == "heldout" and self.heldout_fraction == 0:
             raise ValueError("select: 'heldout' needs heldout_fraction > 0 (or select: last)")
+        bad = [a for a in self.mix_alphas if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0 < a < 1]
+        if bad or list(self.mix_alphas) != sorted(set(self.mix_alphas)):
+            raise ValueError(f"mix_alphas: increasing numbers strictly between 0 and 1 (0 and 1 are the pretrained "
+                             f"and the last epoch's weights, candidates anyway), got {self.mix_alphas}")
         bad = [t for t in self.terms if t not in TERMS]
         if bad or not self.terms:
             raise ValueError(f"terms: must be a non-empty subset of {list(TERMS)}, got {self.terms}")
@@ -128,6 +143,26 @@ def _estimator_from(ck: dict, path) -> PoseEstimator:
     est = PoseEstimator(PoseModelConfig(**ck["model_cfg"]), CubeConfig(**ck["cube_cfg"]))
     est.load_state_dict(ck["model"])
     return est
+
+
+def interpolated_state(pretrained: dict, adapted: dict, alpha: float) -> dict:
+    """(1 - alpha) x pretrained + alpha x adapted, tensor by tensor (weights and BatchNorm running
+    statistics; counters taken from the adapted), on the adapted's device: alpha 0 and 1 give the
+    two state dicts exactly."""
+    out = {}
+    for k, a in adapted.items():
+        p = pretrained[k].to(a.device)
+        out[k] = (1 - alpha) * p + alpha * a if a.is_floating_point() else a.clone()
+    return out
+
+
+def kept_weights(epoch: int, alpha: float = 1.0) -> str:
+    """The weights a selection kept, in words (epoch 0-based; -1 the pretrained ones)."""
+    if epoch < 0:
+        return "the pretrained weights"
+    if alpha == 1:
+        return f"epoch {epoch + 1}'s weights"
+    return f"the pretrained and epoch {epoch + 1}'s weights averaged ({1 - alpha:g} / {alpha:g})"
 
 
 def _sample_keys(samples: Sequence[PersonSample]) -> list[list[int]]:
@@ -174,19 +209,25 @@ def _random_views(batch, pseudo, cube: CubeConfig, seed: int, epoch: int, idx,
 
 
 def save_adapt_checkpoint(path, est: PoseEstimator, opt, epoch: int, bank: dict, history: list,
-                          cfg: AdaptConfig, pretrained: str, keys: list, selected: dict | None = None):
+                          cfg: AdaptConfig, pretrained: str, keys: list, selected: dict | None = None,
+                          epoch_selection: dict | None = None):
     """`model`: the selected weights (load_estimator reads them); `last_model`, where they differ:
-    the weights after `epoch`, which a resumed run continues from (with `optimizer`)."""
+    the weights after `epoch`, which a resumed run continues from (with `optimizer`);
+    `epoch_selection`, where a mix of weights was selected after the last epoch: the selection
+    among the epochs it was compared with, which a run given more epochs goes on from."""
     current = est.state_dict()
     selected = selected or {"epoch": epoch, "state": current}
-    extra = {} if selected["epoch"] == epoch else {"last_model": current}
+    alpha = float(selected.get("alpha", 1.0))
+    extra = {} if selected["epoch"] == epoch and alpha == 1 else {"last_model": current}
     save_checkpoint_file({"model": selected["state"], **extra, "optimizer": opt.state_dict(), "epoch": int(epoch),
-                          "selected_epoch": int(selected["epoch"]),
+                          "selected_epoch": int(selected["epoch"]), "selected_alpha": alpha,
                           "model_cfg": asdict(est.model_cfg), "cube_cfg": asdict(est.cube_cfg),
                           "bank_joints": torch.from_numpy(bank["joints"]),
                           "bank_entropy": torch.from_numpy(bank["entropy"]),
                           "history": history, "adapt_cfg": cfg.fingerprint(), "pretrained": str(pretrained),
-                          "sample_keys": keys}, path)
+                          "sample_keys": keys,
+                          **({"epoch_selection": {k: epoch_selection[k] for k in ("epoch", "error", "state")}}
+                             if epoch_selection is not None else {})}, path)
 
 
 def two_views(sample: PersonSample) -> bool:
@@ -279,7 +320,16 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
         bank = {"joints": ck["bank_joints"].numpy(), "entropy": ck["bank_entropy"].numpy()}
         last = history[-1] if history else {}
         selected = {"epoch": int(ck.get("selected_epoch", ck["epoch"])), "state": ck["model"],
-                    "error": last.get("selected_heldout_2d")}
+                    "alpha": float(ck.get("selected_alpha", 1.0)), "error": last.get("selected_heldout_2d")}
+        if start < cfg.epochs and "mix_heldout_2d" in last:
+            # more epochs for a finished run: its mixes of weights were scored after what was then
+            # the last epoch; go on from the choice among the epochs, as an uninterrupted run
+            # would, that entry as it would be (the checkpoint then byte for byte that run's)
+            if "epoch_selection" in ck:
+                selected = {**ck["epoch_selection"], "epoch": int(ck["epoch_selection"]["epoch"])}
+            last.pop("mix_heldout_2d")
+            last.update({"selected_epoch": selected["epoch"], "selected_alpha": 1.0,
+                         "selected_heldout_2d": selected["error"]})
         pretrained_error = last.get("heldout_2d_pretrained")
     else:
         bank = dict(zip(("joints", "entropy"), pseudo_labels(est, train, encodings=plain_views)))
@@ -332,16 +382,45 @@ def adapt(samples: Sequence[PersonSample], pretrained, out_path, cfg: AdaptConfi
                  **{k: v / max(steps, 1) for k, v in sums.items() if k != "gated"},
                  "mean_max_entropy": float(bank["entropy"].mean()),
                  "heldout_views": len(held), "heldout_2d": error, "heldout_2d_pretrained": pretrained_error,
-                 "selected_epoch": selected["epoch"], "selected_heldout_2d": selected["error"]}
+                 "selected_epoch": selected["epoch"], "selected_alpha": selected.get("alpha", 1.0),
+                 "selected_heldout_2d": selected["error"]}
         if on_epoch_end is not None:
             entry.update(on_epoch_end(epoch, est, bank) or {})
         history.append(entry)
         save_adapt_checkpoint(out_path, est, opt, epoch, bank, history, cfg, pretrained, keys, selected)
-    if history and selected["epoch"] != history[-1]["epoch"]:
+    if history and "mix_heldout_2d" not in history[-1] and cfg.select == "heldout" and cfg.mix_alphas and held:
+        # after the last epoch (once: a resumed finished run finds it in the history)
+        among_epochs = selected
+        selected, mixes = _select_mix(est, base["model"], selected, train, held, cfg, plain_views,
+                                      history[-1]["epoch"])
+        history[-1].update({"mix_heldout_2d": mixes, "selected_epoch": selected["epoch"],
+                            "selected_alpha": selected.get("alpha", 1.0), "selected_heldout_2d": selected["error"]})
+        save_adapt_checkpoint(out_path, est, opt, history[-1]["epoch"], bank, history, cfg, pretrained, keys, selected,
+                              epoch_selection=None if selected is among_epochs else among_epochs)
+    if history and (selected["epoch"] != history[-1]["epoch"] or selected.get("alpha", 1.0) != 1):
         est.load_state_dict(selected["state"])
         if held:   # (without held-out views the warning above said why)
-            which = "the pretrained weights" if selected["epoch"] < 0 else f"epoch {selected['epoch'] + 1}'s weights"
+            which = kept_weights(selected["epoch"], selected.get("alpha", 1.0))
             print(f"adapt: kept {which}: they predict the {len(held)} held-out views best (error "
                   f"{selected['error']:.4f} against {history[-1]['heldout_2d']:.4f} after the last epoch; "
                   "docs/adapt.md, \"Held-out views\"; select: last keeps the last epoch's)", file=sys.stderr)
     return est.eval(), history
+
+
+def _select_mix(est: PoseEstimator, pretrained_state: dict, selected: dict, train, held, cfg: AdaptConfig,
+                encodings: dict, epoch: int) -> tuple[dict, dict]:
+    """The pretrained and the current (last epoch's) weights averaged with each of cfg.mix_alphas,
+    scored on the held-out views as the epochs are; returns the selection (a mix where one is
+    strictly better than `selected`, ties to the smaller alpha) and each alpha's held-out error.
+    `est` is left with the last epoch's weights."""
+    last = {k: v.detach().clone() for k, v in est.state_dict().items()}
+    errors = {}
+    for alpha in cfg.mix_alphas:
+        mixed = interpolated_state(pretrained_state, last, alpha)
+        est.load_state_dict(mixed)
+        error = heldout_error(pseudo_labels(est, train, encodings=encodings)[0], held, cfg.heldout_cap)
+        errors[f"{alpha:g}"] = error
+        if error is not None and selected["error"] is not None and error < selected["error"]:
+            selected = {"epoch": epoch, "alpha": float(alpha), "error": error, "state": mixed}
+    est.load_state_dict(last)
+    return selected, errors

@@ -80,6 +80,8 @@ class AdaptStageConfig:
     heldout_fraction: float = 0.25
     heldout_cap: float = 0.05
     select: str = "heldout"    # heldout | last
+    # with select heldout, also the pretrained and last epoch's weights averaged (AdaptConfig.mix_alphas)
+    mix_alphas: list = field(default_factory=lambda: [0.25, 0.5, 0.75])
     association: AssociationConfig = field(default_factory=AssociationConfig)
     min_points: int = 1          # boxes with fewer LiDAR points are skipped (counted)
     max_persons: int = 400       # seeded subset of the adaptation persons (CPU budget)
@@ -122,7 +124,8 @@ class AdaptStageConfig:
                            progress=self.progress, terms=list(self.terms), loss=self.loss,
                            augment=self.augment, lr_schedule=self.lr_schedule,
                            lr_min_factor=self.lr_min_factor, heldout_fraction=self.heldout_fraction,
-                           heldout_cap=self.heldout_cap, select=self.select)
+                           heldout_cap=self.heldout_cap, select=self.select,
+                           mix_alphas=list(self.mix_alphas))
 
     def data_config(self, crop_enlarge: float) -> TargetDataConfig:
         return TargetDataConfig(crop_enlarge=crop_enlarge, min_points=self.min_points,
@@ -224,7 +227,8 @@ def run_adapt(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None) -> dict
             out[v] = hist
         # label-free: how many views the 2D term averages over (docs/adapt.md, "How many views")
         summary = {"crops": source, **counts, "views_per_joint": round(views_per_joint(samples), 2),
-                   "selected_epoch": {v: h[-1]["selected_epoch"] for v, h in out.items() if h}, "history": out}
+                   "selected_epoch": {v: h[-1]["selected_epoch"] for v, h in out.items() if h},
+                   "selected_alpha": {v: h[-1]["selected_alpha"] for v, h in out.items() if h}, "history": out}
         write_json_atomic(Path(cfg.out_dir) / "adapt_log.json", summary, indent=1)
         return summary
 
@@ -386,7 +390,7 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
         dlt = np.stack([triangulate_joints(s.cameras, s.det2d) for s in samples])
         variants, analysis, persons = {}, {}, ["variant,model,person,max_entropy,mpjpe"]
         per_person = lambda j: 1000 * np.nanmean(np.linalg.norm(j - gt, axis=-1), axis=-1)   # noqa: E731
-        models, selected = {}, {}   # (variant, name) -> checkpoint, every one checked before any work
+        models, selected, alphas = {}, {}, {}   # (variant, name) -> checkpoint, every one checked before any work
         for v in cfg.variants:
             for name, path in (("direct", Path(pose_cfg.out_dir) / f"{v}.pt"),
                                ("adapted", Path(cfg.out_dir) / f"{v}.pt"),
@@ -399,7 +403,8 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                     raise UserError(f"{path}: checkpoint not found (run {how})")
                 models[(v, name)] = check_checkpoint(path, pose_cfg, v)
                 if name == "adapted":   # the held-out views' choice (AdaptConfig.select): -1 = pretrained
-                    selected[v] = load_checkpoint(path).get("selected_epoch")
+                    ck = load_checkpoint(path)
+                    selected[v], alphas[v] = ck.get("selected_epoch"), ck.get("selected_alpha", 1.0)
         # test-time views as in the pose stage's evaluation (pose.tta_views), so the target figures
         # compare with the in-rig tables; one encoding of each batch and view serves every model
         preds = predict_many(models, samples, tta_views=pose_cfg.tta_views)
@@ -430,9 +435,10 @@ def run_evaluate(pose_cfg, cfg: AdaptStageConfig, detector=None, data=None, gt_d
                            "tta_views": pose_cfg.tta_views, "grid": pose_cfg.cube.grid,
                            # label-free, of the test persons' links: docs/adapt.md, "How many views"
                            "views_per_joint": round(views_per_joint(samples), 2),
-                           # per variant, the adapted weights kept: their epoch (0-based), -1 = the
-                           # pretrained ones (pose.adapt.select; docs/adapt.md, "Held-out views")
-                           "select": cfg.select, "selected_epoch": selected}
+                           # per variant, the adapted weights kept: (1 - alpha) x pretrained + alpha x
+                           # the weights of the epoch (0-based; -1 = the pretrained ones) (pose.adapt.select,
+                           # mix_alphas; docs/adapt.md, "Held-out views")
+                           "select": cfg.select, "selected_epoch": selected, "selected_alpha": alphas}
         write_json_atomic(cfg.metrics, table)
         log = Path(cfg.out_dir) / "adapt_log.json"
         if log.is_file():   # per adaptation epoch: pseudo-labels kept (the bank's gate), test MPJPE

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.adapt.loop import interpolated_state
 from sim.atomic import write_json_atomic
 from sim.errors import UserError, cli_entry
 
@@ -45,13 +46,6 @@ ADAPT_SEEDS, TEST_SEED, FRAMES = (2000, 2001, 2002, 2003, 2004), 3000, 20
 
 def _mpjpe(joints, gt) -> float:
     return round(float(1000 * np.nanmean(np.linalg.norm(joints - gt, axis=-1))), 2)
-
-
-def interpolated_state(pretrained: dict, adapted: dict, alpha: float) -> dict:
-    """(1 - alpha) x pretrained + alpha x adapted, tensor by tensor (weights and BatchNorm running
-    statistics; counters taken from the adapted): alpha 0 and 1 give the two state dicts exactly."""
-    return {k: (1 - alpha) * v + alpha * adapted[k] if v.is_floating_point() else adapted[k].clone()
-            for k, v in pretrained.items()}
 
 
 def run_target(pose_cfg, cfg, variant: str, work: Path, name: str, tta_views: int = 1,

@@ -215,13 +215,16 @@ def adapted_section(d: Document, inp: Inputs, adapt):
         if "oracle" in fused:
             ratios.append(f"adapted / oracle {ratio('oracle')} (aim <= 1.3)")
         d.add(Para("Fused model on the target rig, MPJPE ratios (issue 10's targets): " + "; ".join(ratios) + "."))
-    sel = cfg.get("selected_epoch")
+    sel, alphas = cfg.get("selected_epoch"), cfg.get("selected_alpha")
     if isinstance(sel, dict) and sel:
-        def kept(k):
-            return "-" if not isinstance(k, int) else ("the pretrained weights" if k < 0 else f"epoch {k + 1}")
+        from pipeline.adapt.loop import kept_weights   # the adapt loop says the same
+
+        def kept(v, k):
+            a = alphas.get(v, 1.0) if isinstance(alphas, dict) else 1.0
+            return "-" if not isinstance(k, int) or not isinstance(a, (int, float)) else kept_weights(k, a)
         d.add(Para("Adapted weights kept (label-free, by the views held out of the adaptation, pose.adapt.select = "
-                   f"{cfg.get('select', '?')}; docs/adapt.md, \"Held-out views\"): "
-                   + "; ".join(f"{v}: {kept(k)} of {cfg.get('epochs', '?')}" for v, k in sel.items()) + "."))
+                   f"{cfg.get('select', '?')}; docs/adapt.md, \"Held-out views\"), of "
+                   f"{cfg.get('epochs', '?')} epochs: " + "; ".join(f"{v}: {kept(v, k)}" for v, k in sel.items()) + "."))
     vpj = cfg.get("views_per_joint")
     if isinstance(vpj, (int, float)) and not isinstance(vpj, bool):
         from pipeline.adapt.loop import FEW_VIEWS_EVIDENCE   # the adapt loop's warning says the same
