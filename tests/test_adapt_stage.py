@@ -169,6 +169,8 @@ def test_loss_ablation_writes_every_term_subset_and_all_equals_the_stage(study):
     # `all` is the stage's configuration: the same target persons, seed and terms -> the same model
     assert t["all"]["mpjpe"] == stage["adapted"]["mpjpe"] and t["direct"] == stage["direct"]
     assert len({t[k]["mpjpe"] for k in ABLATIONS}) > 1    # the terms change the result
+    # each row says which weights its selection kept: (1 - alpha) x pretrained + alpha x that epoch's
+    assert all(-1 <= t[k]["selected_epoch"] and t[k]["selected_alpha"] in (0.25, 0.5, 0.75, 1.0) for k in ABLATIONS)
 
 
 def test_adapt_fit_scores_the_adaptation_persons_and_the_test_persons_per_epoch(study, tmp_path):

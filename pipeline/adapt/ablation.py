@@ -8,7 +8,7 @@ and weights), and once more with all terms but plain views in the steps (`augmen
 <pose.adapt.out_dir>_ablation/<name>/, scores each on the target test split like evaluate_target
 (same persons, detector crops; the samples are built once) and writes metrics/adapt_ablation.json:
 
-    {"2d": {"mpjpe", "pa_mpjpe", "mean_max_entropy", "selected_epoch"}, "2d_3d": ..., "2d_prior": ..., "all": ...,
+    {"2d": {"mpjpe", "pa_mpjpe", "mean_max_entropy", "selected_epoch", "selected_alpha"}, "2d_3d": ..., "2d_prior": ..., "all": ...,
      "all_plain_views": ..., "direct": ..., "dlt": ..., "config": {...}}
 
 Run by experiments/adapt_ablation/dvc.yaml (not part of the default `dvc repro`: four more
@@ -51,8 +51,10 @@ def run_ablation(pose_cfg, cfg, variant: str = "fused", out: str | None = None, 
     for name, c in ablation_configs(cfg, variant).items():
         run_adapt(pose_cfg, c, detector=det, data=train)
         r = run_evaluate(pose_cfg, c, detector=det, data=test)
-        # with the weights the stage's selection kept (pose.adapt.select): -1 = the pretrained ones
-        table[name] = {**r["target"]["adapted"], "selected_epoch": r["config"]["selected_epoch"].get(variant)}
+        # with the weights the stage's selection kept (pose.adapt.select, mix_alphas): (1 - alpha) x
+        # pretrained + alpha x the epoch's (-1 = the pretrained ones)
+        table[name] = {**r["target"]["adapted"], "selected_epoch": r["config"]["selected_epoch"].get(variant),
+                       "selected_alpha": r["config"]["selected_alpha"].get(variant)}
         if name == "all":
             table["direct"], table["dlt"] = r["target"]["direct"], r["target"]["dlt"]
             table["config"] = {**r["config"], "variant": variant, "settings": ABLATIONS}

@@ -94,6 +94,7 @@ def run(params: str, rig: str) -> dict:
     counts = {k: log[k] for k in ("frames", "boxes", "placed_by_2d", "unplaced", "used", "views_per_joint") if k in log}
     return {"rig": rig, "lidar": "none", "checkpoint": str(checkpoint), "tta_views": pose_cfg.tta_views,
             "adapt_counts": counts, "selected_epoch": log["history"][-1].get("selected_epoch"),
+            "selected_alpha": log["history"][-1].get("selected_alpha", 1.0),
             "test_persons": direct["persons"], "test_not_placed": direct["not_placed"],
             "dlt": direct["dlt"], "direct": direct["network"], "adapted": adapted["network"],
             "direct_on_dlt_persons": direct["network_on_dlt_persons"],
