@@ -289,7 +289,11 @@ def test_heldout_views_analysis_agrees_with_the_stage(study, tmp_path, capsys):
     t = r["targets"]["params"]
     assert [row["epoch"] for row in t["rows"]] == [0, 1] and t["held_out"] >= 1
     assert set(t["select"]) == {f"{c:g}" for c in CAPS}
-    assert t["select"][f"{r['default_cap']:g}"]["epoch"] == log["selected_epoch"]["fused"] + 1
+    # the held-out errors the stage's selection compared, before the first epoch and after each
+    cap = f"{r['default_cap']:g}"
+    hist = log["history"]["fused"]
+    assert [row["heldout"][cap] for row in t["rows"]] == \
+        pytest.approx([hist[0]["heldout_2d_pretrained"]] + [h["heldout_2d"] for h in hist], rel=1e-6)
     assert r["summary"][f"{r['default_cap']:g}"]["targets"] == 1
     # --summarise recomputes the selections from the stored rows: the same result
     again = tmp_path / "again.json"
@@ -299,15 +303,24 @@ def test_heldout_views_analysis_agrees_with_the_stage(study, tmp_path, capsys):
     # scored with the test-time views, and the choices of both scores against the latter;
     # --interpolate: the pretrained and the last weights mixed, alpha 0 and 1 being those two
     tta = tmp_path / "tta.json"
-    heldout_main(["--params", str(params), "--out", str(tta), "--tta-views", "2", "--interpolate", "1", "0.5", "0"])
+    heldout_main(["--params", str(params), "--out", str(tta), "--tta-views", "2",
+                  "--interpolate", "1", "0.5", "0", "0.75", "0.25"])
     rt = json.loads(tta.read_text())
     tt = rt["targets"]["params"]
     inter = tt["interpolated"]
-    assert rt["interpolate"] == [0, 0.5, 1] and [row["alpha"] for row in inter] == [0, 0.5, 1]
+    assert rt["interpolate"] == [0, 0.25, 0.5, 0.75, 1] and [row["alpha"] for row in inter] == [0, 0.25, 0.5, 0.75, 1]
     for row, end in ((inter[0], tt["rows"][0]), (inter[-1], tt["rows"][-1])):
         assert {k: v for k, v in row.items() if k != "alpha"} == {k: v for k, v in end.items() if k != "epoch"}
-    assert inter[1]["test_mpjpe_tta"] not in (inter[0]["test_mpjpe_tta"], inter[2]["test_mpjpe_tta"])
-    assert tt["select_alpha"][f"{rt['default_cap']:g}"] in (0, 0.5, 1)
+    assert inter[2]["test_mpjpe_tta"] not in (inter[0]["test_mpjpe_tta"], inter[-1]["test_mpjpe_tta"])
+    assert tt["select_alpha"][cap] in (0, 0.25, 0.5, 0.75, 1)
+    # the mixes the stage scored (pose.adapt.mix_alphas, the defaults 0.25 0.5 0.75) are these, and
+    # the analysis keeps among the epochs and the mixes what the stage kept
+    assert hist[-1]["mix_heldout_2d"] == pytest.approx({f"{row['alpha']:g}": row["heldout"][cap] for row in inter[1:-1]},
+                                                       rel=1e-6)
+    kept = tt["select_with_mixes"][cap]
+    assert (kept["epoch"] - 1, kept["alpha"]) == (log["selected_epoch"]["fused"], log["selected_alpha"]["fused"])
+    assert rt["summary"]["interpolated"]["selected_with_epochs"][cap]["excess_mm"] == \
+        round(kept["test_mpjpe_tta"] - tt["best_of_pretrained_and_last_tta"], 2)
     si = rt["summary"]["interpolated"]
     assert si["scored"] == "test_mpjpe_tta" and si["alpha"]["1"]["excess_mm"] == \
         round(tt["last_mpjpe_tta"] - tt["best_of_pretrained_and_last_tta"], 2)

@@ -135,6 +135,8 @@ def selections(target: dict) -> None:
         k = _keep([r["heldout"][f"{c:g}"] for r in rows])
         target["select"][f"{c:g}"] = {"epoch": k, "test_mpjpe": m[k]}
     target["last_mpjpe"], target["best_of_pretrained_and_last"] = m[-1], min(m[0], m[-1])
+    if target.get("interpolated"):
+        mix_selections(target)
     if not all("test_mpjpe_tta" in r and "heldout_tta" in r for r in rows):
         return
     mt = [r["test_mpjpe_tta"] for r in rows]
@@ -145,11 +147,30 @@ def selections(target: dict) -> None:
         target["select_tta"][f"{c:g}"] = {"one_view_score": {"epoch": k1, "test_mpjpe_tta": mt[k1]},
                                           "tta_score": {"epoch": kt, "test_mpjpe_tta": mt[kt]}}
     target["last_mpjpe_tta"], target["best_of_pretrained_and_last_tta"] = mt[-1], min(mt[0], mt[-1])
-    if target.get("interpolated"):
-        inter = target["interpolated"]
-        # the alpha the one-view held-out score at each cap would keep (ties to the smallest alpha)
-        target["select_alpha"] = {f"{c:g}": inter[_keep([r["heldout"][f"{c:g}"] for r in inter])]["alpha"]
-                                  for c in CAPS}
+
+
+def mix_selections(target: dict) -> None:
+    """With `interpolated` rows, per cap: `select_alpha`, the alpha the one-view held-out score
+    keeps among the mixes alone (ties to the smallest), and `select_with_mixes`, what adapt()
+    keeps with pose.adapt.mix_alphas (the alphas strictly between 0 and 1 here): the epochs'
+    choice (`select`), replaced by a mix of the pretrained and the last epoch's weights where one
+    has a strictly lower held-out error (ties to the smaller alpha); its epoch as in `select`
+    (0 = the pretrained weights), alpha 1 = that epoch's weights, with its test MPJPE (and with
+    the test-time views where the rows hold them)."""
+    rows, inter = target["rows"], target["interpolated"]
+    target["select_alpha"] = {f"{c:g}": inter[_keep([r["heldout"][f"{c:g}"] for r in inter])]["alpha"]
+                              for c in CAPS}
+    figures = [k for k in ("test_mpjpe", "test_mpjpe_tta") if all(k in r for r in rows + inter)]
+    target["select_with_mixes"] = {}
+    for c in CAPS:
+        cap = f"{c:g}"
+        k = target["select"][cap]["epoch"]
+        best, kept = rows[k]["heldout"][cap], {"epoch": k, "alpha": 1.0, **{f: rows[k][f] for f in figures}}
+        for r in inter:
+            e = r["heldout"][cap]
+            if 0 < r["alpha"] < 1 and e is not None and best is not None and e < best:
+                best, kept = e, {"epoch": len(rows) - 1, "alpha": r["alpha"], **{f: r[f] for f in figures}}
+        target["select_with_mixes"][cap] = kept
 
 
 def _excess(figures, best) -> dict:
@@ -189,8 +210,9 @@ def summary(targets: dict) -> dict:
 def interpolation_summary(targets: dict) -> dict:
     """Over the targets, against the better of the pretrained and the last epoch's weights (with
     the test-time views where the rows hold them): each alpha's summed excess (mm; negative: below
-    that better one), the alpha chosen per target by the one-view held-out score at each cap, and
-    the best alpha per target (with labels: the bound)."""
+    that better one), the alpha chosen per target by the one-view held-out score at each cap, the
+    choice among the epochs and the mixes (adapt()'s with pose.adapt.mix_alphas), and the best
+    alpha per target (with labels: the bound)."""
     tta = all("test_mpjpe_tta" in r for t in targets.values() for r in t["interpolated"])
     key, best_key = ("test_mpjpe_tta", "best_of_pretrained_and_last_tta") if tta else \
         ("test_mpjpe", "best_of_pretrained_and_last")
@@ -206,6 +228,9 @@ def interpolation_summary(targets: dict) -> dict:
            "alpha": {f"{a:g}": excess([at(t, a) for t in targets.values()]) for a in alphas},
            "selected_by_heldout": {f"{c:g}": excess([at(t, t["select_alpha"][f"{c:g}"]) for t in targets.values()])
                                    for c in CAPS},
+           # what adapt() keeps with pose.adapt.mix_alphas: the epochs' choice or a better mix
+           "selected_with_epochs": {f"{c:g}": excess([t["select_with_mixes"][f"{c:g}"][key] for t in targets.values()])
+                                    for c in CAPS},
            "best_alpha_per_target": excess([min(r[key] for r in t["interpolated"]) for t in targets.values()])}
     return out
 
