@@ -75,7 +75,8 @@ def write_fixture(root: Path, ablation=True, random_rigs=True):
                 for p in range(3)])
     if ablation:   # ordering differs from the paper's: 2D + prior is best here
         (m / "adapt_ablation.json").write_text(json.dumps({
-            "2d": {"mpjpe": 90.12, "pa_mpjpe": 80.0}, "2d_3d": {"mpjpe": 85.0, "pa_mpjpe": 79.0},
+            "2d": {"mpjpe": 90.12, "pa_mpjpe": 80.0, "selected_epoch": 3, "selected_alpha": 0.75},
+            "2d_3d": {"mpjpe": 85.0, "pa_mpjpe": 79.0},
             "2d_prior": {"mpjpe": 70.0, "pa_mpjpe": 60.0}, "all": {"mpjpe": 75.5, "pa_mpjpe": 66.0}}))
     if random_rigs:
         (m / "pose_random_rigs_panoptic.json").write_text(json.dumps(_pose(64.0)))
@@ -122,6 +123,8 @@ def test_tables_hold_the_numbers_of_the_metrics_files(study):
     assert pp[1:4] == ["PointPillars", "91.2", "55.7"]
     assert table_row(md, "2D only")[1:] == ["90.1 / 80.0", "84.49"]
     assert "Ordering (best first) differs from the paper's" in md
+    assert "Weights each row kept (by the held-out views, as the stage): 2D only: the pretrained and epoch 4's weights " \
+        "averaged (0.25 / 0.75)." in md
     assert "ours span 20.1 mm MPJPE, best to worst" in md    # 90.12 - 70.0
     assert "By PA-MPJPE, ours: 2D + prior < 2D + 3D + prior (all) < 2D + 3D < 2D only." in md
     assert table_row(md, "matched: simulated panoptic rig")[3:6] == ["23.0 / 22.7", "37", "23.15"]

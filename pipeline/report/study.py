@@ -304,6 +304,15 @@ def ablation_section(d: Document, inp: Inputs, abl):
             d.add(Para(f"Ordering (best first) differs from the paper's: ours {names(mine)}; paper {names(ref)} "
                        f"({spread}; see docs/adapt.md for why)."))
         d.add(Para(f"By PA-MPJPE, ours: {names(_rank(ours_pa))}."))
+    # each row's own label-free selection (pose.adapt.select, mix_alphas): the rows may differ in
+    # the weights kept as well as in the terms
+    kept = {k: abl[k] for k in ours if isinstance(abl.get(k), dict) and isinstance(abl[k].get("selected_epoch"), int)}
+    if kept:
+        from pipeline.adapt.loop import kept_weights
+
+        d.add(Para("Weights each row kept (by the held-out views, as the stage): " + "; ".join(
+            f"{paper.ABLATION[k][0]}: {kept_weights(r['selected_epoch'], r.get('selected_alpha', 1.0))}"
+            for k, r in kept.items()) + "."))
 
 
 def scene_section(d: Document, inp: Inputs, pan, adapt, rr_pan, rr_bb, pose):
