@@ -29,7 +29,28 @@ stages:
       - ${paths.sim}/target_train_01
     params:
       - params.yaml:
-          - pose
+          # the pose section but its `adapt` subsection (which only the adaptation stages read)
+          - pose.model
+          - pose.width
+          - pose.beta
+          - pose.variants
+          - pose.cube
+          - pose.train
+          - pose.augment
+          - pose.train_data
+          - pose.test_data
+          - pose.out_dir
+          - pose.metrics
+          - pose.per_joint_csv
+          - pose.max_train_persons
+          - pose.max_test_persons
+          - pose.box_jitter
+          - pose.crop_enlarge
+          - pose.tta_views
+          - pose.detector_checkpoint
+          - pose.detector_match_m
+          - pose.torch_threads
+          - pose.init_dir
           - pose_runs.panoptic_scratch
     outs:
       - ${paths.pose_panoptic}_scratch
