@@ -36,7 +36,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.adapt.loop import interpolated_state
 from sim.atomic import write_json_atomic
 from sim.errors import UserError, cli_entry
 
@@ -50,7 +49,7 @@ def _mpjpe(joints, gt) -> float:
 
 def run_target(pose_cfg, cfg, variant: str, work: Path, name: str, tta_views: int = 1,
                interpolate: tuple = ()) -> dict:
-    from pipeline.adapt.loop import adapt, pseudo_labels
+    from pipeline.adapt.loop import adapt, interpolated_state, pseudo_labels
     from pipeline.adapt.stage import _detector, _open, adapt_data, test_samples
     from pipeline.adapt.validation import heldout_error, hold_out_views
     from pipeline.pose.predict import predict_many_views
